@@ -1,0 +1,47 @@
+//! `muster`: learn an expert's trait preferences from demonstrations and allocate teams.
+
+mod bench;
+mod learn;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// Learn which traits an expert cares about from task-allocation demonstrations, and
+/// allocate heterogeneous teams the way that expert would.
+#[derive(Parser)]
+#[command(name = "muster", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Learn a model (target Ŷ* and trait weights W) from demonstrations in JSON Lines.
+    Learn(learn::Args),
+    /// Measure throughput of the library's hot paths and print the figures.
+    #[command(subcommand)]
+    Bench(bench::Bench),
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("MUSTER_LOG")
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .init();
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Learn(a) => learn::run(a),
+        Command::Bench(b) => bench::run(b),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("muster: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

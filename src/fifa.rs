@@ -1,0 +1,902 @@
+//! FIFA 20 player data (`players_20.csv`) as used in the paper's football experiment.
+//!
+//! # Conventions
+//!
+//! * **Columns are looked up by name**, never by position: extra columns and any column order
+//!   are accepted. A UTF-8 byte-order mark before the first header is stripped, and every header
+//!   and field has surrounding whitespace trimmed.
+//! * **Line numbers** in errors are 1-based physical line numbers in the file: the header is
+//!   line 1 and the first player is line 2. (A record spanning several lines because of a quoted
+//!   newline is reported at the line it starts on; the real file has none.)
+//! * **Filter** (as in the paper): a player is kept iff `overall` is in `60..=70` (inclusive)
+//!   and `team_position` is not `SUB`, `RES` or empty. The real file keeps exactly 4,104 of its
+//!   18,278 players. Players keep the file's row order.
+//! * **Validation**: `id` (a `u64`), `overall` (a `u32`) and `team_position` are checked on
+//!   every row, because the filter needs them; `name`, `nationality` and the 37 traits are only
+//!   parsed for kept players. A trait must parse as a finite `f64`. A kept player whose
+//!   `team_position` is not one of the 27 codes listed under [`Position`] is an error.
+//! * **Traits**: the 37 columns of [`TRAIT_NAMES`], in that order (index `j` of
+//!   [`Player::traits`] is `TRAIT_NAMES[j]`). They are min-max normalised over the *kept*
+//!   players to `[0, 1]`: `(x - min) / (max - min)`. A trait that is constant over all kept
+//!   players (`max == min`) maps to `0.0` for everyone.
+//! * **Positions / tasks**: four tasks with indices `0..4`, see [`Position`]; a line-up has
+//!   [`LINEUP`] (`[1, 4, 4, 2]`) players per task (1-4-4-2).
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+use rand::rngs::StdRng;
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+
+/// Number of traits per player (length of [`TRAIT_NAMES`]).
+pub const NUM_TRAITS: usize = 37;
+
+/// Number of tasks (positions): goalkeeper, defence, midfield, attack.
+pub const NUM_POSITIONS: usize = 4;
+
+/// The 37 trait columns, in the order used for [`Player::traits`] (and by the paper).
+///
+/// All are integer-valued columns of `players_20.csv`. Note that the goalkeeping traits are the
+/// `goalkeeping_*` columns (filled for every player), not the `gk_*` summary columns (empty for
+/// outfield players).
+pub const TRAIT_NAMES: [&str; NUM_TRAITS] = [
+    "age",
+    "height_cm",
+    "weight_kg",
+    "attacking_crossing",
+    "attacking_finishing",
+    "attacking_heading_accuracy",
+    "attacking_short_passing",
+    "attacking_volleys",
+    "skill_dribbling",
+    "skill_curve",
+    "skill_fk_accuracy",
+    "skill_long_passing",
+    "skill_ball_control",
+    "movement_acceleration",
+    "movement_sprint_speed",
+    "movement_agility",
+    "movement_reactions",
+    "movement_balance",
+    "power_shot_power",
+    "power_jumping",
+    "power_stamina",
+    "power_strength",
+    "power_long_shots",
+    "mentality_aggression",
+    "mentality_interceptions",
+    "mentality_positioning",
+    "mentality_vision",
+    "mentality_penalties",
+    "mentality_composure",
+    "defending_marking",
+    "defending_standing_tackle",
+    "defending_sliding_tackle",
+    "goalkeeping_diving",
+    "goalkeeping_handling",
+    "goalkeeping_kicking",
+    "goalkeeping_positioning",
+    "goalkeeping_reflexes",
+];
+
+/// Players per task in one line-up (1-4-4-2), indexed by [`Position::index`]:
+/// 1 goalkeeper, 4 defence, 4 midfield, 2 attack.
+pub const LINEUP: [usize; NUM_POSITIONS] = [1, 4, 4, 2];
+
+/// Number of players in one line-up (the sum of [`LINEUP`]).
+pub const LINEUP_SIZE: usize = 11;
+
+/// Task of each slot of a line-up returned by [`Dataset::sample_lineup`]:
+/// slot 0 goalkeeper, slots 1..5 defence, 5..9 midfield, 9..11 attack.
+pub const LINEUP_POSITIONS: [Position; LINEUP_SIZE] = [
+    Position::Goalkeeper,
+    Position::Defence,
+    Position::Defence,
+    Position::Defence,
+    Position::Defence,
+    Position::Midfield,
+    Position::Midfield,
+    Position::Midfield,
+    Position::Midfield,
+    Position::Attack,
+    Position::Attack,
+];
+
+/// Columns besides the traits that the loader requires.
+const ID_COLUMNS: [&str; 5] = ["id", "name", "nationality", "team_position", "overall"];
+
+/// Inclusive range of `overall` ratings kept by the paper's filter.
+const OVERALL_RANGE: std::ops::RangeInclusive<u32> = 60..=70;
+
+/// One of the four tasks a player can be allocated to, derived from `team_position`.
+///
+/// Index (see [`Position::index`]) and mapping of `team_position` codes:
+///
+/// | index | variant      | `team_position` codes                                  |
+/// |-------|--------------|--------------------------------------------------------|
+/// | 0     | `Goalkeeper` | GK                                                     |
+/// | 1     | `Defence`    | CB, LCB, RCB, LB, RB, LWB, RWB                         |
+/// | 2     | `Midfield`   | CDM, LDM, RDM, CM, LCM, RCM, CAM, LAM, RAM, LM, RM     |
+/// | 3     | `Attack`     | LW, RW, LF, RF, CF, ST, LS, RS                         |
+///
+/// The derived `Ord` follows the index.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
+)]
+pub enum Position {
+    /// Goalkeeper (index 0).
+    Goalkeeper,
+    /// Defence (index 1).
+    Defence,
+    /// Midfield (index 2).
+    Midfield,
+    /// Attack (index 3).
+    Attack,
+}
+
+impl Position {
+    /// All positions in index order.
+    pub const ALL: [Position; NUM_POSITIONS] = [
+        Position::Goalkeeper,
+        Position::Defence,
+        Position::Midfield,
+        Position::Attack,
+    ];
+
+    /// Task index in `0..4` (Goalkeeper 0, Defence 1, Midfield 2, Attack 3).
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
+    /// Inverse of [`Position::index`]; `None` for `i >= 4`.
+    pub fn from_index(i: usize) -> Option<Position> {
+        Self::ALL.get(i).copied()
+    }
+
+    /// Maps a FIFA `team_position` code (exact, upper case, e.g. `"LCB"`) to its task;
+    /// `None` for anything else, including `SUB`, `RES` and the empty string.
+    pub fn from_team_position(code: &str) -> Option<Position> {
+        match code {
+            "GK" => Some(Position::Goalkeeper),
+            "CB" | "LCB" | "RCB" | "LB" | "RB" | "LWB" | "RWB" => Some(Position::Defence),
+            "CDM" | "LDM" | "RDM" | "CM" | "LCM" | "RCM" | "CAM" | "LAM" | "RAM" | "LM" | "RM" => {
+                Some(Position::Midfield)
+            }
+            "LW" | "RW" | "LF" | "RF" | "CF" | "ST" | "LS" | "RS" => Some(Position::Attack),
+            _ => None,
+        }
+    }
+
+    /// Lower-case name: `"goalkeeper"`, `"defence"`, `"midfield"` or `"attack"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Position::Goalkeeper => "goalkeeper",
+            Position::Defence => "defence",
+            Position::Midfield => "midfield",
+            Position::Attack => "attack",
+        }
+    }
+}
+
+impl fmt::Display for Position {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Index of a trait in [`TRAIT_NAMES`] (and [`Player::traits`]), by exact column name.
+pub fn trait_index(name: &str) -> Option<usize> {
+    TRAIT_NAMES.iter().position(|&t| t == name)
+}
+
+/// Errors from loading `players_20.csv`.
+#[derive(Debug, thiserror::Error)]
+pub enum FifaError {
+    /// The file could not be opened.
+    #[error("cannot open FIFA data file {}: {source}", path.display())]
+    Io {
+        /// The path given to [`Dataset::load`].
+        path: PathBuf,
+        /// The underlying I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The CSV itself is malformed (unequal field counts, invalid UTF-8, read error, ...).
+    /// `line` is the 1-based line number where the csv crate located the problem, if known.
+    #[error("malformed FIFA CSV{}: {source}", line.map(|l| format!(" at line {l}")).unwrap_or_default())]
+    Csv {
+        /// 1-based line number, if known.
+        line: Option<u64>,
+        /// The underlying csv error.
+        #[source]
+        source: csv::Error,
+    },
+    /// A required column is absent from the header.
+    #[error("FIFA CSV is missing required column `{column}`")]
+    MissingColumn {
+        /// Name of the missing column.
+        column: &'static str,
+    },
+    /// A required column appears more than once in the header (ambiguous).
+    #[error("FIFA CSV has required column `{column}` more than once")]
+    DuplicateColumn {
+        /// Name of the repeated column.
+        column: &'static str,
+    },
+    /// A value could not be parsed (after trimming whitespace).
+    #[error("FIFA CSV line {line}, column `{column}`: invalid value {value:?} ({expected})")]
+    BadValue {
+        /// 1-based line number in the file (header is line 1).
+        line: u64,
+        /// Name of the offending column.
+        column: &'static str,
+        /// The offending value as found (trimmed).
+        value: String,
+        /// What was expected, e.g. `"unsigned integer"`.
+        expected: &'static str,
+    },
+    /// A kept player has a `team_position` that is none of the 27 known codes.
+    #[error("FIFA CSV line {line}: unknown team_position {value:?} for a kept player")]
+    UnknownPosition {
+        /// 1-based line number in the file (header is line 1).
+        line: u64,
+        /// The unrecognised `team_position` value.
+        value: String,
+    },
+}
+
+impl From<csv::Error> for FifaError {
+    fn from(source: csv::Error) -> Self {
+        let line = source.position().map(|p| p.line());
+        FifaError::Csv { line, source }
+    }
+}
+
+/// One kept player.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Player {
+    /// sofifa player id (`id` column).
+    pub id: u64,
+    /// Short name (`name` column); not unique in the data.
+    pub name: String,
+    /// `nationality` column; used to group cross-validation folds.
+    pub nationality: String,
+    /// Task derived from `team_position`.
+    pub position: Position,
+    /// The 37 traits in [`TRAIT_NAMES`] order, min-max normalised over the kept players to
+    /// `[0, 1]` (a trait constant over all kept players is `0.0`).
+    pub traits: [f64; NUM_TRAITS],
+}
+
+/// The kept players of `players_20.csv` (see the module docs for the filter), in file order.
+/// Player indices used by [`Dataset::nationality_folds`] and [`Dataset::sample_lineup`] index
+/// into [`Dataset::players`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Dataset {
+    /// Kept players, in file order, with normalised traits.
+    pub players: Vec<Player>,
+}
+
+/// Column indices of the required columns in the file at hand.
+struct Columns {
+    id: usize,
+    name: usize,
+    nationality: usize,
+    team_position: usize,
+    overall: usize,
+    traits: [usize; NUM_TRAITS],
+}
+
+impl Columns {
+    fn from_headers(headers: &csv::StringRecord) -> Result<Columns, FifaError> {
+        let names: Vec<&str> = headers
+            .iter()
+            .enumerate()
+            .map(|(i, h)| {
+                if i == 0 {
+                    h.trim_start_matches('\u{feff}').trim()
+                } else {
+                    h
+                }
+            })
+            .collect();
+        let find = |column: &'static str| -> Result<usize, FifaError> {
+            let mut hits = names.iter().enumerate().filter(|(_, &n)| n == column);
+            match (hits.next(), hits.next()) {
+                (None, _) => Err(FifaError::MissingColumn { column }),
+                (Some(_), Some(_)) => Err(FifaError::DuplicateColumn { column }),
+                (Some((i, _)), None) => Ok(i),
+            }
+        };
+        let [id, name, nationality, team_position, overall] = ID_COLUMNS;
+        let mut cols = Columns {
+            id: find(id)?,
+            name: find(name)?,
+            nationality: find(nationality)?,
+            team_position: find(team_position)?,
+            overall: find(overall)?,
+            traits: [0; NUM_TRAITS],
+        };
+        for (slot, &t) in cols.traits.iter_mut().zip(&TRAIT_NAMES) {
+            *slot = find(t)?;
+        }
+        Ok(cols)
+    }
+}
+
+/// Field `idx` of `record` (present: csv enforces equal field counts).
+fn field(record: &csv::StringRecord, idx: usize) -> &str {
+    record.get(idx).unwrap_or("")
+}
+
+fn bad_value(line: u64, column: &'static str, value: &str, expected: &'static str) -> FifaError {
+    FifaError::BadValue {
+        line,
+        column,
+        value: value.to_owned(),
+        expected,
+    }
+}
+
+impl Dataset {
+    /// Loads and preprocesses `players_20.csv` from `path` (see the module docs).
+    pub fn load(path: &Path) -> Result<Dataset, FifaError> {
+        let file = std::fs::File::open(path).map_err(|source| FifaError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_reader(std::io::BufReader::new(file))
+    }
+
+    /// Reads and preprocesses FIFA CSV data from any reader (see the module docs for the
+    /// conventions). An input whose rows are all filtered out gives an empty dataset.
+    pub fn from_reader<R: Read>(r: R) -> Result<Dataset, FifaError> {
+        let mut reader = csv::ReaderBuilder::new()
+            .has_headers(true)
+            .trim(csv::Trim::All)
+            .from_reader(r);
+        let cols = Columns::from_headers(reader.headers()?)?;
+
+        let mut players = Vec::new();
+        let mut record = csv::StringRecord::new();
+        while reader.read_record(&mut record)? {
+            let line = record.position().map_or(0, |p| p.line());
+            let id_str = field(&record, cols.id);
+            let id: u64 = id_str
+                .parse()
+                .map_err(|_| bad_value(line, "id", id_str, "unsigned integer"))?;
+            let overall_str = field(&record, cols.overall);
+            let overall: u32 = overall_str
+                .parse()
+                .map_err(|_| bad_value(line, "overall", overall_str, "unsigned integer"))?;
+            let team_position = field(&record, cols.team_position);
+            if !OVERALL_RANGE.contains(&overall) || matches!(team_position, "SUB" | "RES" | "") {
+                continue;
+            }
+            let position = Position::from_team_position(team_position).ok_or_else(|| {
+                FifaError::UnknownPosition {
+                    line,
+                    value: team_position.to_owned(),
+                }
+            })?;
+            let mut traits = [0.0; NUM_TRAITS];
+            for ((slot, &col), &name) in traits.iter_mut().zip(&cols.traits).zip(&TRAIT_NAMES) {
+                let s = field(&record, col);
+                *slot = s
+                    .parse::<f64>()
+                    .ok()
+                    .filter(|v| v.is_finite())
+                    .ok_or_else(|| bad_value(line, name, s, "finite number"))?;
+            }
+            players.push(Player {
+                id,
+                name: field(&record, cols.name).to_owned(),
+                nationality: field(&record, cols.nationality).to_owned(),
+                position,
+                traits,
+            });
+        }
+        normalise(&mut players);
+        Ok(Dataset { players })
+    }
+
+    /// Number of kept players.
+    pub fn len(&self) -> usize {
+        self.players.len()
+    }
+
+    /// True if no player was kept.
+    pub fn is_empty(&self) -> bool {
+        self.players.is_empty()
+    }
+
+    /// Number of players per task, indexed by [`Position::index`].
+    pub fn position_counts(&self) -> [usize; NUM_POSITIONS] {
+        let mut counts = [0; NUM_POSITIONS];
+        for p in &self.players {
+            counts[p.position.index()] += 1;
+        }
+        counts
+    }
+
+    /// Splits the player indices `0..len()` into `k` cross-validation folds grouped by
+    /// nationality: all players of one nationality land in the same fold.
+    ///
+    /// Nationalities (sorted by name, then shuffled with `StdRng::seed_from_u64(seed)`) are
+    /// assigned one at a time to the fold with the fewest players so far (lowest fold index on
+    /// ties), which keeps fold sizes balanced. The result is deterministic for a given data set,
+    /// `k` and `seed` (with this `rand` version). Each fold's indices are sorted ascending; the
+    /// folds together are a partition of `0..len()`. Folds may be empty when there are fewer
+    /// nationalities than `k`; `k == 0` returns no folds.
+    pub fn nationality_folds(&self, k: usize, seed: u64) -> Vec<Vec<usize>> {
+        if k == 0 {
+            return Vec::new();
+        }
+        let mut groups: BTreeMap<&str, Vec<usize>> = BTreeMap::new();
+        for (i, p) in self.players.iter().enumerate() {
+            groups.entry(p.nationality.as_str()).or_default().push(i);
+        }
+        let mut groups: Vec<Vec<usize>> = groups.into_values().collect();
+        let mut rng = StdRng::seed_from_u64(seed);
+        groups.shuffle(&mut rng);
+        let mut folds: Vec<Vec<usize>> = vec![Vec::new(); k];
+        for group in groups {
+            let smallest = (0..k).min_by_key(|&f| (folds[f].len(), f)).unwrap_or(0);
+            folds[smallest].extend(group);
+        }
+        for fold in &mut folds {
+            fold.sort_unstable();
+        }
+        folds
+    }
+
+    /// Splits `pool` (player indices) by task, indexed by [`Position::index`]. Duplicate
+    /// indices are removed and each list is sorted ascending.
+    ///
+    /// # Panics
+    /// If an index is `>= len()`.
+    pub fn partition_by_position(&self, pool: &[usize]) -> [Vec<usize>; NUM_POSITIONS] {
+        let mut sorted = pool.to_vec();
+        sorted.sort_unstable();
+        sorted.dedup();
+        let mut by_position: [Vec<usize>; NUM_POSITIONS] = Default::default();
+        for i in sorted {
+            by_position[self.players[i].position.index()].push(i);
+        }
+        by_position
+    }
+
+    /// Draws a random 1-4-4-2 line-up from `pool` (player indices into
+    /// [`Dataset::players`]), without replacement; duplicate indices in `pool` count once.
+    ///
+    /// The returned array is ordered by task as in [`LINEUP_POSITIONS`]: slot 0 the goalkeeper,
+    /// slots 1..5 the defence, 5..9 the midfield and 9..11 the attack; within each task the
+    /// indices are sorted ascending. Each set of players is drawn uniformly. Returns `None` if
+    /// the pool has fewer than 1 goalkeeper, 4 defence, 4 midfield or 2 attack players.
+    ///
+    /// For many draws from one pool, call [`Dataset::partition_by_position`] once and then
+    /// [`sample_lineup_from_partition`].
+    ///
+    /// # Panics
+    /// If an index in `pool` is `>= len()`.
+    pub fn sample_lineup<R: Rng + ?Sized>(
+        &self,
+        pool: &[usize],
+        rng: &mut R,
+    ) -> Option<[usize; LINEUP_SIZE]> {
+        sample_lineup_from_partition(&self.partition_by_position(pool), rng)
+    }
+}
+
+/// Draws a 1-4-4-2 line-up from candidates already split by task (`by_position[t]` holds the
+/// candidates for the task with index `t`, as returned by [`Dataset::partition_by_position`]).
+/// Same output conventions as [`Dataset::sample_lineup`]; `by_position[t]` should not contain
+/// duplicates. Returns `None` if some task has too few candidates.
+pub fn sample_lineup_from_partition<R: Rng + ?Sized>(
+    by_position: &[Vec<usize>; NUM_POSITIONS],
+    rng: &mut R,
+) -> Option<[usize; LINEUP_SIZE]> {
+    if by_position
+        .iter()
+        .zip(LINEUP)
+        .any(|(cands, need)| cands.len() < need)
+    {
+        return None;
+    }
+    let mut lineup = [0usize; LINEUP_SIZE];
+    let mut start = 0;
+    for (cands, need) in by_position.iter().zip(LINEUP) {
+        let slots = &mut lineup[start..start + need];
+        for (slot, j) in slots
+            .iter_mut()
+            .zip(rand::seq::index::sample(rng, cands.len(), need))
+        {
+            *slot = cands[j];
+        }
+        slots.sort_unstable();
+        start += need;
+    }
+    Some(lineup)
+}
+
+/// Min-max normalises each trait over `players` in place (constant trait -> 0).
+fn normalise(players: &mut [Player]) {
+    for j in 0..NUM_TRAITS {
+        let (lo, hi) = players
+            .iter()
+            .map(|p| p.traits[j])
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                (lo.min(v), hi.max(v))
+            });
+        let range = hi - lo;
+        for p in players.iter_mut() {
+            p.traits[j] = if range > 0.0 {
+                (p.traits[j] - lo) / range
+            } else {
+                0.0
+            };
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::{HashMap, HashSet};
+
+    /// The fixture: 40 rows of the real file (header and BOM kept), 27 of them pass the filter.
+    const FIXTURE: &[u8] = include_bytes!("../tests/data/fifa_fixture.csv");
+    const FIXTURE_KEPT: usize = 27;
+    const FIXTURE_COUNTS: [usize; 4] = [3, 9, 9, 6];
+
+    fn fixture() -> Dataset {
+        Dataset::from_reader(FIXTURE).expect("fixture loads")
+    }
+
+    /// Header and records of the fixture, BOM stripped.
+    fn fixture_table() -> (Vec<String>, Vec<Vec<String>>) {
+        let mut rdr = csv::Reader::from_reader(FIXTURE);
+        let mut headers: Vec<String> = rdr.headers().unwrap().iter().map(String::from).collect();
+        headers[0] = headers[0].trim_start_matches('\u{feff}').to_owned();
+        let rows = rdr
+            .records()
+            .map(|r| r.unwrap().iter().map(String::from).collect())
+            .collect();
+        (headers, rows)
+    }
+
+    fn to_csv(headers: &[String], rows: &[Vec<String>]) -> Vec<u8> {
+        let mut w = csv::Writer::from_writer(Vec::new());
+        w.write_record(headers).unwrap();
+        for r in rows {
+            w.write_record(r).unwrap();
+        }
+        w.into_inner().unwrap()
+    }
+
+    fn col(headers: &[String], name: &str) -> usize {
+        headers.iter().position(|h| h == name).unwrap()
+    }
+
+    #[test]
+    fn fixture_has_bom_and_loads_expected_count() {
+        assert!(FIXTURE.starts_with(b"\xEF\xBB\xBF"));
+        let ds = fixture();
+        assert_eq!(ds.len(), FIXTURE_KEPT);
+        assert_eq!(ds.position_counts(), FIXTURE_COUNTS);
+        let first = &ds.players[0];
+        assert_eq!(
+            (first.id, first.name.as_str(), first.nationality.as_str()),
+            (212129, "Borja López", "Spain")
+        );
+        assert_eq!(first.position, Position::Defence);
+    }
+
+    #[test]
+    fn load_from_path_and_io_error() {
+        let path = std::env::temp_dir().join(format!("muster-fifa-{}.csv", std::process::id()));
+        std::fs::write(&path, FIXTURE).unwrap();
+        let loaded = Dataset::load(&path);
+        std::fs::remove_file(&path).unwrap();
+        assert_eq!(loaded.unwrap(), fixture());
+        match Dataset::load(Path::new("/nonexistent/players_20.csv")) {
+            Err(FifaError::Io { path, .. }) => assert!(path.ends_with("players_20.csv")),
+            other => panic!("expected Io error, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn column_order_extra_columns_and_no_bom_do_not_matter() {
+        let (mut headers, mut rows) = fixture_table();
+        // Reverse all columns and add an extra one in the middle; no BOM.
+        headers.reverse();
+        headers.insert(10, "extra_column".into());
+        for r in &mut rows {
+            r.reverse();
+            r.insert(10, "whatever".into());
+        }
+        let ds = Dataset::from_reader(&to_csv(&headers, &rows)[..]).unwrap();
+        assert_eq!(ds, fixture());
+    }
+
+    #[test]
+    fn tiny_inline_csv_with_swapped_columns() {
+        // `overall` first and `id` last, plus an unknown column; whitespace is trimmed.
+        let mut header = vec!["overall", "unused", "team_position", "name", "nationality"];
+        header.extend(TRAIT_NAMES);
+        header.push("id");
+        let row = |overall: &str, pos: &str, name: &str, nat: &str, base: u32, id: u64| {
+            let mut r: Vec<String> = vec![overall.into(), "x".into(), pos.into()];
+            r.push(name.into());
+            r.push(nat.into());
+            r.extend((0..NUM_TRAITS as u32).map(|j| (base + j).to_string()));
+            r.push(format!(" {id} "));
+            r.join(",")
+        };
+        let text = [
+            header.join(","),
+            row("65", "ST", "A", "X", 10, 1),
+            row("65", "SUB", "B", "X", 99, 2),
+            row("70", "GK", "C", "Y", 20, 3),
+            row("71", "GK", "D", "Y", 99, 4),
+        ]
+        .join("\n");
+        let ds = Dataset::from_reader(text.as_bytes()).unwrap();
+        assert_eq!(ds.len(), 2);
+        assert_eq!(
+            (ds.players[0].id, ds.players[0].position),
+            (1, Position::Attack)
+        );
+        assert_eq!(
+            (ds.players[1].id, ds.players[1].position),
+            (3, Position::Goalkeeper)
+        );
+        assert!(ds.players[0].traits.iter().all(|&v| v == 0.0));
+        assert!(ds.players[1].traits.iter().all(|&v| v == 1.0));
+    }
+
+    #[test]
+    fn constant_trait_maps_to_zero() {
+        let (headers, mut rows) = fixture_table();
+        let c = col(&headers, "power_jumping");
+        for r in &mut rows {
+            r[c] = "55".into();
+        }
+        let ds = Dataset::from_reader(&to_csv(&headers, &rows)[..]).unwrap();
+        let j = trait_index("power_jumping").unwrap();
+        assert!(ds.players.iter().all(|p| p.traits[j] == 0.0));
+    }
+
+    #[test]
+    fn missing_column_is_named() {
+        for missing in ["mentality_vision", "team_position", "id"] {
+            let (mut headers, mut rows) = fixture_table();
+            let c = col(&headers, missing);
+            headers.remove(c);
+            for r in &mut rows {
+                r.remove(c);
+            }
+            match Dataset::from_reader(&to_csv(&headers, &rows)[..]) {
+                Err(FifaError::MissingColumn { column }) => assert_eq!(column, missing),
+                other => panic!("expected MissingColumn, got {other:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn duplicate_column_is_named() {
+        let (mut headers, mut rows) = fixture_table();
+        headers.push("overall".into());
+        for r in &mut rows {
+            r.push("65".into());
+        }
+        assert!(matches!(
+            Dataset::from_reader(&to_csv(&headers, &rows)[..]),
+            Err(FifaError::DuplicateColumn { column: "overall" })
+        ));
+    }
+
+    #[test]
+    fn bad_value_names_line_and_column() {
+        let (headers, rows) = fixture_table();
+        // rows[3] is line 5 of the file (header is line 1); it is a kept player.
+        let kept_row = 3;
+        assert_eq!(rows[kept_row][col(&headers, "id")], "212129");
+        for (column, value) in [
+            ("skill_curve", "abc"),
+            ("age", ""),
+            ("height_cm", "NaN"),
+            ("overall", "6x"),
+            ("id", "-1"),
+        ] {
+            let mut rows = rows.clone();
+            rows[kept_row][col(&headers, column)] = value.into();
+            let err = Dataset::from_reader(&to_csv(&headers, &rows)[..]).unwrap_err();
+            match &err {
+                FifaError::BadValue {
+                    line,
+                    column: c,
+                    value: v,
+                    ..
+                } => assert_eq!((*line, *c, v.as_str()), (5, column, value)),
+                other => panic!("expected BadValue, got {other:?}"),
+            }
+            assert!(err.to_string().contains("line 5"), "{err}");
+        }
+        // Traits of a filtered-out row are not validated; `overall` is.
+        let sub_row = rows
+            .iter()
+            .position(|r| r[col(&headers, "team_position")] == "SUB")
+            .unwrap();
+        let mut bad_trait = rows.clone();
+        bad_trait[sub_row][col(&headers, "skill_curve")] = "abc".into();
+        assert!(Dataset::from_reader(&to_csv(&headers, &bad_trait)[..]).is_ok());
+        let mut bad_overall = rows.clone();
+        bad_overall[sub_row][col(&headers, "overall")] = "abc".into();
+        assert!(matches!(
+            Dataset::from_reader(&to_csv(&headers, &bad_overall)[..]),
+            Err(FifaError::BadValue { line, column: "overall", .. }) if line == sub_row as u64 + 2
+        ));
+    }
+
+    #[test]
+    fn unknown_position_of_kept_player_is_error() {
+        let (headers, mut rows) = fixture_table();
+        rows[3][col(&headers, "team_position")] = "LIB".into();
+        match Dataset::from_reader(&to_csv(&headers, &rows)[..]) {
+            Err(FifaError::UnknownPosition { line: 5, value }) => assert_eq!(value, "LIB"),
+            other => panic!("expected UnknownPosition, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn ragged_row_is_csv_error_with_line() {
+        let mut text = FIXTURE.to_vec();
+        text.extend_from_slice(b"1,2,3\n");
+        match Dataset::from_reader(&text[..]) {
+            Err(FifaError::Csv { line, .. }) => assert_eq!(line, Some(42)),
+            other => panic!("expected Csv error, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn normalisation_spans_zero_to_one() {
+        let ds = fixture();
+        for (j, name) in TRAIT_NAMES.iter().enumerate() {
+            let vals: Vec<f64> = ds.players.iter().map(|p| p.traits[j]).collect();
+            let lo = vals.iter().cloned().fold(f64::INFINITY, f64::min);
+            let hi = vals.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+            assert_eq!((lo, hi), (0.0, 1.0), "trait {name}");
+        }
+    }
+
+    #[test]
+    fn position_mapping() {
+        for (i, p) in Position::ALL.iter().enumerate() {
+            assert_eq!(p.index(), i);
+            assert_eq!(Position::from_index(i), Some(*p));
+        }
+        assert_eq!(Position::from_index(4), None);
+        let codes = [
+            ("GK", 1, Position::Goalkeeper),
+            ("CB LCB RCB LB RB LWB RWB", 7, Position::Defence),
+            (
+                "CDM LDM RDM CM LCM RCM CAM LAM RAM LM RM",
+                11,
+                Position::Midfield,
+            ),
+            ("LW RW LF RF CF ST LS RS", 8, Position::Attack),
+        ];
+        for (list, n, pos) in codes {
+            let list: Vec<&str> = list.split(' ').collect();
+            assert_eq!(list.len(), n);
+            for code in list {
+                assert_eq!(Position::from_team_position(code), Some(pos), "{code}");
+            }
+        }
+        for code in ["SUB", "RES", "", "gk", "LIB"] {
+            assert_eq!(Position::from_team_position(code), None);
+        }
+        assert_eq!(LINEUP.iter().sum::<usize>(), LINEUP_SIZE);
+        for (t, &n) in LINEUP.iter().enumerate() {
+            let slots = LINEUP_POSITIONS.iter().filter(|p| p.index() == t).count();
+            assert_eq!(slots, n);
+        }
+        assert_eq!(TRAIT_NAMES.iter().collect::<HashSet<_>>().len(), NUM_TRAITS);
+    }
+
+    #[test]
+    fn folds_partition_and_keep_nationalities_together() {
+        let ds = fixture();
+        for k in [1, 2, 3, 5, 10] {
+            for seed in 0..5 {
+                let folds = ds.nationality_folds(k, seed);
+                assert_eq!(folds.len(), k);
+                let mut all: Vec<usize> = folds.concat();
+                all.sort_unstable();
+                assert_eq!(all, (0..ds.len()).collect::<Vec<_>>());
+                let mut fold_of: HashMap<&str, usize> = HashMap::new();
+                for (f, fold) in folds.iter().enumerate() {
+                    assert!(fold.windows(2).all(|w| w[0] < w[1]));
+                    for &i in fold {
+                        let nat = ds.players[i].nationality.as_str();
+                        assert_eq!(*fold_of.entry(nat).or_insert(f), f, "{nat} split");
+                    }
+                }
+                assert_eq!(folds, ds.nationality_folds(k, seed), "deterministic");
+            }
+        }
+        assert!(ds.nationality_folds(0, 1).is_empty());
+    }
+
+    #[test]
+    fn folds_are_balanced_for_equal_groups() {
+        // 12 nationalities of 3 players each into 4 folds: exactly 9 players per fold.
+        let base = fixture().players[0].clone();
+        let players = (0..36)
+            .map(|i| Player {
+                id: i as u64,
+                nationality: format!("N{}", i % 12),
+                ..base.clone()
+            })
+            .collect();
+        let ds = Dataset { players };
+        for seed in 0..10 {
+            let sizes: Vec<usize> = ds.nationality_folds(4, seed).iter().map(Vec::len).collect();
+            assert_eq!(sizes, vec![9; 4]);
+        }
+        assert_ne!(ds.nationality_folds(4, 0), ds.nationality_folds(4, 1));
+    }
+
+    #[test]
+    fn lineup_sampling_positions() {
+        let ds = fixture();
+        let pool: Vec<usize> = (0..ds.len()).collect();
+        let mut rng = StdRng::seed_from_u64(42);
+        let mut seen = HashSet::new();
+        for _ in 0..200 {
+            let lineup = ds
+                .sample_lineup(&pool, &mut rng)
+                .expect("fixture has enough");
+            for (slot, &i) in lineup.iter().enumerate() {
+                assert_eq!(ds.players[i].position, LINEUP_POSITIONS[slot]);
+            }
+            assert_eq!(lineup.iter().collect::<HashSet<_>>().len(), LINEUP_SIZE);
+            for block in [&lineup[1..5], &lineup[5..9], &lineup[9..11]] {
+                assert!(block.windows(2).all(|w| w[0] < w[1]));
+            }
+            seen.extend(lineup);
+        }
+        assert_eq!(seen.len(), ds.len(), "every player gets drawn eventually");
+
+        // Deterministic for a seed; duplicates in the pool count once.
+        let a = ds.sample_lineup(&pool, &mut StdRng::seed_from_u64(7));
+        let doubled: Vec<usize> = pool.iter().chain(&pool).copied().collect();
+        let b = ds.sample_lineup(&doubled, &mut StdRng::seed_from_u64(7));
+        assert_eq!(a, b);
+
+        // Too few attackers (only one) -> None.
+        let one_attacker: Vec<usize> = {
+            let mut attackers_seen = 0;
+            pool.iter()
+                .copied()
+                .filter(|&i| {
+                    if ds.players[i].position != Position::Attack {
+                        return true;
+                    }
+                    attackers_seen += 1;
+                    attackers_seen == 1
+                })
+                .collect()
+        };
+        assert_eq!(ds.sample_lineup(&one_attacker, &mut rng), None);
+        assert_eq!(ds.sample_lineup(&[], &mut rng), None);
+
+        // Works with a trait object too.
+        let dyn_rng: &mut dyn rand::RngCore = &mut rng;
+        assert!(ds.sample_lineup(&pool, dyn_rng).is_some());
+    }
+}

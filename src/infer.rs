@@ -1,0 +1,678 @@
+//! Preference inference: the paper's Algorithm 1 as a streaming computation.
+//!
+//! For demonstrations {X_i (M×S_i), Q_i (S_i×U)} with aggregations Y_i = X_i Q_i:
+//!
+//! * **Observed variation** `CV_obs[m][u] = σ/mean` of `Y_i[m][u]` over the demonstrations.
+//! * **Inherent diversity** `CV_div[u] = σ/mean` of trait `u` over *all species rows of all
+//!   Q_i stacked* (each species row of each demonstration counts once).
+//! * **Weights** `W = clip(CV_div)/τ · cos(α·clip(CV_obs) + β) + c`, `clip` to `[0, 1]`
+//!   (the paper's stated range of the CVs), defaults α=2, β=0.5, τ=2, c=0.5.
+//! * **Target** `Ŷ* = mean of Y_i`.
+//!
+//! Conventions (tested against hand-computed values):
+//!
+//! * σ is the **population** standard deviation (divide by N, not N−1).
+//! * Where a mean is zero (with non-negative data: every value is zero) the CV is undefined:
+//!   it is reported as `None` (`null` in JSON) and the weight there is `c` ("inconclusive").
+//!   The same holds where `CV_div` of the trait is undefined.
+//! * Reported CVs are the raw, unclipped values; only the weight function clips.
+//!
+//! The statistics are accumulated with Welford's update (one demonstration at a time) or
+//! block-wise (a batch's two-pass statistics merged in), and shards are combined with
+//! Chan's parallel merge, so memory is O(M·U) whatever the number
+//! of demonstrations, and the result equals the two-pass formula to rounding.
+//!
+//! **Exponential forgetting** (off by default): with a half-life of `h` demonstrations, each
+//! new demonstration multiplies the weight of everything seen before by `λ = 0.5^(1/h)`, so
+//! a demonstration `h` demonstrations old counts half as much as the newest one. Means and
+//! variances are then the weighted ones (population form, `Σw(x−x̄)²/Σw`); the species rows
+//! of one demonstration share its weight.
+
+use crate::demo::{Batch, Demonstration};
+use crate::error::{Error, Result};
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+
+/// Parameters of the weight function `W = CV_div/τ · cos(α·CV_obs + β) + c`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WeightParams {
+    /// Frequency α of the cosine in CV_obs (default 2).
+    pub alpha: f64,
+    /// Phase β (default 0.5).
+    pub beta: f64,
+    /// Scale τ dividing CV_div (default 2).
+    pub tau: f64,
+    /// Offset c, also the weight where a CV is undefined (default 0.5).
+    pub c: f64,
+}
+
+impl Default for WeightParams {
+    fn default() -> Self {
+        WeightParams {
+            alpha: 2.0,
+            beta: 0.5,
+            tau: 2.0,
+            c: 0.5,
+        }
+    }
+}
+
+impl WeightParams {
+    /// Reject non-finite parameters and τ = 0.
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [
+            ("alpha", self.alpha),
+            ("beta", self.beta),
+            ("tau", self.tau),
+            ("c", self.c),
+        ] {
+            if !v.is_finite() {
+                return Err(Error::Invalid(format!(
+                    "weight parameter {name} is not finite"
+                )));
+            }
+        }
+        if self.tau == 0.0 {
+            return Err(Error::Invalid("weight parameter tau must not be 0".into()));
+        }
+        Ok(())
+    }
+}
+
+/// Which weights an allocation uses: the learned ones or one of the paper's baselines.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// The learned preference weights.
+    #[default]
+    Preference,
+    /// Baseline: every weight is 1.
+    NoPreference,
+    /// Baseline: the weight function with CV_div fixed at 0.5 for every trait.
+    NoInherentDiversity,
+}
+
+impl std::str::FromStr for Method {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "preference" => Ok(Method::Preference),
+            "no_preference" => Ok(Method::NoPreference),
+            "no_inherent_diversity" => Ok(Method::NoInherentDiversity),
+            other => Err(Error::Invalid(format!(
+                "unknown method {other:?} (expected preference, no_preference or no_inherent_diversity)"
+            ))),
+        }
+    }
+}
+
+/// `σ/mean` from a mean and a population variance; `None` where the mean is zero.
+/// A tiny negative variance from rounding is treated as 0.
+pub fn coefficient_of_variation(mean: f64, variance: f64) -> Option<f64> {
+    if mean > 0.0 && mean.is_finite() {
+        Some(variance.max(0.0).sqrt() / mean)
+    } else {
+        None
+    }
+}
+
+/// The weight function. Both CVs are clipped to `[0, 1]`; if either is undefined the weight is `c`.
+pub fn weight(cv_obs: Option<f64>, cv_div: Option<f64>, p: &WeightParams) -> f64 {
+    match (cv_obs, cv_div) {
+        (Some(o), Some(d)) => {
+            d.clamp(0.0, 1.0) / p.tau * (p.alpha * o.clamp(0.0, 1.0) + p.beta).cos() + p.c
+        }
+        _ => p.c,
+    }
+}
+
+/// Weights for every (task, trait) under `method`, from CV_obs (M×U) and CV_div (U).
+pub fn weights(
+    cv_obs: &[Vec<Option<f64>>],
+    cv_div: &[Option<f64>],
+    method: Method,
+    p: &WeightParams,
+) -> Vec<Vec<f64>> {
+    cv_obs
+        .iter()
+        .map(|row| {
+            row.iter()
+                .zip(cv_div)
+                .map(|(&o, &d)| match method {
+                    Method::Preference => weight(o, d, p),
+                    Method::NoPreference => 1.0,
+                    Method::NoInherentDiversity => weight(o, Some(0.5), p),
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// `Σ f(v)` with eight independent partial sums, so the adds pipeline (and vectorize)
+/// instead of forming one serial dependency chain.
+#[inline]
+fn lane_sum(values: &[f64], f: impl Fn(f64) -> f64) -> f64 {
+    let mut acc = [0.0; 8];
+    let mut chunks = values.chunks_exact(8);
+    for c in &mut chunks {
+        for (a, &v) in acc.iter_mut().zip(c) {
+            *a += f(v);
+        }
+    }
+    let tail: f64 = chunks.remainder().iter().map(|&v| f(v)).sum();
+    ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7])) + tail
+}
+
+/// Chan's update: fold a block of weight `wb`, mean `mb`, squared deviations `m2b` into
+/// running statistics of weight `w`.
+#[inline]
+fn merge_moments(w: f64, mean: &mut f64, m2: &mut f64, wb: f64, mb: f64, m2b: f64) {
+    let total = w + wb;
+    let delta = mb - *mean;
+    *mean += delta * (wb / total);
+    *m2 += m2b + delta * delta * (w * wb / total);
+}
+
+/// Two-pass statistics of `values` (each of weight 1) merged into running statistics.
+#[inline]
+fn merge_block(w: f64, mean: &mut f64, m2: &mut f64, values: &[f64]) {
+    let wb = values.len() as f64;
+    let mb = lane_sum(values, |v| v) / wb;
+    let m2b = lane_sum(values, |v| (v - mb) * (v - mb));
+    merge_moments(w, mean, m2, wb, mb, m2b);
+}
+
+/// Aggregations Y_i = X_i Q_i of a block of flat demonstrations into the cell-major buffer
+/// `ys[(m·U + u)·b + i]`, for a trait count known at compile time (kept in registers).
+fn aggregate_block<const U: usize>(
+    species: &[u32],
+    q: &[f64],
+    x: &[u32],
+    m_n: usize,
+    ys: &mut [f64],
+) {
+    let b = species.len();
+    let (mut qi, mut xi) = (0, 0);
+    for (i, &s_n) in species.iter().enumerate() {
+        let s_n = s_n as usize;
+        let qd = &q[qi..qi + s_n * U];
+        for m in 0..m_n {
+            let mut y = [0.0; U];
+            let xm = &x[xi + m * s_n..xi + (m + 1) * s_n];
+            for (qrow, &c) in qd.chunks_exact(U).zip(xm) {
+                let c = c as f64;
+                for u in 0..U {
+                    y[u] += c * qrow[u];
+                }
+            }
+            for (u, &yv) in y.iter().enumerate() {
+                ys[(m * U + u) * b + i] = yv;
+            }
+        }
+        qi += s_n * U;
+        xi += m_n * s_n;
+    }
+}
+
+/// [`aggregate_block`] for any trait count.
+fn aggregate_block_dyn(
+    species: &[u32],
+    q: &[f64],
+    x: &[u32],
+    m_n: usize,
+    u_n: usize,
+    ys: &mut [f64],
+) {
+    let b = species.len();
+    let (mut qi, mut xi) = (0, 0);
+    for (i, &s_n) in species.iter().enumerate() {
+        let s_n = s_n as usize;
+        let qd = &q[qi..qi + s_n * u_n];
+        for m in 0..m_n {
+            let xm = &x[xi + m * s_n..xi + (m + 1) * s_n];
+            for u in 0..u_n {
+                let y: f64 = qd
+                    .iter()
+                    .skip(u)
+                    .step_by(u_n)
+                    .zip(xm)
+                    .map(|(&q, &c)| c as f64 * q)
+                    .sum();
+                ys[(m * u_n + u) * b + i] = y;
+            }
+        }
+        qi += s_n * u_n;
+        xi += m_n * s_n;
+    }
+}
+
+/// Demonstrations folded in at once by [`Accumulator::add_batch`] (bounds its scratch memory).
+const BLOCK: usize = 1024;
+
+/// Streaming accumulator of the statistics of Algorithm 1 (Welford / Chan).
+///
+/// The shape (M, U) is fixed by the first demonstration; later ones must agree. Team sizes
+/// S_i may differ between demonstrations.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Accumulator {
+    shape: Option<(usize, usize)>,
+    /// Multiplier applied to the past at each new demonstration (1 = no forgetting).
+    decay: f64,
+    /// Number of demonstrations accepted (not decayed).
+    demonstrations: u64,
+    /// Total weight of the demonstrations (= count without forgetting).
+    y_weight: f64,
+    /// Running mean of Y, row-major M×U.
+    y_mean: Vec<f64>,
+    /// Running sum of squared deviations of Y (weighted), row-major M×U.
+    y_m2: Vec<f64>,
+    /// Total weight of the stacked species rows.
+    q_weight: f64,
+    /// Running mean of the stacked species rows, per trait.
+    q_mean: Vec<f64>,
+    /// Running sum of squared deviations of the stacked rows, per trait.
+    q_m2: Vec<f64>,
+}
+
+impl Default for Accumulator {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// The statistics read off an accumulator.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Statistics {
+    /// Number of demonstrations N.
+    pub demonstrations: u64,
+    /// Ŷ*, the (weighted) mean aggregation, M×U.
+    pub y_star: Vec<Vec<f64>>,
+    /// Raw CV_obs, M×U, `None` where the mean is zero.
+    pub cv_obs: Vec<Vec<Option<f64>>>,
+    /// Raw CV_div, U, `None` where the mean is zero.
+    pub cv_div: Vec<Option<f64>>,
+}
+
+impl Accumulator {
+    /// An empty accumulator without forgetting.
+    pub fn new() -> Self {
+        Accumulator {
+            shape: None,
+            decay: 1.0,
+            demonstrations: 0,
+            y_weight: 0.0,
+            y_mean: Vec::new(),
+            y_m2: Vec::new(),
+            q_weight: 0.0,
+            q_mean: Vec::new(),
+            q_m2: Vec::new(),
+        }
+    }
+
+    /// An empty accumulator with exponential forgetting of the given half-life, in
+    /// demonstrations (must be finite and > 0).
+    pub fn with_half_life(half_life: f64) -> Result<Self> {
+        if !(half_life.is_finite() && half_life > 0.0) {
+            return Err(Error::Invalid(format!(
+                "half-life must be a positive number of demonstrations, got {half_life}"
+            )));
+        }
+        let mut a = Self::new();
+        a.decay = 0.5f64.powf(1.0 / half_life);
+        Ok(a)
+    }
+
+    /// The forgetting half-life, if forgetting is on.
+    pub fn half_life(&self) -> Option<f64> {
+        (self.decay < 1.0).then(|| std::f64::consts::LN_2 / -self.decay.ln())
+    }
+
+    /// (M, U) once a demonstration has been seen.
+    pub fn shape(&self) -> Option<(usize, usize)> {
+        self.shape
+    }
+
+    /// Number of demonstrations accepted.
+    pub fn demonstrations(&self) -> u64 {
+        self.demonstrations
+    }
+
+    /// Check that a demonstration fits this accumulator's shape, without changing anything.
+    pub fn check(&self, d: &Demonstration) -> Result<()> {
+        if let Some((m, u)) = self.shape {
+            if d.tasks() != m || d.traits() != u {
+                return Err(Error::Dimension(format!(
+                    "demonstration has {} tasks and {} traits, expected {m} tasks and {u} traits",
+                    d.tasks(),
+                    d.traits()
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    fn init(&mut self, m: usize, u: usize) {
+        self.shape = Some((m, u));
+        self.y_mean = vec![0.0; m * u];
+        self.y_m2 = vec![0.0; m * u];
+        self.q_mean = vec![0.0; u];
+        self.q_m2 = vec![0.0; u];
+    }
+
+    /// Add one demonstration. On a shape mismatch nothing changes and the error says why.
+    pub fn add(&mut self, d: &Demonstration) -> Result<()> {
+        self.check(d)?;
+        let (m_n, u_n) = match self.shape {
+            Some(s) => s,
+            None => {
+                self.init(d.tasks(), d.traits());
+                (d.tasks(), d.traits())
+            }
+        };
+        let s_n = d.species();
+        let xs = d.x().as_slice(); // column-major M×S: x[m,s] = xs[m + s*M]
+        let qs = d.q().as_slice(); // column-major S×U: q[s,u] = qs[s + u*S]
+
+        if self.decay != 1.0 {
+            let l = self.decay;
+            self.y_weight *= l;
+            self.q_weight *= l;
+            self.y_m2.iter_mut().for_each(|v| *v *= l);
+            self.q_m2.iter_mut().for_each(|v| *v *= l);
+        }
+
+        self.demonstrations += 1;
+        self.y_weight += 1.0;
+        let r = 1.0 / self.y_weight;
+        let y_mean = &mut self.y_mean[..m_n * u_n];
+        let y_m2 = &mut self.y_m2[..m_n * u_n];
+        for u in 0..u_n {
+            let qu = &qs[u * s_n..(u + 1) * s_n];
+            for m in 0..m_n {
+                let mut y = 0.0;
+                for (s, &q) in qu.iter().enumerate() {
+                    y += xs[m + s * m_n] as f64 * q;
+                }
+                let k = m * u_n + u;
+                let mean = y_mean[k];
+                let delta = y - mean;
+                let mean = mean + delta * r;
+                y_mean[k] = mean;
+                y_m2[k] += delta * (y - mean);
+            }
+        }
+
+        let q_mean = &mut self.q_mean[..u_n];
+        let q_m2 = &mut self.q_m2[..u_n];
+        // Rows are added in one step with Chan's merge of the row block (mean and M2 of
+        // the S rows, two-pass over S values) into the running statistics: one division
+        // per demonstration instead of one per row.
+        let w0 = self.q_weight;
+        let wb = s_n as f64;
+        let w = w0 + wb;
+        let inv_s = 1.0 / wb;
+        let share = wb / w;
+        let cross = w0 * share;
+        for u in 0..u_n {
+            let qu = &qs[u * s_n..(u + 1) * s_n];
+            let mb = qu.iter().sum::<f64>() * inv_s;
+            let m2b: f64 = qu.iter().map(|&v| (v - mb) * (v - mb)).sum();
+            let delta = mb - q_mean[u];
+            q_mean[u] += delta * share;
+            q_m2[u] += m2b + delta * delta * cross;
+        }
+        self.q_weight = w;
+        Ok(())
+    }
+
+    /// Add a batch; all demonstrations are checked first, so a bad one leaves the
+    /// accumulator unchanged. The error names the index of the first bad demonstration.
+    ///
+    /// Without forgetting, the batch is folded in blocks of up to 1024 demonstrations
+    /// (two-pass block statistics merged with Chan's update), which is several times
+    /// faster than [`Accumulator::add`] per demonstration; with forgetting it adds one at
+    /// a time.
+    pub fn add_batch(&mut self, batch: &[Demonstration]) -> Result<()> {
+        let mut probe = self.shape;
+        for (i, d) in batch.iter().enumerate() {
+            if let Some((m, u)) = probe {
+                if d.tasks() != m || d.traits() != u {
+                    return Err(Error::Dimension(format!(
+                        "demonstration has {} tasks and {} traits, expected {m} tasks and {u} traits",
+                        d.tasks(),
+                        d.traits()
+                    ))
+                    .at(crate::error::Location::Index(i)));
+                }
+            } else {
+                probe = Some((d.tasks(), d.traits()));
+            }
+        }
+        if self.decay != 1.0 {
+            for d in batch {
+                self.add(d)?;
+            }
+            return Ok(());
+        }
+        let Some((m_n, u_n)) = probe else {
+            return Ok(()); // empty batch
+        };
+        if self.shape.is_none() {
+            self.init(m_n, u_n);
+        }
+        for chunk in batch.chunks(BLOCK) {
+            self.add_block(chunk, m_n, u_n);
+        }
+        Ok(())
+    }
+
+    /// Fold a block of shape-checked demonstrations in at once: the block's means and
+    /// squared deviations are computed two-pass over contiguous buffers, then merged into
+    /// the running statistics with Chan's update. Same result as one-at-a-time Welford
+    /// (to rounding), with no division per demonstration.
+    fn add_block(&mut self, block: &[Demonstration], m_n: usize, u_n: usize) {
+        let b = block.len();
+        let cells = m_n * u_n;
+        // Cell-major buffer: ys[k * b + i] is cell k of demonstration i.
+        let mut ys = vec![0.0; cells * b];
+        let rows: usize = block.iter().map(Demonstration::species).sum();
+        // Trait-major buffer of the stacked species rows: qv[u * rows + r].
+        let mut qv = vec![0.0; u_n * rows];
+        let mut r0 = 0;
+        for (i, d) in block.iter().enumerate() {
+            let s_n = d.species();
+            let xs = d.x().as_slice();
+            let qs = d.q().as_slice();
+            for u in 0..u_n {
+                let qu = &qs[u * s_n..(u + 1) * s_n];
+                for m in 0..m_n {
+                    let mut y = 0.0;
+                    for (s, &q) in qu.iter().enumerate() {
+                        y += xs[m + s * m_n] as f64 * q;
+                    }
+                    ys[(m * u_n + u) * b + i] = y;
+                }
+                qv[u * rows + r0..u * rows + r0 + s_n].copy_from_slice(qu);
+            }
+            r0 += s_n;
+        }
+        for k in 0..cells {
+            let (mean, m2) = (&mut self.y_mean[k], &mut self.y_m2[k]);
+            merge_block(self.y_weight, mean, m2, &ys[k * b..(k + 1) * b]);
+        }
+        for u in 0..u_n {
+            let (mean, m2) = (&mut self.q_mean[u], &mut self.q_m2[u]);
+            merge_block(self.q_weight, mean, m2, &qv[u * rows..(u + 1) * rows]);
+        }
+        self.y_weight += b as f64;
+        self.q_weight += rows as f64;
+        self.demonstrations += b as u64;
+    }
+
+    /// Add a flat [`Batch`] (the fastest path), folding it in blocks like
+    /// [`Accumulator::add_batch`]. Not available with forgetting (use [`Accumulator::add`]).
+    pub fn add_flat(&mut self, batch: &Batch) -> Result<()> {
+        if self.decay != 1.0 {
+            return Err(Error::Invalid(
+                "add_flat does not support forgetting; add demonstrations one at a time".into(),
+            ));
+        }
+        let (m_n, u_n) = (batch.tasks(), batch.traits());
+        if let Some((m, u)) = self.shape {
+            if (m, u) != (m_n, u_n) {
+                return Err(Error::Dimension(format!(
+                    "batch has {m_n} tasks and {u_n} traits, expected {m} tasks and {u} traits"
+                )));
+            }
+        }
+        if batch.is_empty() {
+            return Ok(());
+        }
+        if self.shape.is_none() {
+            self.init(m_n, u_n);
+        }
+        let (species, q, x) = batch.parts();
+        let mut qo = 0;
+        let mut xo = 0;
+        let mut ys = vec![0.0; m_n * u_n * BLOCK.min(species.len())];
+        let mut qt = Vec::new();
+        for block in species.chunks(BLOCK) {
+            let b = block.len();
+            let rows: usize = block.iter().map(|&s| s as usize).sum();
+            let qb = &q[qo..qo + rows * u_n];
+            let (q_step, x_step) = (rows * u_n, rows * m_n);
+            let xb = &x[xo..xo + x_step];
+            let ys = &mut ys[..m_n * u_n * b];
+            match u_n {
+                1 => aggregate_block::<1>(block, qb, xb, m_n, ys),
+                2 => aggregate_block::<2>(block, qb, xb, m_n, ys),
+                3 => aggregate_block::<3>(block, qb, xb, m_n, ys),
+                4 => aggregate_block::<4>(block, qb, xb, m_n, ys),
+                _ => aggregate_block_dyn(block, qb, xb, m_n, u_n, ys),
+            }
+            for k in 0..m_n * u_n {
+                merge_block(
+                    self.y_weight,
+                    &mut self.y_mean[k],
+                    &mut self.y_m2[k],
+                    &ys[k * b..(k + 1) * b],
+                );
+            }
+            // Transpose the block's species rows to trait-major for the two-pass sums.
+            qt.resize(rows * u_n, 0.0);
+            for (r, row) in qb.chunks_exact(u_n).enumerate() {
+                for (u, &v) in row.iter().enumerate() {
+                    qt[u * rows + r] = v;
+                }
+            }
+            for u in 0..u_n {
+                let (mean, m2) = (&mut self.q_mean[u], &mut self.q_m2[u]);
+                merge_block(self.q_weight, mean, m2, &qt[u * rows..(u + 1) * rows]);
+            }
+            self.y_weight += b as f64;
+            self.q_weight += rows as f64;
+            self.demonstrations += b as u64;
+            qo += q_step;
+            xo += x_step;
+        }
+        Ok(())
+    }
+
+    /// Combine with another shard (Chan et al.'s parallel update). The two are treated as
+    /// disjoint sets of demonstrations with their current weights. Both must have the same
+    /// forgetting setting and shape.
+    pub fn merge(&mut self, other: &Accumulator) -> Result<()> {
+        if self.decay != other.decay {
+            return Err(Error::Invalid(
+                "cannot merge accumulators with different forgetting".into(),
+            ));
+        }
+        let Some((m, u)) = other.shape else {
+            return Ok(());
+        };
+        match self.shape {
+            None => {
+                *self = other.clone();
+                return Ok(());
+            }
+            Some(s) if s != (m, u) => {
+                return Err(Error::Dimension(format!(
+                    "cannot merge a {}×{} accumulator into a {}×{} one",
+                    m, u, s.0, s.1
+                )))
+            }
+            _ => {}
+        }
+        fn chan(wa: f64, wb: f64, ma: &mut [f64], m2a: &mut [f64], mb: &[f64], m2b: &[f64]) {
+            let w = wa + wb;
+            if w == 0.0 {
+                return;
+            }
+            for k in 0..ma.len() {
+                let delta = mb[k] - ma[k];
+                ma[k] += delta * (wb / w);
+                m2a[k] += m2b[k] + delta * delta * (wa * wb / w);
+            }
+        }
+        chan(
+            self.y_weight,
+            other.y_weight,
+            &mut self.y_mean,
+            &mut self.y_m2,
+            &other.y_mean,
+            &other.y_m2,
+        );
+        chan(
+            self.q_weight,
+            other.q_weight,
+            &mut self.q_mean,
+            &mut self.q_m2,
+            &other.q_mean,
+            &other.q_m2,
+        );
+        self.y_weight += other.y_weight;
+        self.q_weight += other.q_weight;
+        self.demonstrations += other.demonstrations;
+        Ok(())
+    }
+
+    /// Read the statistics. `None` before the first demonstration.
+    pub fn statistics(&self) -> Option<Statistics> {
+        let (m_n, u_n) = self.shape?;
+        let y_star = (0..m_n)
+            .map(|m| self.y_mean[m * u_n..(m + 1) * u_n].to_vec())
+            .collect();
+        let cv_obs = (0..m_n)
+            .map(|m| {
+                (0..u_n)
+                    .map(|u| {
+                        let k = m * u_n + u;
+                        coefficient_of_variation(self.y_mean[k], self.y_m2[k] / self.y_weight)
+                    })
+                    .collect()
+            })
+            .collect();
+        let cv_div = (0..u_n)
+            .map(|u| coefficient_of_variation(self.q_mean[u], self.q_m2[u] / self.q_weight))
+            .collect();
+        Some(Statistics {
+            demonstrations: self.demonstrations,
+            y_star,
+            cv_obs,
+            cv_div,
+        })
+    }
+}
+
+impl Statistics {
+    /// Weights under `method` and `params`.
+    pub fn weights(&self, method: Method, params: &WeightParams) -> Vec<Vec<f64>> {
+        weights(&self.cv_obs, &self.cv_div, method, params)
+    }
+
+    /// Ŷ* as a matrix.
+    pub fn y_star_matrix(&self) -> DMatrix<f64> {
+        crate::matrix::from_rows("y_star", &self.y_star).expect("non-empty statistics")
+    }
+}

@@ -1,0 +1,183 @@
+//! The learned model: target Ŷ*, weights W and the statistics behind them, in the
+//! `muster.model/1` JSON format written by `muster learn` and published by the learner.
+
+use crate::error::{Error, Result};
+use crate::infer::{self, Method, Statistics, WeightParams};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Format tag of the model document.
+pub const MODEL_FORMAT: &str = "muster.model/1";
+
+/// A learned model (one JSON object). `cv_obs`/`cv_div` are the raw, unclipped CVs with
+/// `null` where undefined; `weights` are the preference weights under `params`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Model {
+    /// Always [`MODEL_FORMAT`].
+    pub format: String,
+    /// Number of tasks M.
+    pub tasks: usize,
+    /// Number of traits U.
+    pub traits: usize,
+    /// Number of demonstrations N the model was learned from.
+    pub demonstrations: u64,
+    /// Target aggregation Ŷ*, M×U.
+    pub y_star: Vec<Vec<f64>>,
+    /// Preference weights W, M×U.
+    pub weights: Vec<Vec<f64>>,
+    /// Observed variation, M×U, `null` where the mean is zero.
+    pub cv_obs: Vec<Vec<Option<f64>>>,
+    /// Inherent diversity, U, `null` where the mean is zero.
+    pub cv_div: Vec<Option<f64>>,
+    /// Weight-function parameters.
+    pub params: WeightParams,
+    /// Model version; grows with every update a learner publishes.
+    pub version: u64,
+    /// Forgetting half-life in demonstrations, when forgetting was on.
+    #[serde(default)]
+    pub half_life: Option<f64>,
+    /// Task names, when known (M).
+    #[serde(default)]
+    pub task_names: Option<Vec<String>>,
+    /// Trait names, when known (U).
+    #[serde(default)]
+    pub trait_names: Option<Vec<String>>,
+    /// Identifier of the learner that produced the model, when published on the bus.
+    #[serde(default)]
+    pub learner: Option<String>,
+}
+
+impl Model {
+    /// Build a model from accumulated statistics.
+    pub fn from_statistics(stats: &Statistics, params: WeightParams, version: u64) -> Model {
+        Model {
+            format: MODEL_FORMAT.to_string(),
+            tasks: stats.y_star.len(),
+            traits: stats.cv_div.len(),
+            demonstrations: stats.demonstrations,
+            y_star: stats.y_star.clone(),
+            weights: stats.weights(Method::Preference, &params),
+            cv_obs: stats.cv_obs.clone(),
+            cv_div: stats.cv_div.clone(),
+            params,
+            version,
+            half_life: None,
+            task_names: None,
+            trait_names: None,
+            learner: None,
+        }
+    }
+
+    /// Attach task and trait names, checking their counts.
+    pub fn with_names(
+        mut self,
+        task_names: Option<Vec<String>>,
+        trait_names: Option<Vec<String>>,
+    ) -> Result<Model> {
+        if let Some(t) = &task_names {
+            if t.len() != self.tasks {
+                return Err(Error::Dimension(format!(
+                    "{} task names given for {} tasks",
+                    t.len(),
+                    self.tasks
+                )));
+            }
+        }
+        if let Some(t) = &trait_names {
+            if t.len() != self.traits {
+                return Err(Error::Dimension(format!(
+                    "{} trait names given for {} traits",
+                    t.len(),
+                    self.traits
+                )));
+            }
+        }
+        self.task_names = task_names;
+        self.trait_names = trait_names;
+        Ok(self)
+    }
+
+    /// The weights to allocate with under `method` (baselines are recomputed from the CVs).
+    pub fn weights_for(&self, method: Method) -> Vec<Vec<f64>> {
+        match method {
+            Method::Preference => self.weights.clone(),
+            _ => infer::weights(&self.cv_obs, &self.cv_div, method, &self.params),
+        }
+    }
+
+    /// Check the document's internal consistency (format tag, shapes, finite values).
+    pub fn validate(&self) -> Result<()> {
+        if self.format != MODEL_FORMAT {
+            return Err(Error::Invalid(format!(
+                "model format is {:?}, expected {MODEL_FORMAT:?}",
+                self.format
+            )));
+        }
+        self.params.validate()?;
+        let (m, u) = (self.tasks, self.traits);
+        if m == 0 || u == 0 {
+            return Err(Error::Invalid("model has no tasks or no traits".into()));
+        }
+        fn shape_ok<T>(rows: &[Vec<T>], m: usize, u: usize) -> bool {
+            rows.len() == m && rows.iter().all(|r| r.len() == u)
+        }
+        if !shape_ok(&self.y_star, m, u)
+            || !shape_ok(&self.weights, m, u)
+            || !shape_ok(&self.cv_obs, m, u)
+            || self.cv_div.len() != u
+        {
+            return Err(Error::Dimension(format!(
+                "model matrices do not all match tasks = {m}, traits = {u}"
+            )));
+        }
+        for (name, mat) in [("y_star", &self.y_star), ("weights", &self.weights)] {
+            for (i, row) in mat.iter().enumerate() {
+                for (j, &v) in row.iter().enumerate() {
+                    if !v.is_finite() || v < 0.0 {
+                        return Err(Error::Invalid(format!(
+                            "model {name}[{i}][{j}] = {v} is not a finite non-negative number"
+                        )));
+                    }
+                }
+            }
+        }
+        if let Some(t) = &self.task_names {
+            if t.len() != m {
+                return Err(Error::Dimension(
+                    "task_names length differs from tasks".into(),
+                ));
+            }
+        }
+        if let Some(t) = &self.trait_names {
+            if t.len() != u {
+                return Err(Error::Dimension(
+                    "trait_names length differs from traits".into(),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Parse and validate a model from JSON text.
+    pub fn from_json(text: &str) -> Result<Model> {
+        let m: Model = serde_json::from_str(text).map_err(crate::demo::json_error)?;
+        m.validate()?;
+        Ok(m)
+    }
+
+    /// Read and validate a model file.
+    pub fn load(path: &Path) -> Result<Model> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| Error::io(format!("reading model {}", path.display()), e))?;
+        Model::from_json(&text).map_err(|e| match e {
+            Error::Io { .. } => e,
+            other => Error::Invalid(format!("model {}: {other}", path.display())),
+        })
+    }
+
+    /// Pretty JSON text of the model.
+    pub fn to_json_pretty(&self) -> String {
+        serde_json::to_string_pretty(self).expect("model serializes")
+    }
+}

@@ -1,0 +1,106 @@
+//! `muster learn` end to end through the real binary.
+
+use std::io::Write;
+use std::process::{Command, Stdio};
+
+fn muster() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_muster"))
+}
+
+const DEMOS: &str = r#"{"q": [[1, 0, 0], [3, 2, 0]], "x": [[1, 1]]}
+
+{"q": [[2, 0, 0]], "x": [[3]], "available": [3]}
+"#;
+
+#[test]
+fn learn_from_file_and_stdin() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("d.jsonl");
+    std::fs::write(&path, DEMOS).unwrap();
+    let out_path = dir.path().join("model.json");
+    let st = muster()
+        .args([
+            "learn",
+            path.to_str().unwrap(),
+            "-o",
+            out_path.to_str().unwrap(),
+        ])
+        .args([
+            "--task-names",
+            "carry",
+            "--trait-names",
+            "speed,strength,reach",
+        ])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let model: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out_path).unwrap()).unwrap();
+    assert_eq!(model["format"], "muster.model/1");
+    assert_eq!(model["demonstrations"], 2);
+    assert_eq!(model["tasks"], 1);
+    assert_eq!(model["traits"], 3);
+    assert_eq!(model["y_star"][0][0], 5.0);
+    assert_eq!(model["cv_obs"][0][2], serde_json::Value::Null);
+    assert_eq!(model["trait_names"][1], "strength");
+    assert_eq!(model["params"]["alpha"], 2.0);
+
+    let mut child = muster()
+        .args(["learn", "-"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(DEMOS.as_bytes())
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success());
+    let from_stdin: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(from_stdin["weights"], model["weights"]);
+}
+
+#[test]
+fn learn_reports_the_bad_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        (
+            "{\"q\": [[1]], \"x\": [[1]]}\n{\"q\": [[1]], \"x\": [[1]], \"z\": 1}\n",
+            "line 2",
+            "unknown field",
+        ),
+        (
+            "{\"q\": [[1]], \"x\": [[1]]}\n\n{\"q\": [[-1]], \"x\": [[1]]}\n",
+            "line 3",
+            "negative",
+        ),
+        (
+            "{\"q\": [[1]], \"x\": [[1]]}\n{\"q\": [[1, 2]], \"x\": [[1]]}\n",
+            "line 2",
+            "expected 1 tasks and 1 traits",
+        ),
+        ("not json\n", "line 1", "expected"),
+        ("\n\n", "no demonstrations", ""),
+    ];
+    for (i, (text, at, what)) in cases.iter().enumerate() {
+        let path = dir.path().join(format!("bad{i}.jsonl"));
+        std::fs::write(&path, text).unwrap();
+        let out = muster()
+            .args(["learn", path.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert!(!out.status.success(), "case {i} should fail");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(at) && err.contains(what), "case {i}: {err}");
+        assert!(out.stdout.is_empty());
+    }
+    let out = muster()
+        .args(["learn", "/nonexistent/demos.jsonl"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("opening /nonexistent/demos.jsonl"));
+}
