@@ -13,12 +13,14 @@
 //! * [`infer`] — the streaming preference inference (Algorithm 1);
 //! * [`model`] — the learned model document.
 
+pub mod allocate;
 pub mod demo;
 pub mod error;
 pub mod fifa;
 pub mod infer;
 pub mod matrix;
 pub mod model;
+pub mod plot;
 pub mod stats;
 
 pub use demo::Demonstration;

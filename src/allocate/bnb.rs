@@ -1,0 +1,253 @@
+//! Branch and bound with certified Lagrangian bounds.
+//!
+//! A node is a box `l ≤ X ≤ u` on the cells. Its bound is
+//! `L(μ) = Σ_m min_{x_m ∈ P_m} [f_m(x_m) + μᵀx_m] − μᵀa`, with the prices μ of the root
+//! relaxation held fixed (μ ≥ 0 for `≤` availability, free for `=`), each task's minimum
+//! bounded from below by [`TaskQp`]'s Frank-Wolfe certificate. Relaxing the coupling this
+//! way gives a valid bound for any μ; at the root it equals the relaxation's value when μ
+//! is the relaxation's optimal dual. A branch on cell (m, s) changes only task m's box, so
+//! a child re-solves one small QP and inherits the other tasks' bounds.
+//!
+//! Search: best bound first; the incumbent starts from rounding + local search and is
+//! improved by repairing node solutions. It stops when no open node can beat the incumbent
+//! by more than the tolerance `gap·|f*| + 1e-12·(1 + Σ_m c_m)`, or at the deadline.
+
+use super::round::{self, root_bounds};
+use super::task_qp::TaskQp;
+use super::{Options, Problem, Solution};
+use crate::error::Result;
+use nalgebra::DMatrix;
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+use std::time::Instant;
+
+struct Node {
+    bound: f64,
+    l: Vec<u32>,
+    u: Vec<u32>,
+    task_bound: Vec<f64>,
+    xhat: Vec<f64>,
+}
+
+impl PartialEq for Node {
+    fn eq(&self, o: &Self) -> bool {
+        self.bound == o.bound
+    }
+}
+impl Eq for Node {}
+impl PartialOrd for Node {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Node {
+    // BinaryHeap is a max-heap: the smallest bound is "greatest".
+    fn cmp(&self, o: &Self) -> Ordering {
+        o.bound.total_cmp(&self.bound)
+    }
+}
+
+/// Most nodes kept open at once; past it the search stops and reports its gap.
+const MAX_OPEN: usize = 200_000;
+
+/// Run the search from `incumbent` (a feasible team). In the fast mode (`!opts.exact`) only
+/// the root bound is computed.
+pub fn search(
+    p: &Problem,
+    prices: &[f64],
+    incumbent: DMatrix<u32>,
+    opts: &Options,
+    deadline: Instant,
+) -> Result<Solution> {
+    let (m_n, s_n) = (p.tasks(), p.species());
+    let qps: Vec<TaskQp> = (0..m_n).map(|m| TaskQp::new(p, m, prices)).collect();
+    let price_const: f64 = prices
+        .iter()
+        .zip(&p.available)
+        .map(|(mu, &a)| mu * a as f64)
+        .sum();
+    let scale = 1.0 + (0..m_n).map(|m| p.constant(m)).sum::<f64>();
+    let tol = |inc: f64| opts.gap * inc.abs() + 1e-12 * scale;
+
+    let mut best_x: Vec<u32> = incumbent.transpose().as_slice().to_vec(); // row-major
+    let mut best_f = p.objective(&incumbent);
+
+    let (l0, u0) = root_bounds(p);
+    let mut task_bound = vec![0.0; m_n];
+    let mut xhat = vec![0.0; m_n * s_n];
+    for m in 0..m_n {
+        let r = m * s_n..(m + 1) * s_n;
+        let warm: Vec<f64> = best_x[r.clone()].iter().map(|&v| v as f64).collect();
+        let (lo, hi) = p.task_size[m];
+        let tb = qps[m]
+            .solve(&l0[r.clone()], &u0[r.clone()], lo, hi, &warm)
+            .expect("root task box is non-empty");
+        task_bound[m] = tb.bound;
+        xhat[r].copy_from_slice(&tb.x);
+    }
+    let root_bound = task_bound.iter().sum::<f64>() - price_const;
+    let mut nodes = 1u64;
+    let finish = |x: &[u32], f: f64, lb: f64, nodes: u64| {
+        let lb = lb.min(f).max(0.0);
+        Solution {
+            x: round::to_matrix(p, x),
+            objective: f,
+            lower_bound: lb,
+            optimal: f - lb <= tol(f),
+            nodes,
+        }
+    };
+    if !opts.exact || root_bound >= best_f - tol(best_f) {
+        return Ok(finish(&best_x, best_f, root_bound, 0));
+    }
+
+    let mut heap = BinaryHeap::new();
+    heap.push(Node {
+        bound: root_bound,
+        l: l0,
+        u: u0,
+        task_bound,
+        xhat,
+    });
+    // The smallest bound of any node discarded because it could not beat the incumbent
+    // by more than the tolerance: with the open nodes, it bounds the optimum from below.
+    let mut pruned_floor = f64::INFINITY;
+    while let Some(node) = heap.pop() {
+        if node.bound >= best_f - tol(best_f) {
+            // Best-first: every other open node is at least as bad.
+            pruned_floor = pruned_floor.min(node.bound);
+            heap.clear();
+            break;
+        }
+        if Instant::now() >= deadline || heap.len() >= MAX_OPEN {
+            heap.push(node);
+            break;
+        }
+        nodes += 1;
+
+        // Heuristic: repair the node's point into a feasible team and improve it.
+        if nodes <= 64 || nodes % 16 == 0 {
+            if let Some(mut x) = round::repair(p, &node.xhat, &node.l, &node.u) {
+                round::local_search(p, &mut x, &node.l, &node.u);
+                let f = p.objective(&round::to_matrix(p, &x));
+                if f < best_f {
+                    best_f = f;
+                    best_x = x;
+                }
+            }
+        }
+
+        let Some((k, split)) = choose_branch(p, &node, &mut best_x, &mut best_f) else {
+            continue; // the node is solved: its best team is at least the incumbent
+        };
+        let m = k / s_n;
+        let r = m * s_n..(m + 1) * s_n;
+        for side in 0..2 {
+            let (mut l, mut u) = (node.l.clone(), node.u.clone());
+            if side == 0 {
+                u[k] = split;
+            } else {
+                l[k] = split + 1;
+            }
+            let (lo, hi) = p.task_size[m];
+            let Some(tb) =
+                qps[m].solve(&l[r.clone()], &u[r.clone()], lo, hi, &node.xhat[r.clone()])
+            else {
+                continue; // empty box
+            };
+            let mut task_bound = node.task_bound.clone();
+            task_bound[m] = tb.bound;
+            // The parent's bound is valid for the child too.
+            let bound = (node.bound - node.task_bound[m] + tb.bound).max(node.bound);
+            if bound >= best_f - tol(best_f) {
+                pruned_floor = pruned_floor.min(bound);
+                continue;
+            }
+            let mut xhat = node.xhat.clone();
+            xhat[r.clone()].copy_from_slice(&tb.x);
+            heap.push(Node {
+                bound,
+                l,
+                u,
+                task_bound,
+                xhat,
+            });
+        }
+    }
+    let open = heap.peek().map(|n| n.bound).unwrap_or(f64::INFINITY);
+    Ok(finish(&best_x, best_f, open.min(pruned_floor), nodes))
+}
+
+/// Pick the cell to branch on and the split value (children `x ≤ v` and `x ≥ v + 1`), or
+/// `None` when the node's point is an integer team that is feasible and optimal for the
+/// node (it is recorded as incumbent if better).
+fn choose_branch(
+    p: &Problem,
+    node: &Node,
+    best_x: &mut Vec<u32>,
+    best_f: &mut f64,
+) -> Option<(usize, u32)> {
+    let (m_n, s_n) = (p.tasks(), p.species());
+    // 1. The most fractional free cell.
+    let mut pick: Option<(usize, f64)> = None;
+    for k in 0..m_n * s_n {
+        if node.l[k] == node.u[k] {
+            continue;
+        }
+        let v = node.xhat[k];
+        let frac = (v - v.floor()).min(v.ceil() - v);
+        if frac > 1e-6 && pick.is_none_or(|(_, f)| frac > f) {
+            pick = Some((k, frac));
+        }
+    }
+    if let Some((k, _)) = pick {
+        return Some((k, node.xhat[k].floor() as u32));
+    }
+    // 2. An integral point: is it a feasible team?
+    let xi: Vec<u32> = node
+        .xhat
+        .iter()
+        .map(|v| v.round().max(0.0) as u32)
+        .collect();
+    for s in 0..s_n {
+        let col: u64 = (0..m_n).map(|m| xi[m * s_n + s] as u64).sum();
+        let a = p.available[s] as u64;
+        if col > a {
+            // Over-used: cap the largest free cell of s below its value.
+            let m = (0..m_n)
+                .filter(|&m| xi[m * s_n + s] > node.l[m * s_n + s])
+                .max_by_key(|&m| xi[m * s_n + s])?;
+            let k = m * s_n + s;
+            return Some((k, xi[k] - 1));
+        }
+        if p.assign_all && col < a {
+            let m = (0..m_n).find(|&m| xi[m * s_n + s] < node.u[m * s_n + s])?;
+            let k = m * s_n + s;
+            return Some((k, xi[k]));
+        }
+    }
+    let xm = round::to_matrix(p, &xi);
+    let in_box = (0..m_n * s_n).all(|k| node.l[k] <= xi[k] && xi[k] <= node.u[k]);
+    if !in_box || !p.is_feasible(&xm) {
+        // Rounding left the task sizes (cannot happen for an exact subproblem point):
+        // split the widest free cell.
+        let k = (0..m_n * s_n).max_by_key(|&k| node.u[k] - node.l[k])?;
+        if node.l[k] == node.u[k] {
+            return None;
+        }
+        return Some((k, node.l[k] + (node.u[k] - node.l[k]) / 2));
+    }
+    let f = p.objective(&xm);
+    if f < *best_f {
+        *best_f = f;
+        *best_x = xi.clone();
+    }
+    if f - node.bound <= 1e-12 * (1.0 + f.abs()) {
+        return None;
+    }
+    // The Lagrangian bound is loose here: branch on a free cell of the task whose
+    // subproblem value exceeds its bound the most.
+    let k = (0..m_n * s_n).find(|&k| node.l[k] < node.u[k])?;
+    let v = xi[k];
+    Some((k, if v < node.u[k] { v } else { v - 1 }))
+}

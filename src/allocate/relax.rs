@@ -1,0 +1,208 @@
+//! The continuous relaxation of the allocation problem as a QP solved with clarabel.
+//!
+//! Variables `x[m·S + s]` ∈ ℝ, objective `½ xᵀPx + qᵀx` with `P = 2·blockdiag(H_m)` and
+//! `q = −2g` (see [`super::Problem`]), so the objective equals `f(X) − Σ_m c_m`.
+//! Constraints: `x ≥ 0`; availability `Σ_m x_ms ≤ a_s` (`= a_s` with `assign_all`);
+//! task sizes `lo_m ≤ Σ_s x_ms ≤ hi_m` (an equality when `lo = hi`).
+//!
+//! A relaxation clarabel cannot solve is written to JSON ([`Relaxation`]) so it can be
+//! replayed with [`Relaxation::solve`] outside the allocator.
+
+use super::Problem;
+use crate::error::{Error, Result};
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+use serde::{Deserialize, Serialize};
+
+/// One constraint row: (is an equality, coefficients (variable, value), right-hand side).
+type Row = (bool, Vec<(usize, f64)>, f64);
+
+/// A QP in clarabel's form, serializable for replay: minimize `½xᵀPx + qᵀx` subject to
+/// `A x + s = b`, `s` in the zero cone for the first `zero_rows` rows and in the
+/// non-negative cone for the rest.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Relaxation {
+    /// Number of variables.
+    pub n: usize,
+    /// Upper-triangular entries of P as (row, col, value).
+    pub p: Vec<(usize, usize, f64)>,
+    /// Linear term.
+    pub q: Vec<f64>,
+    /// Entries of A as (row, col, value).
+    pub a: Vec<(usize, usize, f64)>,
+    /// Right-hand side.
+    pub b: Vec<f64>,
+    /// How many leading rows are equalities.
+    pub zero_rows: usize,
+}
+
+/// The solved relaxation.
+#[derive(Debug, Clone)]
+pub struct RelaxedSolution {
+    /// Continuous allocation, `x[m·S + s]`.
+    pub x: Vec<f64>,
+    /// Multipliers of the availability constraints, one per species (≥ 0 for `≤`).
+    pub availability_duals: Vec<f64>,
+    /// Objective value `f(X)` of the relaxed point (including the constants `c_m`).
+    pub objective: f64,
+}
+
+impl Relaxation {
+    /// Build the relaxation of `p`.
+    pub fn of(p: &Problem) -> Relaxation {
+        let (m_n, s_n) = (p.tasks(), p.species());
+        let n = m_n * s_n;
+        let mut pt = Vec::new();
+        for m in 0..m_n {
+            let h = p.hessian(m);
+            for i in 0..s_n {
+                for j in i..s_n {
+                    let v = 2.0 * h[i * s_n + j];
+                    if v != 0.0 {
+                        pt.push((m * s_n + i, m * s_n + j, v));
+                    }
+                }
+            }
+        }
+        let q: Vec<f64> = (0..m_n)
+            .flat_map(|m| p.linear(m).iter().map(|g| -2.0 * g))
+            .collect();
+        // Rows: (is_equality, coefficients, rhs).
+        let mut rows: Vec<Row> = Vec::new();
+        for s in 0..s_n {
+            let coef = (0..m_n).map(|m| (m * s_n + s, 1.0)).collect();
+            rows.push((p.assign_all, coef, p.available[s] as f64));
+        }
+        for m in 0..m_n {
+            let (lo, hi) = p.task_size[m];
+            let coef: Vec<(usize, f64)> = (0..s_n).map(|s| (m * s_n + s, 1.0)).collect();
+            if lo == hi {
+                rows.push((true, coef, hi as f64));
+            } else {
+                if (hi as u64) < p.total_available() {
+                    rows.push((false, coef.clone(), hi as f64));
+                }
+                if lo > 0 {
+                    rows.push((
+                        false,
+                        coef.iter().map(|&(k, v)| (k, -v)).collect(),
+                        -(lo as f64),
+                    ));
+                }
+            }
+        }
+        for k in 0..n {
+            rows.push((false, vec![(k, -1.0)], 0.0));
+        }
+        // Equalities first (clarabel's cones are given in row order).
+        let mut order: Vec<usize> = (0..rows.len()).collect();
+        order.sort_by_key(|&i| !rows[i].0);
+        let zero_rows = rows.iter().filter(|r| r.0).count();
+        let mut a = Vec::new();
+        let mut b = Vec::new();
+        for (r, &i) in order.iter().enumerate() {
+            for &(k, v) in &rows[i].1 {
+                a.push((r, k, v));
+            }
+            b.push(rows[i].2);
+        }
+        Relaxation {
+            n,
+            p: pt,
+            q,
+            a,
+            b,
+            zero_rows,
+        }
+    }
+
+    /// Solve with clarabel; returns the primal point and the row duals `z`.
+    pub fn solve(&self) -> std::result::Result<(Vec<f64>, Vec<f64>), String> {
+        let n = self.n;
+        let rows = self.b.len();
+        let unzip = |t: &[(usize, usize, f64)]| {
+            let i = t.iter().map(|e| e.0).collect();
+            let j = t.iter().map(|e| e.1).collect();
+            let v = t.iter().map(|e| e.2).collect();
+            (i, j, v)
+        };
+        let (pi, pj, pv) = unzip(&self.p);
+        let (ai, aj, av) = unzip(&self.a);
+        let pm = CscMatrix::new_from_triplets(n, n, pi, pj, pv);
+        let am = CscMatrix::new_from_triplets(rows, n, ai, aj, av);
+        let mut cones = Vec::new();
+        if self.zero_rows > 0 {
+            cones.push(SupportedConeT::ZeroConeT(self.zero_rows));
+        }
+        if rows > self.zero_rows {
+            cones.push(SupportedConeT::NonnegativeConeT(rows - self.zero_rows));
+        }
+        let settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .build()
+            .map_err(|e| format!("clarabel settings: {e:?}"))?;
+        let mut solver = DefaultSolver::new(&pm, &self.q, &am, &self.b, &cones, settings)
+            .map_err(|e| format!("clarabel setup: {e:?}"))?;
+        solver.solve();
+        match solver.solution.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => {
+                Ok((solver.solution.x.clone(), solver.solution.z.clone()))
+            }
+            other => Err(format!("clarabel status {other:?}")),
+        }
+    }
+
+    /// Write this relaxation as JSON for replay; returns the file written.
+    pub fn dump(&self) -> Result<std::path::PathBuf> {
+        let dir = std::env::var_os("MUSTER_DUMP_DIR")
+            .map(std::path::PathBuf::from)
+            .unwrap_or_else(std::env::temp_dir);
+        let stamp = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_nanos())
+            .unwrap_or(0);
+        let path = dir.join(format!(
+            "muster-relaxation-{}-{stamp}.json",
+            std::process::id()
+        ));
+        let text = serde_json::to_string(self).expect("relaxation serializes");
+        std::fs::write(&path, text)
+            .map_err(|e| Error::io(format!("dumping relaxation to {}", path.display()), e))?;
+        Ok(path)
+    }
+}
+
+/// Solve the relaxation of `p`. On a solver failure the QP is dumped and the error names
+/// the dump file.
+pub fn solve(p: &Problem) -> Result<RelaxedSolution> {
+    let r = Relaxation::of(p);
+    match r.solve() {
+        Ok((x, z)) => {
+            let s_n = p.species();
+            // The availability rows are the first S rows of the unsorted list; after the
+            // stable sort they are the first S equality rows (assign_all) or the first S
+            // inequality rows.
+            let first = if p.assign_all { 0 } else { r.zero_rows };
+            let mut duals: Vec<f64> = z[first..first + s_n].to_vec();
+            if !p.assign_all {
+                duals.iter_mut().for_each(|d| *d = d.max(0.0));
+            }
+            let x: Vec<f64> = x.iter().map(|v| v.max(0.0)).collect();
+            let objective = p.objective_continuous(&x);
+            Ok(RelaxedSolution {
+                x,
+                availability_duals: duals,
+                objective,
+            })
+        }
+        Err(why) => {
+            let where_ = match r.dump() {
+                Ok(path) => format!("relaxation dumped to {}", path.display()),
+                Err(e) => format!("could not dump the relaxation: {e}"),
+            };
+            Err(Error::Solver(format!("{why}; {where_}")))
+        }
+    }
+}

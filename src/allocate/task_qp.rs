@@ -1,0 +1,387 @@
+//! One task's Lagrangian subproblem and its certified lower bound.
+//!
+//! With prices μ on the availability constraints, task `m`'s part of the Lagrangian is
+//! `φ(x) = xᵀHx + bᵀx + c` with `b = μ − 2g`, minimized over the node's box and the task
+//! size, `P = {l ≤ x ≤ u, lo ≤ Σx ≤ hi}`. We solve it approximately with FISTA (projected
+//! accelerated gradient with adaptive restart) and a final active-set polish, and return
+//! the **Frank-Wolfe bound** `φ(x̂) + min_{y∈P} ∇φ(x̂)ᵀ(y − x̂)`, which by convexity is a valid
+//! lower bound on `min_P φ` for any `x̂` — so the branch and bound stays exact whatever the
+//! iterative solver's accuracy; accuracy only decides how tight the bound is.
+
+use super::Problem;
+use nalgebra::{DMatrix, DVector};
+
+/// Boxes with at most this many integer points are solved exactly by enumeration.
+pub const ENUMERATION_LIMIT: u64 = 4096;
+
+/// The subproblem data of one task under fixed prices.
+#[derive(Debug, Clone)]
+pub struct TaskQp {
+    s_n: usize,
+    h: Vec<f64>,
+    b: Vec<f64>,
+    c: f64,
+    /// 1/L with L ≥ the Lipschitz constant 2·λmax(H) of ∇φ.
+    step: f64,
+}
+
+/// Result of one subproblem solve.
+#[derive(Debug, Clone)]
+pub struct TaskBound {
+    /// Certified lower bound on min_P φ.
+    pub bound: f64,
+    /// The approximate minimizer (feasible for P).
+    pub x: Vec<f64>,
+}
+
+impl TaskQp {
+    /// Task `m` of `p` under prices `prices` (one per species).
+    pub fn new(p: &Problem, m: usize, prices: &[f64]) -> TaskQp {
+        let s_n = p.species();
+        let h = p.hessian(m).to_vec();
+        let b: Vec<f64> = p
+            .linear(m)
+            .iter()
+            .zip(prices)
+            .map(|(g, mu)| mu - 2.0 * g)
+            .collect();
+        // λmax(H) by power iteration, then a safety margin; Gershgorin caps it above.
+        let gersh = (0..s_n)
+            .map(|i| (0..s_n).map(|j| h[i * s_n + j].abs()).sum::<f64>())
+            .fold(0.0, f64::max);
+        let mut v = vec![1.0 / (s_n as f64).sqrt(); s_n];
+        let mut lam = 0.0;
+        for _ in 0..60 {
+            let w = matvec(&h, &v, s_n);
+            let norm = w.iter().map(|x| x * x).sum::<f64>().sqrt();
+            if norm == 0.0 {
+                break;
+            }
+            lam = norm;
+            v = w.into_iter().map(|x| x / norm).collect();
+        }
+        let lip = 2.0 * (lam * 1.05).min(gersh).max(lam);
+        let step = if lip > 0.0 { 1.0 / lip } else { 1.0 };
+        TaskQp {
+            s_n,
+            h,
+            b,
+            c: p.constant(m),
+            step,
+        }
+    }
+
+    fn value(&self, x: &[f64], hx: &[f64]) -> f64 {
+        let mut v = self.c;
+        for i in 0..self.s_n {
+            v += x[i] * hx[i] + self.b[i] * x[i];
+        }
+        v
+    }
+
+    /// Solve over `P = {l ≤ x ≤ u, lo ≤ Σx ≤ hi}` from the warm start `x0`.
+    /// `None` when P is empty.
+    pub fn solve(&self, l: &[u32], u: &[u32], lo: u32, hi: u32, x0: &[f64]) -> Option<TaskBound> {
+        let s_n = self.s_n;
+        let sum_l: u64 = l.iter().map(|&v| v as u64).sum();
+        let sum_u: u64 = u.iter().map(|&v| v as u64).sum();
+        if l.iter().zip(u).any(|(a, b)| a > b) || sum_l > hi as u64 || sum_u < lo as u64 {
+            return None;
+        }
+        let lf: Vec<f64> = l.iter().map(|&v| v as f64).collect();
+        let uf: Vec<f64> = u.iter().map(|&v| v as f64).collect();
+        let set = Polytope {
+            l: &lf,
+            u: &uf,
+            lo: lo as f64,
+            hi: hi as f64,
+        };
+        if l == u {
+            let x = lf.clone();
+            let hx = matvec(&self.h, &x, s_n);
+            return Some(TaskBound {
+                bound: self.value(&x, &hx),
+                x,
+            });
+        }
+
+        if let Some(tb) = self.enumerate(l, u, lo, hi) {
+            return Some(tb);
+        }
+        let mut x = set.project(x0);
+        let mut hx = matvec(&self.h, &x, s_n);
+        let mut fx = self.value(&x, &hx);
+        let mut y = x.clone();
+        let mut t = 1.0f64;
+        let mut best = f64::NEG_INFINITY;
+        let scale = 1.0 + self.c.abs();
+        let tol = 1e-11 * scale;
+        let max_iter = 400;
+        for k in 0..max_iter {
+            let hy = matvec(&self.h, &y, s_n);
+            let z: Vec<f64> = (0..s_n)
+                .map(|i| y[i] - self.step * (2.0 * hy[i] + self.b[i]))
+                .collect();
+            let xn = set.project(&z);
+            let hxn = matvec(&self.h, &xn, s_n);
+            let fxn = self.value(&xn, &hxn);
+            if fxn > fx {
+                // Adaptive restart: drop the momentum.
+                t = 1.0;
+                y.clone_from(&x);
+                continue;
+            }
+            let tn = 0.5 * (1.0 + (1.0 + 4.0 * t * t).sqrt());
+            let beta = (t - 1.0) / tn;
+            for i in 0..s_n {
+                y[i] = xn[i] + beta * (xn[i] - x[i]);
+            }
+            x = xn;
+            hx = hxn;
+            fx = fxn;
+            t = tn;
+            if k % 8 == 7 {
+                best = best.max(self.frank_wolfe(&set, &x, &hx, fx));
+                if fx - best <= tol {
+                    break;
+                }
+            }
+        }
+        best = best.max(self.frank_wolfe(&set, &x, &hx, fx));
+        if fx - best > tol {
+            if let Some((xp, hxp, fp)) = self.polish(&set, &x) {
+                if fp <= fx + tol {
+                    best = best.max(self.frank_wolfe(&set, &xp, &hxp, fp));
+                    if fp < fx {
+                        x = xp;
+                    }
+                }
+            }
+        }
+        Some(TaskBound { bound: best, x })
+    }
+
+    /// The exact minimum of φ over the *integer* points of the box with `lo ≤ Σx ≤ hi`,
+    /// by enumeration with O(S) incremental updates per point, when the box holds at most
+    /// [`ENUMERATION_LIMIT`] points. This is a valid (and stronger) bound for the integer
+    /// problem, and its minimizer is integral. `None` when the box is too large or no
+    /// point meets the size.
+    fn enumerate(&self, l: &[u32], u: &[u32], lo: u32, hi: u32) -> Option<TaskBound> {
+        let s_n = self.s_n;
+        let mut count: u64 = 1;
+        for (a, b) in l.iter().zip(u) {
+            count = count.saturating_mul((b - a) as u64 + 1);
+            if count > ENUMERATION_LIMIT {
+                return None;
+            }
+        }
+        let mut x: Vec<f64> = l.iter().map(|&v| v as f64).collect();
+        let mut hx = matvec(&self.h, &x, s_n);
+        let mut f = self.value(&x, &hx);
+        let mut sum: u64 = l.iter().map(|&v| v as u64).sum();
+        let (lo, hi) = (lo as u64, hi as u64);
+        let mut best: Option<(f64, Vec<f64>)> = None;
+        loop {
+            if sum >= lo && sum <= hi && best.as_ref().is_none_or(|b| f < b.0) {
+                best = Some((f, x.clone()));
+            }
+            // Odometer step.
+            let mut k = 0;
+            loop {
+                if k == s_n {
+                    let (bound, x) = best?;
+                    return Some(TaskBound { bound, x });
+                }
+                let (delta, next) = if (x[k] as u32) < u[k] {
+                    (1.0, x[k] + 1.0)
+                } else {
+                    (l[k] as f64 - u[k] as f64, l[k] as f64)
+                };
+                if delta != 0.0 {
+                    f += delta * delta * self.h[k * s_n + k]
+                        + 2.0 * delta * hx[k]
+                        + delta * self.b[k];
+                    for i in 0..s_n {
+                        hx[i] += delta * self.h[i * s_n + k];
+                    }
+                    x[k] = next;
+                    sum = (sum as i64 + delta as i64) as u64;
+                }
+                if delta > 0.0 {
+                    break;
+                }
+                k += 1;
+            }
+        }
+    }
+
+    /// `φ(x) + min_{y∈P} ∇φ(x)ᵀ(y − x)`.
+    fn frank_wolfe(&self, set: &Polytope, x: &[f64], hx: &[f64], fx: f64) -> f64 {
+        let grad: Vec<f64> = (0..self.s_n).map(|i| 2.0 * hx[i] + self.b[i]).collect();
+        let y = set.linear_minimizer(&grad);
+        let lin: f64 = (0..self.s_n).map(|i| grad[i] * (y[i] - x[i])).sum();
+        fx + lin.min(0.0)
+    }
+
+    /// Solve the equality-constrained QP on the free variables of `x` (those strictly
+    /// inside their bounds), with the size constraint as an equality where it is active.
+    fn polish(&self, set: &Polytope, x: &[f64]) -> Option<(Vec<f64>, Vec<f64>, f64)> {
+        let s_n = self.s_n;
+        let eps = 1e-9;
+        let free: Vec<usize> = (0..s_n)
+            .filter(|&i| x[i] > set.l[i] + eps && x[i] < set.u[i] - eps)
+            .collect();
+        if free.is_empty() {
+            return None;
+        }
+        let sum: f64 = x.iter().sum();
+        let target = if (sum - set.lo).abs() < 1e-7 {
+            Some(set.lo)
+        } else if (sum - set.hi).abs() < 1e-7 {
+            Some(set.hi)
+        } else {
+            None
+        };
+        let nf = free.len();
+        let dim = nf + target.is_some() as usize;
+        let mut k = DMatrix::<f64>::zeros(dim, dim);
+        let mut rhs = DVector::<f64>::zeros(dim);
+        for (a, &i) in free.iter().enumerate() {
+            for (bb, &j) in free.iter().enumerate() {
+                k[(a, bb)] = 2.0 * self.h[i * s_n + j];
+            }
+            // −b_F − 2 H_FA x_A
+            let mut r = -self.b[i];
+            for j in 0..s_n {
+                if !free.contains(&j) {
+                    r -= 2.0 * self.h[i * s_n + j] * x[j];
+                }
+            }
+            rhs[a] = r;
+        }
+        if let Some(t) = target {
+            for a in 0..nf {
+                k[(a, nf)] = 1.0;
+                k[(nf, a)] = 1.0;
+            }
+            let fixed: f64 = (0..s_n).filter(|j| !free.contains(j)).map(|j| x[j]).sum();
+            rhs[nf] = t - fixed;
+        }
+        let sol = k.svd(true, true).solve(&rhs, 1e-12).ok()?;
+        let mut xp = x.to_vec();
+        for (a, &i) in free.iter().enumerate() {
+            let v = sol[a];
+            if !v.is_finite() || v < set.l[i] - 1e-9 || v > set.u[i] + 1e-9 {
+                return None;
+            }
+            xp[i] = v.clamp(set.l[i], set.u[i]);
+        }
+        let sum: f64 = xp.iter().sum();
+        if sum < set.lo - 1e-9 || sum > set.hi + 1e-9 {
+            return None;
+        }
+        let hxp = matvec(&self.h, &xp, s_n);
+        let fp = self.value(&xp, &hxp);
+        Some((xp, hxp, fp))
+    }
+}
+
+fn matvec(h: &[f64], x: &[f64], n: usize) -> Vec<f64> {
+    (0..n)
+        .map(|i| {
+            let row = &h[i * n..(i + 1) * n];
+            row.iter().zip(x).map(|(a, b)| a * b).sum()
+        })
+        .collect()
+}
+
+/// `{l ≤ x ≤ u, lo ≤ Σx ≤ hi}`, assumed non-empty.
+struct Polytope<'a> {
+    l: &'a [f64],
+    u: &'a [f64],
+    lo: f64,
+    hi: f64,
+}
+
+impl Polytope<'_> {
+    fn clip_shift(&self, z: &[f64], theta: f64) -> (Vec<f64>, f64) {
+        let y: Vec<f64> = z
+            .iter()
+            .zip(self.l.iter().zip(self.u))
+            .map(|(&v, (&l, &u))| (v - theta).clamp(l, u))
+            .collect();
+        let s = y.iter().sum();
+        (y, s)
+    }
+
+    fn shifted_sum(&self, z: &[f64], theta: f64) -> f64 {
+        z.iter()
+            .zip(self.l.iter().zip(self.u))
+            .map(|(&v, (&l, &u))| (v - theta).clamp(l, u))
+            .sum()
+    }
+
+    /// Euclidean projection: `clip(z − θ, l, u)` with θ = 0 if the sum is in range, else
+    /// θ found by bisection so the sum meets the violated bound.
+    fn project(&self, z: &[f64]) -> Vec<f64> {
+        let (y, s) = self.clip_shift(z, 0.0);
+        let target = if s < self.lo {
+            self.lo
+        } else if s > self.hi {
+            self.hi
+        } else {
+            return y;
+        };
+        let mut a = z
+            .iter()
+            .zip(self.u)
+            .map(|(v, u)| v - u)
+            .fold(f64::INFINITY, f64::min);
+        let mut b = z
+            .iter()
+            .zip(self.l)
+            .map(|(v, l)| v - l)
+            .fold(f64::NEG_INFINITY, f64::max);
+        // sum(θ) is non-increasing: sum(a) = Σu ≥ target ≥ Σl = sum(b).
+        for _ in 0..64 {
+            let mid = 0.5 * (a + b);
+            if mid <= a || mid >= b {
+                break;
+            }
+            let s = self.shifted_sum(z, mid);
+            if s > target {
+                a = mid;
+            } else {
+                b = mid;
+            }
+        }
+        self.clip_shift(z, 0.5 * (a + b)).0
+    }
+
+    /// A vertex minimizing `cᵀy` over the set: start at `l`, then raise the cheapest
+    /// coordinates — all with negative cost while the size allows, others only as needed
+    /// to reach `lo`.
+    fn linear_minimizer(&self, c: &[f64]) -> Vec<f64> {
+        let mut y = self.l.to_vec();
+        let base: f64 = y.iter().sum();
+        let mut need = (self.lo - base).max(0.0);
+        let mut cap = self.hi - base;
+        let mut order: Vec<usize> = (0..c.len()).collect();
+        order.sort_by(|&i, &j| c[i].total_cmp(&c[j]));
+        for i in order {
+            if cap <= 0.0 || (c[i] >= 0.0 && need <= 0.0) {
+                break;
+            }
+            let room = self.u[i] - self.l[i];
+            let take = if c[i] < 0.0 {
+                room.min(cap)
+            } else {
+                room.min(need).min(cap)
+            };
+            y[i] += take;
+            cap -= take;
+            need = (need - take).max(0.0);
+        }
+        y
+    }
+}

@@ -1,0 +1,195 @@
+//! The allocator against exhaustive enumeration (proptest) and on the paper's and a
+//! FIFA-like setting.
+
+use muster::allocate::{solve, Options, Problem};
+use nalgebra::DMatrix;
+use proptest::prelude::*;
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use std::time::Duration;
+
+/// Independent brute force: every X with 0 ≤ x_ms ≤ a_s, keep the feasible minimum.
+fn enumerate(p: &Problem, q: &DMatrix<f64>, y: &DMatrix<f64>, w: &DMatrix<f64>) -> Option<f64> {
+    let (m_n, s_n) = (p.tasks(), p.species());
+    let n = m_n * s_n;
+    let mut x = vec![0u32; n];
+    let mut best: Option<f64> = None;
+    loop {
+        let xm = DMatrix::from_fn(m_n, s_n, |m, s| x[m * s_n + s]);
+        if p.is_feasible(&xm) {
+            // f computed directly from the definition.
+            let agg = xm.map(|v| v as f64) * q;
+            let f: f64 = (0..m_n)
+                .flat_map(|m| (0..q.ncols()).map(move |u| (m, u)))
+                .map(|(m, u)| w[(m, u)] * (y[(m, u)] - agg[(m, u)]).powi(2))
+                .sum();
+            best = Some(best.map_or(f, |b: f64| b.min(f)));
+        }
+        let mut k = 0;
+        loop {
+            if k == n {
+                return best;
+            }
+            if x[k] < p.available[k % s_n] {
+                x[k] += 1;
+                break;
+            }
+            x[k] = 0;
+            k += 1;
+        }
+    }
+}
+
+/// (q, available, y_star, weights, assign_all, task_size)
+type Instance = (
+    DMatrix<f64>,
+    Vec<u32>,
+    DMatrix<f64>,
+    DMatrix<f64>,
+    bool,
+    Option<Vec<(u32, u32)>>,
+);
+
+fn instance() -> impl Strategy<Value = Instance> {
+    (1usize..=3, 1usize..=3, 1usize..=3).prop_flat_map(|(m, s, u)| {
+        (
+            prop::collection::vec(0.0f64..10.0, s * u),
+            prop::collection::vec(0u32..=3, s),
+            prop::collection::vec(0.0f64..20.0, m * u),
+            prop::collection::vec(prop_oneof![Just(0.0), 0.0f64..2.0], m * u),
+            any::<bool>(),
+            prop::option::of(prop::collection::vec((0u32..=2, 0u32..=3), m)),
+        )
+            .prop_map(move |(qv, a, yv, wv, all, ts)| {
+                let ts = ts.map(|v| v.into_iter().map(|(lo, d)| (lo, lo + d)).collect());
+                (
+                    DMatrix::from_row_slice(s, u, &qv),
+                    a,
+                    DMatrix::from_row_slice(m, u, &yv),
+                    DMatrix::from_row_slice(m, u, &wv),
+                    all,
+                    ts,
+                )
+            })
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 300, ..ProptestConfig::default() })]
+    #[test]
+    fn exact_equals_enumeration_and_fast_is_feasible((q, a, y, w, all, ts) in instance()) {
+        let p = match Problem::new(&q, a.clone(), all, ts.clone(), &y, &w) {
+            Ok(p) => p,
+            Err(e) => {
+                // Only the aggregate infeasibility checks may refuse; enumeration agrees.
+                prop_assert_eq!(e.kind(), "infeasible");
+                return Ok(());
+            }
+        };
+        let truth = enumerate(&p, &q, &y, &w);
+        let opts = Options { time_limit: Duration::from_secs(20), ..Options::default() };
+        match truth {
+            None => prop_assert!(solve(&p, &opts).is_err()),
+            Some(f) => {
+                let sol = solve(&p, &opts).unwrap();
+                prop_assert!(p.is_feasible(&sol.x));
+                prop_assert!(sol.optimal);
+                let tol = 1e-7 * (1.0 + f.abs());
+                prop_assert!((sol.objective - f).abs() <= tol, "bnb {} vs enumeration {}", sol.objective, f);
+                prop_assert!(sol.lower_bound <= f + tol);
+                let fast = solve(&p, &Options { exact: false, ..opts }).unwrap();
+                prop_assert!(p.is_feasible(&fast.x));
+                prop_assert!(fast.objective >= f - tol);
+                prop_assert!(fast.lower_bound <= f + tol, "fast lb {} above optimum {}", fast.lower_bound, f);
+            }
+        }
+    }
+}
+
+/// The paper's setting: 3 tasks, 3 species of 15 agents, traits around μ.
+#[test]
+fn paper_setting_is_solved_to_optimality() {
+    let mu = [[10.0, 5.0, 20.0], [5.0, 20.0, 10.0], [20.0, 10.0, 5.0]];
+    let mut rng = StdRng::seed_from_u64(4);
+    for _ in 0..20 {
+        let q = DMatrix::from_fn(3, 3, |s, u| mu[s][u] * rng.random_range(0.8..1.2));
+        let y = DMatrix::from_fn(3, 3, |_, _| rng.random_range(60.0..160.0));
+        let w = DMatrix::from_fn(3, 3, |_, _| rng.random_range(0.1..1.0));
+        let p = Problem::new(&q, vec![15; 3], false, None, &y, &w).unwrap();
+        let sol = solve(&p, &Options::default()).unwrap();
+        assert!(sol.optimal, "gap {} .. {}", sol.lower_bound, sol.objective);
+        assert!(p.is_feasible(&sol.x));
+        let fast = solve(
+            &p,
+            &Options {
+                exact: false,
+                ..Options::default()
+            },
+        )
+        .unwrap();
+        assert!(fast.objective >= sol.objective - 1e-9);
+    }
+}
+
+/// A FIFA-like setting: 11 players (species with a_s = 1), 4 positions sized 1/4/4/2,
+/// 37 traits, every player assigned; checked against enumeration of all 34,650 line-ups.
+#[test]
+fn fifa_like_setting_matches_enumeration() {
+    let sizes = [1u32, 4, 4, 2];
+    let mut rng = StdRng::seed_from_u64(9);
+    for _ in 0..3 {
+        let q = DMatrix::from_fn(11, 37, |_, _| rng.random_range(0.0..1.0));
+        let y = DMatrix::from_fn(4, 37, |m, _| sizes[m] as f64 * rng.random_range(0.3..0.7));
+        let w = DMatrix::from_fn(4, 37, |_, _| rng.random_range(0.1..1.0));
+        let ts: Vec<(u32, u32)> = sizes.iter().map(|&s| (s, s)).collect();
+        let p = Problem::new(&q, vec![1; 11], true, Some(ts), &y, &w).unwrap();
+        let opts = Options {
+            time_limit: Duration::from_secs(60),
+            ..Options::default()
+        };
+        let sol = solve(&p, &opts).unwrap();
+        assert!(sol.optimal);
+        assert!(p.is_feasible(&sol.x));
+        // Enumerate: position of each player, respecting sizes.
+        let mut best = f64::INFINITY;
+        let mut pos = [0usize; 11];
+        fn rec(i: usize, pos: &mut [usize; 11], left: &mut [u32; 4], p: &Problem, best: &mut f64) {
+            if i == 11 {
+                let x = DMatrix::from_fn(4, 11, |m, s| (pos[s] == m) as u32);
+                *best = best.min(p.objective(&x));
+                return;
+            }
+            for m in 0..4 {
+                if left[m] > 0 {
+                    left[m] -= 1;
+                    pos[i] = m;
+                    rec(i + 1, pos, left, p, best);
+                    left[m] += 1;
+                }
+            }
+        }
+        rec(0, &mut pos, &mut sizes.clone(), &p, &mut best);
+        assert!(
+            (sol.objective - best).abs() <= 1e-9 * (1.0 + best),
+            "{} vs {best}",
+            sol.objective
+        );
+    }
+}
+
+#[test]
+fn infeasible_and_invalid_requests_are_refused() {
+    let q = DMatrix::from_row_slice(1, 1, &[1.0]);
+    let y = DMatrix::from_row_slice(2, 1, &[1.0, 1.0]);
+    let w = DMatrix::from_row_slice(2, 1, &[1.0, 1.0]);
+    let e = Problem::new(&q, vec![3], false, Some(vec![(2, 2), (2, 2)]), &y, &w).unwrap_err();
+    assert_eq!(e.kind(), "infeasible");
+    let e = Problem::new(&q, vec![5], true, Some(vec![(0, 2), (0, 2)]), &y, &w).unwrap_err();
+    assert_eq!(e.kind(), "infeasible");
+    let e = Problem::new(&q, vec![5, 1], false, None, &y, &w).unwrap_err();
+    assert_eq!(e.kind(), "dimension_mismatch");
+    let bad_w = DMatrix::from_row_slice(2, 1, &[1.0, -1.0]);
+    assert!(Problem::new(&q, vec![5], false, None, &y, &bad_w).is_err());
+    let nan_q = DMatrix::from_row_slice(1, 1, &[f64::NAN]);
+    assert!(Problem::new(&nan_q, vec![5], false, None, &y, &w).is_err());
+}
