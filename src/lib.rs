@@ -22,6 +22,7 @@ pub mod matrix;
 pub mod model;
 pub mod plot;
 pub mod stats;
+pub mod wire;
 
 pub use demo::Demonstration;
 pub use error::{Error, Result};

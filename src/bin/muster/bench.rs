@@ -23,6 +23,19 @@ pub enum Bench {
         #[arg(long, default_value_t = 7)]
         repeats: usize,
     },
+    /// Solve times of the allocator: (a) the paper's setting, (b) a FIFA-like line-up,
+    /// (c) a large fleet (M=10, S=50, U=40, a_s in 1..=20), and growth with S and U.
+    Allocate {
+        /// Instances per setting.
+        #[arg(long, default_value_t = 200)]
+        instances: usize,
+        /// Instances of the large fleet.
+        #[arg(long, default_value_t = 10)]
+        large: usize,
+        /// Time limit per solve, ms.
+        #[arg(long, default_value_t = 1000)]
+        time_limit_ms: u64,
+    },
 }
 
 pub fn run(b: Bench) -> Result<()> {
@@ -32,6 +45,11 @@ pub fn run(b: Bench) -> Result<()> {
             file_demos,
             repeats,
         } => infer(demos, file_demos, repeats),
+        Bench::Allocate {
+            instances,
+            large,
+            time_limit_ms,
+        } => allocate(instances, large, time_limit_ms),
     }
 }
 
@@ -154,5 +172,139 @@ fn infer(n: usize, file_n: usize, repeats: usize) -> Result<()> {
         p / 1e6,
         100.0 * r / p
     );
+    Ok(())
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
+    sorted[i]
+}
+
+struct Setting {
+    q: DMatrix<f64>,
+    available: Vec<u32>,
+    assign_all: bool,
+    task_size: Option<Vec<(u32, u32)>>,
+    y: DMatrix<f64>,
+    w: DMatrix<f64>,
+}
+
+fn paper_setting(rng: &mut StdRng) -> Setting {
+    let mu = [[10.0, 5.0, 20.0], [5.0, 20.0, 10.0], [20.0, 10.0, 5.0]];
+    let q = DMatrix::from_fn(3, 3, |s, u| mu[s][u] * rng.random_range(0.8..1.2));
+    Setting {
+        q,
+        available: vec![15; 3],
+        assign_all: false,
+        task_size: None,
+        y: DMatrix::from_fn(3, 3, |_, _| rng.random_range(60.0..160.0)),
+        w: DMatrix::from_fn(3, 3, |_, _| rng.random_range(0.1..1.0)),
+    }
+}
+
+fn fifa_setting(rng: &mut StdRng) -> Setting {
+    let sizes = [1u32, 4, 4, 2];
+    Setting {
+        q: DMatrix::from_fn(11, 37, |_, _| rng.random_range(0.0..1.0)),
+        available: vec![1; 11],
+        assign_all: true,
+        task_size: Some(sizes.iter().map(|&s| (s, s)).collect()),
+        y: DMatrix::from_fn(4, 37, |m, _| sizes[m] as f64 * rng.random_range(0.3..0.7)),
+        w: DMatrix::from_fn(4, 37, |_, _| rng.random_range(0.1..1.0)),
+    }
+}
+
+fn fleet_setting(rng: &mut StdRng, m: usize, s: usize, u: usize) -> Setting {
+    let available: Vec<u32> = (0..s).map(|_| rng.random_range(1..=20)).collect();
+    let q = DMatrix::from_fn(s, u, |_, _| rng.random_range(0.0..10.0));
+    // A target that a random split of the fleet reaches roughly.
+    let total: f64 = available.iter().map(|&a| a as f64).sum();
+    let y = DMatrix::from_fn(m, u, |_, j| {
+        let col: f64 = (0..s).map(|i| available[i] as f64 * q[(i, j)]).sum();
+        col / m as f64 * rng.random_range(0.5..1.0) * total / total
+    });
+    Setting {
+        q,
+        available,
+        assign_all: false,
+        task_size: None,
+        y,
+        w: DMatrix::from_fn(m, u, |_, _| rng.random_range(0.1..1.0)),
+    }
+}
+
+fn run_setting(
+    name: &str,
+    n: usize,
+    opts: &muster::allocate::Options,
+    mut make: impl FnMut(&mut StdRng) -> Setting,
+) -> Result<()> {
+    let mut rng = StdRng::seed_from_u64(42);
+    let mut times = Vec::new();
+    let (mut optimal, mut worst_gap, mut nodes) = (0usize, 0.0f64, Vec::new());
+    for _ in 0..n {
+        let st = make(&mut rng);
+        let p = muster::allocate::Problem::new(
+            &st.q,
+            st.available,
+            st.assign_all,
+            st.task_size,
+            &st.y,
+            &st.w,
+        )?;
+        let t = Instant::now();
+        let sol = muster::allocate::solve(&p, opts)?;
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+        optimal += sol.optimal as usize;
+        nodes.push(sol.nodes as f64);
+        let gap = (sol.objective - sol.lower_bound) / sol.objective.abs().max(1e-12);
+        worst_gap = worst_gap.max(gap);
+    }
+    times.sort_by(|a, b| a.total_cmp(b));
+    nodes.sort_by(|a, b| a.total_cmp(b));
+    println!(
+        "{name:<34} n={n:<4} median {:>9.3} ms  p99 {:>9.3} ms  optimal {optimal}/{n}  worst gap {worst_gap:.2e}  median nodes {}",
+        median(times.clone()),
+        percentile(&times, 0.99),
+        median(nodes)
+    );
+    Ok(())
+}
+
+fn allocate(n: usize, large: usize, time_limit_ms: u64) -> Result<()> {
+    let exact = muster::allocate::Options {
+        time_limit: std::time::Duration::from_millis(time_limit_ms),
+        ..Default::default()
+    };
+    let fast = muster::allocate::Options {
+        exact: false,
+        ..exact
+    };
+    run_setting("(a) paper 3x3x3, a=15, exact", n, &exact, paper_setting)?;
+    run_setting("(a) paper 3x3x3, a=15, fast", n, &fast, paper_setting)?;
+    run_setting("(b) FIFA-like 4x11x37, exact", n, &exact, fifa_setting)?;
+    run_setting("(b) FIFA-like 4x11x37, fast", n, &fast, fifa_setting)?;
+    run_setting("(c) fleet M=10 S=50 U=40, exact", large, &exact, |r| {
+        fleet_setting(r, 10, 50, 40)
+    })?;
+    run_setting("(c) fleet M=10 S=50 U=40, fast", large, &fast, |r| {
+        fleet_setting(r, 10, 50, 40)
+    })?;
+    for s in [5, 10, 20, 40] {
+        run_setting(
+            &format!("growth M=5 S={s} U=10, exact"),
+            large,
+            &exact,
+            |r| fleet_setting(r, 5, s, 10),
+        )?;
+    }
+    for u in [5, 10, 20, 40] {
+        run_setting(
+            &format!("growth M=5 S=10 U={u}, exact"),
+            large,
+            &exact,
+            |r| fleet_setting(r, 5, 10, u),
+        )?;
+    }
     Ok(())
 }

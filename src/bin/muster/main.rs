@@ -1,5 +1,6 @@
 //! `muster`: learn an expert's trait preferences from demonstrations and allocate teams.
 
+mod allocate;
 mod bench;
 mod learn;
 
@@ -19,6 +20,8 @@ struct Cli {
 enum Command {
     /// Learn a model (target Ŷ* and trait weights W) from demonstrations in JSON Lines.
     Learn(learn::Args),
+    /// Allocate teams to tasks with a learned model (or a given target and weights).
+    Allocate(allocate::Args),
     /// Measure throughput of the library's hot paths and print the figures.
     #[command(subcommand)]
     Bench(bench::Bench),
@@ -35,6 +38,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Learn(a) => learn::run(a),
+        Command::Allocate(a) => allocate::run(a),
         Command::Bench(b) => bench::run(b),
     };
     match result {
