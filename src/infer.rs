@@ -183,18 +183,31 @@ fn merge_block(w: f64, mean: &mut f64, m2: &mut f64, values: &[f64]) {
     merge_moments(w, mean, m2, wb, mb, m2b);
 }
 
-/// Aggregations Y_i = X_i Q_i of a block of flat demonstrations into the cell-major buffer
-/// `ys[(m·U + u)·b + i]`, for a trait count known at compile time (kept in registers).
-fn aggregate_block<const U: usize>(
+/// Y = X Q of one flat demonstration with `s_n` species into `y` (row-major M×U).
+fn aggregate_one(s_n: usize, q: &[f64], x: &[u32], m_n: usize, u_n: usize, y: &mut [f64]) {
+    for m in 0..m_n {
+        for u in 0..u_n {
+            y[m * u_n + u] = (0..s_n)
+                .map(|s| x[m * s_n + s] as f64 * q[s * u_n + u])
+                .sum();
+        }
+    }
+}
+
+/// For a block of flat demonstrations, accumulate per cell `Σ(y − K)` and `Σ(y − K)²` of
+/// the aggregations `Y_i = X_i Q_i`, for a trait count known at compile time (the
+/// aggregation of one task row stays in registers).
+fn shifted_sums<const U: usize>(
     species: &[u32],
     q: &[f64],
     x: &[u32],
     m_n: usize,
-    ys: &mut [f64],
+    shift: &[f64],
+    sums: &mut [f64],
+    squares: &mut [f64],
 ) {
-    let b = species.len();
     let (mut qi, mut xi) = (0, 0);
-    for (i, &s_n) in species.iter().enumerate() {
+    for &s_n in species {
         let s_n = s_n as usize;
         let qd = &q[qi..qi + s_n * U];
         for m in 0..m_n {
@@ -206,8 +219,11 @@ fn aggregate_block<const U: usize>(
                     y[u] += c * qrow[u];
                 }
             }
-            for (u, &yv) in y.iter().enumerate() {
-                ys[(m * U + u) * b + i] = yv;
+            for u in 0..U {
+                let k = m * U + u;
+                let d = y[u] - shift[k];
+                sums[k] += d;
+                squares[k] += d * d;
             }
         }
         qi += s_n * U;
@@ -215,32 +231,34 @@ fn aggregate_block<const U: usize>(
     }
 }
 
-/// [`aggregate_block`] for any trait count.
-fn aggregate_block_dyn(
+/// [`shifted_sums`] for any trait count.
+#[allow(clippy::too_many_arguments)]
+fn shifted_sums_dyn(
     species: &[u32],
     q: &[f64],
     x: &[u32],
     m_n: usize,
     u_n: usize,
-    ys: &mut [f64],
+    shift: &[f64],
+    sums: &mut [f64],
+    squares: &mut [f64],
 ) {
-    let b = species.len();
     let (mut qi, mut xi) = (0, 0);
-    for (i, &s_n) in species.iter().enumerate() {
+    let mut y = vec![0.0; m_n * u_n];
+    for &s_n in species {
         let s_n = s_n as usize;
-        let qd = &q[qi..qi + s_n * u_n];
-        for m in 0..m_n {
-            let xm = &x[xi + m * s_n..xi + (m + 1) * s_n];
-            for u in 0..u_n {
-                let y: f64 = qd
-                    .iter()
-                    .skip(u)
-                    .step_by(u_n)
-                    .zip(xm)
-                    .map(|(&q, &c)| c as f64 * q)
-                    .sum();
-                ys[(m * u_n + u) * b + i] = y;
-            }
+        aggregate_one(
+            s_n,
+            &q[qi..qi + s_n * u_n],
+            &x[xi..xi + m_n * s_n],
+            m_n,
+            u_n,
+            &mut y,
+        );
+        for k in 0..m_n * u_n {
+            let d = y[k] - shift[k];
+            sums[k] += d;
+            squares[k] += d * d;
         }
         qi += s_n * u_n;
         xi += m_n * s_n;
@@ -533,48 +551,90 @@ impl Accumulator {
             self.init(m_n, u_n);
         }
         let (species, q, x) = batch.parts();
-        let mut qo = 0;
-        let mut xo = 0;
-        let mut ys = vec![0.0; m_n * u_n * BLOCK.min(species.len())];
-        let mut qt = Vec::new();
+        let cells = m_n * u_n;
+        let (mut qo, mut xo) = (0, 0);
+        let mut shift = vec![0.0; cells];
+        let mut sums = vec![0.0; cells];
+        let mut squares = vec![0.0; cells];
+        let mut q_shift = vec![0.0; u_n];
         for block in species.chunks(BLOCK) {
             let b = block.len();
             let rows: usize = block.iter().map(|&s| s as usize).sum();
             let qb = &q[qo..qo + rows * u_n];
-            let (q_step, x_step) = (rows * u_n, rows * m_n);
-            let xb = &x[xo..xo + x_step];
-            let ys = &mut ys[..m_n * u_n * b];
-            match u_n {
-                1 => aggregate_block::<1>(block, qb, xb, m_n, ys),
-                2 => aggregate_block::<2>(block, qb, xb, m_n, ys),
-                3 => aggregate_block::<3>(block, qb, xb, m_n, ys),
-                4 => aggregate_block::<4>(block, qb, xb, m_n, ys),
-                _ => aggregate_block_dyn(block, qb, xb, m_n, u_n, ys),
+            let xb = &x[xo..xo + rows * m_n];
+            // Shifted sums: with K close to the mean, Σ(y−K) and Σ(y−K)² give the block's
+            // mean and squared deviations without cancellation. K is the running mean, or
+            // the block's first values when nothing has been seen yet.
+            if self.y_weight > 0.0 {
+                shift.copy_from_slice(&self.y_mean);
+                q_shift.copy_from_slice(&self.q_mean);
+            } else {
+                aggregate_one(block[0] as usize, qb, xb, m_n, u_n, &mut shift);
+                q_shift.copy_from_slice(&qb[..u_n]);
             }
-            for k in 0..m_n * u_n {
-                merge_block(
+            sums.iter_mut().for_each(|v| *v = 0.0);
+            squares.iter_mut().for_each(|v| *v = 0.0);
+            match u_n {
+                1 => shifted_sums::<1>(block, qb, xb, m_n, &shift, &mut sums, &mut squares),
+                2 => shifted_sums::<2>(block, qb, xb, m_n, &shift, &mut sums, &mut squares),
+                3 => shifted_sums::<3>(block, qb, xb, m_n, &shift, &mut sums, &mut squares),
+                4 => shifted_sums::<4>(block, qb, xb, m_n, &shift, &mut sums, &mut squares),
+                _ => shifted_sums_dyn(block, qb, xb, m_n, u_n, &shift, &mut sums, &mut squares),
+            }
+            let wb = b as f64;
+            for k in 0..cells {
+                let mb = shift[k] + sums[k] / wb;
+                let m2b = (squares[k] - sums[k] * sums[k] / wb).max(0.0);
+                merge_moments(
                     self.y_weight,
                     &mut self.y_mean[k],
                     &mut self.y_m2[k],
-                    &ys[k * b..(k + 1) * b],
+                    wb,
+                    mb,
+                    m2b,
                 );
             }
-            // Transpose the block's species rows to trait-major for the two-pass sums.
-            qt.resize(rows * u_n, 0.0);
-            for (r, row) in qb.chunks_exact(u_n).enumerate() {
-                for (u, &v) in row.iter().enumerate() {
-                    qt[u * rows + r] = v;
+            // Species rows: shifted sums per trait (stack buffers for up to 64 traits).
+            let mut qs = [0.0f64; 64];
+            let mut qq = [0.0f64; 64];
+            if u_n <= 64 {
+                for row in qb.chunks_exact(u_n) {
+                    for u in 0..u_n {
+                        let d = row[u] - q_shift[u];
+                        qs[u] += d;
+                        qq[u] += d * d;
+                    }
                 }
             }
+            let rb = rows as f64;
             for u in 0..u_n {
-                let (mean, m2) = (&mut self.q_mean[u], &mut self.q_m2[u]);
-                merge_block(self.q_weight, mean, m2, &qt[u * rows..(u + 1) * rows]);
+                let (sum, sq) = if u_n <= 64 {
+                    (qs[u], qq[u])
+                } else {
+                    let mut acc = (0.0, 0.0);
+                    for row in qb.chunks_exact(u_n) {
+                        let d = row[u] - q_shift[u];
+                        acc.0 += d;
+                        acc.1 += d * d;
+                    }
+                    acc
+                };
+                let mb = q_shift[u] + sum / rb;
+                let m2b = (sq - sum * sum / rb).max(0.0);
+                merge_moments(
+                    self.q_weight,
+                    &mut self.q_mean[u],
+                    &mut self.q_m2[u],
+                    rb,
+                    mb,
+                    m2b,
+                );
             }
-            self.y_weight += b as f64;
-            self.q_weight += rows as f64;
+            self.y_weight += wb;
+            self.q_weight += rb;
             self.demonstrations += b as u64;
-            qo += q_step;
-            xo += x_step;
+            qo += rows * u_n;
+            xo += rows * m_n;
         }
         Ok(())
     }

@@ -193,3 +193,22 @@ fn infeasible_and_invalid_requests_are_refused() {
     let nan_q = DMatrix::from_row_slice(1, 1, &[f64::NAN]);
     assert!(Problem::new(&nan_q, vec![5], false, None, &y, &w).is_err());
 }
+
+#[test]
+fn relaxation_dump_replays_to_the_same_solution() {
+    use muster::allocate::relax::{self, Relaxation};
+    let q = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 3.0, 0.5]);
+    let y = DMatrix::from_row_slice(2, 2, &[4.0, 3.0, 5.0, 2.0]);
+    let w = DMatrix::from_row_slice(2, 2, &[1.0, 0.5, 0.2, 1.0]);
+    let p = Problem::new(&q, vec![3, 2], true, Some(vec![(1, 4), (0, 4)]), &y, &w).unwrap();
+    let direct = relax::solve(&p).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let path = Relaxation::of(&p).dump_to(dir.path()).unwrap();
+    let (x, _) = Relaxation::load(&path).unwrap().solve().unwrap();
+    for (a, b) in x.iter().zip(&direct.x) {
+        assert!((a.max(0.0) - b).abs() < 1e-9);
+    }
+    // The relaxation is a lower bound of the integer optimum.
+    let sol = solve(&p, &Options::default()).unwrap();
+    assert!(direct.objective <= sol.objective + 1e-7);
+}

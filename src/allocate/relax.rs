@@ -118,8 +118,14 @@ impl Relaxation {
         }
     }
 
-    /// Solve with clarabel; returns the primal point and the row duals `z`.
+    /// Solve with clarabel; returns the primal point and the row duals `z`. Tries fast
+    /// settings (moderate tolerances, no equilibration) first and clarabel's defaults if
+    /// those fail.
     pub fn solve(&self) -> std::result::Result<(Vec<f64>, Vec<f64>), String> {
+        self.solve_with(false).or_else(|_| self.solve_with(true))
+    }
+
+    fn solve_with(&self, robust: bool) -> std::result::Result<(Vec<f64>, Vec<f64>), String> {
         let n = self.n;
         let rows = self.b.len();
         let unzip = |t: &[(usize, usize, f64)]| {
@@ -139,8 +145,18 @@ impl Relaxation {
         if rows > self.zero_rows {
             cones.push(SupportedConeT::NonnegativeConeT(rows - self.zero_rows));
         }
-        let settings = DefaultSettingsBuilder::default()
-            .verbose(false)
+        // Moderate accuracy: the allocator needs the relaxed point to round and the prices
+        // for its bounds, whose validity does not depend on the relaxation's accuracy.
+        let mut builder = DefaultSettingsBuilder::default();
+        builder.verbose(false);
+        if !robust {
+            builder
+                .tol_gap_abs(1e-7)
+                .tol_gap_rel(1e-7)
+                .tol_feas(1e-7)
+                .equilibrate_enable(false);
+        }
+        let settings = builder
             .build()
             .map_err(|e| format!("clarabel settings: {e:?}"))?;
         let mut solver = DefaultSolver::new(&pm, &self.q, &am, &self.b, &cones, settings)
@@ -154,11 +170,17 @@ impl Relaxation {
         }
     }
 
-    /// Write this relaxation as JSON for replay; returns the file written.
+    /// Write this relaxation as JSON for replay into `$MUSTER_DUMP_DIR` (default: the
+    /// temp dir); returns the file written.
     pub fn dump(&self) -> Result<std::path::PathBuf> {
         let dir = std::env::var_os("MUSTER_DUMP_DIR")
             .map(std::path::PathBuf::from)
             .unwrap_or_else(std::env::temp_dir);
+        self.dump_to(&dir)
+    }
+
+    /// Write this relaxation as JSON into `dir`; returns the file written.
+    pub fn dump_to(&self, dir: &std::path::Path) -> Result<std::path::PathBuf> {
         let stamp = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .map(|d| d.as_nanos())
@@ -171,6 +193,13 @@ impl Relaxation {
         std::fs::write(&path, text)
             .map_err(|e| Error::io(format!("dumping relaxation to {}", path.display()), e))?;
         Ok(path)
+    }
+
+    /// Read a dumped relaxation.
+    pub fn load(path: &std::path::Path) -> Result<Relaxation> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| Error::io(format!("reading {}", path.display()), e))?;
+        serde_json::from_str(&text).map_err(crate::demo::json_error)
     }
 }
 

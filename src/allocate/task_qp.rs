@@ -162,10 +162,11 @@ impl TaskQp {
     }
 
     /// The exact minimum of φ over the *integer* points of the box with `lo ≤ Σx ≤ hi`,
-    /// by enumeration with O(S) incremental updates per point, when the box holds at most
-    /// [`ENUMERATION_LIMIT`] points. This is a valid (and stronger) bound for the integer
-    /// problem, and its minimizer is integral. `None` when the box is too large or no
-    /// point meets the size.
+    /// when the box holds at most [`ENUMERATION_LIMIT`] points: a depth-first enumeration
+    /// that skips partial points whose size can no longer reach `[lo, hi]`, with O(S)
+    /// incremental updates of φ per step. This is a valid (and stronger) bound for the
+    /// integer problem, and its minimizer is integral. `None` when the box is too large or
+    /// no point meets the size.
     fn enumerate(&self, l: &[u32], u: &[u32], lo: u32, hi: u32) -> Option<TaskBound> {
         let s_n = self.s_n;
         let mut count: u64 = 1;
@@ -175,44 +176,47 @@ impl TaskQp {
                 return None;
             }
         }
-        let mut x: Vec<f64> = l.iter().map(|&v| v as f64).collect();
-        let mut hx = matvec(&self.h, &x, s_n);
-        let mut f = self.value(&x, &hx);
-        let mut sum: u64 = l.iter().map(|&v| v as u64).sum();
-        let (lo, hi) = (lo as u64, hi as u64);
-        let mut best: Option<(f64, Vec<f64>)> = None;
-        loop {
-            if sum >= lo && sum <= hi && best.as_ref().is_none_or(|b| f < b.0) {
-                best = Some((f, x.clone()));
-            }
-            // Odometer step.
-            let mut k = 0;
-            loop {
-                if k == s_n {
-                    let (bound, x) = best?;
-                    return Some(TaskBound { bound, x });
-                }
-                let (delta, next) = if (x[k] as u32) < u[k] {
-                    (1.0, x[k] + 1.0)
-                } else {
-                    (l[k] as f64 - u[k] as f64, l[k] as f64)
-                };
-                if delta != 0.0 {
-                    f += delta * delta * self.h[k * s_n + k]
-                        + 2.0 * delta * hx[k]
-                        + delta * self.b[k];
-                    for i in 0..s_n {
-                        hx[i] += delta * self.h[i * s_n + k];
-                    }
-                    x[k] = next;
-                    sum = (sum as i64 + delta as i64) as u64;
-                }
-                if delta > 0.0 {
-                    break;
-                }
-                k += 1;
-            }
+        // Suffix sums of the bounds: what coordinates k.. can still add.
+        let mut min_rest = vec![0u64; s_n + 1];
+        let mut max_rest = vec![0u64; s_n + 1];
+        for k in (0..s_n).rev() {
+            min_rest[k] = min_rest[k + 1] + l[k] as u64;
+            max_rest[k] = max_rest[k + 1] + u[k] as u64;
         }
+        let mut st = Enum {
+            qp: self,
+            l,
+            u,
+            lo: lo as u64,
+            hi: hi as u64,
+            min_rest,
+            max_rest,
+            x: l.iter().map(|&v| v as f64).collect(),
+            hx: Vec::new(),
+            f: 0.0,
+            best: None,
+        };
+        st.hx = matvec(&self.h, &st.x, s_n);
+        st.f = self.value(&st.x, &st.hx);
+        st.visit(0, 0);
+        let (_, x) = st.best?;
+        // Re-evaluate the minimizer from scratch (the walk's running value drifts by
+        // rounding) and keep a margin of that drift's size, so the bound stays valid.
+        let hx = matvec(&self.h, &x, s_n);
+        let exact = self.value(&x, &hx);
+        let bound = exact - 1e-13 * (1.0 + exact.abs() + self.c.abs());
+        Some(TaskBound { bound, x })
+    }
+
+    /// Change coordinate k of (x, Hx, φ) by δ.
+    #[inline]
+    fn shift(&self, k: usize, delta: f64, x: &mut [f64], hx: &mut [f64], f: &mut f64) {
+        let s_n = self.s_n;
+        *f += delta * delta * self.h[k * s_n + k] + 2.0 * delta * hx[k] + delta * self.b[k];
+        for i in 0..s_n {
+            hx[i] += delta * self.h[i * s_n + k];
+        }
+        x[k] += delta;
     }
 
     /// `φ(x) + min_{y∈P} ∇φ(x)ᵀ(y − x)`.
@@ -283,6 +287,69 @@ impl TaskQp {
         let hxp = matvec(&self.h, &xp, s_n);
         let fp = self.value(&xp, &hxp);
         Some((xp, hxp, fp))
+    }
+}
+
+/// State of [`TaskQp::enumerate`]'s depth-first walk.
+struct Enum<'a> {
+    qp: &'a TaskQp,
+    l: &'a [u32],
+    u: &'a [u32],
+    lo: u64,
+    hi: u64,
+    min_rest: Vec<u64>,
+    max_rest: Vec<u64>,
+    x: Vec<f64>,
+    hx: Vec<f64>,
+    f: f64,
+    best: Option<(f64, Vec<f64>)>,
+}
+
+impl Enum<'_> {
+    /// Coordinates < k are set, summing to `sum`; coordinates ≥ k are at their lower bounds.
+    fn visit(&mut self, k: usize, sum: u64) {
+        if k == self.l.len() {
+            if sum >= self.lo && sum <= self.hi && self.best.as_ref().is_none_or(|b| self.f < b.0) {
+                self.best = Some((self.f, self.x.clone()));
+            }
+            return;
+        }
+        let (lk, uk) = (self.l[k] as u64, self.u[k] as u64);
+        let rest_min = self.min_rest[k + 1];
+        let rest_max = self.max_rest[k + 1];
+        let mut v = lk;
+        // Skip values too small to reach lo with the rest at their maxima.
+        if sum + v + rest_max < self.lo {
+            let jump = self.lo - (sum + rest_max);
+            if jump > uk {
+                return;
+            }
+            self.qp
+                .shift(k, (jump - v) as f64, &mut self.x, &mut self.hx, &mut self.f);
+            v = jump;
+        }
+        loop {
+            if sum + v + rest_min > self.hi {
+                break;
+            }
+            self.visit(k + 1, sum + v);
+            if v == uk {
+                break;
+            }
+            self.qp
+                .shift(k, 1.0, &mut self.x, &mut self.hx, &mut self.f);
+            v += 1;
+        }
+        // Back to the lower bound.
+        if v != lk {
+            self.qp.shift(
+                k,
+                lk as f64 - v as f64,
+                &mut self.x,
+                &mut self.hx,
+                &mut self.f,
+            );
+        }
     }
 }
 
