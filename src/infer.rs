@@ -28,6 +28,9 @@
 //! variances are then the weighted ones (population form, `Σw(x−x̄)²/Σw`); the species rows
 //! of one demonstration share its weight.
 
+// Index loops mirror the formulas (cells k = m·U + u).
+#![allow(clippy::needless_range_loop)]
+
 use crate::demo::{Batch, Demonstration};
 use crate::error::{Error, Result};
 use nalgebra::DMatrix;
