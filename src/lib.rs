@@ -16,11 +16,13 @@
 pub mod allocate;
 pub mod demo;
 pub mod error;
+pub mod experiment;
 pub mod fifa;
 pub mod infer;
 pub mod matrix;
 pub mod model;
 pub mod plot;
+pub mod sim;
 pub mod stats;
 pub mod wire;
 

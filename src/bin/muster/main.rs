@@ -2,7 +2,9 @@
 
 mod allocate;
 mod bench;
+mod experiment;
 mod learn;
+mod simulate;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -22,6 +24,11 @@ enum Command {
     Learn(learn::Args),
     /// Allocate teams to tasks with a learned model (or a given target and weights).
     Allocate(allocate::Args),
+    /// Write demonstrations of the paper's simulated expert (JSON Lines).
+    Simulate(simulate::Args),
+    /// Reproduce the paper's studies, writing report.md, results.json and plots.
+    #[command(subcommand)]
+    Experiment(experiment::Experiment),
     /// Measure throughput of the library's hot paths and print the figures.
     #[command(subcommand)]
     Bench(bench::Bench),
@@ -39,6 +46,8 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Learn(a) => learn::run(a),
         Command::Allocate(a) => allocate::run(a),
+        Command::Experiment(e) => experiment::run(e),
+        Command::Simulate(a) => simulate::run(a),
         Command::Bench(b) => bench::run(b),
     };
     match result {

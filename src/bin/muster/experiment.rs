@@ -1,0 +1,170 @@
+//! `muster experiment`: reproduce the paper's studies and write reports.
+
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use muster::experiment::fifa;
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+#[derive(clap::Subcommand)]
+pub enum Experiment {
+    /// The numerical study: ordering accuracy against N and allocation quality per W*
+    /// scenario (report, results, plots).
+    Paper {
+        /// Output directory.
+        #[arg(long, default_value = "out/paper")]
+        out: PathBuf,
+        /// Repetitions per scenario.
+        #[arg(long, default_value_t = 20)]
+        repetitions: usize,
+        /// Largest number of demonstrations.
+        #[arg(long, default_value_t = 1000)]
+        demos: usize,
+        /// Step between the N at which accuracy is measured.
+        #[arg(long, default_value_t = 100)]
+        step: usize,
+        /// Test teams for allocation quality.
+        #[arg(long, default_value_t = 100)]
+        test_teams: usize,
+        /// Scenarios (comma separated): single, unique, equal, close.
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "single,unique,equal,close"
+        )]
+        scenarios: Vec<String>,
+        /// Base seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// The FIFA 20 study: learn from line-ups, place held-out players (report, results, plots).
+    Fifa {
+        /// players_20.csv of the FIFA 20 data set.
+        #[arg(long, default_value = "../shared/data/fifa20/players_20.csv")]
+        data: PathBuf,
+        /// Output directory.
+        #[arg(long, default_value = "out/fifa")]
+        out: PathBuf,
+        /// Cross-validation folds (grouped by nationality).
+        #[arg(long, default_value_t = 4)]
+        folds: usize,
+        /// Training line-ups per fold.
+        #[arg(long, default_value_t = 1000)]
+        train: usize,
+        /// Test line-ups per fold.
+        #[arg(long, default_value_t = 100)]
+        test: usize,
+        /// Values of k for top-k pruning (comma separated); default 1..=37.
+        #[arg(long, value_delimiter = ',')]
+        top_k: Option<Vec<usize>>,
+        /// Seed of folds and line-up draws.
+        #[arg(long, default_value_t = 20)]
+        seed: u64,
+    },
+}
+
+pub fn progress_bar(total: u64, what: &str) -> ProgressBar {
+    if !std::io::stderr().is_terminal() {
+        return ProgressBar::hidden();
+    }
+    let b = ProgressBar::new(total);
+    b.set_style(
+        ProgressStyle::with_template(&format!("{what} {{bar:40}} {{pos}}/{{len}} ({{eta}})"))
+            .expect("valid template"),
+    );
+    b
+}
+
+pub fn run(e: Experiment) -> Result<()> {
+    match e {
+        Experiment::Paper {
+            out,
+            repetitions,
+            demos,
+            step,
+            test_teams,
+            scenarios,
+            seed,
+        } => {
+            use muster::experiment::paper;
+            let cfg = paper::Config {
+                scenarios,
+                repetitions,
+                n_max: demos,
+                step,
+                test_teams,
+                seed,
+            };
+            let bar = progress_bar(paper::work(&cfg) as u64, "demonstrations");
+            let results = paper::run(&cfg, &|| bar.inc(1))?;
+            bar.finish_and_clear();
+            paper::write(&results, &out)?;
+            for s in &results.scenarios {
+                let acc: Vec<String> = s
+                    .accuracy
+                    .iter()
+                    .map(|(n, a)| format!("{n}:{:.0}%", 100.0 * a))
+                    .collect();
+                println!("{:<8} ordering accuracy {}", s.scenario, acc.join(" "));
+                let err: Vec<String> = results
+                    .methods
+                    .iter()
+                    .zip(&s.errors)
+                    .map(|(m, e)| {
+                        let all: Vec<f64> = e.iter().flatten().copied().collect();
+                        format!("{m} {:.4}", muster::experiment::mean(&all))
+                    })
+                    .collect();
+                println!("{:<8} mean weighted error: {}", "", err.join(", "));
+            }
+            println!("report: {}", out.join("report.md").display());
+            Ok(())
+        }
+        Experiment::Fifa {
+            data,
+            out,
+            folds,
+            train,
+            test,
+            top_k,
+            seed,
+        } => {
+            let ds = muster::fifa::Dataset::load(&data)
+                .with_context(|| format!("loading {}", data.display()))?;
+            let cfg = fifa::Config {
+                folds,
+                train_lineups: train,
+                test_lineups: test,
+                top_k: top_k.unwrap_or_else(|| (1..=muster::fifa::NUM_TRAITS).collect()),
+                seed,
+                ..fifa::Config::default()
+            };
+            let bar = progress_bar((folds * test) as u64, "test line-ups");
+            let results = fifa::run(&ds, &cfg, |done, _| bar.set_position(done as u64))?;
+            bar.finish_and_clear();
+            fifa::write(&results, &out)?;
+            for v in &results.methods {
+                println!(
+                    "{:<22} {:.2} of 11 correct ({:.1}%), {:.3} x baseline, {:.2} ms per allocation",
+                    v.name,
+                    v.mean_correct,
+                    100.0 * v.mean_score,
+                    v.normalized_score,
+                    v.mean_solve_ms
+                );
+            }
+            if let Some(best) = results
+                .top_k
+                .iter()
+                .max_by(|a, b| a.mean_score.total_cmp(&b.mean_score))
+            {
+                println!(
+                    "best top-k: {} with {:.2} of 11 ({:.3} x baseline)",
+                    best.name, best.mean_correct, best.normalized_score
+                );
+            }
+            println!("report: {}", out.join("report.md").display());
+            Ok(())
+        }
+    }
+}
