@@ -47,6 +47,9 @@ impl Ord for Node {
     }
 }
 
+/// Subgradient steps on the root prices when every task's subproblem is enumerated.
+const SUBGRADIENT_STEPS: usize = 4;
+
 /// Most nodes kept open at once; past it the search stops and reports its gap.
 const MAX_OPEN: usize = 200_000;
 
@@ -60,12 +63,8 @@ pub fn search(
     deadline: Instant,
 ) -> Result<Solution> {
     let (m_n, s_n) = (p.tasks(), p.species());
-    let qps: Vec<TaskQp> = (0..m_n).map(|m| TaskQp::new(p, m, prices)).collect();
-    let price_const: f64 = prices
-        .iter()
-        .zip(&p.available)
-        .map(|(mu, &a)| mu * a as f64)
-        .sum();
+    let mut prices = prices.to_vec();
+    let mut qps: Vec<TaskQp> = (0..m_n).map(|m| TaskQp::new(p, m, &prices)).collect();
     let scale = 1.0 + (0..m_n).map(|m| p.constant(m)).sum::<f64>();
     let tol = |inc: f64| opts.gap * inc.abs() + 1e-12 * scale;
 
@@ -73,19 +72,81 @@ pub fn search(
     let mut best_f = p.objective(&incumbent);
 
     let (l0, u0) = root_bounds(p);
-    let mut task_bound = vec![0.0; m_n];
-    let mut xhat = vec![0.0; m_n * s_n];
-    for m in 0..m_n {
-        let r = m * s_n..(m + 1) * s_n;
-        let warm: Vec<f64> = best_x[r.clone()].iter().map(|&v| v as f64).collect();
-        let (lo, hi) = p.task_size[m];
-        let tb = qps[m]
-            .solve(&l0[r.clone()], &u0[r.clone()], lo, hi, &warm)
-            .expect("root task box is non-empty");
-        task_bound[m] = tb.bound;
-        xhat[r].copy_from_slice(&tb.x);
+    let solve_root = |qps: &[TaskQp], warm: &[f64]| -> (Vec<f64>, Vec<f64>, bool) {
+        let mut task_bound = vec![0.0; m_n];
+        let mut xhat = vec![0.0; m_n * s_n];
+        let mut exact = true;
+        for m in 0..m_n {
+            let r = m * s_n..(m + 1) * s_n;
+            let (lo, hi) = p.task_size[m];
+            let tb = qps[m]
+                .solve(&l0[r.clone()], &u0[r.clone()], lo, hi, &warm[r.clone()])
+                .expect("root task box is non-empty");
+            task_bound[m] = tb.bound;
+            exact &= tb.exact;
+            xhat[r].copy_from_slice(&tb.x);
+        }
+        (task_bound, xhat, exact)
+    };
+    let price_const = |prices: &[f64]| -> f64 {
+        prices
+            .iter()
+            .zip(&p.available)
+            .map(|(mu, &a)| mu * a as f64)
+            .sum()
+    };
+    let warm: Vec<f64> = best_x.iter().map(|&v| v as f64).collect();
+    let (mut task_bound, mut xhat, exact) = solve_root(&qps, &warm);
+    let mut root_bound = task_bound.iter().sum::<f64>() - price_const(&prices);
+
+    // With integer subproblems (enumerated exactly) the Lagrangian dual is stronger than
+    // the continuous relaxation: improve the prices by a few subgradient steps (Polyak
+    // step towards the incumbent), keeping the best.
+    if exact && opts.exact {
+        let mut step = 1.0;
+        let mut cur = (prices.clone(), task_bound.clone(), xhat.clone(), root_bound);
+        for _ in 0..SUBGRADIENT_STEPS {
+            if best_f - root_bound <= tol(best_f) {
+                break;
+            }
+            let mut g: Vec<f64> = (0..s_n)
+                .map(|s| (0..m_n).map(|m| cur.2[m * s_n + s]).sum::<f64>() - p.available[s] as f64)
+                .collect();
+            if !p.assign_all {
+                for s in 0..s_n {
+                    if cur.0[s] <= 0.0 && g[s] < 0.0 {
+                        g[s] = 0.0;
+                    }
+                }
+            }
+            let norm2: f64 = g.iter().map(|v| v * v).sum();
+            if norm2 == 0.0 {
+                break;
+            }
+            let t = step * (best_f - cur.3) / norm2;
+            let mut mu: Vec<f64> = cur.0.iter().zip(&g).map(|(m, g)| m + t * g).collect();
+            if !p.assign_all {
+                mu.iter_mut().for_each(|v| *v = v.max(0.0));
+            }
+            for (m, qp) in qps.iter_mut().enumerate() {
+                qp.set_prices(p, m, &mu);
+            }
+            let (tb, xh, _) = solve_root(&qps, &cur.2);
+            let bound = tb.iter().sum::<f64>() - price_const(&mu);
+            if bound > root_bound {
+                root_bound = bound;
+                prices.clone_from(&mu);
+                task_bound.clone_from(&tb);
+                xhat.clone_from(&xh);
+            } else {
+                step *= 0.5;
+            }
+            cur = (mu, tb, xh, bound);
+        }
+        for (m, qp) in qps.iter_mut().enumerate() {
+            qp.set_prices(p, m, &prices);
+        }
     }
-    let root_bound = task_bound.iter().sum::<f64>() - price_const;
     let mut nodes = 1u64;
     let finish = |x: &[u32], f: f64, lb: f64, nodes: u64| {
         let lb = lb.min(f).max(0.0);

@@ -10,7 +10,9 @@
 //! only the availability constraints couple the tasks. The solver:
 //!
 //! 1. solves the continuous relaxation with clarabel ([`relax`]) for a fractional team and
-//!    the prices `μ_s` of the availability constraints;
+//!    the prices `μ_s` of the availability constraints (skipped in exact mode when every
+//!    task's box is small enough to enumerate: the prices then come from subgradient
+//!    steps on the exactly solved integer subproblems);
 //! 2. rounds the fractional team to an integer team that satisfies every constraint
 //!    (flow-style repair) and improves it by local search (move and swap single agents)
 //!    ([`round`]) — the fast mode stops here;
@@ -271,6 +273,14 @@ impl Problem {
 pub fn solve(p: &Problem, opts: &Options) -> Result<Solution> {
     let start = Instant::now();
     let deadline = start + opts.time_limit;
+    // When every task's subproblem is solved exactly by enumeration, the exact search
+    // gets its prices from subgradient steps on those integer subproblems, which is
+    // cheaper than the relaxation and at least as tight; otherwise clarabel's relaxation
+    // gives the prices and the point to round.
+    if opts.exact && task_qp::root_enumerable(p) {
+        let incumbent = round::round_and_improve(p, None)?;
+        return bnb::search(p, &vec![0.0; p.species()], incumbent, opts, deadline);
+    }
     let relaxed = match relax::solve(p) {
         Ok(r) => Some(r),
         Err(e) => {

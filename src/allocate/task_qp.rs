@@ -14,6 +14,22 @@ use nalgebra::{DMatrix, DVector};
 /// Boxes with at most this many integer points are solved exactly by enumeration.
 pub const ENUMERATION_LIMIT: u64 = 4096;
 
+/// Whether every task's root box `0 ≤ x_ms ≤ min(a_s, hi_m)` holds at most
+/// [`ENUMERATION_LIMIT`] integer points.
+pub fn root_enumerable(p: &Problem) -> bool {
+    (0..p.tasks()).all(|m| {
+        let hi = p.task_size[m].1;
+        let mut count: u64 = 1;
+        for &a in &p.available {
+            count = count.saturating_mul(a.min(hi) as u64 + 1);
+            if count > ENUMERATION_LIMIT {
+                return false;
+            }
+        }
+        true
+    })
+}
+
 /// The subproblem data of one task under fixed prices.
 #[derive(Debug, Clone)]
 pub struct TaskQp {
@@ -23,6 +39,9 @@ pub struct TaskQp {
     c: f64,
     /// 1/L with L ≥ the Lipschitz constant 2·λmax(H) of ∇φ.
     step: f64,
+    /// Every entry of H is ≥ 0 (true for Q ≥ 0 and W ≥ 0): enables pruning in the
+    /// enumeration.
+    nonneg: bool,
 }
 
 /// Result of one subproblem solve.
@@ -32,6 +51,8 @@ pub struct TaskBound {
     pub bound: f64,
     /// The approximate minimizer (feasible for P).
     pub x: Vec<f64>,
+    /// True when `bound` is the exact minimum over the integer points (enumeration).
+    pub exact: bool,
 }
 
 impl TaskQp {
@@ -62,12 +83,21 @@ impl TaskQp {
         }
         let lip = 2.0 * (lam * 1.05).min(gersh).max(lam);
         let step = if lip > 0.0 { 1.0 / lip } else { 1.0 };
+        let nonneg = h.iter().all(|&v| v >= 0.0);
         TaskQp {
             s_n,
             h,
             b,
             c: p.constant(m),
             step,
+            nonneg,
+        }
+    }
+
+    /// Change the prices (the linear term `b = μ − 2g`) of task `m` of `p`.
+    pub fn set_prices(&mut self, p: &Problem, m: usize, prices: &[f64]) {
+        for ((b, g), mu) in self.b.iter_mut().zip(p.linear(m)).zip(prices) {
+            *b = mu - 2.0 * g;
         }
     }
 
@@ -102,6 +132,7 @@ impl TaskQp {
             return Some(TaskBound {
                 bound: self.value(&x, &hx),
                 x,
+                exact: true,
             });
         }
 
@@ -158,7 +189,11 @@ impl TaskQp {
                 }
             }
         }
-        Some(TaskBound { bound: best, x })
+        Some(TaskBound {
+            bound: best,
+            x,
+            exact: false,
+        })
     }
 
     /// The exact minimum of φ over the *integer* points of the box with `lo ≤ Σx ≤ hi`,
@@ -205,7 +240,11 @@ impl TaskQp {
         let hx = matvec(&self.h, &x, s_n);
         let exact = self.value(&x, &hx);
         let bound = exact - 1e-13 * (1.0 + exact.abs() + self.c.abs());
-        Some(TaskBound { bound, x })
+        Some(TaskBound {
+            bound,
+            x,
+            exact: true,
+        })
     }
 
     /// Change coordinate k of (x, Hx, φ) by δ.
@@ -213,8 +252,10 @@ impl TaskQp {
     fn shift(&self, k: usize, delta: f64, x: &mut [f64], hx: &mut [f64], f: &mut f64) {
         let s_n = self.s_n;
         *f += delta * delta * self.h[k * s_n + k] + 2.0 * delta * hx[k] + delta * self.b[k];
-        for i in 0..s_n {
-            hx[i] += delta * self.h[i * s_n + k];
+        // H is symmetric: its column k is the contiguous row k.
+        let col = &self.h[k * s_n..(k + 1) * s_n];
+        for (v, &c) in hx.iter_mut().zip(col) {
+            *v += delta * c;
         }
         x[k] += delta;
     }
@@ -308,6 +349,31 @@ struct Enum<'a> {
 impl Enum<'_> {
     /// Coordinates < k are set, summing to `sum`; coordinates ≥ k are at their lower bounds.
     fn visit(&mut self, k: usize, sum: u64) {
+        // Prune: raising coordinates j ≥ k by δ_j ≥ 0 from their lower bounds changes φ by
+        // Σ_j (H_jj δ_j² + (2(Hx)_j + b_j) δ_j) + 2 Σ_{i<j} H_ij δ_i δ_j, and the cross terms
+        // are ≥ 0 when H ≥ 0, so the separable minimum bounds every completion from below.
+        if self.qp.nonneg && k < self.l.len() {
+            if let Some((best, _)) = &self.best {
+                let s_n = self.qp.s_n;
+                let mut lb = self.f;
+                for j in k..self.l.len() {
+                    let a = self.qp.h[j * s_n + j];
+                    let g = 2.0 * self.hx[j] + self.qp.b[j];
+                    if g < 0.0 {
+                        let dmax = (self.u[j] - self.l[j]) as f64;
+                        let d = if a > 0.0 {
+                            (-g / (2.0 * a)).min(dmax)
+                        } else {
+                            dmax
+                        };
+                        lb += a * d * d + g * d;
+                    }
+                }
+                if lb >= *best {
+                    return;
+                }
+            }
+        }
         if k == self.l.len() {
             if sum >= self.lo && sum <= self.hi && self.best.as_ref().is_none_or(|b| self.f < b.0) {
                 self.best = Some((self.f, self.x.clone()));
