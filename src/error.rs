@@ -47,6 +47,12 @@ pub enum Error {
     /// A numerical solver failed; the message says which and why.
     #[error("solver: {0}")]
     Solver(String),
+    /// Nobody answered in time.
+    #[error("timeout: {0}")]
+    Timeout(String),
+    /// A peer speaks another protocol version.
+    #[error("protocol mismatch: {0}")]
+    Protocol(String),
     /// A configured limit was exceeded.
     #[error("limit exceeded: {0}")]
     Limit(String),
@@ -81,6 +87,8 @@ impl Error {
             Error::NoModel(_) => "no_model",
             Error::Solver(_) => "solver_error",
             Error::Limit(_) => "limit_exceeded",
+            Error::Protocol(_) => "protocol_mismatch",
+            Error::Timeout(_) => "timeout",
             Error::Io { .. } => "io_error",
             Error::At { source, .. } => source.kind(),
         }

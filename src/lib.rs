@@ -14,6 +14,7 @@
 //! * [`model`] — the learned model document.
 
 pub mod allocate;
+pub mod client;
 pub mod demo;
 pub mod error;
 pub mod experiment;
@@ -22,8 +23,11 @@ pub mod infer;
 pub mod matrix;
 pub mod model;
 pub mod plot;
+pub mod protocol;
+pub mod service;
 pub mod sim;
 pub mod stats;
+pub mod transport;
 pub mod wire;
 
 pub use demo::Demonstration;

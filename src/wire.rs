@@ -30,6 +30,9 @@ pub const DEFAULT_TIME_LIMIT_MS: u64 = 1000;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AllocateRequest {
+    /// Protocol version (optional in JSON; see [`crate::protocol`]).
+    #[serde(default)]
+    pub protocol: Option<u16>,
     /// The team: S species rows of U traits, finite and ≥ 0.
     pub q: Vec<Vec<f64>>,
     /// Agents available per species (S).
@@ -130,6 +133,7 @@ pub fn top_k_traits(weights: &DMatrix<f64>, k: usize) -> Vec<usize> {
 
 /// Serve one request, with the model (if any) supplying what the request leaves out.
 pub fn allocate(req: &AllocateRequest, model: Option<&Model>) -> Result<AllocateReply> {
+    crate::protocol::check_protocol(req.protocol)?;
     let q = matrix::from_rows("q", &req.q)?;
     matrix::check_nonneg_finite("q", &q)?;
     let u_n = q.ncols();

@@ -187,7 +187,7 @@ pub fn search(
         nodes += 1;
 
         // Heuristic: repair the node's point into a feasible team and improve it.
-        if nodes <= 64 || nodes % 16 == 0 {
+        if nodes <= 64 || nodes.is_multiple_of(16) {
             if let Some(mut x) = round::repair(p, &node.xhat, &node.l, &node.u) {
                 round::local_search(p, &mut x, &node.l, &node.u);
                 let f = p.objective(&round::to_matrix(p, &x));

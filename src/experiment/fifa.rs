@@ -114,6 +114,7 @@ fn request(
     time_limit_ms: u64,
 ) -> AllocateRequest {
     AllocateRequest {
+        protocol: None,
         q: lineup
             .iter()
             .map(|&p| ds.players[p].traits.to_vec())

@@ -148,6 +148,7 @@ fn run_scenario(
         let q = expert.setup.draw_team(&mut rng);
         for (mi, &method) in METHODS.iter().enumerate() {
             let req = AllocateRequest {
+                protocol: None,
                 q: matrix::to_rows(&q),
                 available: expert.setup.available.clone(),
                 assign_all: false,

@@ -5,6 +5,7 @@ mod bench;
 mod experiment;
 mod learn;
 mod simulate;
+mod up;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -24,6 +25,12 @@ enum Command {
     Learn(learn::Args),
     /// Allocate teams to tasks with a learned model (or a given target and weights).
     Allocate(allocate::Args),
+    /// The whole system on this host: learner and allocator processes, simulated
+    /// demonstrations streaming in, weights converging, new teams allocated.
+    Up(up::Args),
+    /// Run one service (the same code as the muster-learner / muster-allocator binaries).
+    #[command(subcommand)]
+    Serve(Serve),
     /// Write demonstrations of the paper's simulated expert (JSON Lines).
     Simulate(simulate::Args),
     /// Reproduce the paper's studies, writing report.md, results.json and plots.
@@ -32,6 +39,14 @@ enum Command {
     /// Measure throughput of the library's hot paths and print the figures.
     #[command(subcommand)]
     Bench(bench::Bench),
+}
+
+#[derive(Subcommand)]
+enum Serve {
+    /// The learner service.
+    Learner(muster::service::cli::LearnerArgs),
+    /// The allocator service.
+    Allocator(muster::service::cli::AllocatorArgs),
 }
 
 fn main() -> ExitCode {
@@ -48,6 +63,13 @@ fn main() -> ExitCode {
         Command::Allocate(a) => allocate::run(a),
         Command::Experiment(e) => experiment::run(e),
         Command::Simulate(a) => simulate::run(a),
+        Command::Up(a) => up::run(a),
+        Command::Serve(Serve::Learner(a)) => {
+            muster::service::cli::learner_main(&a).map_err(Into::into)
+        }
+        Command::Serve(Serve::Allocator(a)) => {
+            muster::service::cli::allocator_main(&a).map_err(Into::into)
+        }
         Command::Bench(b) => bench::run(b),
     };
     match result {

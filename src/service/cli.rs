@@ -1,0 +1,131 @@
+//! Command-line front ends of the services, shared by the `muster-learner` and
+//! `muster-allocator` binaries (services/) and `muster serve`.
+//!
+//! Settings come from a TOML file (`--settings`, default none; see configs/), then
+//! environment variables (`MUSTER_FLEET`, ...), then flags, each overriding the last.
+
+use super::allocator::AllocatorConfig;
+use super::learner::LearnerConfig;
+use crate::error::{Error, Result};
+use crate::transport::zenoh_link::ZenohArgs;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+/// Run the learner service: subscribes to demonstration batches, publishes weight updates.
+#[derive(Debug, Clone, clap::Args)]
+pub struct LearnerArgs {
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+    /// Service settings (TOML, e.g. configs/learner.toml).
+    #[arg(long, env = "MUSTER_LEARNER_SETTINGS")]
+    pub settings: Option<PathBuf>,
+    /// Fleet name (keys `muster/<fleet>/...`).
+    #[arg(long, env = "MUSTER_FLEET")]
+    pub fleet: Option<String>,
+    /// Learner id carried in the models it publishes.
+    #[arg(long, env = "MUSTER_LEARNER_ID")]
+    pub id: Option<String>,
+    /// Publish at most one weight update per this many milliseconds.
+    #[arg(long, env = "MUSTER_PUBLISH_INTERVAL_MS")]
+    pub publish_interval_ms: Option<u64>,
+}
+
+/// Run the allocator service: serves allocation requests with the latest weights.
+#[derive(Debug, Clone, clap::Args)]
+pub struct AllocatorArgs {
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+    /// Service settings (TOML, e.g. configs/allocator.toml).
+    #[arg(long, env = "MUSTER_ALLOCATOR_SETTINGS")]
+    pub settings: Option<PathBuf>,
+    /// Fleet name (keys `muster/<fleet>/...`).
+    #[arg(long, env = "MUSTER_FLEET")]
+    pub fleet: Option<String>,
+    /// A model file to serve until the learner publishes one.
+    #[arg(long, env = "MUSTER_INITIAL_MODEL")]
+    pub initial_model: Option<PathBuf>,
+    /// Worker threads solving requests.
+    #[arg(long, env = "MUSTER_WORKERS")]
+    pub workers: Option<usize>,
+}
+
+fn read_settings<T: serde::de::DeserializeOwned + Default>(path: Option<&Path>) -> Result<T> {
+    match path {
+        None => Ok(T::default()),
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .map_err(|e| Error::io(format!("reading {}", p.display()), e))?;
+            toml::from_str(&text)
+                .map_err(|e| Error::Invalid(format!("settings {}: {e}", p.display())))
+        }
+    }
+}
+
+impl LearnerArgs {
+    /// The effective settings.
+    pub fn resolve(&self) -> Result<LearnerConfig> {
+        let mut c: LearnerConfig = read_settings(self.settings.as_deref())?;
+        if let Some(f) = &self.fleet {
+            c.fleet.clone_from(f);
+        }
+        if let Some(i) = &self.id {
+            c.id = Some(i.clone());
+        }
+        if let Some(ms) = self.publish_interval_ms {
+            c.publish_interval_ms = ms;
+        }
+        Ok(c)
+    }
+}
+
+impl AllocatorArgs {
+    /// The effective settings.
+    pub fn resolve(&self) -> Result<AllocatorConfig> {
+        let mut c: AllocatorConfig = read_settings(self.settings.as_deref())?;
+        if let Some(f) = &self.fleet {
+            c.fleet.clone_from(f);
+        }
+        if let Some(m) = &self.initial_model {
+            c.initial_model = Some(m.clone());
+        }
+        if let Some(w) = self.workers {
+            c.workers = w;
+        }
+        Ok(c)
+    }
+}
+
+/// A flag set by SIGINT or SIGTERM.
+pub fn stop_flag() -> Result<Arc<AtomicBool>> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let s = stop.clone();
+    ctrlc::set_handler(move || s.store(true, Ordering::Relaxed))
+        .map_err(|e| Error::Invalid(format!("installing the signal handler: {e}")))?;
+    Ok(stop)
+}
+
+/// Run the learner until SIGINT/SIGTERM.
+pub fn learner_main(args: &LearnerArgs) -> Result<()> {
+    let cfg = args.resolve()?;
+    let stop = stop_flag()?;
+    super::runtime::run_learner(&cfg, &args.zenoh, &stop)
+}
+
+/// Run the allocator until SIGINT/SIGTERM.
+pub fn allocator_main(args: &AllocatorArgs) -> Result<()> {
+    let cfg = args.resolve()?;
+    let stop = stop_flag()?;
+    super::runtime::run_allocator(&cfg, &args.zenoh, &stop)
+}
+
+/// Logging to stderr, filtered by `MUSTER_LOG` (default `info`).
+pub fn init_logging() {
+    let _ = tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("MUSTER_LOG")
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .try_init();
+}

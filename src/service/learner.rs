@@ -1,0 +1,161 @@
+//! The learner: validates demonstration batches, feeds the streaming accumulator and
+//! produces versioned weight updates.
+
+use super::Limits;
+use crate::error::{Error, Result};
+use crate::infer::{Accumulator, WeightParams};
+use crate::model::Model;
+use crate::protocol::{self, DemoAck, Encoding, Kind};
+use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// Learner settings (configs/learner.toml).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LearnerConfig {
+    /// Fleet name.
+    pub fleet: String,
+    /// Learner id carried in every model (default: `learner-<pid>`).
+    pub id: Option<String>,
+    /// Publish at most one weight update per this many milliseconds (0: after every batch).
+    pub publish_interval_ms: u64,
+    /// Weight-function parameters.
+    pub params: WeightParams,
+    /// Forgetting half-life in demonstrations (off when absent).
+    pub half_life: Option<f64>,
+    /// Also serve local processes over iceoryx2 shared memory (default true).
+    pub ipc: bool,
+    /// Input limits.
+    pub limits: Limits,
+}
+
+impl Default for LearnerConfig {
+    fn default() -> Self {
+        LearnerConfig {
+            fleet: "default".into(),
+            id: None,
+            publish_interval_ms: 0,
+            params: WeightParams::default(),
+            half_life: None,
+            ipc: true,
+            limits: Limits::default(),
+        }
+    }
+}
+
+/// Counters of a learner, readable while it runs.
+#[derive(Debug, Default)]
+pub struct LearnerCounters {
+    /// Batches with at least one accepted demonstration.
+    pub batches: AtomicU64,
+    /// Demonstrations accepted.
+    pub accepted: AtomicU64,
+    /// Demonstrations rejected (invalid, wrong shape, over limits).
+    pub rejected: AtomicU64,
+    /// Messages that could not be read at all (garbage, wrong protocol, oversized).
+    pub bad_messages: AtomicU64,
+}
+
+/// The learner's state.
+#[derive(Debug)]
+pub struct Learner {
+    acc: Accumulator,
+    params: WeightParams,
+    version: u64,
+    id: String,
+    limits: Limits,
+    /// Counters.
+    pub counters: LearnerCounters,
+}
+
+impl Learner {
+    /// A learner with no demonstrations yet.
+    pub fn new(cfg: &LearnerConfig) -> Result<Learner> {
+        cfg.params.validate()?;
+        let acc = match cfg.half_life {
+            Some(h) => Accumulator::with_half_life(h)?,
+            None => Accumulator::new(),
+        };
+        Ok(Learner {
+            acc,
+            params: cfg.params,
+            version: 0,
+            id: cfg
+                .id
+                .clone()
+                .unwrap_or_else(|| format!("learner-{}", std::process::id())),
+            limits: cfg.limits.clone(),
+            counters: LearnerCounters::default(),
+        })
+    }
+
+    /// The current model version (0 before any demonstration).
+    pub fn version(&self) -> u64 {
+        self.version
+    }
+
+    /// Demonstrations accepted so far.
+    pub fn demonstrations(&self) -> u64 {
+        self.acc.demonstrations()
+    }
+
+    /// Ingest one encoded batch. Invalid demonstrations are rejected and counted, the rest
+    /// are kept; the version grows by one when anything was accepted. An unreadable batch
+    /// is an error (counted) and changes nothing.
+    pub fn ingest(&mut self, bytes: &[u8], enc: Encoding) -> Result<DemoAck> {
+        let batch = protocol::decode_batch(
+            bytes,
+            enc,
+            self.limits.max_payload_bytes,
+            self.limits.max_batch,
+        )
+        .inspect_err(|_| {
+            self.counters.bad_messages.fetch_add(1, Ordering::Relaxed);
+        })?;
+        let mut rejected: Vec<String> = batch.rejected.iter().map(|(_, e)| e.to_string()).collect();
+        let mut accepted = 0u64;
+        for (i, d) in batch.demos.iter().enumerate() {
+            let r = self
+                .limits
+                .check_shape(d.tasks(), d.species(), d.traits())
+                .and_then(|_| self.acc.add(d));
+            match r {
+                Ok(()) => accepted += 1,
+                Err(e) => rejected.push(format!("valid item {i}: {e}")),
+            }
+        }
+        self.counters
+            .rejected
+            .fetch_add(rejected.len() as u64, Ordering::Relaxed);
+        if accepted > 0 {
+            self.version += 1;
+            self.counters.batches.fetch_add(1, Ordering::Relaxed);
+            self.counters
+                .accepted
+                .fetch_add(accepted, Ordering::Relaxed);
+        }
+        Ok(DemoAck {
+            accepted,
+            rejected,
+            version: self.version,
+            demonstrations: self.acc.demonstrations(),
+        })
+    }
+
+    /// The current model, once a demonstration has been accepted.
+    pub fn model(&self) -> Option<Model> {
+        let st = self.acc.statistics()?;
+        let mut m = Model::from_statistics(&st, self.params, self.version);
+        m.half_life = self.acc.half_life();
+        m.learner = Some(self.id.clone());
+        Some(m)
+    }
+
+    /// The current model, encoded; a `no_model` error before the first demonstration.
+    pub fn model_bytes(&self, enc: Encoding) -> Result<Vec<u8>> {
+        let m = self
+            .model()
+            .ok_or_else(|| Error::NoModel("the learner has no demonstrations yet".into()))?;
+        Ok(protocol::encode(Kind::Model, &m, enc))
+    }
+}

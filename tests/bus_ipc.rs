@@ -1,0 +1,171 @@
+//! Learner and allocator as separate processes over real iceoryx2 shared memory:
+//! demonstrations in, weight versions out, allocations served with the right version;
+//! garbage frames are dropped; a SIGKILLed service's stale resources are cleaned up by
+//! the next start.
+
+use muster::sim::{Expert, Scenario};
+use muster::transport::ipc::IpcClient;
+use muster::wire::AllocateRequest;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+struct Service(Child);
+
+impl Service {
+    fn start(role: &str, fleet: &str) -> Service {
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        let child = Command::new(env!("CARGO_BIN_EXE_muster"))
+            .args(["serve", role, "--fleet", fleet, "--no-multicast-scouting"])
+            .args(["-l", &format!("tcp/127.0.0.1:{port}")])
+            .env("MUSTER_LOG", "warn")
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap();
+        Service(child)
+    }
+    fn sigkill(mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+        std::mem::forget(self);
+    }
+}
+
+impl Drop for Service {
+    fn drop(&mut self) {
+        unsafe {
+            libc::kill(self.0.id() as i32, libc::SIGTERM);
+        }
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while Instant::now() < deadline {
+            if let Ok(Some(_)) = self.0.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn request(expert: &Expert) -> AllocateRequest {
+    let mut rng = <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(5);
+    AllocateRequest {
+        protocol: None,
+        q: muster::matrix::to_rows(&expert.setup.draw_team(&mut rng)),
+        available: expert.setup.available.clone(),
+        assign_all: false,
+        task_size: None,
+        top_k: None,
+        method: None,
+        exact: None,
+        time_limit_ms: None,
+        y_star: None,
+        weights: None,
+    }
+}
+
+/// Publish batches until the learner's weight updates show `total` demonstrations.
+fn feed(c: &IpcClient, demos: &[muster::Demonstration], total: u64) -> muster::Model {
+    let t0 = Instant::now();
+    let mut sent = false;
+    let mut last = None;
+    loop {
+        if !sent {
+            for chunk in demos.chunks(50) {
+                c.publish_demos(chunk).unwrap();
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            sent = true;
+        }
+        if let Some(m) = c.latest_model().unwrap() {
+            if m.demonstrations >= total {
+                return m;
+            }
+            last = Some(m.demonstrations);
+        }
+        if t0.elapsed() > Duration::from_secs(3)
+            && last.is_none_or(|n| n < total)
+            && t0.elapsed() < Duration::from_secs(4)
+        {
+            // The very first samples may be published before the learner's subscriber
+            // is connected (best effort): publish again once.
+            sent = false;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "learner never reached {total} (last {last:?})"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn learner_and_allocator_over_shared_memory() {
+    let fleet = format!("ipc-{}", std::process::id());
+    let learner = Service::start("learner", &fleet);
+    let _allocator = Service::start("allocator", &fleet);
+    let c = IpcClient::connect(&fleet).unwrap();
+    let t0 = Instant::now();
+    while !c.has_allocator() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "allocator did not come up"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(300)); // let the learner's subscriber connect
+    let expert = Expert::paper(&Scenario::Unique).unwrap();
+    let demos: Vec<_> = expert
+        .demonstrations(200, 4)
+        .collect::<Result<_, _>>()
+        .unwrap();
+    let m = feed(&c, &demos, 200);
+    assert!(m.version >= 1);
+    // Garbage frames are dropped; the learner keeps its state.
+    c.publish_frame(b"garbage").unwrap();
+    c.publish_frame(b"MSTR\x01\x00\x01\xff").unwrap();
+    let req = request(&expert);
+    let t0 = Instant::now();
+    let reply = loop {
+        match c.allocate(&req, Duration::from_secs(5)) {
+            Ok(r) if r.model_version >= Some(m.version) => break r,
+            other => {
+                assert!(t0.elapsed() < Duration::from_secs(20), "{other:?}");
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        }
+    };
+    assert!(reply.optimal);
+    // Malformed request frames get an error reply over shared memory too.
+    let answer = c
+        .request_frame(b"not a frame", Duration::from_secs(5))
+        .unwrap();
+    let e: muster::wire::ErrorReply = muster::protocol::decode(
+        muster::protocol::Kind::Error,
+        &answer,
+        muster::protocol::Encoding::Bincode,
+        1 << 20,
+    )
+    .unwrap();
+    assert_eq!(e.error.kind, "parse_error");
+
+    // SIGKILL the learner: its resources stay behind until the next start cleans them.
+    learner.sigkill();
+    let _learner2 = Service::start("learner", &fleet);
+    let more: Vec<_> = expert
+        .demonstrations(30, 5)
+        .collect::<Result<_, _>>()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(500));
+    let m2 = feed(&c, &more, 30);
+    assert!(m2.demonstrations >= 30);
+    assert_ne!(
+        m2.learner, m.learner,
+        "the update must come from the restarted learner"
+    );
+}
