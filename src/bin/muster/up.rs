@@ -10,8 +10,9 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// Start a learner and an allocator as separate processes on this host (zenoh peers on
-/// loopback), stream simulated demonstrations from the paper's setup, show the weights
+/// Start a learner and an allocator as separate processes on this host (iceoryx2 shared
+/// memory between local processes, zenoh peers on loopback for remote clients), stream
+/// simulated demonstrations from the paper's setup over shared memory, show the weights
 /// converging, then allocate a few new teams. Ctrl-C stops everything.
 #[derive(clap::Args)]
 pub struct Args {
@@ -154,6 +155,19 @@ pub fn run(a: Args) -> Result<()> {
         }
     }
 
+    // This process is local: demonstrations and allocation requests go over iceoryx2
+    // shared memory; zenoh serves the model query and the weight watch (and remote clients).
+    let local = muster::transport::ipc::IpcClient::connect(&fleet)?;
+    let t0 = Instant::now();
+    while !local.has_allocator() {
+        if t0.elapsed() > Duration::from_secs(15) || stop.load(Ordering::Relaxed) {
+            bail!("the allocator did not come up within 15 s");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // Let the learner's shared-memory subscriber connect before the first batch.
+    std::thread::sleep(Duration::from_millis(300));
+
     let scenario: Scenario = a.scenario.parse()?;
     let expert = Expert::paper(&scenario)?;
     println!(
@@ -169,7 +183,7 @@ pub fn run(a: Args) -> Result<()> {
     while sent < a.demos && !stop.load(Ordering::Relaxed) {
         let n = a.batch.min(a.demos - sent).max(1);
         let batch: Vec<_> = demos.by_ref().take(n).collect::<muster::Result<_>>()?;
-        client.publish_demos(&batch)?;
+        local.publish_demos(&batch)?;
         sent += batch.len();
         bar.set_position(sent as u64);
         if a.rate > 0 {
@@ -197,8 +211,16 @@ pub fn run(a: Args) -> Result<()> {
         }
     }
     bar.finish_and_clear();
-    // Wait until the allocator serves the model with every demonstration.
-    let model = client.model(Duration::from_secs(2))?;
+    // Wait until the learner has every demonstration (shared memory is best effort:
+    // report what arrived).
+    let t0 = Instant::now();
+    let model = loop {
+        let m = client.model(Duration::from_secs(2))?;
+        if m.demonstrations as usize >= sent || t0.elapsed() > Duration::from_secs(5) {
+            break m;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
     println!(
         "model version {} from {} demonstrations; weights: {:.4?}",
         model.version, model.demonstrations, model.weights
@@ -221,14 +243,14 @@ pub fn run(a: Args) -> Result<()> {
         };
         let deadline = Instant::now() + Duration::from_secs(5);
         let reply = loop {
-            let r = client.allocate(&req, Duration::from_secs(5))?;
+            let r = local.allocate(&req, Duration::from_secs(5))?;
             if r.model_version >= Some(model.version) || Instant::now() > deadline {
                 break r;
             }
             std::thread::sleep(Duration::from_millis(50));
         };
         println!(
-            "team {t}: x = {:?}  objective {:.3}  lower bound {:.3}  optimal {}  model version {:?}  ({} µs)",
+            "team {t} (over iceoryx2): x = {:?}  objective {:.3}  lower bound {:.3}  optimal {}  model version {:?}  ({} µs)",
             reply.x, reply.objective, reply.lower_bound, reply.optimal, reply.model_version, reply.solve_micros
         );
     }
