@@ -114,15 +114,29 @@ impl Learner {
         })?;
         let mut rejected: Vec<String> = batch.rejected.iter().map(|(_, e)| e.to_string()).collect();
         let mut accepted = 0u64;
+        // Demonstrations that fit go into one flat batch (the accumulator's fast path);
+        // the first one fixes the shape when the learner has none yet.
+        let shape = self
+            .acc
+            .shape()
+            .or_else(|| batch.demos.first().map(|d| (d.tasks(), d.traits())));
+        let mut flat = shape.map(|(m, u)| crate::demo::Batch::new(m, u));
         for (i, d) in batch.demos.iter().enumerate() {
             let r = self
                 .limits
                 .check_shape(d.tasks(), d.species(), d.traits())
-                .and_then(|_| self.acc.add(d));
+                .and_then(|_| self.acc.check(d))
+                .and_then(|_| match flat.as_mut() {
+                    Some(b) if self.acc.half_life().is_none() => b.push(d),
+                    _ => self.acc.add(d),
+                });
             match r {
                 Ok(()) => accepted += 1,
                 Err(e) => rejected.push(format!("valid item {i}: {e}")),
             }
+        }
+        if let Some(b) = flat.filter(|b| !b.is_empty()) {
+            self.acc.add_flat(&b)?;
         }
         self.counters
             .rejected

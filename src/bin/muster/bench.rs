@@ -36,6 +36,24 @@ pub enum Bench {
         #[arg(long, default_value_t = 1000)]
         time_limit_ms: u64,
     },
+    /// Round trips over zenoh and iceoryx2 next to the bare transports, learner ingest
+    /// from iceoryx2, demonstration-to-weights latency, services' peak memory.
+    Bus {
+        /// Round trips per measurement.
+        #[arg(long, default_value_t = 1000)]
+        iters: usize,
+        /// Batches of 1,000 demonstrations for the ingest measurement.
+        #[arg(long, default_value_t = 200)]
+        ingest_batches: usize,
+    },
+    /// (internal) The echo server of `bench bus`.
+    #[command(hide = true)]
+    EchoServer {
+        #[arg(long)]
+        fleet: String,
+        #[arg(long)]
+        listen: String,
+    },
 }
 
 pub fn run(b: Bench) -> Result<()> {
@@ -50,6 +68,11 @@ pub fn run(b: Bench) -> Result<()> {
             large,
             time_limit_ms,
         } => allocate(instances, large, time_limit_ms),
+        Bench::Bus {
+            iters,
+            ingest_batches,
+        } => crate::bench_bus::run(iters, ingest_batches),
+        Bench::EchoServer { fleet, listen } => crate::bench_bus::echo_server(&fleet, &listen),
     }
 }
 

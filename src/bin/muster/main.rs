@@ -2,6 +2,7 @@
 
 mod allocate;
 mod bench;
+mod bench_bus;
 mod experiment;
 mod learn;
 mod simulate;

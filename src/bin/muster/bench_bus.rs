@@ -1,0 +1,323 @@
+//! `muster bench bus`: allocation round trips over zenoh and iceoryx2 next to the bare
+//! transports (an echo server with the same waiting strategy), learner ingest from
+//! iceoryx2, demonstration-to-weights latency, and the services' peak memory.
+
+use anyhow::{bail, Result};
+use muster::client::Client;
+use muster::protocol::{self, Encoding, Kind};
+use muster::sim::{Expert, Scenario};
+use muster::transport::ipc::{self, IpcClient};
+use muster::transport::zenoh_link::{zenoh_encoding, ZenohArgs};
+use muster::wire::AllocateRequest;
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+use zenoh::Wait;
+
+struct Proc(Child);
+impl Drop for Proc {
+    fn drop(&mut self) {
+        unsafe {
+            libc::kill(self.0.id() as i32, libc::SIGTERM);
+        }
+        let t = Instant::now();
+        while t.elapsed() < Duration::from_secs(5) {
+            if let Ok(Some(_)) = self.0.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn port() -> Result<String> {
+    let p = std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port();
+    Ok(format!("tcp/127.0.0.1:{p}"))
+}
+
+fn spawn(args: &[&str]) -> Result<Proc> {
+    let child = Command::new(std::env::current_exe()?)
+        .args(args)
+        .env("MUSTER_LOG", "warn")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .spawn()?;
+    Ok(Proc(child))
+}
+
+fn peak_rss_kb(pid: u32) -> Option<u64> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    s.lines()
+        .find(|l| l.starts_with("VmHWM:"))?
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()
+}
+
+fn stats(mut v: Vec<f64>) -> (f64, f64) {
+    v.sort_by(|a, b| a.total_cmp(b));
+    let p = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+    (p(0.5), p(0.99))
+}
+
+fn print(name: &str, v: Vec<f64>) -> (f64, f64) {
+    let (m, p) = stats(v);
+    println!("{name:<58} median {m:>8.1} µs   p99 {p:>8.1} µs");
+    (m, p)
+}
+
+/// The echo server: answers `muster/<fleet>/allocate` on zenoh and iceoryx2 with the
+/// request's own bytes, waiting like the allocator does.
+pub fn echo_server(fleet: &str, listen: &str) -> Result<()> {
+    let stop = muster::service::cli::stop_flag()?;
+    let keys = muster::service::Keys::new(fleet)?;
+    let session = ZenohArgs::loopback(vec![listen.to_string()], vec![]).open()?;
+    let _q = session
+        .declare_queryable(keys.allocate.clone())
+        .callback(|q| {
+            if let Some(p) = q.payload() {
+                let enc = q.encoding().cloned().unwrap_or_default();
+                let _ = q
+                    .reply(q.key_expr().clone(), p.to_bytes().to_vec())
+                    .encoding(enc)
+                    .wait();
+            }
+        })
+        .wait()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let node = ipc::node("muster-echo")?;
+    let server = ipc::allocate_service(&node, &keys)?
+        .server_builder()
+        .initial_max_slice_len(ipc::FRAME_SLICE)
+        .allocation_strategy(iceoryx2::prelude::AllocationStrategy::PowerOfTwo)
+        .create()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let (wake, _) = ipc::event(&node, &ipc::allocator_event(&keys))?;
+    while !stop.load(Ordering::Relaxed) {
+        let _ = wake.timed_wait(|_| {}, Duration::from_millis(20));
+        while let Ok(Some(active)) = server.receive() {
+            let body = active.payload().to_vec();
+            if let Ok(resp) = active.loan_slice_uninit(body.len()) {
+                let _ = resp.write_from_slice(&body).send();
+            }
+        }
+    }
+    Ok(())
+}
+
+pub fn run(iters: usize, ingest_batches: usize) -> Result<()> {
+    let fleet = format!("bench-{}", std::process::id());
+    let echo_fleet = format!("{fleet}-echo");
+    let (l_at, a_at, e_at) = (port()?, port()?, port()?);
+    let learner = spawn(&[
+        "serve",
+        "learner",
+        "--fleet",
+        &fleet,
+        "--no-multicast-scouting",
+        "-l",
+        &l_at,
+    ])?;
+    let allocator = spawn(&[
+        "serve",
+        "allocator",
+        "--fleet",
+        &fleet,
+        "--no-multicast-scouting",
+        "-e",
+        &l_at,
+        "-l",
+        &a_at,
+    ])?;
+    let _echo = spawn(&[
+        "bench",
+        "echo-server",
+        "--fleet",
+        &echo_fleet,
+        "--listen",
+        &e_at,
+    ])?;
+    let z = ZenohArgs::loopback(vec![], vec![l_at.clone(), a_at.clone(), e_at.clone()]);
+    let client = Client::connect(&z, &fleet)?;
+    let echo = Client::connect(&z, &echo_fleet)?;
+    let t0 = Instant::now();
+    while client
+        .model(Duration::from_millis(300))
+        .is_err_and(|e| e.kind() != "no_model")
+    {
+        if t0.elapsed() > Duration::from_secs(20) {
+            bail!("the learner did not come up");
+        }
+    }
+    let rss_start = (peak_rss_kb(learner.0.id()), peak_rss_kb(allocator.0.id()));
+    let expert = Expert::paper(&Scenario::Unique)?;
+    let demos: Vec<_> = expert
+        .demonstrations(200, 1)
+        .collect::<muster::Result<_>>()?;
+    let ack = client.submit_demos(&demos, None, None, Duration::from_secs(10))?;
+    let local = IpcClient::connect(&fleet)?;
+    let local_echo = IpcClient::connect(&echo_fleet)?;
+    let t0 = Instant::now();
+    while !local.has_allocator() || !local_echo.has_allocator() {
+        if t0.elapsed() > Duration::from_secs(20) {
+            bail!("the allocator or echo server did not come up on iceoryx2");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let mut rng = <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(3);
+    let req = AllocateRequest {
+        protocol: None,
+        q: muster::matrix::to_rows(&expert.setup.draw_team(&mut rng)),
+        available: expert.setup.available.clone(),
+        assign_all: false,
+        task_size: None,
+        top_k: None,
+        method: None,
+        exact: None,
+        time_limit_ms: None,
+        y_star: None,
+        weights: None,
+    };
+    // Wait until the allocator serves the model.
+    let t0 = Instant::now();
+    while client.allocate(&req, Duration::from_secs(5))?.model_version < Some(ack.version) {
+        if t0.elapsed() > Duration::from_secs(20) {
+            bail!("the allocator never got the model");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let frame = protocol::encode(Kind::AllocateRequest, &req, Encoding::Bincode);
+    println!(
+        "request frame {} bytes (bincode), {} round trips each; same host, 2 cores",
+        frame.len(),
+        iters
+    );
+
+    // zenoh: allocation (minus solve time) vs bare get of the same payload.
+    let (mut z_alloc, mut z_bare, mut i_alloc, mut i_bare) = (vec![], vec![], vec![], vec![]);
+    for i in 0..iters + 100 {
+        let t = Instant::now();
+        let r = client.allocate(&req, Duration::from_secs(5))?;
+        let rtt = t.elapsed().as_secs_f64() * 1e6 - r.solve_micros as f64;
+        let t = Instant::now();
+        let replies = echo
+            .session()
+            .get(echo.keys().allocate.clone())
+            .payload(frame.clone())
+            .encoding(zenoh_encoding(Encoding::Bincode))
+            .timeout(Duration::from_secs(5))
+            .wait()
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let _ = replies
+            .recv()
+            .map_err(|e| anyhow::anyhow!("echo reply: {e}"))?;
+        let bare = t.elapsed().as_secs_f64() * 1e6;
+        let t = Instant::now();
+        let r2 = local.allocate(&req, Duration::from_secs(5))?;
+        let irtt = t.elapsed().as_secs_f64() * 1e6 - r2.solve_micros as f64;
+        let t = Instant::now();
+        local_echo.request_frame(&frame, Duration::from_secs(5))?;
+        let ibare = t.elapsed().as_secs_f64() * 1e6;
+        if i >= 100 {
+            z_alloc.push(rtt);
+            z_bare.push(bare);
+            i_alloc.push(irtt);
+            i_bare.push(ibare);
+        }
+    }
+    let (za, _) = print("zenoh allocate round trip minus solve time", z_alloc);
+    let (zb, _) = print("zenoh bare get, same payload (echo server)", z_bare);
+    let (ia, _) = print("iceoryx2 allocate round trip minus solve time", i_alloc);
+    let (ib, _) = print(
+        "iceoryx2 bare request-response, same payload (echo)",
+        i_bare,
+    );
+    println!(
+        "overhead ratio vs bare: zenoh {:.2}x, iceoryx2 {:.2}x (event wake-ups)",
+        za / zb,
+        ia / ib
+    );
+
+    // Demonstration to weights, over shared memory: one batch, then the update arrives.
+    let one: Vec<_> = expert
+        .demonstrations(10, 7)
+        .collect::<muster::Result<_>>()?;
+    let _ = local.latest_model()?;
+    let mut lat = vec![];
+    for _ in 0..50 {
+        let before = client.model(Duration::from_secs(2))?.version;
+        let t = Instant::now();
+        local.publish_demos(&one)?;
+        loop {
+            if let Some(m) = local.latest_model()? {
+                if m.version > before {
+                    break;
+                }
+            }
+            if t.elapsed() > Duration::from_secs(2) {
+                break;
+            }
+            std::hint::spin_loop();
+        }
+        lat.push(t.elapsed().as_secs_f64() * 1e6);
+    }
+    print(
+        "iceoryx2 demonstrations published -> weight update received",
+        lat,
+    );
+
+    // Learner ingest from iceoryx2: batches of 1,000 paper-size demonstrations.
+    let batch: Vec<_> = Expert::paper(&Scenario::Unique)?
+        .demonstrations(1000, 9)
+        .collect::<muster::Result<_>>()?;
+    let frame = protocol::encode(
+        Kind::Demos,
+        &protocol::DemoBatch {
+            protocol: None,
+            producer: None,
+            seq: None,
+            demos: batch.iter().cloned().map(Into::into).collect(),
+        },
+        Encoding::Bincode,
+    );
+    // Flow control: at most 16 batches in flight (the subscriber buffer holds 32), the
+    // learner's progress read from its weight updates over shared memory.
+    let _ = local.latest_model()?;
+    let start_n = client.model(Duration::from_secs(2))?.demonstrations;
+    let target = start_n + (ingest_batches * 1000) as u64;
+    let mut n = start_n;
+    let mut sent = 0usize;
+    let t = Instant::now();
+    while n < target && t.elapsed() < Duration::from_secs(60) {
+        if sent < ingest_batches && (sent as u64 * 1000) < n - start_n + 16_000 {
+            local.publish_frame(&frame)?;
+            sent += 1;
+            continue;
+        }
+        if let Some(m) = local.latest_model()? {
+            n = m.demonstrations;
+        } else {
+            std::hint::spin_loop();
+        }
+    }
+    let secs = t.elapsed().as_secs_f64();
+    let got = n - start_n;
+    println!(
+        "learner ingest from iceoryx2: {got} of {} demonstrations in {:.3} s = {:.2} M demos/s (batch frame {} KB)",
+        ingest_batches * 1000,
+        secs,
+        got as f64 / secs / 1e6,
+        frame.len() / 1024
+    );
+    let rss_end = (peak_rss_kb(learner.0.id()), peak_rss_kb(allocator.0.id()));
+    println!(
+        "peak RSS (VmHWM): learner {:?} -> {:?} KB, allocator {:?} -> {:?} KB",
+        rss_start.0, rss_end.0, rss_start.1, rss_end.1
+    );
+    Ok(())
+}
