@@ -23,6 +23,9 @@ pub struct AllocatorConfig {
     pub workers: usize,
     /// Also serve local processes over iceoryx2 shared memory (default true).
     pub ipc: bool,
+    /// Busy-poll iceoryx2 instead of waiting on its events: lowest latency, one core
+    /// spinning (default false).
+    pub busy_poll: bool,
     /// Input limits.
     pub limits: Limits,
 }
@@ -34,6 +37,7 @@ impl Default for AllocatorConfig {
             initial_model: None,
             workers: 2,
             ipc: true,
+            busy_poll: false,
             limits: Limits::default(),
         }
     }

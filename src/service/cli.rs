@@ -29,6 +29,12 @@ pub struct LearnerArgs {
     /// Publish at most one weight update per this many milliseconds.
     #[arg(long, env = "MUSTER_PUBLISH_INTERVAL_MS")]
     pub publish_interval_ms: Option<u64>,
+    /// Busy-poll iceoryx2 (lowest latency, one core spinning) instead of waiting on events.
+    #[arg(long, env = "MUSTER_BUSY_POLL")]
+    pub busy_poll: bool,
+    /// Serve zenoh only (no iceoryx2 shared memory).
+    #[arg(long, env = "MUSTER_NO_IPC")]
+    pub no_ipc: bool,
 }
 
 /// Run the allocator service: serves allocation requests with the latest weights.
@@ -48,6 +54,12 @@ pub struct AllocatorArgs {
     /// Worker threads solving requests.
     #[arg(long, env = "MUSTER_WORKERS")]
     pub workers: Option<usize>,
+    /// Busy-poll iceoryx2 (lowest latency, one core spinning) instead of waiting on events.
+    #[arg(long, env = "MUSTER_BUSY_POLL")]
+    pub busy_poll: bool,
+    /// Serve zenoh only (no iceoryx2 shared memory).
+    #[arg(long, env = "MUSTER_NO_IPC")]
+    pub no_ipc: bool,
 }
 
 fn read_settings<T: serde::de::DeserializeOwned + Default>(path: Option<&Path>) -> Result<T> {
@@ -75,6 +87,8 @@ impl LearnerArgs {
         if let Some(ms) = self.publish_interval_ms {
             c.publish_interval_ms = ms;
         }
+        c.busy_poll |= self.busy_poll;
+        c.ipc &= !self.no_ipc;
         Ok(c)
     }
 }
@@ -92,6 +106,8 @@ impl AllocatorArgs {
         if let Some(w) = self.workers {
             c.workers = w;
         }
+        c.busy_poll |= self.busy_poll;
+        c.ipc &= !self.no_ipc;
         Ok(c)
     }
 }
@@ -128,4 +144,55 @@ pub fn init_logging() {
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
         )
         .try_init();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct L {
+        #[command(flatten)]
+        a: LearnerArgs,
+    }
+    #[derive(Parser)]
+    struct A {
+        #[command(flatten)]
+        a: AllocatorArgs,
+    }
+
+    #[test]
+    fn shipped_settings_parse_and_flags_override() {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/configs");
+        let l = L::parse_from([
+            "x",
+            "--settings",
+            &format!("{dir}/learner.toml"),
+            "--fleet",
+            "f1",
+            "--busy-poll",
+        ]);
+        let c = l.a.resolve().unwrap();
+        assert_eq!(c.fleet, "f1");
+        assert!(c.busy_poll && c.ipc);
+        assert_eq!(c.params, crate::WeightParams::default());
+        let a = A::parse_from([
+            "x",
+            "--settings",
+            &format!("{dir}/allocator.toml"),
+            "--no-ipc",
+            "--workers",
+            "3",
+        ]);
+        let c = a.a.resolve().unwrap();
+        assert_eq!((c.fleet.as_str(), c.workers, c.ipc), ("default", 3, false));
+        // Unknown keys are refused with the file named.
+        let bad = std::env::temp_dir().join(format!("muster-bad-{}.toml", std::process::id()));
+        std::fs::write(&bad, "fleet = \"x\"\nbogus = 1\n").unwrap();
+        let l = L::parse_from(["x", "--settings", bad.to_str().unwrap()]);
+        let e = l.a.resolve().unwrap_err().to_string();
+        assert!(e.contains("bogus") && e.contains("muster-bad"), "{e}");
+        let _ = std::fs::remove_file(bad);
+    }
 }

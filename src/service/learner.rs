@@ -25,6 +25,9 @@ pub struct LearnerConfig {
     pub half_life: Option<f64>,
     /// Also serve local processes over iceoryx2 shared memory (default true).
     pub ipc: bool,
+    /// Busy-poll iceoryx2 instead of waiting on its events: lowest latency, one core
+    /// spinning (default false).
+    pub busy_poll: bool,
     /// Input limits.
     pub limits: Limits,
 }
@@ -38,6 +41,7 @@ impl Default for LearnerConfig {
             params: WeightParams::default(),
             half_life: None,
             ipc: true,
+            busy_poll: false,
             limits: Limits::default(),
         }
     }

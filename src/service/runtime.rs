@@ -179,7 +179,8 @@ pub fn run_learner(cfg: &LearnerConfig, z: &ZenohArgs, stop: &AtomicBool) -> Res
     std::thread::scope(|scope| -> Result<()> {
         let ipc = if cfg.ipc {
             let (learner, publish, keys) = (learner.clone(), publish.clone(), keys.clone());
-            Some(scope.spawn(move || ipc_learner(&keys, &learner, &*publish, stop)))
+            let busy = cfg.busy_poll;
+            Some(scope.spawn(move || ipc_learner(&keys, &learner, &*publish, busy, stop)))
         } else {
             None
         };
@@ -222,6 +223,7 @@ fn ipc_learner(
     keys: &Keys,
     learner: &Mutex<Learner>,
     publish_zenoh: &(dyn Fn(bool) + Send + Sync),
+    busy_poll: bool,
     stop: &AtomicBool,
 ) -> Result<()> {
     use crate::transport::ipc;
@@ -240,7 +242,7 @@ fn ipc_learner(
     let wake_allocator = ipc::notifier(&node, &ipc::allocator_event(keys))?;
     let mut published = 0u64;
     while !stop.load(Ordering::Relaxed) {
-        let _ = wake.timed_wait(|_| {}, Duration::from_millis(20));
+        wait(&wake, busy_poll);
         let mut accepted = false;
         loop {
             let sample = match demos.receive() {
@@ -282,7 +284,7 @@ fn ipc_learner(
 }
 
 /// The allocator's iceoryx2 side: weight updates in, allocation requests served.
-fn ipc_allocator(keys: &Keys, alloc: &Allocator, stop: &AtomicBool) -> Result<()> {
+fn ipc_allocator(keys: &Keys, alloc: &Allocator, busy_poll: bool, stop: &AtomicBool) -> Result<()> {
     use crate::transport::ipc;
     let node = ipc::node("muster-allocator")?;
     let weights = ipc::weights_service(&node, keys)?
@@ -297,7 +299,7 @@ fn ipc_allocator(keys: &Keys, alloc: &Allocator, stop: &AtomicBool) -> Result<()
         .map_err(|e| Error::Invalid(format!("iceoryx2 server: {e:?}")))?;
     let (wake, _) = ipc::event(&node, &ipc::allocator_event(keys))?;
     while !stop.load(Ordering::Relaxed) {
-        let _ = wake.timed_wait(|_| {}, Duration::from_millis(20));
+        wait(&wake, busy_poll);
         while let Ok(Some(s)) = weights.receive() {
             if let Err(e) = alloc.apply_bytes(s.payload(), Encoding::Bincode) {
                 tracing::warn!(error = %e, "weight update refused");
@@ -316,6 +318,20 @@ fn ipc_allocator(keys: &Keys, alloc: &Allocator, stop: &AtomicBool) -> Result<()
         }
     }
     Ok(())
+}
+
+/// Wait for the next wake-up: on the event (up to 20 ms, so `stop` is seen), or by
+/// spinning in busy-poll mode.
+fn wait(
+    wake: &iceoryx2::port::listener::Listener<iceoryx2::prelude::ipc::Service>,
+    busy_poll: bool,
+) {
+    if busy_poll {
+        let _ = wake.try_wait(|_| {});
+        std::hint::spin_loop();
+    } else {
+        let _ = wake.timed_wait(|_| {}, Duration::from_millis(20));
+    }
 }
 
 /// Ask the fleet's learner for its latest model and apply it.
@@ -368,7 +384,8 @@ pub fn run_allocator(cfg: &AllocatorConfig, z: &ZenohArgs, stop: &AtomicBool) ->
     std::thread::scope(|scope| -> Result<()> {
         let ipc = if cfg.ipc {
             let (alloc, keys) = (alloc.clone(), keys.clone());
-            Some(scope.spawn(move || ipc_allocator(&keys, &alloc, stop)))
+            let busy = cfg.busy_poll;
+            Some(scope.spawn(move || ipc_allocator(&keys, &alloc, busy, stop)))
         } else {
             None
         };
