@@ -45,6 +45,9 @@ pub enum Bench {
         /// Batches of 1,000 demonstrations for the ingest measurement.
         #[arg(long, default_value_t = 200)]
         ingest_batches: usize,
+        /// Run the services (and the echo server) in busy-poll mode.
+        #[arg(long)]
+        busy_poll: bool,
     },
     /// (internal) The echo server of `bench bus`.
     #[command(hide = true)]
@@ -53,6 +56,8 @@ pub enum Bench {
         fleet: String,
         #[arg(long)]
         listen: String,
+        #[arg(long)]
+        busy_poll: bool,
     },
 }
 
@@ -71,8 +76,13 @@ pub fn run(b: Bench) -> Result<()> {
         Bench::Bus {
             iters,
             ingest_batches,
-        } => crate::bench_bus::run(iters, ingest_batches),
-        Bench::EchoServer { fleet, listen } => crate::bench_bus::echo_server(&fleet, &listen),
+            busy_poll,
+        } => crate::bench_bus::run(iters, ingest_batches, busy_poll),
+        Bench::EchoServer {
+            fleet,
+            listen,
+            busy_poll,
+        } => crate::bench_bus::echo_server(&fleet, &listen, busy_poll),
     }
 }
 

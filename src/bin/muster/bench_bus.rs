@@ -73,7 +73,7 @@ fn print(name: &str, v: Vec<f64>) -> (f64, f64) {
 
 /// The echo server: answers `muster/<fleet>/allocate` on zenoh and iceoryx2 with the
 /// request's own bytes, waiting like the allocator does.
-pub fn echo_server(fleet: &str, listen: &str) -> Result<()> {
+pub fn echo_server(fleet: &str, listen: &str, busy: bool) -> Result<()> {
     let stop = muster::service::cli::stop_flag()?;
     let keys = muster::service::Keys::new(fleet)?;
     let session = ZenohArgs::loopback(vec![listen.to_string()], vec![]).open()?;
@@ -99,7 +99,12 @@ pub fn echo_server(fleet: &str, listen: &str) -> Result<()> {
         .map_err(|e| anyhow::anyhow!("{e:?}"))?;
     let (wake, _) = ipc::event(&node, &ipc::allocator_event(&keys))?;
     while !stop.load(Ordering::Relaxed) {
-        let _ = wake.timed_wait(|_| {}, Duration::from_millis(20));
+        if busy {
+            let _ = wake.try_wait(|_| {});
+            std::hint::spin_loop();
+        } else {
+            let _ = wake.timed_wait(|_| {}, Duration::from_millis(20));
+        }
         while let Ok(Some(active)) = server.receive() {
             let body = active.payload().to_vec();
             if let Ok(resp) = active.loan_slice_uninit(body.len()) {
@@ -110,38 +115,31 @@ pub fn echo_server(fleet: &str, listen: &str) -> Result<()> {
     Ok(())
 }
 
-pub fn run(iters: usize, ingest_batches: usize) -> Result<()> {
+pub fn run(iters: usize, ingest_batches: usize, busy: bool) -> Result<()> {
     let fleet = format!("bench-{}", std::process::id());
     let echo_fleet = format!("{fleet}-echo");
     let (l_at, a_at, e_at) = (port()?, port()?, port()?);
-    let learner = spawn(&[
-        "serve",
-        "learner",
-        "--fleet",
-        &fleet,
-        "--no-multicast-scouting",
-        "-l",
-        &l_at,
-    ])?;
-    let allocator = spawn(&[
-        "serve",
-        "allocator",
-        "--fleet",
-        &fleet,
-        "--no-multicast-scouting",
-        "-e",
-        &l_at,
-        "-l",
-        &a_at,
-    ])?;
-    let _echo = spawn(&[
-        "bench",
-        "echo-server",
-        "--fleet",
-        &echo_fleet,
-        "--listen",
-        &e_at,
-    ])?;
+    let busy_flag: &[&str] = if busy { &["--busy-poll"] } else { &[] };
+    let with = |mut v: Vec<&'static str>, rest: &[&str]| -> Vec<String> {
+        v.extend_from_slice(busy_flag);
+        v.into_iter()
+            .map(String::from)
+            .chain(rest.iter().map(|s| s.to_string()))
+            .collect()
+    };
+    let spawn_s = |args: Vec<String>| spawn(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    let learner = spawn_s(with(
+        vec!["serve", "learner", "--no-multicast-scouting"],
+        &["--fleet", &fleet, "-l", &l_at],
+    ))?;
+    let allocator = spawn_s(with(
+        vec!["serve", "allocator", "--no-multicast-scouting"],
+        &["--fleet", &fleet, "-e", &l_at, "-l", &a_at],
+    ))?;
+    let _echo = spawn_s(with(
+        vec!["bench", "echo-server"],
+        &["--fleet", &echo_fleet, "--listen", &e_at],
+    ))?;
     let z = ZenohArgs::loopback(vec![], vec![l_at.clone(), a_at.clone(), e_at.clone()]);
     let client = Client::connect(&z, &fleet)?;
     let echo = Client::connect(&z, &echo_fleet)?;
@@ -238,9 +236,14 @@ pub fn run(iters: usize, ingest_batches: usize) -> Result<()> {
         i_bare,
     );
     println!(
-        "overhead ratio vs bare: zenoh {:.2}x, iceoryx2 {:.2}x (event wake-ups)",
+        "overhead ratio vs bare: zenoh {:.2}x, iceoryx2 {:.2}x ({})",
         za / zb,
-        ia / ib
+        ia / ib,
+        if busy {
+            "services busy-polling"
+        } else {
+            "event wake-ups"
+        }
     );
 
     // Demonstration to weights, over shared memory: one batch, then the update arrives.
