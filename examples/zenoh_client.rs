@@ -32,19 +32,7 @@ fn main() -> muster::Result<()> {
         ack.accepted, ack.version
     );
     let mut rng = <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(2);
-    let req = AllocateRequest {
-        protocol: None,
-        q: muster::matrix::to_rows(&expert.setup.draw_team(&mut rng)),
-        available: vec![15; 3],
-        assign_all: false,
-        task_size: None,
-        top_k: None,
-        method: None,
-        exact: None,
-        time_limit_ms: None,
-        y_star: None,
-        weights: None,
-    };
+    let req = AllocateRequest::for_team(&expert.setup.draw_team(&mut rng), vec![15; 3]);
     std::thread::sleep(Duration::from_millis(200)); // let the allocator apply the update
     let reply = client.allocate(&req, Duration::from_secs(5))?;
     println!(

@@ -113,6 +113,24 @@ impl From<&Error> for ErrorReply {
 }
 
 impl AllocateRequest {
+    /// A request for team `q` (S×U) with `available` agents per species and every other
+    /// field at its default: target and weights from the model, preference method, exact.
+    pub fn for_team(q: &DMatrix<f64>, available: Vec<u32>) -> AllocateRequest {
+        AllocateRequest {
+            protocol: None,
+            q: matrix::to_rows(q),
+            available,
+            assign_all: false,
+            task_size: None,
+            top_k: None,
+            method: None,
+            exact: None,
+            time_limit_ms: None,
+            y_star: None,
+            weights: None,
+        }
+    }
+
     /// Parse a request from JSON text.
     pub fn from_json(text: &str) -> Result<AllocateRequest> {
         serde_json::from_str(text).map_err(crate::demo::json_error)

@@ -6,67 +6,17 @@
 use muster::sim::{Expert, Scenario};
 use muster::transport::ipc::IpcClient;
 use muster::wire::AllocateRequest;
-use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-struct Service(Child);
-
-impl Service {
-    fn start(role: &str, fleet: &str) -> Service {
-        let port = std::net::TcpListener::bind("127.0.0.1:0")
-            .unwrap()
-            .local_addr()
-            .unwrap()
-            .port();
-        let child = Command::new(env!("CARGO_BIN_EXE_muster"))
-            .args(["serve", role, "--fleet", fleet, "--no-multicast-scouting"])
-            .args(["-l", &format!("tcp/127.0.0.1:{port}")])
-            .env("MUSTER_LOG", "warn")
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .spawn()
-            .unwrap();
-        Service(child)
-    }
-    fn sigkill(mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-        std::mem::forget(self);
-    }
-}
-
-impl Drop for Service {
-    fn drop(&mut self) {
-        unsafe {
-            libc::kill(self.0.id() as i32, libc::SIGTERM);
-        }
-        let deadline = Instant::now() + Duration::from_secs(5);
-        while Instant::now() < deadline {
-            if let Ok(Some(_)) = self.0.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
+mod common;
+use common::Service;
 
 fn request(expert: &Expert) -> AllocateRequest {
     let mut rng = <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(5);
-    AllocateRequest {
-        protocol: None,
-        q: muster::matrix::to_rows(&expert.setup.draw_team(&mut rng)),
-        available: expert.setup.available.clone(),
-        assign_all: false,
-        task_size: None,
-        top_k: None,
-        method: None,
-        exact: None,
-        time_limit_ms: None,
-        y_star: None,
-        weights: None,
-    }
+    AllocateRequest::for_team(
+        &expert.setup.draw_team(&mut rng),
+        expert.setup.available.clone(),
+    )
 }
 
 /// Publish batches until the learner's weight updates show `total` demonstrations.
@@ -107,8 +57,8 @@ fn feed(c: &IpcClient, demos: &[muster::Demonstration], total: u64) -> muster::M
 #[test]
 fn learner_and_allocator_over_shared_memory() {
     let fleet = format!("ipc-{}", std::process::id());
-    let learner = Service::start("learner", &fleet);
-    let _allocator = Service::start("allocator", &fleet);
+    let learner = Service::start("learner", &fleet, &["-l", &common::endpoint()]);
+    let _allocator = Service::start("allocator", &fleet, &["-l", &common::endpoint()]);
     let c = IpcClient::connect(&fleet).unwrap();
     let t0 = Instant::now();
     while !c.has_allocator() {
@@ -156,7 +106,7 @@ fn learner_and_allocator_over_shared_memory() {
 
     // SIGKILL the learner: its resources stay behind until the next start cleans them.
     learner.sigkill();
-    let _learner2 = Service::start("learner", &fleet);
+    let _learner2 = Service::start("learner", &fleet, &["-l", &common::endpoint()]);
     let more: Vec<_> = expert
         .demonstrations(30, 5)
         .collect::<Result<_, _>>()

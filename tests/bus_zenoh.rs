@@ -7,49 +7,13 @@ use muster::protocol::Encoding;
 use muster::sim::{Expert, Scenario};
 use muster::transport::zenoh_link::ZenohArgs;
 use muster::wire::AllocateRequest;
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use zenoh::Wait;
 
-struct Service(Child);
-
-impl Drop for Service {
-    fn drop(&mut self) {
-        unsafe {
-            libc::kill(self.0.id() as i32, libc::SIGTERM);
-        }
-        let deadline = Instant::now() + Duration::from_secs(5);
-        while Instant::now() < deadline {
-            if let Ok(Some(_)) = self.0.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-fn serve(role: &str, fleet: &str, zenoh_args: &[&str]) -> Service {
-    let child = Command::new(env!("CARGO_BIN_EXE_muster"))
-        .args(["serve", role, "--fleet", fleet, "--no-multicast-scouting"])
-        .args(zenoh_args)
-        .env("MUSTER_LOG", "warn")
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .spawn()
-        .unwrap();
-    Service(child)
-}
+mod common;
+use common::Service;
 
 struct Fleet {
     _learner: Service,
@@ -59,11 +23,11 @@ struct Fleet {
 }
 
 fn fleet(name: &str) -> Fleet {
-    let learner_at = format!("tcp/127.0.0.1:{}", free_port());
-    let allocator_at = format!("tcp/127.0.0.1:{}", free_port());
+    let learner_at = common::endpoint();
+    let allocator_at = common::endpoint();
     let fleet = format!("{name}-{}", std::process::id());
-    let learner = serve("learner", &fleet, &["-l", &learner_at]);
-    let allocator = serve(
+    let learner = Service::start("learner", &fleet, &["-l", &learner_at]);
+    let allocator = Service::start(
         "allocator",
         &fleet,
         &["-e", &learner_at, "-l", &allocator_at],
@@ -97,19 +61,7 @@ fn client(f: &Fleet) -> Client {
 fn team_request(expert: &Expert, seed: u64) -> AllocateRequest {
     let mut rng = <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(seed);
     let q = expert.setup.draw_team(&mut rng);
-    AllocateRequest {
-        protocol: None,
-        q: muster::matrix::to_rows(&q),
-        available: expert.setup.available.clone(),
-        assign_all: false,
-        task_size: None,
-        top_k: None,
-        method: None,
-        exact: None,
-        time_limit_ms: None,
-        y_star: None,
-        weights: None,
-    }
+    AllocateRequest::for_team(&q, expert.setup.available.clone())
 }
 
 /// Allocate until the reply uses at least `version` (the allocator applies updates

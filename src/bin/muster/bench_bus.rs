@@ -168,19 +168,10 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool) -> Result<()> {
         std::thread::sleep(Duration::from_millis(10));
     }
     let mut rng = <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(3);
-    let req = AllocateRequest {
-        protocol: None,
-        q: muster::matrix::to_rows(&expert.setup.draw_team(&mut rng)),
-        available: expert.setup.available.clone(),
-        assign_all: false,
-        task_size: None,
-        top_k: None,
-        method: None,
-        exact: None,
-        time_limit_ms: None,
-        y_star: None,
-        weights: None,
-    };
+    let req = AllocateRequest::for_team(
+        &expert.setup.draw_team(&mut rng),
+        expert.setup.available.clone(),
+    );
     // Wait until the allocator serves the model.
     let t0 = Instant::now();
     while client.allocate(&req, Duration::from_secs(5))?.model_version < Some(ack.version) {

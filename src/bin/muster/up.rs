@@ -228,19 +228,7 @@ pub fn run(a: Args) -> Result<()> {
     let mut rng = <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(a.seed ^ 0xabc);
     for t in 0..a.teams {
         let q = expert.setup.draw_team(&mut rng);
-        let req = AllocateRequest {
-            protocol: None,
-            q: muster::matrix::to_rows(&q),
-            available: expert.setup.available.clone(),
-            assign_all: false,
-            task_size: None,
-            top_k: None,
-            method: None,
-            exact: None,
-            time_limit_ms: None,
-            y_star: None,
-            weights: None,
-        };
+        let req = AllocateRequest::for_team(&q, expert.setup.available.clone());
         let deadline = Instant::now() + Duration::from_secs(5);
         let reply = loop {
             let r = local.allocate(&req, Duration::from_secs(5))?;
