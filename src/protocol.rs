@@ -307,6 +307,9 @@ pub struct DemoAck {
     pub version: u64,
     /// Demonstrations in the model after the batch.
     pub demonstrations: u64,
+    /// The batch (producer, seq) had already been applied: acknowledged, not re-applied.
+    #[serde(default)]
+    pub duplicate: bool,
 }
 
 #[cfg(test)]
@@ -320,6 +323,7 @@ mod tests {
             rejected: vec!["x".into()],
             version: 7,
             demonstrations: 10,
+            duplicate: false,
         };
         let bytes = encode(Kind::DemoAck, &ack, Encoding::Bincode);
         assert_eq!(&bytes[..4], b"MSTR");

@@ -35,6 +35,9 @@ pub struct LearnerArgs {
     /// Serve zenoh only (no iceoryx2 shared memory).
     #[arg(long, env = "MUSTER_NO_IPC")]
     pub no_ipc: bool,
+    /// Keep the learner's state durably in this directory and resume from it.
+    #[arg(long, env = "MUSTER_STATE_DIR")]
+    pub state_dir: Option<PathBuf>,
 }
 
 /// Run the allocator service: serves allocation requests with the latest weights.
@@ -89,6 +92,9 @@ impl LearnerArgs {
         }
         c.busy_poll |= self.busy_poll;
         c.ipc &= !self.no_ipc;
+        if let Some(d) = &self.state_dir {
+            c.state_dir = Some(d.clone());
+        }
         Ok(c)
     }
 }

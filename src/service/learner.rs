@@ -23,6 +23,9 @@ pub struct LearnerConfig {
     pub params: WeightParams,
     /// Forgetting half-life in demonstrations (off when absent).
     pub half_life: Option<f64>,
+    /// Keep the state here, durably (accumulators, version, applied batch ids); the
+    /// learner resumes from it after a restart. In memory only when absent.
+    pub state_dir: Option<std::path::PathBuf>,
     /// Also serve local processes over iceoryx2 shared memory (default true).
     pub ipc: bool,
     /// Busy-poll iceoryx2 instead of waiting on its events: lowest latency, one core
@@ -40,6 +43,7 @@ impl Default for LearnerConfig {
             publish_interval_ms: 0,
             params: WeightParams::default(),
             half_life: None,
+            state_dir: None,
             ipc: true,
             busy_poll: false,
             limits: Limits::default(),
@@ -68,6 +72,9 @@ pub struct Learner {
     version: u64,
     id: String,
     limits: Limits,
+    /// Last sequence number applied per producer (exactly-once submission).
+    applied: std::collections::BTreeMap<String, u64>,
+    store: Option<super::state::StateStore>,
     /// Counters.
     pub counters: LearnerCounters,
 }
@@ -80,10 +87,31 @@ impl Learner {
             Some(h) => Accumulator::with_half_life(h)?,
             None => Accumulator::new(),
         };
+        let store = match &cfg.state_dir {
+            Some(d) => Some(super::state::StateStore::open(d)?),
+            None => None,
+        };
+        let restored = match &store {
+            Some(s) => s.load()?,
+            None => None,
+        };
+        let (acc, version, applied) = match restored {
+            Some(st) => {
+                tracing::info!(
+                    version = st.version,
+                    demonstrations = st.acc.demonstrations(),
+                    "learner state restored"
+                );
+                (st.acc, st.version, st.applied)
+            }
+            None => (acc, 0, Default::default()),
+        };
         Ok(Learner {
             acc,
             params: cfg.params,
-            version: 0,
+            applied,
+            store,
+            version,
             id: cfg
                 .id
                 .clone()
@@ -116,6 +144,19 @@ impl Learner {
         .inspect_err(|_| {
             self.counters.bad_messages.fetch_add(1, Ordering::Relaxed);
         })?;
+        // A retried batch (same producer, sequence number not above the last applied) is
+        // acknowledged again without being applied twice.
+        if let (Some(p), Some(seq)) = (&batch.producer, batch.seq) {
+            if self.applied.get(p).is_some_and(|&last| seq <= last) {
+                return Ok(DemoAck {
+                    accepted: 0,
+                    rejected: vec![],
+                    version: self.version,
+                    demonstrations: self.acc.demonstrations(),
+                    duplicate: true,
+                });
+            }
+        }
         let mut rejected: Vec<String> = batch.rejected.iter().map(|(_, e)| e.to_string()).collect();
         let mut accepted = 0u64;
         // Demonstrations that fit go into one flat batch (the accumulator's fast path);
@@ -152,11 +193,23 @@ impl Learner {
                 .accepted
                 .fetch_add(accepted, Ordering::Relaxed);
         }
+        if let (Some(p), Some(seq)) = (batch.producer, batch.seq) {
+            self.applied.insert(p, seq);
+        }
+        // Durable before the acknowledgement leaves.
+        if let Some(store) = &self.store {
+            store.save(&super::state::LearnerState {
+                acc: self.acc.clone(),
+                version: self.version,
+                applied: self.applied.clone(),
+            })?;
+        }
         Ok(DemoAck {
             accepted,
             rejected,
             version: self.version,
             demonstrations: self.acc.demonstrations(),
+            duplicate: false,
         })
     }
 

@@ -1,0 +1,177 @@
+//! Nothing acknowledged is lost: a producer submits a stream of batches (with producer id
+//! and sequence numbers, retrying until acknowledged) while the learner is SIGKILLed at
+//! random moments and restarted; at the end the learner holds exactly the acknowledged
+//! demonstrations and its model equals a clean run over the same batches, bit for bit.
+
+mod common;
+use common::Service;
+use muster::client::Client;
+use muster::protocol::{self, DemoBatch, Encoding, Kind};
+use muster::service::learner::{Learner, LearnerConfig};
+use muster::sim::{Expert, Scenario};
+use muster::transport::zenoh_link::ZenohArgs;
+use rand::{Rng, SeedableRng};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+#[test]
+fn sigkilled_learner_loses_no_acknowledged_demonstration() {
+    let dir = tempfile::tempdir().unwrap();
+    let state = dir.path().to_str().unwrap().to_string();
+    let fleet = format!("durable-{}", std::process::id());
+    let at = common::endpoint();
+    let start = {
+        let (fleet, at, state) = (fleet.clone(), at.clone(), state.clone());
+        move || {
+            Service::start(
+                "learner",
+                &fleet,
+                &["-l", &at, "--no-ipc", "--state-dir", &state],
+            )
+        }
+    };
+    let learner = Arc::new(Mutex::new(Some(start())));
+    let expert = Expert::paper(&Scenario::Close).unwrap();
+    let demos: Vec<_> = expert
+        .demonstrations(400, 11)
+        .collect::<Result<_, _>>()
+        .unwrap();
+    let batches: Vec<_> = demos.chunks(20).map(|c| c.to_vec()).collect();
+
+    // The killer: SIGKILL and restart the learner at random moments, 4 times.
+    let done = Arc::new(AtomicBool::new(false));
+    let kills = {
+        let (learner, done) = (learner.clone(), done.clone());
+        std::thread::spawn(move || {
+            let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+            let mut kills = 0;
+            while kills < 4 && !done.load(Ordering::Relaxed) {
+                std::thread::sleep(Duration::from_millis(rng.random_range(300..900)));
+                let old = learner.lock().unwrap().take();
+                if let Some(s) = old {
+                    s.sigkill();
+                    kills += 1;
+                }
+                *learner.lock().unwrap() = Some(start());
+            }
+            kills
+        })
+    };
+
+    let client = Client::connect(&ZenohArgs::loopback(vec![], vec![at.clone()]), &fleet).unwrap();
+    let mut acked = 0u64;
+    let t0 = Instant::now();
+    for (i, b) in batches.iter().enumerate() {
+        loop {
+            assert!(
+                t0.elapsed() < Duration::from_secs(120),
+                "stuck at batch {i}"
+            );
+            match client.submit_demos(
+                b,
+                Some("producer-1"),
+                Some(i as u64 + 1),
+                Duration::from_secs(2),
+            ) {
+                Ok(ack) => {
+                    if !ack.duplicate {
+                        assert_eq!(ack.accepted, 20);
+                    }
+                    acked += 20;
+                    break;
+                }
+                Err(_) => std::thread::sleep(Duration::from_millis(50)),
+            }
+        }
+        std::thread::sleep(Duration::from_millis(30));
+    }
+    done.store(true, Ordering::Relaxed);
+    let kills = kills.join().unwrap();
+    assert!(kills >= 2, "only {kills} kills happened");
+
+    // What the learner holds now.
+    let t0 = Instant::now();
+    let model = loop {
+        match client.model(Duration::from_secs(2)) {
+            Ok(m) => break m,
+            Err(_) if t0.elapsed() < Duration::from_secs(20) => {
+                std::thread::sleep(Duration::from_millis(50))
+            }
+            Err(e) => panic!("{e}"),
+        }
+    };
+    assert_eq!(model.demonstrations, acked);
+
+    // A clean run over the same batches, in process.
+    let mut clean = Learner::new(&LearnerConfig::default()).unwrap();
+    for (i, b) in batches.iter().enumerate() {
+        let frame = protocol::encode(
+            Kind::Demos,
+            &DemoBatch {
+                protocol: Some(protocol::PROTOCOL_VERSION),
+                producer: Some("producer-1".into()),
+                seq: Some(i as u64 + 1),
+                demos: b.iter().cloned().map(Into::into).collect(),
+            },
+            Encoding::Bincode,
+        );
+        clean.ingest(&frame, Encoding::Bincode).unwrap();
+    }
+    let reference = clean.model().unwrap();
+    assert_eq!(model.version, reference.version);
+    assert_eq!(model.y_star, reference.y_star, "targets differ");
+    assert_eq!(model.weights, reference.weights, "weights differ");
+    assert_eq!(model.cv_obs, reference.cv_obs);
+    drop(learner.lock().unwrap().take());
+}
+
+#[test]
+fn restarted_learner_resumes_state_and_ignores_retried_batches() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = LearnerConfig {
+        state_dir: Some(dir.path().to_path_buf()),
+        ..LearnerConfig::default()
+    };
+    let frame = |seq: u64, d: &[muster::Demonstration]| {
+        protocol::encode(
+            Kind::Demos,
+            &DemoBatch {
+                protocol: None,
+                producer: Some("p".into()),
+                seq: Some(seq),
+                demos: d.iter().cloned().map(Into::into).collect(),
+            },
+            Encoding::Bincode,
+        )
+    };
+    let expert = Expert::paper(&Scenario::Unique).unwrap();
+    let demos: Vec<_> = expert
+        .demonstrations(30, 2)
+        .collect::<Result<_, _>>()
+        .unwrap();
+    let mut a = Learner::new(&cfg).unwrap();
+    a.ingest(&frame(1, &demos[..10]), Encoding::Bincode)
+        .unwrap();
+    a.ingest(&frame(2, &demos[10..20]), Encoding::Bincode)
+        .unwrap();
+    let before = a.model().unwrap();
+    drop(a);
+    let mut b = Learner::new(&cfg).unwrap();
+    assert_eq!(b.model().unwrap().weights, before.weights);
+    assert_eq!(b.version(), 2);
+    let dup = b
+        .ingest(&frame(2, &demos[10..20]), Encoding::Bincode)
+        .unwrap();
+    assert!(dup.duplicate && dup.accepted == 0 && dup.version == 2);
+    let ack = b
+        .ingest(&frame(3, &demos[20..]), Encoding::Bincode)
+        .unwrap();
+    assert_eq!((ack.accepted, ack.version, ack.demonstrations), (10, 3, 30));
+    // A corrupt state file is a clear error, not a silent reset.
+    std::fs::write(dir.path().join(muster::service::state::STATE_FILE), b"junk").unwrap();
+    assert!(Learner::new(&cfg)
+        .unwrap_err()
+        .to_string()
+        .contains("not a muster learner state"));
+}
