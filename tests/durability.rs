@@ -175,3 +175,77 @@ fn restarted_learner_resumes_state_and_ignores_retried_batches() {
         .to_string()
         .contains("not a muster learner state"));
 }
+
+#[test]
+fn allocator_outlives_the_learner_and_catches_up() {
+    let dir = tempfile::tempdir().unwrap();
+    let state = dir.path().to_str().unwrap().to_string();
+    let fleet = format!("outlive-{}", std::process::id());
+    let (l_at, a_at) = (common::endpoint(), common::endpoint());
+    let learner_args = ["-l", l_at.as_str(), "--state-dir", state.as_str()];
+    let learner = Service::start("learner", &fleet, &learner_args);
+    let allocator = Service::start("allocator", &fleet, &["-e", &l_at, "-l", &a_at]);
+    let client = Client::connect(
+        &ZenohArgs::loopback(vec![], vec![l_at.clone(), a_at.clone()]),
+        &fleet,
+    )
+    .unwrap();
+    let expert = Expert::paper(&Scenario::Equal).unwrap();
+    let demos: Vec<_> = expert
+        .demonstrations(60, 4)
+        .collect::<Result<_, _>>()
+        .unwrap();
+    let submit = |seq: u64, d: &[muster::Demonstration]| {
+        let t0 = Instant::now();
+        loop {
+            match client.submit_demos(d, Some("p"), Some(seq), Duration::from_secs(2)) {
+                Ok(a) => return a,
+                Err(e) if t0.elapsed() < Duration::from_secs(20) => {
+                    let _ = e;
+                    std::thread::sleep(Duration::from_millis(50))
+                }
+                Err(e) => panic!("{e}"),
+            }
+        }
+    };
+    let v1 = submit(1, &demos[..30]).version;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+    let req =
+        muster::wire::AllocateRequest::for_team(&expert.setup.draw_team(&mut rng), vec![15; 3]);
+    let at_version = |v: u64| {
+        let t0 = Instant::now();
+        loop {
+            match client.allocate(&req, Duration::from_secs(2)) {
+                Ok(r) if r.model_version == Some(v) => return r,
+                _ if t0.elapsed() < Duration::from_secs(20) => {
+                    std::thread::sleep(Duration::from_millis(50))
+                }
+                other => panic!("never served version {v}: {other:?}"),
+            }
+        }
+    };
+    at_version(v1);
+    // The learner dies: the allocator keeps serving the last model and says which.
+    learner.sigkill();
+    std::thread::sleep(Duration::from_millis(300));
+    assert_eq!(at_version(v1).model_version, Some(v1));
+    // The learner returns on the same state and learns more: the allocator catches up.
+    let _learner = Service::start("learner", &fleet, &learner_args);
+    let v2 = submit(2, &demos[30..]).version;
+    assert_eq!(v2, v1 + 1, "the restarted learner resumed its version");
+    at_version(v2);
+    // A restarted allocator gets the latest model at once (it asks at start).
+    drop(allocator);
+    let _allocator = Service::start("allocator", &fleet, &["-e", &l_at, "-l", &a_at]);
+    let t0 = Instant::now();
+    let first = loop {
+        // Timeouts while it starts are fine; its first answer must carry the latest model.
+        match client.allocate(&req, Duration::from_secs(2)) {
+            Err(e) if e.kind() == "timeout" && t0.elapsed() < Duration::from_secs(20) => {
+                std::thread::sleep(Duration::from_millis(20))
+            }
+            other => break other,
+        }
+    };
+    assert_eq!(first.unwrap().model_version, Some(v2));
+}
