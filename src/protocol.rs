@@ -106,8 +106,13 @@ impl Kind {
     }
 }
 
+/// Most bytes one bincode message may claim while decoding: lengths inside a frame are
+/// checked against it before anything is allocated, so a forged length cannot exhaust
+/// memory (found by tests/decode_fuzz.rs: a garbage frame claiming a 3.7 EB string).
+pub const BINCODE_DECODE_LIMIT: usize = 256 << 20;
+
 fn bincode_config() -> impl bincode::config::Config {
-    bincode::config::standard()
+    bincode::config::standard().with_limit::<BINCODE_DECODE_LIMIT>()
 }
 
 /// Encode a message.

@@ -60,9 +60,11 @@ impl StateStore {
                 path.display()
             )));
         }
-        let (state, _): (LearnerState, usize) =
-            bincode::serde::decode_from_slice(&bytes[MAGIC.len()..], bincode::config::standard())
-                .map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
+        let (state, _): (LearnerState, usize) = bincode::serde::decode_from_slice(
+            &bytes[MAGIC.len()..],
+            bincode::config::standard().with_limit::<{ 1 << 30 }>(),
+        )
+        .map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
         Ok(Some(state))
     }
 
