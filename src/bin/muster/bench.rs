@@ -49,6 +49,16 @@ pub enum Bench {
         #[arg(long)]
         busy_poll: bool,
     },
+    /// A bounded soak on loopback: concurrent zenoh clients request allocations for a
+    /// fixed time while demonstrations stream in; requests, errors, latency, memory.
+    Soak {
+        /// Duration, seconds.
+        #[arg(long, default_value_t = 20)]
+        seconds: u64,
+        /// Concurrent clients.
+        #[arg(long, default_value_t = 4)]
+        clients: usize,
+    },
     /// (internal) The echo server of `bench bus`.
     #[command(hide = true)]
     EchoServer {
@@ -78,6 +88,7 @@ pub fn run(b: Bench) -> Result<()> {
             ingest_batches,
             busy_poll,
         } => crate::bench_bus::run(iters, ingest_batches, busy_poll),
+        Bench::Soak { seconds, clients } => crate::bench_bus::soak(seconds, clients),
         Bench::EchoServer {
             fleet,
             listen,
