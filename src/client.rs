@@ -135,6 +135,24 @@ impl Client {
         self.query(&self.keys.model, Kind::Model, None, timeout)
     }
 
+    /// Wait until the fleet's learner answers (a model, or `no_model` before its first
+    /// demonstration): `zenoh::open` returns before the peers are connected.
+    pub fn wait_for_learner(&self, timeout: Duration) -> Result<()> {
+        let start = std::time::Instant::now();
+        loop {
+            match self.model(Duration::from_millis(300)) {
+                Ok(_) => return Ok(()),
+                Err(e) if e.kind() == "no_model" => return Ok(()),
+                Err(e) if start.elapsed() > timeout => {
+                    return Err(Error::Timeout(format!(
+                        "the learner of the fleet did not answer within {timeout:?} ({e})"
+                    )))
+                }
+                Err(_) => std::thread::sleep(Duration::from_millis(50)),
+            }
+        }
+    }
+
     /// Request an allocation.
     pub fn allocate(&self, req: &AllocateRequest, timeout: Duration) -> Result<AllocateReply> {
         let body = protocol::encode(Kind::AllocateRequest, req, self.enc);

@@ -42,19 +42,7 @@ fn fleet(name: &str) -> Fleet {
 
 fn client(f: &Fleet) -> Client {
     let c = Client::connect(&ZenohArgs::loopback(vec![], f.endpoints.clone()), &f.fleet).unwrap();
-    // The learner is up when its model query answers (no_model before any demonstration).
-    let t0 = Instant::now();
-    loop {
-        match c.model(Duration::from_millis(500)) {
-            Err(e) if e.kind() != "no_model" => {}
-            _ => break,
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(20),
-            "learner did not come up"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    c.wait_for_learner(Duration::from_secs(20)).unwrap();
     c
 }
 

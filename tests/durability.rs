@@ -39,7 +39,8 @@ fn sigkilled_learner_loses_no_acknowledged_demonstration() {
         .unwrap();
     let batches: Vec<_> = demos.chunks(20).map(|c| c.to_vec()).collect();
 
-    // The killer: SIGKILL and restart the learner at random moments, 4 times.
+    // The killer: SIGKILL and restart the learner at random moments, 4 times, while the
+    // producer (40 batches, paced ≥ 60 ms apart) is still submitting.
     let done = Arc::new(AtomicBool::new(false));
     let kills = {
         let (learner, done) = (learner.clone(), done.clone());
@@ -47,7 +48,7 @@ fn sigkilled_learner_loses_no_acknowledged_demonstration() {
             let mut rng = rand::rngs::StdRng::seed_from_u64(7);
             let mut kills = 0;
             while kills < 4 && !done.load(Ordering::Relaxed) {
-                std::thread::sleep(Duration::from_millis(rng.random_range(300..900)));
+                std::thread::sleep(Duration::from_millis(rng.random_range(150..450)));
                 let old = learner.lock().unwrap().take();
                 if let Some(s) = old {
                     s.sigkill();
@@ -84,11 +85,11 @@ fn sigkilled_learner_loses_no_acknowledged_demonstration() {
                 Err(_) => std::thread::sleep(Duration::from_millis(50)),
             }
         }
-        std::thread::sleep(Duration::from_millis(30));
+        std::thread::sleep(Duration::from_millis(60));
     }
     done.store(true, Ordering::Relaxed);
     let kills = kills.join().unwrap();
-    assert!(kills >= 2, "only {kills} kills happened");
+    assert!(kills >= 3, "only {kills} kills happened during the stream");
 
     // What the learner holds now.
     let t0 = Instant::now();

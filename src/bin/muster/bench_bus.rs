@@ -143,15 +143,7 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool) -> Result<()> {
     let z = ZenohArgs::loopback(vec![], vec![l_at.clone(), a_at.clone(), e_at.clone()]);
     let client = Client::connect(&z, &fleet)?;
     let echo = Client::connect(&z, &echo_fleet)?;
-    let t0 = Instant::now();
-    while client
-        .model(Duration::from_millis(300))
-        .is_err_and(|e| e.kind() != "no_model")
-    {
-        if t0.elapsed() > Duration::from_secs(20) {
-            bail!("the learner did not come up");
-        }
-    }
+    client.wait_for_learner(Duration::from_secs(20))?;
     let rss_start = (peak_rss_kb(learner.0.id()), peak_rss_kb(allocator.0.id()));
     let expert = Expert::paper(&Scenario::Unique)?;
     let demos: Vec<_> = expert
@@ -344,15 +336,7 @@ pub fn soak(seconds: u64, clients: usize) -> Result<()> {
     ])?;
     let z = ZenohArgs::loopback(vec![], vec![l_at.clone(), a_at.clone()]);
     let producer = Client::connect(&z, &fleet)?;
-    let t0 = Instant::now();
-    while producer
-        .model(Duration::from_millis(300))
-        .is_err_and(|e| e.kind() != "no_model")
-    {
-        if t0.elapsed() > Duration::from_secs(20) {
-            bail!("the learner did not come up");
-        }
-    }
+    producer.wait_for_learner(Duration::from_secs(20))?;
     let expert = Expert::paper(&Scenario::Unique)?;
     let warm: Vec<_> = expert
         .demonstrations(100, 1)

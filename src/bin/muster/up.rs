@@ -144,16 +144,8 @@ pub fn run(a: Args) -> Result<()> {
             *last_weights.lock().expect("lock") = m.weights.clone();
         })?
     };
-    // Wait for the learner to be reachable: its model query answers (no_model at first).
-    let t0 = Instant::now();
-    while client
-        .model(Duration::from_millis(300))
-        .is_err_and(|e| e.kind() != "no_model")
-    {
-        if t0.elapsed() > Duration::from_secs(15) || stop.load(Ordering::Relaxed) {
-            bail!("the learner did not come up within 15 s");
-        }
-    }
+    // Wait for the learner to be reachable.
+    client.wait_for_learner(Duration::from_secs(15))?;
 
     // This process is local: demonstrations and allocation requests go over iceoryx2
     // shared memory; zenoh serves the model query and the weight watch (and remote clients).
