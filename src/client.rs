@@ -7,7 +7,7 @@ use crate::error::{Error, Result};
 use crate::model::Model;
 use crate::protocol::{self, DemoAck, DemoBatch, Encoding, Kind};
 use crate::service::Keys;
-use crate::transport::zenoh_link::{encoding_of, zenoh_encoding, ZenohArgs};
+use crate::transport::zenoh_link::{encoding_of, zenoh_encoding, zerr, ZenohArgs};
 use crate::wire::{AllocateReply, AllocateRequest, ErrorReply};
 use std::time::Duration;
 use zenoh::Wait;
@@ -18,10 +18,6 @@ pub struct Client {
     keys: Keys,
     enc: Encoding,
     limit: usize,
-}
-
-fn zerr(what: &str, e: impl std::fmt::Display) -> Error {
-    Error::Invalid(format!("zenoh {what}: {e}"))
 }
 
 impl Client {

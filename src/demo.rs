@@ -309,15 +309,15 @@ impl Batch {
         }
         let s_n = d.species();
         self.species.push(s_n as u32);
+        // nalgebra is column-major; the batch is row-major.
+        let (q, x) = (d.q().as_slice(), d.x().as_slice());
+        self.q.reserve(s_n * self.traits);
         for s in 0..s_n {
-            for u in 0..self.traits {
-                self.q.push(d.q()[(s, u)]);
-            }
+            self.q.extend((0..self.traits).map(|u| q[s + u * s_n]));
         }
+        self.x.reserve(self.tasks * s_n);
         for m in 0..self.tasks {
-            for s in 0..s_n {
-                self.x.push(d.x()[(m, s)]);
-            }
+            self.x.extend((0..s_n).map(|s| x[m + s * self.tasks]));
         }
         Ok(())
     }

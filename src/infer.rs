@@ -152,21 +152,6 @@ pub fn weights(
         .collect()
 }
 
-/// `Σ f(v)` with eight independent partial sums, so the adds pipeline (and vectorize)
-/// instead of forming one serial dependency chain.
-#[inline]
-fn lane_sum(values: &[f64], f: impl Fn(f64) -> f64) -> f64 {
-    let mut acc = [0.0; 8];
-    let mut chunks = values.chunks_exact(8);
-    for c in &mut chunks {
-        for (a, &v) in acc.iter_mut().zip(c) {
-            *a += f(v);
-        }
-    }
-    let tail: f64 = chunks.remainder().iter().map(|&v| f(v)).sum();
-    ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7])) + tail
-}
-
 /// Chan's update: fold a block of weight `wb`, mean `mb`, squared deviations `m2b` into
 /// running statistics of weight `w`.
 #[inline]
@@ -175,15 +160,6 @@ fn merge_moments(w: f64, mean: &mut f64, m2: &mut f64, wb: f64, mb: f64, m2b: f6
     let delta = mb - *mean;
     *mean += delta * (wb / total);
     *m2 += m2b + delta * delta * (w * wb / total);
-}
-
-/// Two-pass statistics of `values` (each of weight 1) merged into running statistics.
-#[inline]
-fn merge_block(w: f64, mean: &mut f64, m2: &mut f64, values: &[f64]) {
-    let wb = values.len() as f64;
-    let mb = lane_sum(values, |v| v) / wb;
-    let m2b = lane_sum(values, |v| (v - mb) * (v - mb));
-    merge_moments(w, mean, m2, wb, mb, m2b);
 }
 
 /// Y = X Q of one flat demonstration with `s_n` species into `y` (row-major M×U).
@@ -450,25 +426,18 @@ impl Accumulator {
     /// Add a batch; all demonstrations are checked first, so a bad one leaves the
     /// accumulator unchanged. The error names the index of the first bad demonstration.
     ///
-    /// Without forgetting, the batch is folded in blocks of up to 1024 demonstrations
-    /// (two-pass block statistics merged with Chan's update), which is several times
-    /// faster than [`Accumulator::add`] per demonstration; with forgetting it adds one at
-    /// a time.
+    /// Without forgetting, the batch is copied into a flat [`Batch`] and folded in by
+    /// [`Accumulator::add_flat`]; with forgetting it adds one at a time.
     pub fn add_batch(&mut self, batch: &[Demonstration]) -> Result<()> {
-        let mut probe = self.shape;
+        let Some(first) = batch.first() else {
+            return Ok(());
+        };
+        let (m_n, u_n) = self.shape.unwrap_or((first.tasks(), first.traits()));
+        let mut flat = Batch::new(m_n, u_n);
         for (i, d) in batch.iter().enumerate() {
-            if let Some((m, u)) = probe {
-                if d.tasks() != m || d.traits() != u {
-                    return Err(Error::Dimension(format!(
-                        "demonstration has {} tasks and {} traits, expected {m} tasks and {u} traits",
-                        d.tasks(),
-                        d.traits()
-                    ))
-                    .at(crate::error::Location::Index(i)));
-                }
-            } else {
-                probe = Some((d.tasks(), d.traits()));
-            }
+            let at = crate::error::Location::Index(i);
+            self.check(d).map_err(|e| e.at(at))?;
+            flat.push(d).map_err(|e| e.at(at))?;
         }
         if self.decay != 1.0 {
             for d in batch {
@@ -476,59 +445,7 @@ impl Accumulator {
             }
             return Ok(());
         }
-        let Some((m_n, u_n)) = probe else {
-            return Ok(()); // empty batch
-        };
-        if self.shape.is_none() {
-            self.init(m_n, u_n);
-        }
-        for chunk in batch.chunks(BLOCK) {
-            self.add_block(chunk, m_n, u_n);
-        }
-        Ok(())
-    }
-
-    /// Fold a block of shape-checked demonstrations in at once: the block's means and
-    /// squared deviations are computed two-pass over contiguous buffers, then merged into
-    /// the running statistics with Chan's update. Same result as one-at-a-time Welford
-    /// (to rounding), with no division per demonstration.
-    fn add_block(&mut self, block: &[Demonstration], m_n: usize, u_n: usize) {
-        let b = block.len();
-        let cells = m_n * u_n;
-        // Cell-major buffer: ys[k * b + i] is cell k of demonstration i.
-        let mut ys = vec![0.0; cells * b];
-        let rows: usize = block.iter().map(Demonstration::species).sum();
-        // Trait-major buffer of the stacked species rows: qv[u * rows + r].
-        let mut qv = vec![0.0; u_n * rows];
-        let mut r0 = 0;
-        for (i, d) in block.iter().enumerate() {
-            let s_n = d.species();
-            let xs = d.x().as_slice();
-            let qs = d.q().as_slice();
-            for u in 0..u_n {
-                let qu = &qs[u * s_n..(u + 1) * s_n];
-                for m in 0..m_n {
-                    let mut y = 0.0;
-                    for (s, &q) in qu.iter().enumerate() {
-                        y += xs[m + s * m_n] as f64 * q;
-                    }
-                    ys[(m * u_n + u) * b + i] = y;
-                }
-                qv[u * rows + r0..u * rows + r0 + s_n].copy_from_slice(qu);
-            }
-            r0 += s_n;
-        }
-        for k in 0..cells {
-            let (mean, m2) = (&mut self.y_mean[k], &mut self.y_m2[k]);
-            merge_block(self.y_weight, mean, m2, &ys[k * b..(k + 1) * b]);
-        }
-        for u in 0..u_n {
-            let (mean, m2) = (&mut self.q_mean[u], &mut self.q_m2[u]);
-            merge_block(self.q_weight, mean, m2, &qv[u * rows..(u + 1) * rows]);
-        }
-        self.y_weight += b as f64;
-        self.q_weight += rows as f64;
-        self.demonstrations += b as u64;
+        self.add_flat(&flat)
     }
 
     /// Add a flat [`Batch`] (the fastest path), folding it in blocks like

@@ -15,17 +15,13 @@ use super::learner::{Learner, LearnerConfig};
 use super::Keys;
 use crate::error::{Error, Result};
 use crate::protocol::{self, Encoding, Kind};
-use crate::transport::zenoh_link::{encoding_of, zenoh_encoding, ZenohArgs};
+use crate::transport::zenoh_link::{encoding_of, zenoh_encoding, zerr, ZenohArgs};
 use crate::wire::ErrorReply;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use zenoh::query::Query;
 use zenoh::Wait;
-
-fn zerr(what: &str, e: impl std::fmt::Display) -> Error {
-    Error::Invalid(format!("zenoh {what}: {e}"))
-}
 
 /// The encoding a query asks for: its payload's, else `?encoding=bincode|json`, else JSON.
 fn query_encoding(q: &Query) -> Encoding {

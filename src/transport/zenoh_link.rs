@@ -30,7 +30,8 @@ pub struct ZenohArgs {
     pub no_multicast_scouting: bool,
 }
 
-fn zerr(what: &str, e: impl std::fmt::Display) -> Error {
+/// A zenoh failure as a typed error, naming what was being done.
+pub(crate) fn zerr(what: &str, e: impl std::fmt::Display) -> Error {
     Error::Invalid(format!("zenoh {what}: {e}"))
 }
 
