@@ -77,6 +77,16 @@ impl Demonstration {
                 }
             }
         }
+        // Y = X Q must be finite too: large counts times a large finite trait overflow,
+        // and one infinite Y would turn the learner's statistics into NaN for good (found
+        // by fuzz/decode_demos).
+        let y = x.map(|v| v as f64) * &q;
+        if let Some(k) = y.iter().position(|v| !v.is_finite()) {
+            let (m, u) = (k % y.nrows(), k / y.nrows());
+            return Err(Error::Invalid(format!(
+                "the trait aggregation Y = XQ overflows at task {m}, trait {u}"
+            )));
+        }
         Ok(Demonstration { q, x, available })
     }
 

@@ -119,3 +119,123 @@ fn learner_and_allocator_over_shared_memory() {
         "the update must come from the restarted learner"
     );
 }
+
+/// Dead iceoryx2 nodes named `name` (left behind by a SIGKILL).
+fn dead_nodes(name: &str) -> usize {
+    use iceoryx2::node::NodeView;
+    use iceoryx2::prelude::*;
+    let mut n = 0;
+    Node::<ipc::Service>::list(iceoryx2::config::Config::global_config(), |state| {
+        if let NodeState::Dead(view) = state {
+            if view
+                .details()
+                .as_ref()
+                .is_some_and(|d| d.name().as_str() == name)
+            {
+                n += 1;
+            }
+        }
+        CallbackProgression::Continue
+    })
+    .unwrap();
+    n
+}
+
+#[test]
+fn acknowledged_submission_and_allocator_restart_over_shared_memory() {
+    let fleet = format!("ipcack-{}", std::process::id());
+    let state = tempfile::tempdir().unwrap();
+    let _learner = Service::start(
+        "learner",
+        &fleet,
+        &[
+            "-l",
+            &common::endpoint(),
+            "--state-dir",
+            state.path().to_str().unwrap(),
+        ],
+    );
+    let allocator = Service::start("allocator", &fleet, &["-l", &common::endpoint()]);
+    let c = IpcClient::connect(&fleet).unwrap();
+    let t0 = Instant::now();
+    while !(c.has_learner() && c.has_allocator()) {
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "services did not come up"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let expert = Expert::paper(&Scenario::Unique).unwrap();
+    let demos: Vec<_> = expert
+        .demonstrations(40, 6)
+        .collect::<Result<_, _>>()
+        .unwrap();
+    // Acknowledged once applied; a retry of the same (producer, seq) is not applied twice.
+    let t = Duration::from_secs(10);
+    let ack = c.submit_demos(&demos[..20], Some("p"), Some(1), t).unwrap();
+    assert_eq!(
+        (ack.accepted, ack.demonstrations, ack.duplicate),
+        (20, 20, false)
+    );
+    let dup = c.submit_demos(&demos[..20], Some("p"), Some(1), t).unwrap();
+    assert!(dup.duplicate && dup.accepted == 0 && dup.demonstrations == 20);
+    // A bad demonstration is rejected in the acknowledgement, the rest kept.
+    let mut bad = muster::protocol::DemoBatch {
+        protocol: Some(1),
+        producer: Some("p".into()),
+        seq: Some(2),
+        demos: demos[20..].iter().cloned().map(Into::into).collect(),
+    };
+    bad.demos[0].q[0][0] = -1.0;
+    let frame = muster::protocol::encode(
+        muster::protocol::Kind::Demos,
+        &bad,
+        muster::protocol::Encoding::Bincode,
+    );
+    let answer = c.submit_frame(&frame, t).unwrap();
+    let ack: muster::protocol::DemoAck = muster::protocol::decode(
+        muster::protocol::Kind::DemoAck,
+        &answer,
+        muster::protocol::Encoding::Bincode,
+        1 << 20,
+    )
+    .unwrap();
+    assert_eq!(
+        (ack.accepted, ack.rejected.len(), ack.demonstrations),
+        (19, 1, 39)
+    );
+    // Garbage gets an error answer, and changes nothing.
+    let answer = c.submit_frame(b"\x00garbage", t).unwrap();
+    let e: muster::wire::ErrorReply = muster::protocol::decode(
+        muster::protocol::Kind::Error,
+        &answer,
+        muster::protocol::Encoding::Bincode,
+        1 << 20,
+    )
+    .unwrap();
+    assert_eq!(e.error.kind, "parse_error");
+    let version = ack.version;
+
+    // SIGKILL the allocator: its node stays behind, dead, until the next start cleans it
+    // up; the restarted allocator serves the latest model at once (weights history).
+    allocator.sigkill();
+    assert!(dead_nodes("muster-allocator") >= 1, "a dead node is left");
+    let _allocator2 = Service::start("allocator", &fleet, &["-l", &common::endpoint()]);
+    let req = request(&expert);
+    let t0 = Instant::now();
+    let reply = loop {
+        match c.allocate(&req, Duration::from_secs(2)) {
+            Ok(r) => break r,
+            Err(e) => {
+                assert!(t0.elapsed() < Duration::from_secs(30), "{e}");
+                std::thread::sleep(Duration::from_millis(50));
+            }
+        }
+    };
+    assert_eq!(reply.model_version, Some(version));
+    assert_eq!(
+        dead_nodes("muster-allocator"),
+        0,
+        "stale resources cleaned up"
+    );
+}

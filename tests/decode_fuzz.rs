@@ -180,3 +180,28 @@ fn forged_lengths_are_errors_not_aborts() {
     frame.extend_from_slice(&u64::MAX.to_le_bytes());
     assert!(decode_batch(&frame, Encoding::Bincode, 1 << 20, 10).is_err());
 }
+
+/// Regression (cargo-fuzz, fuzz/decode_demos): a demonstration whose trait value is finite
+/// (≈ 9e307) but whose aggregation Y = XQ overflows (x = 4) used to be accepted; the
+/// learner's statistics then became NaN for good and every model it published failed
+/// `Model::validate`, so the allocators refused all later updates.
+#[test]
+fn overflowing_aggregation_is_rejected() {
+    // protocol None, producer None, seq None, 1 demo: q = [[f64 0x7fe0000004000401]],
+    // x = [[4]], available None.
+    let frame: &[u8] =
+        b"MSTR\x01\x00\x01\x00\x00\x00\x01\x01\x01\x01\x04\x00\x04\x00\x00\xe0\x7f\x01\x01\x04\x00";
+    let b = decode_batch(frame, Encoding::Bincode, 1 << 20, 10).unwrap();
+    assert_eq!((b.demos.len(), b.rejected.len()), (0, 1));
+    assert_eq!(b.rejected[0].1.kind(), "invalid_input");
+    let text = br#"{"demos": [{"q": [[8.98846567431158e307]], "x": [[4]]}]}"#;
+    let b = decode_batch(text, Encoding::Json, 1 << 20, 10).unwrap();
+    assert_eq!((b.demos.len(), b.rejected.len()), (0, 1));
+    let e = Demonstration::from_json(r#"{"q": [[1e308, 1]], "x": [[1], [2]]}"#).unwrap_err();
+    assert!(
+        e.to_string().contains("overflows at task 1, trait 0"),
+        "{e}"
+    );
+    // Just below the edge is fine.
+    Demonstration::from_json(r#"{"q": [[4e307]], "x": [[4]]}"#).unwrap();
+}

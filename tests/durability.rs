@@ -178,6 +178,55 @@ fn restarted_learner_resumes_state_and_ignores_retried_batches() {
 }
 
 #[test]
+fn failed_state_write_is_not_acknowledged_and_the_retry_applies() {
+    let dir = tempfile::tempdir().unwrap();
+    let state = dir.path().join("state");
+    let cfg = LearnerConfig {
+        state_dir: Some(state.clone()),
+        ..LearnerConfig::default()
+    };
+    let frame = |seq: u64, d: &[muster::Demonstration]| {
+        protocol::encode(
+            Kind::Demos,
+            &DemoBatch {
+                protocol: None,
+                producer: Some("p".into()),
+                seq: Some(seq),
+                demos: d.iter().cloned().map(Into::into).collect(),
+            },
+            Encoding::Bincode,
+        )
+    };
+    let expert = Expert::paper(&Scenario::Unique).unwrap();
+    let demos: Vec<_> = expert
+        .demonstrations(20, 3)
+        .collect::<Result<_, _>>()
+        .unwrap();
+    let mut l = Learner::new(&cfg).unwrap();
+    l.ingest(&frame(1, &demos[..10]), Encoding::Bincode)
+        .unwrap();
+    let model = l.model().unwrap();
+    // The disk goes away: the write fails, the batch is refused and undone.
+    std::fs::remove_dir_all(&state).unwrap();
+    let e = l
+        .ingest(&frame(2, &demos[10..]), Encoding::Bincode)
+        .unwrap_err();
+    assert_eq!(e.kind(), "io_error", "{e}");
+    assert_eq!((l.version(), l.demonstrations()), (1, 10));
+    assert_eq!(l.model().unwrap(), model);
+    assert_eq!(l.counters.state_errors.load(Ordering::Relaxed), 1);
+    // The disk is back: the retry is applied (not taken for a duplicate) and durable.
+    std::fs::create_dir_all(&state).unwrap();
+    let ack = l
+        .ingest(&frame(2, &demos[10..]), Encoding::Bincode)
+        .unwrap();
+    assert!(!ack.duplicate);
+    assert_eq!((ack.accepted, ack.version, ack.demonstrations), (10, 2, 20));
+    let resumed = Learner::new(&cfg).unwrap();
+    assert_eq!(resumed.model().unwrap(), l.model().unwrap());
+}
+
+#[test]
 fn allocator_outlives_the_learner_and_catches_up() {
     let dir = tempfile::tempdir().unwrap();
     let state = dir.path().to_str().unwrap().to_string();

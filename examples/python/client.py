@@ -4,6 +4,7 @@
 Uses only the official `eclipse-zenoh` package (pip install eclipse-zenoh) and JSON.
 
     python3 examples/python/client.py --connect tcp/127.0.0.1:7447 --fleet default
+    python3 examples/python/client.py --mode client --connect tcp/ROUTER:7447 --fleet fleet
 
 Prints one JSON line per step, and exits non-zero if a step fails.
 """
@@ -15,9 +16,9 @@ import time
 import zenoh
 
 
-def open_session(endpoints):
+def open_session(endpoints, mode="peer"):
     conf = zenoh.Config()
-    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("connect/endpoints", json.dumps(endpoints))
     conf.insert_json5("scouting/multicast/enabled", "false")
     return zenoh.open(conf)
@@ -41,9 +42,11 @@ def main():
     ap.add_argument("--connect", required=True, action="append",
                     help="zenoh endpoint, e.g. tcp/127.0.0.1:7447 (repeatable)")
     ap.add_argument("--fleet", default="default")
+    ap.add_argument("--mode", default="peer", choices=["peer", "client"],
+                    help="zenoh mode: peer (to the services directly) or client (of a router)")
     args = ap.parse_args()
     base = f"muster/{args.fleet}"
-    with open_session(args.connect) as session:
+    with open_session(args.connect, args.mode) as session:
         time.sleep(0.5)  # let the session discover the services
         team = [[10.0, 5.0, 20.0], [5.0, 20.0, 10.0], [20.0, 10.0, 5.0]]
         demos = [

@@ -17,6 +17,9 @@ use std::sync::{Arc, RwLock};
 pub struct AllocatorConfig {
     /// Fleet name.
     pub fleet: String,
+    /// Id of this replica, in its liveliness token and on every reply it sends
+    /// (default: `allocator-<host>-<pid>`).
+    pub id: Option<String>,
     /// A model file to serve until the learner publishes one.
     pub initial_model: Option<PathBuf>,
     /// Worker threads solving requests.
@@ -34,6 +37,7 @@ impl Default for AllocatorConfig {
     fn default() -> Self {
         AllocatorConfig {
             fleet: "default".into(),
+            id: None,
             initial_model: None,
             workers: 2,
             ipc: true,

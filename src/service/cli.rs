@@ -51,6 +51,10 @@ pub struct AllocatorArgs {
     /// Fleet name (keys `muster/<fleet>/...`).
     #[arg(long, env = "MUSTER_FLEET")]
     pub fleet: Option<String>,
+    /// Id of this replica (liveliness token, reply attachment); default
+    /// `allocator-<host>-<pid>`.
+    #[arg(long, env = "MUSTER_ALLOCATOR_ID")]
+    pub id: Option<String>,
     /// A model file to serve until the learner publishes one.
     #[arg(long, env = "MUSTER_INITIAL_MODEL")]
     pub initial_model: Option<PathBuf>,
@@ -106,6 +110,9 @@ impl AllocatorArgs {
         if let Some(f) = &self.fleet {
             c.fleet.clone_from(f);
         }
+        if let Some(i) = &self.id {
+            c.id = Some(i.clone());
+        }
         if let Some(m) = &self.initial_model {
             c.initial_model = Some(m.clone());
         }
@@ -145,6 +152,8 @@ pub fn allocator_main(args: &AllocatorArgs) -> Result<()> {
 pub fn init_logging() {
     let _ = tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
+        // Colours only on a terminal, not in log files or `docker logs`.
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_env("MUSTER_LOG")
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),

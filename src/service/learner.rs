@@ -15,7 +15,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 pub struct LearnerConfig {
     /// Fleet name.
     pub fleet: String,
-    /// Learner id carried in every model (default: `learner-<pid>`).
+    /// Learner id carried in every model and in its liveliness token (default:
+    /// `learner-<host>-<pid>`).
     pub id: Option<String>,
     /// Publish at most one weight update per this many milliseconds (0: after every batch).
     pub publish_interval_ms: u64,
@@ -62,6 +63,8 @@ pub struct LearnerCounters {
     pub rejected: AtomicU64,
     /// Messages that could not be read at all (garbage, wrong protocol, oversized).
     pub bad_messages: AtomicU64,
+    /// Batches refused because the durable state could not be written (undone).
+    pub state_errors: AtomicU64,
 }
 
 /// The learner's state.
@@ -112,13 +115,15 @@ impl Learner {
             applied,
             store,
             version,
-            id: cfg
-                .id
-                .clone()
-                .unwrap_or_else(|| format!("learner-{}", std::process::id())),
+            id: super::instance_id("learner", cfg.id.as_deref()),
             limits: cfg.limits.clone(),
             counters: LearnerCounters::default(),
         })
+    }
+
+    /// This learner's id (in its models and its liveliness token).
+    pub fn id(&self) -> &str {
+        &self.id
     }
 
     /// The current model version (0 before any demonstration).
@@ -157,6 +162,13 @@ impl Learner {
                 });
             }
         }
+        // With durable state, what to go back to if the state cannot be written: then
+        // the batch is not acknowledged, and its retry must be applied, not taken for a
+        // duplicate.
+        let before = self
+            .store
+            .as_ref()
+            .map(|_| (self.acc.clone(), self.version, self.applied.clone()));
         let mut rejected: Vec<String> = batch.rejected.iter().map(|(_, e)| e.to_string()).collect();
         let mut accepted = 0u64;
         // Demonstrations that fit go into one flat batch (the accumulator's fast path);
@@ -183,26 +195,37 @@ impl Learner {
         if let Some(b) = flat.filter(|b| !b.is_empty()) {
             self.acc.add_flat(&b)?;
         }
-        self.counters
-            .rejected
-            .fetch_add(rejected.len() as u64, Ordering::Relaxed);
         if accepted > 0 {
             self.version += 1;
-            self.counters.batches.fetch_add(1, Ordering::Relaxed);
-            self.counters
-                .accepted
-                .fetch_add(accepted, Ordering::Relaxed);
         }
         if let (Some(p), Some(seq)) = (batch.producer, batch.seq) {
             self.applied.insert(p, seq);
         }
-        // Durable before the acknowledgement leaves.
+        // Durable before the acknowledgement leaves; if it cannot be made durable, the
+        // batch is undone and the producer gets the error.
         if let Some(store) = &self.store {
-            store.save(&super::state::LearnerState {
+            let saved = store.save(&super::state::LearnerState {
                 acc: self.acc.clone(),
                 version: self.version,
                 applied: self.applied.clone(),
-            })?;
+            });
+            if let Err(e) = saved {
+                if let Some((acc, version, applied)) = before {
+                    (self.acc, self.version, self.applied) = (acc, version, applied);
+                }
+                self.counters.state_errors.fetch_add(1, Ordering::Relaxed);
+                tracing::error!(error = %e, "learner state not saved; batch undone");
+                return Err(e);
+            }
+        }
+        self.counters
+            .rejected
+            .fetch_add(rejected.len() as u64, Ordering::Relaxed);
+        if accepted > 0 {
+            self.counters.batches.fetch_add(1, Ordering::Relaxed);
+            self.counters
+                .accepted
+                .fetch_add(accepted, Ordering::Relaxed);
         }
         Ok(DemoAck {
             accepted,

@@ -71,6 +71,9 @@ pub struct Keys {
     pub model: String,
     /// `muster/<fleet>/allocate`: allocation requests (query / request-response).
     pub allocate: String,
+    /// `muster/<fleet>/alive`: prefix of the services' zenoh liveliness tokens,
+    /// `muster/<fleet>/alive/<role>/<id>` (see [`Keys::alive`]).
+    pub alive: String,
 }
 
 impl Keys {
@@ -91,6 +94,40 @@ impl Keys {
             weights: k("weights"),
             model: k("model"),
             allocate: k("allocate"),
+            alive: k("alive"),
         })
+    }
+
+    /// The liveliness token of the service `role` (`learner`, `allocator`) with `id`;
+    /// `id` may be `*` to match every instance.
+    pub fn alive(&self, role: &str, id: &str) -> String {
+        format!("{}/{role}/{id}", self.alive)
+    }
+}
+
+/// The id of a service instance: `explicit` when given, else `<role>-<host>-<pid>`, so
+/// that replicas on different hosts (or containers) differ.
+pub fn instance_id(role: &str, explicit: Option<&str>) -> String {
+    if let Some(id) = explicit {
+        return id.to_string();
+    }
+    let mut buf = [0u8; 256];
+    // SAFETY: gethostname writes at most buf.len() bytes into our buffer.
+    let rc = unsafe { libc::gethostname(buf.as_mut_ptr().cast(), buf.len()) };
+    let host = if rc == 0 {
+        let end = buf.iter().position(|&b| b == 0).unwrap_or(buf.len());
+        String::from_utf8_lossy(&buf[..end]).into_owned()
+    } else {
+        String::new()
+    };
+    // Key chunks may not hold wildcards or separators.
+    let host: String = host
+        .chars()
+        .filter(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+        .collect();
+    if host.is_empty() {
+        format!("{role}-{}", std::process::id())
+    } else {
+        format!("{role}-{host}-{}", std::process::id())
     }
 }

@@ -42,11 +42,17 @@ fn reply_error(q: &Query, e: &Error, enc: Encoding) {
 }
 
 fn reply_ok(q: &Query, body: Vec<u8>, enc: Encoding) {
-    if let Err(err) = q
+    reply_ok_from(q, body, enc, None)
+}
+
+/// A reply, with the id of the replica that served it as attachment when given
+/// (see docs/bus.md: allocator replies name their replica).
+fn reply_ok_from(q: &Query, body: Vec<u8>, enc: Encoding, served_by: Option<&str>) {
+    let reply = q
         .reply(q.key_expr().clone(), body)
         .encoding(zenoh_encoding(enc))
-        .wait()
-    {
+        .attachment(served_by.map(|s| s.as_bytes().to_vec()));
+    if let Err(err) = reply.wait() {
         tracing::warn!(error = %err, "could not send a reply");
     }
 }
@@ -171,7 +177,13 @@ pub fn run_learner(cfg: &LearnerConfig, z: &ZenohArgs, stop: &AtomicBool) -> Res
             .wait()
             .map_err(|e| zerr("queryable", e))?
     };
-    tracing::info!(fleet = %cfg.fleet, "learner running");
+    let id = learner.lock().expect("learner lock").id().to_string();
+    let _alive = session
+        .liveliness()
+        .declare_token(keys.alive("learner", &id))
+        .wait()
+        .map_err(|e| zerr("liveliness token", e))?;
+    tracing::info!(fleet = %cfg.fleet, id = %id, "learner running");
     std::thread::scope(|scope| -> Result<()> {
         let ipc = if cfg.ipc {
             let (learner, publish, keys) = (learner.clone(), publish.clone(), keys.clone());
@@ -236,6 +248,12 @@ fn ipc_learner(
         .create()
         .map_err(|e| Error::Invalid(format!("iceoryx2 publisher: {e:?}")))?;
     let wake_allocator = ipc::notifier(&node, &ipc::allocator_event(keys))?;
+    let submit = ipc::submit_service(&node, keys)?
+        .server_builder()
+        .initial_max_slice_len(ipc::FRAME_SLICE)
+        .allocation_strategy(iceoryx2::prelude::AllocationStrategy::PowerOfTwo)
+        .create()
+        .map_err(|e| Error::Invalid(format!("iceoryx2 server: {e:?}")))?;
     let mut published = 0u64;
     while !stop.load(Ordering::Relaxed) {
         wait(&wake, busy_poll);
@@ -258,6 +276,21 @@ fn ipc_learner(
                 Err(e) => tracing::warn!(error = %e, "demonstration batch refused"),
             }
         }
+        // Acknowledged batches: the answer leaves after the batch is applied (and durable).
+        while let Ok(Some(active)) = submit.receive() {
+            let r = learner
+                .lock()
+                .expect("learner lock")
+                .ingest(active.payload(), Encoding::Bincode);
+            let body = match r {
+                Ok(ack) => {
+                    accepted |= ack.accepted > 0;
+                    protocol::encode(Kind::DemoAck, &ack, Encoding::Bincode)
+                }
+                Err(e) => protocol::encode(Kind::Error, &ErrorReply::from(&e), Encoding::Bincode),
+            };
+            respond(&active, &body);
+        }
         if accepted {
             publish_zenoh(false);
         }
@@ -274,6 +307,14 @@ fn ipc_learner(
         if let Some(f) = frame {
             ipc::send(&weights, &f)?;
             let _ = wake_allocator.notify();
+        } else {
+            // Hand the latest model (history 1) to allocators that connected since the
+            // last update, e.g. one restarted after a crash, without waiting for new
+            // demonstrations.
+            use iceoryx2::port::update_connections::UpdateConnections;
+            if let Err(e) = weights.update_connections() {
+                tracing::debug!(error = ?e, "iceoryx2 connection update failed");
+            }
         }
     }
     Ok(())
@@ -303,17 +344,31 @@ fn ipc_allocator(keys: &Keys, alloc: &Allocator, busy_poll: bool, stop: &AtomicB
         }
         while let Ok(Some(active)) = server.receive() {
             let (body, _) = alloc.serve_bytes(active.payload(), Encoding::Bincode);
-            match active.loan_slice_uninit(body.len()) {
-                Ok(resp) => {
-                    if let Err(e) = resp.write_from_slice(&body).send() {
-                        tracing::warn!(error = ?e, "iceoryx2 response failed");
-                    }
-                }
-                Err(e) => tracing::warn!(error = ?e, "iceoryx2 loan failed"),
-            }
+            respond(&active, &body);
         }
     }
     Ok(())
+}
+
+/// Answer an iceoryx2 request with `body`, written into a loaned response.
+fn respond(
+    active: &iceoryx2::active_request::ActiveRequest<
+        iceoryx2::prelude::ipc::Service,
+        [u8],
+        (),
+        [u8],
+        (),
+    >,
+    body: &[u8],
+) {
+    match active.loan_slice_uninit(body.len()) {
+        Ok(resp) => {
+            if let Err(e) = resp.write_from_slice(body).send() {
+                tracing::warn!(error = ?e, "iceoryx2 response failed");
+            }
+        }
+        Err(e) => tracing::warn!(error = ?e, "iceoryx2 loan failed"),
+    }
 }
 
 /// Wait for the next wake-up: on the event (up to 20 ms, so `stop` is seen), or by
@@ -376,7 +431,14 @@ pub fn run_allocator(cfg: &AllocatorConfig, z: &ZenohArgs, stop: &AtomicBool) ->
             .map_err(|e| zerr("queryable", e))?,
     );
     fetch_model(&session, &keys, &alloc, Duration::from_secs(2));
-    tracing::info!(fleet = %cfg.fleet, version = ?alloc.version(), "allocator running");
+    let id = super::instance_id("allocator", cfg.id.as_deref());
+    // Announced once the allocator can serve: health checks and clients look for it.
+    let _alive = session
+        .liveliness()
+        .declare_token(keys.alive("allocator", &id))
+        .wait()
+        .map_err(|e| zerr("liveliness token", e))?;
+    tracing::info!(fleet = %cfg.fleet, id = %id, version = ?alloc.version(), "allocator running");
     std::thread::scope(|scope| -> Result<()> {
         let ipc = if cfg.ipc {
             let (alloc, keys) = (alloc.clone(), keys.clone());
@@ -386,7 +448,7 @@ pub fn run_allocator(cfg: &AllocatorConfig, z: &ZenohArgs, stop: &AtomicBool) ->
             None
         };
         for _ in 0..cfg.workers.max(1) {
-            let (alloc, queryable) = (alloc.clone(), queryable.clone());
+            let (alloc, queryable, id) = (alloc.clone(), queryable.clone(), id.as_str());
             scope.spawn(move || {
                 while !stop.load(Ordering::Relaxed) {
                     let q = match queryable.recv_timeout(Duration::from_millis(50)) {
@@ -409,7 +471,7 @@ pub fn run_allocator(cfg: &AllocatorConfig, z: &ZenohArgs, stop: &AtomicBool) ->
                             tracing::warn!(error = %e, "could not send an error reply");
                         }
                     } else {
-                        reply_ok(&q, body, enc);
+                        reply_ok_from(&q, body, enc, Some(id));
                     }
                 }
             });

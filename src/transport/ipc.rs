@@ -7,6 +7,9 @@
 //!   learner. Best effort: a subscriber buffer of 32 batches, oldest dropped on overflow.
 //! * `muster/<fleet>/weights` — publish-subscribe of model frames with a history of 1,
 //!   so an allocator that starts late gets the latest model at once.
+//! * `muster/<fleet>/demos/submit` — request-response of `[u8]` frames: a batch in, the
+//!   learner's acknowledgement (or error) out once the batch is applied and durable; the
+//!   acknowledged, exactly-once path (batches with producer id and sequence number).
 //! * `muster/<fleet>/allocate` — request-response of `[u8]` frames.
 //! * `muster/<fleet>/allocator` — an event the allocator waits on; the learner notifies it
 //!   after a weight update and clients after sending a request.
@@ -29,8 +32,11 @@ pub const DEMOS_SLICE: usize = 128 << 10;
 /// Initial sample size of weight updates, requests and replies.
 pub const FRAME_SLICE: usize = 64 << 10;
 
-/// The request-response service of allocations.
+/// A `[u8]` → `[u8]` request-response service (allocations, acknowledged submission).
 pub type AllocateFactory = RrFactory<ipc::Service, [u8], (), [u8], ()>;
+
+/// The client port of a `[u8]` → `[u8]` request-response service.
+type RrClient = iceoryx2::port::client::Client<ipc::Service, [u8], (), [u8], ()>;
 
 /// The iceoryx2 node type used throughout.
 pub type IpcNode = Node<ipc::Service>;
@@ -98,6 +104,16 @@ pub fn allocate_service(node: &IpcNode, keys: &Keys) -> Result<AllocateFactory> 
         .map_err(|e| ierr("allocate service", e))
 }
 
+/// The `[u8]` request-response service of acknowledged demonstration batches.
+pub fn submit_service(node: &IpcNode, keys: &Keys) -> Result<AllocateFactory> {
+    node.service_builder(&service_name(&format!("{}/submit", keys.demos))?)
+        .request_response::<[u8], [u8]>()
+        .max_active_requests_per_client(4)
+        .max_response_buffer_size(4)
+        .open_or_create()
+        .map_err(|e| ierr("submit service", e))
+}
+
 /// An event service's listener and notifier.
 pub fn event(
     node: &IpcNode,
@@ -151,14 +167,53 @@ pub fn send(
     Ok(())
 }
 
+/// Send one request, wake the server, and wait for its answer (spinning briefly, then
+/// sleeping 50 µs between checks).
+fn round_trip(
+    client: &RrClient,
+    wake: &Notifier<ipc::Service>,
+    frame: &[u8],
+    timeout: Duration,
+    who: &str,
+) -> Result<Vec<u8>> {
+    let req = client
+        .loan_slice_uninit(frame.len())
+        .map_err(|e| ierr("loan", e))?;
+    let pending = req
+        .write_from_slice(frame)
+        .send()
+        .map_err(|e| ierr("send", e))?;
+    wake.notify().map_err(|e| ierr("notify", e))?;
+    let start = Instant::now();
+    let mut spins = 0u32;
+    loop {
+        if let Some(r) = pending.receive().map_err(|e| ierr("receive", e))? {
+            return Ok(r.payload().to_vec());
+        }
+        if start.elapsed() > timeout {
+            return Err(Error::Timeout(format!(
+                "no {who} answered over iceoryx2 within {timeout:?}"
+            )));
+        }
+        spins += 1;
+        if spins < 2000 {
+            std::hint::spin_loop();
+        } else {
+            std::thread::sleep(Duration::from_micros(50));
+        }
+    }
+}
+
 /// A local client: publishes demonstrations and requests allocations over shared memory.
 pub struct IpcClient {
     node: IpcNode,
     demos: iceoryx2::port::publisher::Publisher<ipc::Service, [u8], ()>,
     wake_learner: Notifier<ipc::Service>,
     alloc_service: AllocateFactory,
-    alloc: iceoryx2::port::client::Client<ipc::Service, [u8], (), [u8], ()>,
+    alloc: RrClient,
     wake_allocator: Notifier<ipc::Service>,
+    submit_service: AllocateFactory,
+    submit: RrClient,
     weights: iceoryx2::port::subscriber::Subscriber<ipc::Service, [u8], ()>,
 }
 
@@ -182,6 +237,13 @@ impl IpcClient {
             .create()
             .map_err(|e| ierr("client", e))?;
         let wake_allocator = notifier(&node, &allocator_event(&keys))?;
+        let submit_service = submit_service(&node, &keys)?;
+        let submit = submit_service
+            .client_builder()
+            .initial_max_slice_len(DEMOS_SLICE)
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .create()
+            .map_err(|e| ierr("client", e))?;
         let weights = weights_service(&node, &keys)?
             .subscriber_builder()
             .create()
@@ -193,6 +255,8 @@ impl IpcClient {
             alloc_service,
             alloc,
             wake_allocator,
+            submit_service,
+            submit,
             weights,
         })
     }
@@ -209,37 +273,26 @@ impl IpcClient {
         self.alloc_service.dynamic_config().number_of_servers() > 0
     }
 
+    /// Whether a learner serves the fleet's acknowledged submission.
+    pub fn has_learner(&self) -> bool {
+        self.submit_service.dynamic_config().number_of_servers() > 0
+    }
+
     /// Send an encoded request (bincode frame) and wait for the encoded answer.
     pub fn request_frame(&self, frame: &[u8], timeout: Duration) -> Result<Vec<u8>> {
-        let req = self
-            .alloc
-            .loan_slice_uninit(frame.len())
-            .map_err(|e| ierr("loan", e))?;
-        let pending = req
-            .write_from_slice(frame)
-            .send()
-            .map_err(|e| ierr("send", e))?;
-        self.wake_allocator
-            .notify()
-            .map_err(|e| ierr("notify", e))?;
-        let start = Instant::now();
-        let mut spins = 0u32;
-        loop {
-            if let Some(r) = pending.receive().map_err(|e| ierr("receive", e))? {
-                return Ok(r.payload().to_vec());
-            }
-            if start.elapsed() > timeout {
-                return Err(Error::Timeout(format!(
-                    "no allocator answered over iceoryx2 within {timeout:?}"
-                )));
-            }
-            spins += 1;
-            if spins < 2000 {
-                std::hint::spin_loop();
-            } else {
-                std::thread::sleep(Duration::from_micros(50));
-            }
-        }
+        round_trip(
+            &self.alloc,
+            &self.wake_allocator,
+            frame,
+            timeout,
+            "allocator",
+        )
+    }
+
+    /// Submit an encoded demonstration batch (bincode frame) and wait for the learner's
+    /// encoded acknowledgement or error.
+    pub fn submit_frame(&self, frame: &[u8], timeout: Duration) -> Result<Vec<u8>> {
+        round_trip(&self.submit, &self.wake_learner, frame, timeout, "learner")
     }
 
     /// The newest weight-update frame received since the last call, if any.
@@ -274,23 +327,37 @@ impl IpcClient {
         self.publish_frame(&frame)
     }
 
+    /// Submit demonstrations on the acknowledged path and wait for the learner's
+    /// acknowledgement (the batch is applied, and durable with a state directory, when
+    /// this returns). With `producer` and `seq`, a retried batch is applied once.
+    pub fn submit_demos(
+        &self,
+        demos: &[crate::Demonstration],
+        producer: Option<&str>,
+        seq: Option<u64>,
+        timeout: Duration,
+    ) -> Result<crate::protocol::DemoAck> {
+        use crate::protocol::{encode, DemoBatch, Encoding, Kind, PROTOCOL_VERSION};
+        let batch = DemoBatch {
+            protocol: Some(PROTOCOL_VERSION),
+            producer: producer.map(str::to_string),
+            seq,
+            demos: demos.iter().cloned().map(Into::into).collect(),
+        };
+        let answer = self.submit_frame(&encode(Kind::Demos, &batch, Encoding::Bincode), timeout)?;
+        decode_answer(Kind::DemoAck, &answer)
+    }
+
     /// Request an allocation; an error reply becomes an error of the same kind.
     pub fn allocate(
         &self,
         req: &crate::wire::AllocateRequest,
         timeout: Duration,
     ) -> Result<crate::wire::AllocateReply> {
-        use crate::protocol::{decode, encode, Encoding, Kind};
+        use crate::protocol::{encode, Encoding, Kind};
         let frame = encode(Kind::AllocateRequest, req, Encoding::Bincode);
         let answer = self.request_frame(&frame, timeout)?;
-        match decode(Kind::AllocateReply, &answer, Encoding::Bincode, 64 << 20) {
-            Ok(r) => Ok(r),
-            Err(_) => {
-                let e: crate::wire::ErrorReply =
-                    decode(Kind::Error, &answer, Encoding::Bincode, 64 << 20)?;
-                Err(crate::client::remote_error(e))
-            }
-        }
+        decode_answer(Kind::AllocateReply, &answer)
     }
 
     /// The newest model received since the last call, if any.
@@ -299,6 +366,23 @@ impl IpcClient {
         match self.latest_weights_frame()? {
             Some(f) => Ok(Some(decode(Kind::Model, &f, Encoding::Bincode, 64 << 20)?)),
             None => Ok(None),
+        }
+    }
+}
+
+/// A service's answer: the expected message, or its error reply as an error of the same
+/// kind.
+fn decode_answer<T: serde::de::DeserializeOwned>(
+    kind: crate::protocol::Kind,
+    answer: &[u8],
+) -> Result<T> {
+    use crate::protocol::{decode, Encoding, Kind};
+    match decode(kind, answer, Encoding::Bincode, 64 << 20) {
+        Ok(r) => Ok(r),
+        Err(_) => {
+            let e: crate::wire::ErrorReply =
+                decode(Kind::Error, answer, Encoding::Bincode, 64 << 20)?;
+            Err(crate::client::remote_error(e))
         }
     }
 }

@@ -28,6 +28,10 @@ pub struct ZenohArgs {
     /// Disable multicast scouting (discovery of peers on the LAN).
     #[arg(long)]
     pub no_multicast_scouting: bool,
+    /// Listen on no endpoint, whatever the configuration file says (for short-lived
+    /// clients such as health checks that share a service's configuration).
+    #[arg(skip)]
+    pub no_listen: bool,
 }
 
 /// A zenoh failure as a typed error, naming what was being done.
@@ -45,6 +49,7 @@ impl ZenohArgs {
             listen,
             mode: Some("peer".into()),
             no_multicast_scouting: true,
+            no_listen: false,
         }
     }
 
@@ -64,7 +69,10 @@ impl ZenohArgs {
             c.insert_json5("connect/endpoints", &json(&self.connect))
                 .map_err(|e| zerr("connect", e))?;
         }
-        if !self.listen.is_empty() {
+        if self.no_listen {
+            c.insert_json5("listen/endpoints", "[]")
+                .map_err(|e| zerr("listen", e))?;
+        } else if !self.listen.is_empty() {
             c.insert_json5("listen/endpoints", &json(&self.listen))
                 .map_err(|e| zerr("listen", e))?;
         }

@@ -4,6 +4,8 @@ mod allocate;
 mod bench;
 mod bench_bus;
 mod experiment;
+mod feed;
+mod health;
 mod learn;
 mod simulate;
 mod up;
@@ -32,6 +34,10 @@ enum Command {
     /// Run one service (the same code as the muster-learner / muster-allocator binaries).
     #[command(subcommand)]
     Serve(Serve),
+    /// Stream simulated demonstrations to a fleet's learner, acknowledged and retried.
+    Feed(feed::Args),
+    /// Check that a zenoh router, learner or allocator is up (exit status 0 if so).
+    Health(health::Args),
     /// Write demonstrations of the paper's simulated expert (JSON Lines).
     Simulate(simulate::Args),
     /// Reproduce the paper's studies, writing report.md, results.json and plots.
@@ -53,6 +59,8 @@ enum Serve {
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
+        // Colours only on a terminal, not in log files or `docker logs`.
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_env("MUSTER_LOG")
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
@@ -72,6 +80,8 @@ fn main() -> ExitCode {
             muster::service::cli::allocator_main(&a).map_err(Into::into)
         }
         Command::Bench(b) => bench::run(b),
+        Command::Feed(a) => feed::run(a),
+        Command::Health(a) => health::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

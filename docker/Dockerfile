@@ -1,0 +1,21 @@
+# The muster image: static binaries in an empty root file system (no base image, so it
+# builds with no container registry). Built by scripts/build-images.sh, which prepares
+# the build context (bin/, configs/, tmp/, var/lib/muster/).
+#
+# /bin/zenohd            zenoh's router (cargo install zenohd, same version as the crate)
+# /bin/muster            the CLI: feed, health, allocate, ... (also `serve learner|allocator`)
+# /bin/muster-learner    the learner service
+# /bin/muster-allocator  the allocator service
+# /configs               configs/ of the repository (settings and zenoh JSON5)
+FROM scratch
+COPY bin/ /bin/
+COPY configs/ /configs/
+# Writable places for an unprivileged user (65534, "nobody"): temporary files and the
+# learner's durable state (mount a volume on /var/lib/muster).
+COPY --chown=65534:65534 tmp/ /tmp/
+COPY --chown=65534:65534 var/ /var/
+USER 65534:65534
+ENV MUSTER_LOG=info
+WORKDIR /
+ENTRYPOINT []
+CMD ["/bin/muster", "--help"]
