@@ -19,7 +19,7 @@ use muster::wire::AllocateRequest;
 use rand::SeedableRng;
 use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 const FLEET: &str = "composetest";
@@ -209,8 +209,13 @@ struct Outcome {
     ok: bool,
 }
 
-/// Requests sent back to back from a thread until `stop`.
-fn load(endpoint: String, stop: Arc<AtomicBool>) -> std::thread::JoinHandle<Vec<Outcome>> {
+/// Requests sent back to back from a thread until `stop`; `last_by` is the replica
+/// that answered the latest one.
+fn load(
+    endpoint: String,
+    stop: Arc<AtomicBool>,
+    last_by: Arc<Mutex<Option<String>>>,
+) -> std::thread::JoinHandle<Vec<Outcome>> {
     std::thread::spawn(move || {
         let c = client(&endpoint);
         let req = request(99);
@@ -218,6 +223,9 @@ fn load(endpoint: String, stop: Arc<AtomicBool>) -> std::thread::JoinHandle<Vec<
         while !stop.load(Ordering::Relaxed) {
             let sent = Instant::now();
             let (r, by) = c.allocate_served(&req, Duration::from_secs(2));
+            if r.is_ok() {
+                last_by.lock().unwrap().clone_from(&by);
+            }
             out.push(Outcome {
                 sent,
                 by,
@@ -267,10 +275,14 @@ fn compose_stack_survives_node_loss_and_partitions() {
 
     // Failover: kill the replica that is answering; the other takes over.
     let stop = Arc::new(AtomicBool::new(false));
-    let worker = load(endpoint.clone(), stop.clone());
+    let last_by = Arc::new(Mutex::new(None));
+    let worker = load(endpoint.clone(), stop.clone(), last_by.clone());
     std::thread::sleep(Duration::from_secs(2));
-    let (_, served_by) = c.allocate_served(&req, Duration::from_secs(3));
-    let victim = served_by.expect("replies name their replica");
+    let victim = last_by
+        .lock()
+        .unwrap()
+        .clone()
+        .expect("replies name their replica");
     let survivor = if victim == "allocator-a" {
         "allocator-b"
     } else {
@@ -282,6 +294,13 @@ fn compose_stack_survives_node_loss_and_partitions() {
     stop.store(true, Ordering::Relaxed);
     let outcomes = worker.join().unwrap();
     let after: Vec<&Outcome> = outcomes.iter().filter(|o| o.sent >= killed_at).collect();
+    let before_kill = outcomes.len() - after.len();
+    let by_victim = outcomes
+        .iter()
+        .filter(|o| o.sent < killed_at && o.by.as_deref() == Some(victim.as_str()))
+        .count();
+    println!("before the kill: {by_victim} of {before_kill} requests answered by {victim}");
+    assert!(by_victim > 0, "the killed replica was serving this client");
     let lost = outcomes.iter().filter(|o| !o.ok).count();
     let first_survivor = after
         .iter()
@@ -359,43 +378,68 @@ fn compose_stack_survives_node_loss_and_partitions() {
     let producer = format!("compose-test-{}", std::process::id());
     let mut rng = rand::rngs::StdRng::seed_from_u64(5);
     let expert = muster::sim::Expert::paper(&"unique".parse().unwrap()).unwrap();
-    let (mut acked, mut kills, mut retries) = (0u64, Vec::new(), 0u64);
-    let mut restart_times = Vec::new();
-    for seq in 1..=30u64 {
+    // A second thread SIGKILLs the learner twice, at moments unrelated to the batches
+    // (one second apart), and has it started again; this thread keeps submitting, each
+    // batch retried until acknowledged.
+    let killer = {
+        let project = stack.project.clone();
+        std::thread::spawn(move || {
+            let stack = Stack { project };
+            let mut kills = Vec::new();
+            for pause in [700u64, 1300] {
+                std::thread::sleep(Duration::from_millis(pause));
+                stack.kill("learner");
+                kills.push(Instant::now());
+                stack.start("learner");
+            }
+            std::mem::forget(stack); // not ours to tear down
+            kills
+        })
+    };
+    let (mut acked, mut retries) = (0u64, 0u64);
+    let mut acks: Vec<Instant> = Vec::new();
+    let started = Instant::now();
+    let mut seq = 0u64;
+    while seq < 30 || !killer.is_finished() {
+        seq += 1;
         let demos: Vec<_> = (0..10)
             .map(|_| expert.demonstrate(&mut rng).unwrap())
             .collect();
-        if seq == 10 || seq == 20 {
-            stack.kill("learner");
-            kills.push(Instant::now());
-            stack.start("learner");
-        }
         loop {
             match c.submit_demos(&demos, Some(&producer), Some(seq), Duration::from_secs(3)) {
                 Ok(ack) => {
                     acked += if ack.duplicate { 10 } else { ack.accepted };
-                    if seq == 10 || seq == 20 {
-                        restart_times.push(kills.last().unwrap().elapsed());
-                    }
+                    acks.push(Instant::now());
                     break;
                 }
                 Err(_) => {
                     retries += 1;
-                    assert!(retries < 600, "the learner did not come back");
-                    std::thread::sleep(Duration::from_millis(100));
+                    assert!(
+                        started.elapsed() < Duration::from_secs(120),
+                        "the learner did not come back"
+                    );
+                    std::thread::sleep(Duration::from_millis(50));
                 }
             }
         }
+        std::thread::sleep(Duration::from_millis(20));
     }
+    let kills = killer.join().unwrap();
+    // From each kill to the next acknowledgement: the learner's restart as a producer sees it.
+    let restart_times: Vec<Duration> = kills
+        .iter()
+        .filter_map(|k| acks.iter().find(|a| *a > k).map(|a| a.duration_since(*k)))
+        .collect();
     let after = c.model(Duration::from_secs(3)).unwrap();
     println!(
-        "figure: learner SIGKILLed twice while submitting; back and acknowledging after {:?} ms; {acked} demonstrations acknowledged, N {} -> {} ({} retries)",
+        "figure: learner SIGKILLed twice while {seq} batches were submitted; acknowledging again {:?} ms after each kill; {acked} demonstrations acknowledged, N {} -> {} ({} retries)",
         restart_times.iter().map(|d| d.as_millis()).collect::<Vec<_>>(),
         before.demonstrations,
         after.demonstrations,
         retries
     );
-    assert_eq!(acked, 300);
+    assert_eq!(acked, 10 * seq);
+    assert_eq!(restart_times.len(), 2, "acknowledgements after both kills");
     assert_eq!(after.demonstrations, before.demonstrations + acked);
     assert!(after.version > before.version);
 
