@@ -273,6 +273,36 @@ fn compose_stack_survives_node_loss_and_partitions() {
     });
     println!("replicas serving: {both:?}");
 
+    // The Python client (eclipse-zenoh only, JSON) as a remote client of the router.
+    let python = std::env::var("PYTHON").unwrap_or_else(|_| "python3".into());
+    let has_zenoh = Command::new(&python)
+        .args(["-c", "import zenoh"])
+        .status()
+        .is_ok_and(|s| s.success());
+    if has_zenoh {
+        let out = Command::new(&python)
+            .arg(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/examples/python/client.py"
+            ))
+            .args(["--mode", "client", "--connect", &endpoint, "--fleet", FLEET])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "python client through the router: {}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        println!("python client through the router: ok");
+    } else {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must install eclipse-zenoh (see .ci/run)"
+        );
+        eprintln!("skipping the Python client: eclipse-zenoh is not installed");
+    }
+
     // Failover: kill the replica that is answering; the other takes over.
     let stop = Arc::new(AtomicBool::new(false));
     let last_by = Arc::new(Mutex::new(None));
