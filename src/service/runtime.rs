@@ -57,6 +57,23 @@ fn reply_ok_from(q: &Query, body: Vec<u8>, enc: Encoding, served_by: Option<&str
     }
 }
 
+/// Open the service's zenoh session, warning when the configuration turns zenoh's access
+/// control on while iceoryx2 is served too: shared memory is outside zenoh's access
+/// control, so any local process could publish demonstrations or ask allocations.
+fn open_session(z: &ZenohArgs, ipc: bool) -> Result<zenoh::Session> {
+    let config = z.config()?;
+    let guarded = config
+        .get_json("access_control/enabled")
+        .is_ok_and(|v| v.trim() == "true");
+    if guarded && ipc {
+        tracing::warn!(
+            "zenoh access control is on but iceoryx2 is served too, and shared memory is \
+             not covered by it: run with --no-ipc (ipc = false) to lock the service down"
+        );
+    }
+    zenoh::open(config).wait().map_err(|e| zerr("open", e))
+}
+
 /// Publishing state of the learner: rate limit and what is pending.
 struct Publishing {
     interval: Duration,
@@ -67,7 +84,7 @@ struct Publishing {
 /// Run a learner until `stop` is set.
 pub fn run_learner(cfg: &LearnerConfig, z: &ZenohArgs, stop: &AtomicBool) -> Result<()> {
     let keys = Keys::new(&cfg.fleet)?;
-    let session = z.open()?;
+    let session = open_session(z, cfg.ipc)?;
     let learner = Arc::new(Mutex::new(Learner::new(cfg)?));
     let publisher = session
         .declare_publisher(keys.weights.clone())
@@ -408,7 +425,7 @@ pub fn fetch_model(session: &zenoh::Session, keys: &Keys, alloc: &Allocator, tim
 /// Run an allocator until `stop` is set.
 pub fn run_allocator(cfg: &AllocatorConfig, z: &ZenohArgs, stop: &AtomicBool) -> Result<()> {
     let keys = Keys::new(&cfg.fleet)?;
-    let session = z.open()?;
+    let session = open_session(z, cfg.ipc)?;
     let alloc = Arc::new(Allocator::new(cfg)?);
     let _weights = {
         let alloc = alloc.clone();
