@@ -7,17 +7,24 @@
 //! {"q": [[10.0, 5.0], [5.0, 20.0]], "x": [[2, 1], [0, 3]], "available": [2, 4]}
 //! ```
 //!
-//! * `q` — S rows of U traits, each finite and ≥ 0;
+//! * `q` — S rows of U traits, each finite, ≥ 0 and ≤ [`MAX_VALUE`];
 //! * `x` — M rows of S non-negative integer counts;
 //! * `available` — optional, S counts; when present each species' total in `x` must not exceed it.
 //!
-//! Unknown fields are rejected. The same type serves JSON and bincode (via serde).
+//! The aggregation `Y = X Q` must stay ≤ [`MAX_VALUE`] too. Unknown fields are rejected. The same type serves JSON and bincode (via serde).
 
 use crate::error::{Error, Location, Result};
 use crate::matrix;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 use std::io::BufRead;
+
+/// The largest trait value, and the largest aggregated trait `(XQ)_mu`, a demonstration may
+/// carry: 1e150, so that every sum of values and of squares the learner keeps (Welford,
+/// shifted block sums) stays finite for any realistic number of demonstrations. Larger
+/// finite values would overflow those sums and turn the learner's statistics into NaN
+/// or ±inf for good (found by fuzzing, fuzz/decode_demos).
+pub const MAX_VALUE: f64 = 1e150;
 
 /// The serialized form of a [`Demonstration`], exactly as in files and on the wire.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -53,6 +60,13 @@ impl Demonstration {
             return Err(Error::Invalid("x must have at least one task".into()));
         }
         matrix::check_nonneg_finite("q", &q)?;
+        if let Some(k) = q.iter().position(|&v| v > MAX_VALUE) {
+            let (sp, u) = (k % q.nrows(), k / q.nrows());
+            return Err(Error::Invalid(format!(
+                "q[{sp}][{u}] = {} is over the largest trait value {MAX_VALUE:e}",
+                q[k]
+            )));
+        }
         if x.ncols() != q.nrows() {
             return Err(Error::Dimension(format!(
                 "x has {} species columns but q has {} species rows",
@@ -77,14 +91,15 @@ impl Demonstration {
                 }
             }
         }
-        // Y = X Q must be finite too: large counts times a large finite trait overflow,
-        // and one infinite Y would turn the learner's statistics into NaN for good (found
-        // by fuzz/decode_demos).
+        // Y = X Q is bounded too: large counts times a large trait overflow the
+        // learner's sums (an infinite Y turned its statistics into NaN for good; found by
+        // fuzz/decode_demos).
         let y = x.map(|v| v as f64) * &q;
-        if let Some(k) = y.iter().position(|v| !v.is_finite()) {
+        if let Some(k) = y.iter().position(|&v| !v.is_finite() || v > MAX_VALUE) {
             let (m, u) = (k % y.nrows(), k / y.nrows());
             return Err(Error::Invalid(format!(
-                "the trait aggregation Y = XQ overflows at task {m}, trait {u}"
+                "the trait aggregation Y = XQ overflows at task {m}, trait {u} ({:e} is over {MAX_VALUE:e})",
+                y[k]
             )));
         }
         Ok(Demonstration { q, x, available })

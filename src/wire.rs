@@ -209,6 +209,20 @@ pub fn allocate(req: &AllocateRequest, model: Option<&Model>) -> Result<Allocate
         &pick(&y_star),
         &pick(&weights),
     )?;
+    // Values so large that the objective's coefficients (Q diag(W) Qᵀ, Q diag(W) Ŷ*,
+    // Σ W Ŷ*²) overflow leave nothing to minimise: the solver's answer would be garbage
+    // and its objective NaN, which JSON cannot carry (found by fuzz/decode_allocate_request).
+    let overflows = (0..problem.tasks()).any(|m| {
+        !problem.constant(m).is_finite()
+            || (problem.hessian(m).iter())
+                .chain(problem.linear(m))
+                .any(|v| !v.is_finite())
+    });
+    if overflows {
+        return Err(Error::Invalid(
+            "q, y_star and weights are too large: the objective overflows (scale them down)".into(),
+        ));
+    }
     let opts = Options {
         exact: req.exact.unwrap_or(true),
         time_limit: Duration::from_millis(req.time_limit_ms.unwrap_or(DEFAULT_TIME_LIMIT_MS)),
@@ -216,6 +230,12 @@ pub fn allocate(req: &AllocateRequest, model: Option<&Model>) -> Result<Allocate
     };
     let start = Instant::now();
     let sol = allocate::solve(&problem, &opts)?;
+    if !(sol.objective.is_finite() && sol.lower_bound.is_finite()) {
+        return Err(Error::Invalid(format!(
+            "the objective of the allocation overflows ({}): scale q, y_star and weights down",
+            sol.objective
+        )));
+    }
     let solve_micros = start.elapsed().as_micros() as u64;
     Ok(AllocateReply {
         x: matrix::to_rows(&sol.x),

@@ -1,6 +1,7 @@
 //! Property-based fuzzing of every decoder and validator (arbitrary bytes and mutations
 //! of valid frames, in both encodings): they return a value or an error, never panic.
-//! (cargo-fuzz needs a nightly toolchain, which this project's machines do not have.)
+//! The coverage-guided versions are the cargo-fuzz targets in `fuzz/` (see its README);
+//! what they found is kept below as regression tests, with the inputs as byte literals.
 
 use muster::protocol::{self, decode, decode_batch, DemoAck, DemoBatch, Encoding, Kind};
 use muster::wire::{AllocateReply, AllocateRequest, ErrorReply};
@@ -197,11 +198,66 @@ fn overflowing_aggregation_is_rejected() {
     let text = br#"{"demos": [{"q": [[8.98846567431158e307]], "x": [[4]]}]}"#;
     let b = decode_batch(text, Encoding::Json, 1 << 20, 10).unwrap();
     assert_eq!((b.demos.len(), b.rejected.len()), (0, 1));
-    let e = Demonstration::from_json(r#"{"q": [[1e308, 1]], "x": [[1], [2]]}"#).unwrap_err();
+    let e = Demonstration::from_json(r#"{"q": [[1e149, 1]], "x": [[1], [20]]}"#).unwrap_err();
     assert!(
         e.to_string().contains("overflows at task 1, trait 0"),
         "{e}"
     );
-    // Just below the edge is fine.
-    Demonstration::from_json(r#"{"q": [[4e307]], "x": [[4]]}"#).unwrap();
+    // Just below the edge is fine; a trait over the bound is refused on its own.
+    Demonstration::from_json(r#"{"q": [[2.5e149]], "x": [[4]]}"#).unwrap();
+    let e = Demonstration::from_json(r#"{"q": [[2e150]], "x": [[0]]}"#).unwrap_err();
+    assert!(e.to_string().contains("q[0][0]"), "{e}");
+}
+
+/// Regression (cargo-fuzz, fuzz/decode_allocate_request): finite values whose objective
+/// coefficients overflow (y_star = 1e160: Σ W Ŷ*² = inf; q = 1e160: Q diag(W) Qᵀ = inf).
+/// The first was answered with objective and lower bound NaN, written `null` in JSON, so
+/// the client could not read the reply; the second with a wrong objective 0 marked
+/// optimal (f(0) = 1). A finite problem whose optimum overflows (1e6 agents forced onto a
+/// trait of 1e150) likewise had an infinite objective.
+#[test]
+fn overflowing_objectives_are_errors_not_nan_replies() {
+    let requests: [&[u8]; 3] = [
+        br#"{"q": [[1]], "available": [2], "y_star": [[1e160]], "weights": [[1]]}"#,
+        br#"{"q": [[1e160]], "available": [2], "y_star": [[1]], "weights": [[1]]}"#,
+        br#"{"q": [[1e150]], "available": [1000000], "assign_all": true, "y_star": [[0]], "weights": [[1]]}"#,
+    ];
+    for text in requests {
+        let req: AllocateRequest =
+            decode(Kind::AllocateRequest, text, Encoding::Json, 1 << 20).unwrap();
+        let e = muster::wire::allocate(&req, None).unwrap_err();
+        assert_eq!(e.kind(), "invalid_input", "{e}");
+        assert!(e.to_string().contains("overflows"), "{e}");
+    }
+    // Large but harmless values are still served, and the reply reads back in JSON.
+    let req = AllocateRequest::from_json(
+        r#"{"q": [[1e100]], "available": [2], "y_star": [[1e100]], "weights": [[1]]}"#,
+    )
+    .unwrap();
+    let reply = muster::wire::allocate(&req, None).unwrap();
+    assert_eq!(reply.x, vec![vec![1]]);
+    let text = protocol::encode(Kind::AllocateReply, &reply, Encoding::Json);
+    decode::<AllocateReply>(Kind::AllocateReply, &text, Encoding::Json, 1 << 20).unwrap();
+}
+
+/// Found with the fuzz/decode_demos oracle (a model the learner publishes must validate):
+/// three demonstrations, each with a finite aggregation Y = XQ (1.7e308, 0, 0), overflow
+/// the learner's shifted block sums (`Accumulator::add_flat`: Σ(y − K) = −3.4e308), so
+/// Ŷ* becomes −inf for good and every model it publishes fails `Model::validate` (the
+/// allocators refuse all later updates). Fixed by bounding Q and Y at
+/// `demo::MAX_VALUE` (1e150), which keeps every sum and square finite.
+#[test]
+fn huge_finite_demonstrations_do_not_poison_the_learner() {
+    use muster::service::learner::{Learner, LearnerConfig};
+    let batch: &[u8] = br#"{"demos":[{"q":[[1.7e308]],"x":[[1]]},{"q":[[1.7e308]],"x":[[0]]},{"q":[[1.7e308]],"x":[[0]]}]}"#;
+    let cfg = LearnerConfig {
+        id: Some("t".into()),
+        ipc: false,
+        ..LearnerConfig::default()
+    };
+    let mut learner = Learner::new(&cfg).unwrap();
+    learner.ingest(batch, Encoding::Json).unwrap();
+    if let Some(model) = learner.model() {
+        model.validate().unwrap();
+    }
 }

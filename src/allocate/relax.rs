@@ -170,13 +170,15 @@ impl Relaxation {
         }
     }
 
-    /// Write this relaxation as JSON for replay into `$MUSTER_DUMP_DIR` (default: the
-    /// temp dir); returns the file written.
-    pub fn dump(&self) -> Result<std::path::PathBuf> {
-        let dir = std::env::var_os("MUSTER_DUMP_DIR")
-            .map(std::path::PathBuf::from)
-            .unwrap_or_else(std::env::temp_dir);
-        self.dump_to(&dir)
+    /// Write this relaxation as JSON for replay into `$MUSTER_DUMP_DIR`; returns the file
+    /// written, or `None` when that variable is not set. Opt-in: a service that dumped
+    /// every failing relaxation by default would let any client fill its disk with
+    /// badly scaled requests (found by fuzz/decode_allocate_request).
+    pub fn dump(&self) -> Result<Option<std::path::PathBuf>> {
+        match std::env::var_os("MUSTER_DUMP_DIR") {
+            Some(dir) => self.dump_to(std::path::Path::new(&dir)).map(Some),
+            None => Ok(None),
+        }
     }
 
     /// Write this relaxation as JSON into `dir`; returns the file written.
@@ -228,7 +230,8 @@ pub fn solve(p: &Problem) -> Result<RelaxedSolution> {
         }
         Err(why) => {
             let where_ = match r.dump() {
-                Ok(path) => format!("relaxation dumped to {}", path.display()),
+                Ok(Some(path)) => format!("relaxation dumped to {}", path.display()),
+                Ok(None) => "set MUSTER_DUMP_DIR to keep failing relaxations for replay".into(),
                 Err(e) => format!("could not dump the relaxation: {e}"),
             };
             Err(Error::Solver(format!("{why}; {where_}")))
