@@ -62,7 +62,38 @@ impl Default for WeightParams {
 }
 
 impl WeightParams {
-    /// Reject non-finite parameters and τ = 0.
+    /// The smallest weight these parameters can give, over every CV_obs and CV_div in
+    /// [0, 1] (the clipped range): `c + min(0, min over θ ∈ [β, α+β] of cos θ / τ)`
+    /// (the extreme of a product linear in CV_div/τ lies at CV_div = 0 or 1).
+    pub fn min_weight(&self) -> f64 {
+        let (lo, hi) = {
+            let (a, b) = (self.beta, self.alpha + self.beta);
+            (a.min(b), a.max(b))
+        };
+        let tau2 = std::f64::consts::TAU;
+        // Does [lo, hi] hold a point `offset + 2kπ`?
+        let holds = |offset: f64| ((lo - offset) / tau2).ceil() <= ((hi - offset) / tau2).floor();
+        let cos_min = if holds(std::f64::consts::PI) {
+            -1.0
+        } else {
+            lo.cos().min(hi.cos())
+        };
+        let cos_max = if holds(0.0) {
+            1.0
+        } else {
+            lo.cos().max(hi.cos())
+        };
+        let extreme = if self.tau > 0.0 {
+            cos_min / self.tau
+        } else {
+            cos_max / self.tau
+        };
+        self.c + extreme.min(0.0)
+    }
+
+    /// Reject non-finite parameters, τ = 0, and parameters that can give a negative
+    /// weight ([`WeightParams::min_weight`] < 0): the allocation objective would not be
+    /// convex, and models with negative weights fail validation.
     pub fn validate(&self) -> Result<()> {
         for (name, v) in [
             ("alpha", self.alpha),
@@ -78,6 +109,13 @@ impl WeightParams {
         }
         if self.tau == 0.0 {
             return Err(Error::Invalid("weight parameter tau must not be 0".into()));
+        }
+        let min = self.min_weight();
+        if min < 0.0 {
+            return Err(Error::Invalid(format!(
+                "weight parameters alpha={}, beta={}, tau={}, c={} can give negative weights (as low as {min:.4}); raise c",
+                self.alpha, self.beta, self.tau, self.c
+            )));
         }
         Ok(())
     }

@@ -344,3 +344,35 @@ fn flat_batches_equal_two_pass_and_one_by_one() {
         .add_flat(&b)
         .is_err());
 }
+
+/// The smallest weight the parameters allow, by hand: with the paper's α=2, β=0.5, τ=2,
+/// θ = 2·CV_obs + 0.5 ∈ [0.5, 2.5] holds no multiple of π, so min cos θ = cos 2.5 =
+/// −0.801144 and min W = 0.5 − 0.801144/2 = 0.099428; c = 0.3 gives −0.100572 (refused).
+/// With τ = −2 the extreme is max cos θ / τ = cos 0.5 / −2 = −0.438791, so c = 0.5 gives
+/// 0.061209. With α = 4 (θ ∈ [0.5, 4.5] ∋ π), min cos θ = −1 and min W = 0.5 − 0.5 = 0.
+#[test]
+fn weight_parameters_that_can_give_negative_weights_are_refused() {
+    let p = WeightParams::default();
+    assert!((p.min_weight() - (0.5 - 2.5f64.cos().abs() / 2.0)).abs() < 1e-12);
+    assert!((p.min_weight() - 0.099428).abs() < 1e-6);
+    p.validate().unwrap();
+    let low_c = WeightParams { c: 0.3, ..p };
+    assert!((low_c.min_weight() + 0.100572).abs() < 1e-6);
+    let e = low_c.validate().unwrap_err().to_string();
+    assert!(e.contains("negative weights"), "{e}");
+    let neg_tau = WeightParams { tau: -2.0, ..p };
+    assert!((neg_tau.min_weight() - 0.061209).abs() < 1e-6);
+    neg_tau.validate().unwrap();
+    let wide = WeightParams { alpha: 4.0, ..p };
+    assert!(wide.min_weight().abs() < 1e-12);
+    wide.validate().unwrap();
+    // Every weight the function gives is at least min_weight.
+    for i in 0..=20 {
+        for j in 0..=20 {
+            let (o, d) = (i as f64 / 20.0, j as f64 / 20.0);
+            for q in [p, neg_tau, wide, low_c] {
+                assert!(muster::infer::weight(Some(o), Some(d), &q) >= q.min_weight() - 1e-12);
+            }
+        }
+    }
+}
