@@ -142,6 +142,38 @@ impl Model {
                 }
             }
         }
+        // CVs are σ/mean of non-negative data: finite and ≥ 0 where defined.
+        let cvs = self
+            .cv_obs
+            .iter()
+            .enumerate()
+            .flat_map(|(i, row)| {
+                row.iter()
+                    .enumerate()
+                    .map(move |(j, v)| (format!("cv_obs[{i}][{j}]"), v))
+            })
+            .chain(
+                self.cv_div
+                    .iter()
+                    .enumerate()
+                    .map(|(j, v)| (format!("cv_div[{j}]"), v)),
+            );
+        for (name, v) in cvs {
+            if let Some(v) = *v {
+                if !v.is_finite() || v < 0.0 {
+                    return Err(Error::Invalid(format!(
+                        "model {name} = {v} is not a finite non-negative number"
+                    )));
+                }
+            }
+        }
+        if let Some(h) = self.half_life {
+            if !h.is_finite() || h <= 0.0 {
+                return Err(Error::Invalid(format!(
+                    "model half_life = {h} must be a positive number of demonstrations"
+                )));
+            }
+        }
         if let Some(t) = &self.task_names {
             if t.len() != m {
                 return Err(Error::Dimension(

@@ -376,3 +376,30 @@ fn weight_parameters_that_can_give_negative_weights_are_refused() {
         }
     }
 }
+
+/// A model's CVs must be finite and non-negative where defined, and a half-life positive:
+/// an infinite CV would pass through bincode and become `null` (undefined) in JSON.
+#[test]
+fn model_validation_covers_cvs_and_half_life() {
+    let mut acc = Accumulator::new();
+    acc.add(&demo(&[&[1.0, 2.0]], &[&[1]])).unwrap();
+    acc.add(&demo(&[&[3.0, 2.0]], &[&[2]])).unwrap();
+    let good = Model::from_statistics(&acc.statistics().unwrap(), WeightParams::default(), 1);
+    good.validate().unwrap();
+    let mut m = good.clone();
+    m.cv_div[0] = Some(f64::INFINITY);
+    assert!(m.validate().unwrap_err().to_string().contains("cv_div[0]"));
+    let mut m = good.clone();
+    m.cv_obs[0][1] = Some(-0.5);
+    assert!(m
+        .validate()
+        .unwrap_err()
+        .to_string()
+        .contains("cv_obs[0][1]"));
+    let mut m = good.clone();
+    m.cv_obs[0][0] = None; // undefined (zero mean) is fine
+    m.validate().unwrap();
+    let mut m = good;
+    m.half_life = Some(0.0);
+    assert!(m.validate().unwrap_err().to_string().contains("half_life"));
+}
