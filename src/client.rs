@@ -2,7 +2,7 @@
 //! watch weight updates, get the model and request allocations. Messages are bincode by
 //! default (JSON with [`Client::with_encoding`]).
 
-use crate::demo::{Demonstration, DemonstrationDoc};
+use crate::demo::Demonstration;
 use crate::error::{Error, Result};
 use crate::model::Model;
 use crate::protocol::{self, DemoAck, DemoBatch, Encoding, Kind};
@@ -62,18 +62,9 @@ impl Client {
         &self.session
     }
 
-    fn batch(demos: &[Demonstration], producer: Option<&str>, seq: Option<u64>) -> DemoBatch {
-        DemoBatch {
-            protocol: Some(protocol::PROTOCOL_VERSION),
-            producer: producer.map(str::to_string),
-            seq,
-            demos: demos.iter().cloned().map(DemonstrationDoc::from).collect(),
-        }
-    }
-
     /// Publish a batch of demonstrations (best effort: no acknowledgement).
     pub fn publish_demos(&self, demos: &[Demonstration]) -> Result<()> {
-        let body = protocol::encode(Kind::Demos, &Self::batch(demos, None, None), self.enc);
+        let body = protocol::encode(Kind::Demos, &DemoBatch::new(demos, None, None), self.enc);
         self.session
             .put(self.keys.demos.clone(), body)
             .encoding(zenoh_encoding(self.enc))
@@ -184,7 +175,7 @@ impl Client {
         seq: Option<u64>,
         timeout: Duration,
     ) -> Result<DemoAck> {
-        let body = protocol::encode(Kind::Demos, &Self::batch(demos, producer, seq), self.enc);
+        let body = protocol::encode(Kind::Demos, &DemoBatch::new(demos, producer, seq), self.enc);
         self.query(
             &format!("{}/submit", self.keys.demos),
             Kind::DemoAck,

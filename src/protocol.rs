@@ -213,6 +213,19 @@ pub struct DemoBatch {
     pub demos: Vec<DemonstrationDoc>,
 }
 
+impl DemoBatch {
+    /// A batch of `demos` at this protocol version, with `producer` and `seq` for
+    /// acknowledged, exactly-once submission (both `None` for best-effort publication).
+    pub fn new(demos: &[Demonstration], producer: Option<&str>, seq: Option<u64>) -> DemoBatch {
+        DemoBatch {
+            protocol: Some(PROTOCOL_VERSION),
+            producer: producer.map(str::to_string),
+            seq,
+            demos: demos.iter().cloned().map(DemonstrationDoc::from).collect(),
+        }
+    }
+}
+
 /// The JSON form of [`DemoBatch`] with demonstrations left unparsed, so one malformed
 /// demonstration does not cost the rest of the batch.
 #[derive(Deserialize)]

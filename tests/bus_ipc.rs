@@ -19,6 +19,11 @@ fn request(expert: &Expert) -> AllocateRequest {
     )
 }
 
+/// A bincode answer frame decoded as `kind`.
+fn decoded<T: serde::de::DeserializeOwned>(kind: muster::protocol::Kind, answer: &[u8]) -> T {
+    muster::protocol::decode(kind, answer, muster::protocol::Encoding::Bincode, 1 << 20).unwrap()
+}
+
 /// Publish batches until the learner's weight updates show `total` demonstrations.
 fn feed(c: &IpcClient, demos: &[muster::Demonstration], total: u64) -> muster::Model {
     let t0 = Instant::now();
@@ -95,13 +100,7 @@ fn learner_and_allocator_over_shared_memory() {
     let answer = c
         .request_frame(b"not a frame", Duration::from_secs(5))
         .unwrap();
-    let e: muster::wire::ErrorReply = muster::protocol::decode(
-        muster::protocol::Kind::Error,
-        &answer,
-        muster::protocol::Encoding::Bincode,
-        1 << 20,
-    )
-    .unwrap();
+    let e: muster::wire::ErrorReply = decoded(muster::protocol::Kind::Error, &answer);
     assert_eq!(e.error.kind, "parse_error");
 
     // SIGKILL the learner: its resources stay behind until the next start cleans them.
@@ -180,12 +179,7 @@ fn acknowledged_submission_and_allocator_restart_over_shared_memory() {
     let dup = c.submit_demos(&demos[..20], Some("p"), Some(1), t).unwrap();
     assert!(dup.duplicate && dup.accepted == 0 && dup.demonstrations == 20);
     // A bad demonstration is rejected in the acknowledgement, the rest kept.
-    let mut bad = muster::protocol::DemoBatch {
-        protocol: Some(1),
-        producer: Some("p".into()),
-        seq: Some(2),
-        demos: demos[20..].iter().cloned().map(Into::into).collect(),
-    };
+    let mut bad = muster::protocol::DemoBatch::new(&demos[20..], Some("p"), Some(2));
     bad.demos[0].q[0][0] = -1.0;
     let frame = muster::protocol::encode(
         muster::protocol::Kind::Demos,
@@ -193,26 +187,14 @@ fn acknowledged_submission_and_allocator_restart_over_shared_memory() {
         muster::protocol::Encoding::Bincode,
     );
     let answer = c.submit_frame(&frame, t).unwrap();
-    let ack: muster::protocol::DemoAck = muster::protocol::decode(
-        muster::protocol::Kind::DemoAck,
-        &answer,
-        muster::protocol::Encoding::Bincode,
-        1 << 20,
-    )
-    .unwrap();
+    let ack: muster::protocol::DemoAck = decoded(muster::protocol::Kind::DemoAck, &answer);
     assert_eq!(
         (ack.accepted, ack.rejected.len(), ack.demonstrations),
         (19, 1, 39)
     );
     // Garbage gets an error answer, and changes nothing.
     let answer = c.submit_frame(b"\x00garbage", t).unwrap();
-    let e: muster::wire::ErrorReply = muster::protocol::decode(
-        muster::protocol::Kind::Error,
-        &answer,
-        muster::protocol::Encoding::Bincode,
-        1 << 20,
-    )
-    .unwrap();
+    let e: muster::wire::ErrorReply = decoded(muster::protocol::Kind::Error, &answer);
     assert_eq!(e.error.kind, "parse_error");
     let version = ack.version;
 

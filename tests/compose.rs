@@ -25,21 +25,23 @@ use std::time::{Duration, Instant};
 const FLEET: &str = "composetest";
 const COMPOSE_FILE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/docker-compose.yml");
 
-fn run(program: &str, args: &[&str]) -> Result<String, String> {
-    let out = Command::new(program)
-        .args(args)
-        .output()
-        .map_err(|e| format!("{program}: {e}"))?;
+/// Run a command: its trimmed stdout, or what it printed when it failed.
+fn output(cmd: &mut Command) -> Result<String, String> {
+    let what = format!("{cmd:?}");
+    let out = cmd.output().map_err(|e| format!("{what}: {e}"))?;
     if out.status.success() {
         Ok(String::from_utf8_lossy(&out.stdout).trim().to_string())
     } else {
         Err(format!(
-            "{program} {}: {}{}",
-            args.join(" "),
+            "{what}: {}{}",
             String::from_utf8_lossy(&out.stdout),
             String::from_utf8_lossy(&out.stderr)
         ))
     }
+}
+
+fn run(program: &str, args: &[&str]) -> Result<String, String> {
+    output(Command::new(program).args(args))
 }
 
 fn docker(args: &[&str]) -> String {
@@ -53,26 +55,16 @@ struct Stack {
 
 impl Stack {
     fn compose(&self, args: &[&str]) -> Result<String, String> {
-        let out = Command::new("docker-compose")
-            .args(["-f", COMPOSE_FILE, "-p", &self.project])
-            .args(args)
-            // The router's port on any free host port of loopback; a brisk feeder.
-            .env("MUSTER_ROUTER_PUBLISH", "127.0.0.1:")
-            .env("MUSTER_FLEET", FLEET)
-            .env("MUSTER_FEED_RATE", "100")
-            .env("MUSTER_LOG", "info")
-            .output()
-            .map_err(|e| format!("docker-compose: {e}"))?;
-        if out.status.success() {
-            Ok(String::from_utf8_lossy(&out.stdout).trim().to_string())
-        } else {
-            Err(format!(
-                "docker-compose {}: {}{}",
-                args.join(" "),
-                String::from_utf8_lossy(&out.stdout),
-                String::from_utf8_lossy(&out.stderr)
-            ))
-        }
+        output(
+            Command::new("docker-compose")
+                .args(["-f", COMPOSE_FILE, "-p", &self.project])
+                .args(args)
+                // The router's port on any free host port of loopback; a brisk feeder.
+                .env("MUSTER_ROUTER_PUBLISH", "127.0.0.1:")
+                .env("MUSTER_FLEET", FLEET)
+                .env("MUSTER_FEED_RATE", "100")
+                .env("MUSTER_LOG", "info"),
+        )
     }
 
     fn up() -> Stack {

@@ -109,12 +109,7 @@ fn sigkilled_learner_loses_no_acknowledged_demonstration() {
     for (i, b) in batches.iter().enumerate() {
         let frame = protocol::encode(
             Kind::Demos,
-            &DemoBatch {
-                protocol: Some(protocol::PROTOCOL_VERSION),
-                producer: Some("producer-1".into()),
-                seq: Some(i as u64 + 1),
-                demos: b.iter().cloned().map(Into::into).collect(),
-            },
+            &DemoBatch::new(b, Some("producer-1"), Some(i as u64 + 1)),
             Encoding::Bincode,
         );
         clean.ingest(&frame, Encoding::Bincode).unwrap();
@@ -127,24 +122,21 @@ fn sigkilled_learner_loses_no_acknowledged_demonstration() {
     drop(learner.lock().unwrap().take());
 }
 
+/// A bincode batch frame of producer `p` with sequence number `seq`.
+fn frame(seq: u64, demos: &[muster::Demonstration]) -> Vec<u8> {
+    protocol::encode(
+        Kind::Demos,
+        &DemoBatch::new(demos, Some("p"), Some(seq)),
+        Encoding::Bincode,
+    )
+}
+
 #[test]
 fn restarted_learner_resumes_state_and_ignores_retried_batches() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = LearnerConfig {
         state_dir: Some(dir.path().to_path_buf()),
         ..LearnerConfig::default()
-    };
-    let frame = |seq: u64, d: &[muster::Demonstration]| {
-        protocol::encode(
-            Kind::Demos,
-            &DemoBatch {
-                protocol: None,
-                producer: Some("p".into()),
-                seq: Some(seq),
-                demos: d.iter().cloned().map(Into::into).collect(),
-            },
-            Encoding::Bincode,
-        )
     };
     let expert = Expert::paper(&Scenario::Unique).unwrap();
     let demos: Vec<_> = expert
@@ -184,18 +176,6 @@ fn failed_state_write_is_not_acknowledged_and_the_retry_applies() {
     let cfg = LearnerConfig {
         state_dir: Some(state.clone()),
         ..LearnerConfig::default()
-    };
-    let frame = |seq: u64, d: &[muster::Demonstration]| {
-        protocol::encode(
-            Kind::Demos,
-            &DemoBatch {
-                protocol: None,
-                producer: Some("p".into()),
-                seq: Some(seq),
-                demos: d.iter().cloned().map(Into::into).collect(),
-            },
-            Encoding::Bincode,
-        )
     };
     let expert = Expert::paper(&Scenario::Unique).unwrap();
     let demos: Vec<_> = expert

@@ -272,6 +272,7 @@ fn ipc_learner(
         .create()
         .map_err(|e| Error::Invalid(format!("iceoryx2 server: {e:?}")))?;
     let mut published = 0u64;
+    let mut connections_checked = Instant::now();
     while !stop.load(Ordering::Relaxed) {
         wait(&wake, busy_poll);
         let mut accepted = false;
@@ -324,14 +325,15 @@ fn ipc_learner(
         if let Some(f) = frame {
             ipc::send(&weights, &f)?;
             let _ = wake_allocator.notify();
-        } else {
+        } else if connections_checked.elapsed() >= Duration::from_millis(20) {
             // Hand the latest model (history 1) to allocators that connected since the
             // last update, e.g. one restarted after a crash, without waiting for new
-            // demonstrations.
+            // demonstrations; at most every 20 ms, not on every spin of busy-polling.
             use iceoryx2::port::update_connections::UpdateConnections;
             if let Err(e) = weights.update_connections() {
                 tracing::debug!(error = ?e, "iceoryx2 connection update failed");
             }
+            connections_checked = Instant::now();
         }
     }
     Ok(())

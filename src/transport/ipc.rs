@@ -313,15 +313,9 @@ impl IpcClient {
 impl IpcClient {
     /// Publish demonstrations (best effort) and wake the learner.
     pub fn publish_demos(&self, demos: &[crate::Demonstration]) -> Result<()> {
-        let batch = crate::protocol::DemoBatch {
-            protocol: Some(crate::protocol::PROTOCOL_VERSION),
-            producer: None,
-            seq: None,
-            demos: demos.iter().cloned().map(Into::into).collect(),
-        };
         let frame = crate::protocol::encode(
             crate::protocol::Kind::Demos,
-            &batch,
+            &crate::protocol::DemoBatch::new(demos, None, None),
             crate::protocol::Encoding::Bincode,
         );
         self.publish_frame(&frame)
@@ -337,13 +331,8 @@ impl IpcClient {
         seq: Option<u64>,
         timeout: Duration,
     ) -> Result<crate::protocol::DemoAck> {
-        use crate::protocol::{encode, DemoBatch, Encoding, Kind, PROTOCOL_VERSION};
-        let batch = DemoBatch {
-            protocol: Some(PROTOCOL_VERSION),
-            producer: producer.map(str::to_string),
-            seq,
-            demos: demos.iter().cloned().map(Into::into).collect(),
-        };
+        use crate::protocol::{encode, DemoBatch, Encoding, Kind};
+        let batch = DemoBatch::new(demos, producer, seq);
         let answer = self.submit_frame(&encode(Kind::Demos, &batch, Encoding::Bincode), timeout)?;
         decode_answer(Kind::DemoAck, &answer)
     }
