@@ -1,5 +1,43 @@
 //! FIFA 20 player data (`players_20.csv`) as used in the paper's football experiment.
 //!
+//! # Accepted layouts
+//!
+//! Two layouts of the same sofifa.com data are read, and any mix of them:
+//!
+//! * the **trimmed copy** shipped with the study (`shared/data/fifa20/players_20.csv`: columns
+//!   `id`, `name`, `club`, `nationality`, `team_position`, `overall`, the 37 traits and some
+//!   others);
+//! * the **Kaggle "FIFA 20 complete player dataset"** `players_20.csv` (`sofifa_id`,
+//!   `short_name`, `long_name`, `club`, `nationality`, `team_position`, ...), and the files of
+//!   other seasons of that dataset, which renamed some columns (`club_name`,
+//!   `nationality_name`, `club_position`, `defending_marking_awareness`).
+//!
+//! Each column the loader reads is found under the first of its accepted header names, in this
+//! order of preference, that the header contains:
+//!
+//! | column          | accepted header names (preferred first)              | required |
+//! |-----------------|------------------------------------------------------|----------|
+//! | id              | `id`, `sofifa_id`                                    | yes      |
+//! | name            | `name`, `short_name`, `long_name`                    | yes      |
+//! | club            | `club`, `club_name`                                  | no       |
+//! | nationality     | `nationality`, `nationality_name`                    | yes      |
+//! | position        | `team_position`, `club_position`                     | yes      |
+//! | overall         | `overall`                                            | yes      |
+//! | each trait      | its [`TRAIT_NAMES`] entry, plus [`TRAIT_ALIASES`]:   | yes      |
+//! |                 | `defending_marking`, `defending_marking_awareness`   |          |
+//!
+//! So a Kaggle file that has both `short_name` and `long_name` gives the short name, like the
+//! trimmed copy's `name`. The goalkeeping traits are the `goalkeeping_*` columns, which keep
+//! their names in every season (the `gk_*` summary columns and `goalkeeping_speed` are not
+//! used). The tables are [`ID_COLUMNS`], [`NAME_COLUMNS`], [`CLUB_COLUMNS`],
+//! [`NATIONALITY_COLUMNS`], [`POSITION_COLUMNS`], [`OVERALL_COLUMNS`] and [`TRAIT_ALIASES`]
+//! (see also [`trait_columns`]).
+//!
+//! A required column absent under every accepted name is [`FifaError::MissingColumn`], e.g.
+//! `players.csv: no column for "id" (looked for: id, sofifa_id)`; the chosen header name
+//! appearing twice is [`FifaError::DuplicateColumn`] (other accepted names, if also present,
+//! are ignored like any extra column). Without a club column [`Player::club`] is empty.
+//!
 //! # Conventions
 //!
 //! * **Columns are looked up by name**, never by position: extra columns and any column order
@@ -9,11 +47,12 @@
 //!   line 1 and the first player is line 2. (A record spanning several lines because of a quoted
 //!   newline is reported at the line it starts on; the real file has none.)
 //! * **Filter** (as in the paper): a player is kept iff `overall` is in `60..=70` (inclusive)
-//!   and `team_position` is not `SUB`, `RES` or empty. The real file keeps exactly 4,104 of its
+//!   and the position column (`team_position`) is not `SUB`, `RES` or empty. The real file keeps exactly 4,104 of its
 //!   18,278 players. Players keep the file's row order.
 //! * **Validation**: `id` (a `u64`), `overall` (a `u32`) and `team_position` are checked on
-//!   every row, because the filter needs them; `name`, `nationality` and the 37 traits are only
-//!   parsed for kept players. A trait must parse as a finite `f64`. A kept player whose
+//!   every row, because the filter needs them; `name`, `club`, `nationality` and the 37 traits
+//!   are only read for kept players. Errors about a value name the column as it is spelt in the
+//!   file (e.g. `sofifa_id`). A trait must parse as a finite `f64`. A kept player whose
 //!   `team_position` is not one of the 27 codes listed under [`Position`] is an error.
 //! * **Traits**: the 37 columns of [`TRAIT_NAMES`], in that order (index `j` of
 //!   [`Player::traits`] is `TRAIT_NAMES[j]`). They are min-max normalised over the *kept*
@@ -105,8 +144,44 @@ pub const LINEUP_POSITIONS: [Position; LINEUP_SIZE] = [
     Position::Attack,
 ];
 
-/// Columns besides the traits that the loader requires.
-const ID_COLUMNS: [&str; 5] = ["id", "name", "nationality", "team_position", "overall"];
+/// Accepted header names of the player id column, preferred first.
+pub const ID_COLUMNS: &[&str] = &["id", "sofifa_id"];
+
+/// Accepted header names of the player name column, preferred first (Kaggle files have both
+/// `short_name` and `long_name`; the short name matches the trimmed copy's `name`).
+pub const NAME_COLUMNS: &[&str] = &["name", "short_name", "long_name"];
+
+/// Accepted header names of the (optional) club column, preferred first.
+pub const CLUB_COLUMNS: &[&str] = &["club", "club_name"];
+
+/// Accepted header names of the nationality column, preferred first.
+pub const NATIONALITY_COLUMNS: &[&str] = &["nationality", "nationality_name"];
+
+/// Accepted header names of the club line-up position column, preferred first.
+pub const POSITION_COLUMNS: &[&str] = &["team_position", "club_position"];
+
+/// Accepted header names of the overall rating column.
+pub const OVERALL_COLUMNS: &[&str] = &["overall"];
+
+/// Traits whose column was renamed in some seasons: the [`TRAIT_NAMES`] entry and all the
+/// header names accepted for it, preferred first. Other traits are accepted only under their
+/// [`TRAIT_NAMES`] entry.
+pub const TRAIT_ALIASES: [(&str, &[&str]); 1] = [(
+    "defending_marking",
+    &["defending_marking", "defending_marking_awareness"],
+)];
+
+/// Accepted header names of trait `j` ([`TRAIT_NAMES`]`[j]`), preferred first.
+///
+/// # Panics
+/// If `j >= NUM_TRAITS`.
+pub fn trait_columns(j: usize) -> Vec<&'static str> {
+    let name = TRAIT_NAMES[j];
+    TRAIT_ALIASES
+        .iter()
+        .find(|(t, _)| *t == name)
+        .map_or_else(|| vec![name], |(_, aliases)| aliases.to_vec())
+}
 
 /// Inclusive range of `overall` ratings kept by the paper's filter.
 const OVERALL_RANGE: std::ops::RangeInclusive<u32> = 60..=70;
@@ -214,16 +289,26 @@ pub enum FifaError {
         #[source]
         source: csv::Error,
     },
-    /// A required column is absent from the header.
-    #[error("FIFA CSV is missing required column `{column}`")]
+    /// A required column is absent from the header under every accepted name.
+    #[error("{}: no column for \"{column}\" (looked for: {})", origin(path), aliases.join(", "))]
     MissingColumn {
-        /// Name of the missing column.
+        /// The file, when loaded with [`Dataset::load`]; `None` from [`Dataset::from_reader`].
+        path: Option<PathBuf>,
+        /// The column looked for (`"id"`, `"name"`, `"nationality"`, `"team_position"`,
+        /// `"overall"` or a [`TRAIT_NAMES`] entry).
         column: &'static str,
+        /// The header names accepted for it, in order of preference.
+        aliases: Vec<&'static str>,
     },
-    /// A required column appears more than once in the header (ambiguous).
-    #[error("FIFA CSV has required column `{column}` more than once")]
+    /// The header name chosen for a required column appears more than once (ambiguous).
+    #[error(
+        "{}: column \"{column}\" appears more than once in the header",
+        origin(path)
+    )]
     DuplicateColumn {
-        /// Name of the repeated column.
+        /// The file, when loaded with [`Dataset::load`]; `None` from [`Dataset::from_reader`].
+        path: Option<PathBuf>,
+        /// The repeated header name, as spelt in the file.
         column: &'static str,
     },
     /// A value could not be parsed (after trimming whitespace).
@@ -231,7 +316,7 @@ pub enum FifaError {
     BadValue {
         /// 1-based line number in the file (header is line 1).
         line: u64,
-        /// Name of the offending column.
+        /// Name of the offending column, as spelt in the file (e.g. `sofifa_id`).
         column: &'static str,
         /// The offending value as found (trimmed).
         value: String,
@@ -248,6 +333,24 @@ pub enum FifaError {
     },
 }
 
+/// Where a header error comes from, for messages: the file, or `FIFA CSV` for a reader.
+fn origin(path: &Option<PathBuf>) -> String {
+    path.as_ref()
+        .map_or_else(|| "FIFA CSV".to_owned(), |p| p.display().to_string())
+}
+
+impl FifaError {
+    /// Records the file a header error was found in (other errors are returned unchanged).
+    fn in_file(mut self, file: &Path) -> Self {
+        if let FifaError::MissingColumn { path, .. } | FifaError::DuplicateColumn { path, .. } =
+            &mut self
+        {
+            *path = Some(file.to_path_buf());
+        }
+        self
+    }
+}
+
 impl From<csv::Error> for FifaError {
     fn from(source: csv::Error) -> Self {
         let line = source.position().map(|p| p.line());
@@ -258,13 +361,16 @@ impl From<csv::Error> for FifaError {
 /// One kept player.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Player {
-    /// sofifa player id (`id` column).
+    /// sofifa player id (`id` or `sofifa_id` column).
     pub id: u64,
-    /// Short name (`name` column); not unique in the data.
+    /// Short name (`name`, else `short_name`, else `long_name` column); not unique in the data.
     pub name: String,
-    /// `nationality` column; used to group cross-validation folds.
+    /// Club (`club` or `club_name` column); empty for free agents and when the file has no
+    /// club column. Not used by the experiment.
+    pub club: String,
+    /// `nationality` (or `nationality_name`) column; used to group cross-validation folds.
     pub nationality: String,
-    /// Task derived from `team_position`.
+    /// Task derived from `team_position` (or `club_position`).
     pub position: Position,
     /// The 37 traits in [`TRAIT_NAMES`] order, min-max normalised over the kept players to
     /// `[0, 1]` (a trait constant over all kept players is `0.0`).
@@ -280,14 +386,22 @@ pub struct Dataset {
     pub players: Vec<Player>,
 }
 
-/// Column indices of the required columns in the file at hand.
+/// A column found in the file at hand: its index and its header name as spelt in the file.
+#[derive(Clone, Copy)]
+struct Column {
+    idx: usize,
+    header: &'static str,
+}
+
+/// The columns the loader reads, located in the file at hand.
 struct Columns {
-    id: usize,
-    name: usize,
-    nationality: usize,
-    team_position: usize,
-    overall: usize,
-    traits: [usize; NUM_TRAITS],
+    id: Column,
+    name: Column,
+    club: Option<Column>,
+    nationality: Column,
+    team_position: Column,
+    overall: Column,
+    traits: [Column; NUM_TRAITS],
 }
 
 impl Columns {
@@ -303,26 +417,49 @@ impl Columns {
                 }
             })
             .collect();
-        let find = |column: &'static str| -> Result<usize, FifaError> {
-            let mut hits = names.iter().enumerate().filter(|(_, &n)| n == column);
-            match (hits.next(), hits.next()) {
-                (None, _) => Err(FifaError::MissingColumn { column }),
-                (Some(_), Some(_)) => Err(FifaError::DuplicateColumn { column }),
-                (Some((i, _)), None) => Ok(i),
+        // The first accepted name present wins; it must then occur exactly once.
+        let locate = |aliases: &[&'static str]| -> Result<Option<Column>, FifaError> {
+            for &header in aliases {
+                let mut hits = names.iter().enumerate().filter(|(_, &n)| n == header);
+                match (hits.next(), hits.next()) {
+                    (None, _) => continue,
+                    (Some(_), Some(_)) => {
+                        return Err(FifaError::DuplicateColumn {
+                            path: None,
+                            column: header,
+                        })
+                    }
+                    (Some((idx, _)), None) => return Ok(Some(Column { idx, header })),
+                }
             }
+            Ok(None)
         };
-        let [id, name, nationality, team_position, overall] = ID_COLUMNS;
-        let mut cols = Columns {
-            id: find(id)?,
-            name: find(name)?,
-            nationality: find(nationality)?,
-            team_position: find(team_position)?,
-            overall: find(overall)?,
-            traits: [0; NUM_TRAITS],
+        let find = |column: &'static str, aliases: &[&'static str]| -> Result<Column, FifaError> {
+            locate(aliases)?.ok_or_else(|| FifaError::MissingColumn {
+                path: None,
+                column,
+                aliases: aliases.to_vec(),
+            })
         };
-        for (slot, &t) in cols.traits.iter_mut().zip(&TRAIT_NAMES) {
-            *slot = find(t)?;
+        let id = find("id", ID_COLUMNS)?;
+        let name = find("name", NAME_COLUMNS)?;
+        let club = locate(CLUB_COLUMNS)?;
+        let nationality = find("nationality", NATIONALITY_COLUMNS)?;
+        let team_position = find("team_position", POSITION_COLUMNS)?;
+        let overall = find("overall", OVERALL_COLUMNS)?;
+        let mut traits = [id; NUM_TRAITS];
+        for (j, slot) in traits.iter_mut().enumerate() {
+            *slot = find(TRAIT_NAMES[j], &trait_columns(j))?;
         }
+        let cols = Columns {
+            id,
+            name,
+            club,
+            nationality,
+            team_position,
+            overall,
+            traits,
+        };
         Ok(cols)
     }
 }
@@ -348,7 +485,7 @@ impl Dataset {
             path: path.to_path_buf(),
             source,
         })?;
-        Self::from_reader(std::io::BufReader::new(file))
+        Self::from_reader(std::io::BufReader::new(file)).map_err(|e| e.in_file(path))
     }
 
     /// Reads and preprocesses FIFA CSV data from any reader (see the module docs for the
@@ -364,15 +501,15 @@ impl Dataset {
         let mut record = csv::StringRecord::new();
         while reader.read_record(&mut record)? {
             let line = record.position().map_or(0, |p| p.line());
-            let id_str = field(&record, cols.id);
+            let id_str = field(&record, cols.id.idx);
             let id: u64 = id_str
                 .parse()
-                .map_err(|_| bad_value(line, "id", id_str, "unsigned integer"))?;
-            let overall_str = field(&record, cols.overall);
-            let overall: u32 = overall_str
-                .parse()
-                .map_err(|_| bad_value(line, "overall", overall_str, "unsigned integer"))?;
-            let team_position = field(&record, cols.team_position);
+                .map_err(|_| bad_value(line, cols.id.header, id_str, "unsigned integer"))?;
+            let overall_str = field(&record, cols.overall.idx);
+            let overall: u32 = overall_str.parse().map_err(|_| {
+                bad_value(line, cols.overall.header, overall_str, "unsigned integer")
+            })?;
+            let team_position = field(&record, cols.team_position.idx);
             if !OVERALL_RANGE.contains(&overall) || matches!(team_position, "SUB" | "RES" | "") {
                 continue;
             }
@@ -383,18 +520,21 @@ impl Dataset {
                 }
             })?;
             let mut traits = [0.0; NUM_TRAITS];
-            for ((slot, &col), &name) in traits.iter_mut().zip(&cols.traits).zip(&TRAIT_NAMES) {
-                let s = field(&record, col);
+            for (slot, col) in traits.iter_mut().zip(&cols.traits) {
+                let s = field(&record, col.idx);
                 *slot = s
                     .parse::<f64>()
                     .ok()
                     .filter(|v| v.is_finite())
-                    .ok_or_else(|| bad_value(line, name, s, "finite number"))?;
+                    .ok_or_else(|| bad_value(line, col.header, s, "finite number"))?;
             }
             players.push(Player {
                 id,
-                name: field(&record, cols.name).to_owned(),
-                nationality: field(&record, cols.nationality).to_owned(),
+                name: field(&record, cols.name.idx).to_owned(),
+                club: cols
+                    .club
+                    .map_or_else(String::new, |c| field(&record, c.idx).to_owned()),
+                nationality: field(&record, cols.nationality.idx).to_owned(),
                 position,
                 traits,
             });
@@ -602,6 +742,24 @@ mod tests {
         let loaded = Dataset::load(&path);
         std::fs::remove_file(&path).unwrap();
         assert_eq!(loaded.unwrap(), fixture());
+        // Header errors from a file name the file.
+        let (mut headers, mut rows) = fixture_table();
+        let c = col(&headers, "id");
+        headers.remove(c);
+        for r in &mut rows {
+            r.remove(c);
+        }
+        std::fs::write(&path, to_csv(&headers, &rows)).unwrap();
+        let err = Dataset::load(&path).unwrap_err();
+        std::fs::remove_file(&path).unwrap();
+        assert!(matches!(&err, FifaError::MissingColumn { path: Some(p), .. } if *p == path));
+        assert_eq!(
+            err.to_string(),
+            format!(
+                "{}: no column for \"id\" (looked for: id, sofifa_id)",
+                path.display()
+            )
+        );
         match Dataset::load(Path::new("/nonexistent/players_20.csv")) {
             Err(FifaError::Io { path, .. }) => assert!(path.ends_with("players_20.csv")),
             other => panic!("expected Io error, got {other:?}"),
@@ -680,9 +838,150 @@ mod tests {
                 r.remove(c);
             }
             match Dataset::from_reader(&to_csv(&headers, &rows)[..]) {
-                Err(FifaError::MissingColumn { column }) => assert_eq!(column, missing),
+                Err(FifaError::MissingColumn { path, column, .. }) => {
+                    assert_eq!((path, column), (None, missing))
+                }
                 other => panic!("expected MissingColumn, got {other:?}"),
             }
+        }
+    }
+
+    #[test]
+    fn missing_column_message_lists_aliases() {
+        let cases = [
+            (
+                "id",
+                "FIFA CSV: no column for \"id\" (looked for: id, sofifa_id)",
+            ),
+            (
+                "defending_marking",
+                "FIFA CSV: no column for \"defending_marking\" \
+                 (looked for: defending_marking, defending_marking_awareness)",
+            ),
+            ("age", "FIFA CSV: no column for \"age\" (looked for: age)"),
+        ];
+        for (missing, message) in cases {
+            let (mut headers, mut rows) = fixture_table();
+            let c = col(&headers, missing);
+            headers.remove(c);
+            for r in &mut rows {
+                r.remove(c);
+            }
+            let err = Dataset::from_reader(&to_csv(&headers, &rows)[..]).unwrap_err();
+            assert_eq!(err.to_string(), message);
+        }
+        // Without a club column the file loads; the club is then empty.
+        let (mut headers, mut rows) = fixture_table();
+        let c = col(&headers, "club");
+        headers.remove(c);
+        for r in &mut rows {
+            r.remove(c);
+        }
+        let ds = Dataset::from_reader(&to_csv(&headers, &rows)[..]).unwrap();
+        assert!(ds.players.iter().all(|p| p.club.is_empty()));
+        let with_club = fixture();
+        assert_eq!(with_club.players[0].club, "Real Sporting de Gijón");
+        let strip = |ds: Dataset| -> Vec<Player> {
+            ds.players
+                .into_iter()
+                .map(|p| Player {
+                    club: String::new(),
+                    ..p
+                })
+                .collect()
+        };
+        assert_eq!(strip(ds), strip(with_club));
+    }
+
+    #[test]
+    fn aliases_follow_preference_order() {
+        let (mut headers, mut rows) = fixture_table();
+        let id = col(&headers, "id");
+        let name = col(&headers, "name");
+        let marking = col(&headers, "defending_marking");
+        // Lower-preference duplicates of id / name / marking that must be ignored.
+        headers.extend(["sofifa_id", "long_name", "defending_marking_awareness"].map(String::from));
+        headers.extend(["sofifa_id", "long_name"].map(String::from));
+        for r in &mut rows {
+            r.extend(["1", "Long Name", "0", "2", "Other"].map(String::from));
+        }
+        assert_eq!(
+            Dataset::from_reader(&to_csv(&headers, &rows)[..]).unwrap(),
+            fixture()
+        );
+        // Renaming the preferred ones: the next accepted name is used.
+        headers.truncate(headers.len() - 5);
+        for r in &mut rows {
+            r.truncate(r.len() - 5);
+        }
+        headers[id] = "sofifa_id".into();
+        headers[name] = "short_name".into();
+        headers[marking] = "defending_marking_awareness".into();
+        headers.push("long_name".into());
+        for r in &mut rows {
+            r.push(format!("{} (long)", r[name]));
+        }
+        assert_eq!(
+            Dataset::from_reader(&to_csv(&headers, &rows)[..]).unwrap(),
+            fixture()
+        );
+        // With only long_name, that is the name.
+        headers[name] = "unused".into();
+        let ds = Dataset::from_reader(&to_csv(&headers, &rows)[..]).unwrap();
+        assert_eq!(ds.players[0].name, "Borja López (long)");
+        // Value errors name the column as spelt in the file.
+        rows[3][id] = "x".into();
+        assert!(matches!(
+            Dataset::from_reader(&to_csv(&headers, &rows)[..]),
+            Err(FifaError::BadValue {
+                line: 5,
+                column: "sofifa_id",
+                ..
+            })
+        ));
+        // The chosen name twice is ambiguous, even with a lower-preference one present.
+        headers[id] = "id".into();
+        headers[name] = "id".into();
+        headers.push("sofifa_id".into());
+        for r in &mut rows {
+            r.push("7".into());
+        }
+        let err = Dataset::from_reader(&to_csv(&headers, &rows)[..]).unwrap_err();
+        assert!(matches!(
+            err,
+            FifaError::DuplicateColumn {
+                path: None,
+                column: "id"
+            }
+        ));
+        assert_eq!(
+            err.to_string(),
+            "FIFA CSV: column \"id\" appears more than once in the header"
+        );
+    }
+
+    #[test]
+    fn trait_column_tables() {
+        for (j, name) in TRAIT_NAMES.iter().enumerate() {
+            let cols = trait_columns(j);
+            assert_eq!(cols[0], *name, "the TRAIT_NAMES entry comes first");
+            let expected = usize::from(*name == "defending_marking") + 1;
+            assert_eq!(cols.len(), expected, "{name}");
+        }
+        for (t, aliases) in TRAIT_ALIASES {
+            assert!(trait_index(t).is_some());
+            assert_eq!(aliases[0], t);
+        }
+        for table in [
+            ID_COLUMNS,
+            NAME_COLUMNS,
+            CLUB_COLUMNS,
+            NATIONALITY_COLUMNS,
+            POSITION_COLUMNS,
+            OVERALL_COLUMNS,
+        ] {
+            assert!(!table.is_empty());
+            assert!(table.iter().all(|h| trait_index(h).is_none()));
         }
     }
 
@@ -695,7 +994,10 @@ mod tests {
         }
         assert!(matches!(
             Dataset::from_reader(&to_csv(&headers, &rows)[..]),
-            Err(FifaError::DuplicateColumn { column: "overall" })
+            Err(FifaError::DuplicateColumn {
+                path: None,
+                column: "overall"
+            })
         ));
     }
 

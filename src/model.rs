@@ -1,20 +1,29 @@
 //! The learned model: target Ŷ*, weights W and the statistics behind them, in the
-//! `muster.model/1` JSON format written by `muster learn` and published by the learner.
+//! `muster.model/2` JSON format written by `muster learn` and published by the learner.
+//!
+//! Format versions: `muster.model/2` records the weight formula and all its parameters
+//! in `params` (`formula`, `alpha`, `beta`, `tau`, `c`, `normalize`, `no_inherent`).
+//! `muster.model/1` documents (written before there was a choice of formula) are still
+//! read: their `params` have no `formula` and mean the paper's formula without row
+//! normalisation, which is how they are read.
 
 use crate::error::{Error, Result};
 use crate::infer::{self, Method, Statistics, WeightParams};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-/// Format tag of the model document.
-pub const MODEL_FORMAT: &str = "muster.model/1";
+/// Format tag of the model documents this build writes.
+pub const MODEL_FORMAT: &str = "muster.model/2";
+
+/// The earlier format tag, still read (paper formula, no normalisation).
+pub const MODEL_FORMAT_V1: &str = "muster.model/1";
 
 /// A learned model (one JSON object). `cv_obs`/`cv_div` are the raw, unclipped CVs with
 /// `null` where undefined; `weights` are the preference weights under `params`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Model {
-    /// Always [`MODEL_FORMAT`].
+    /// [`MODEL_FORMAT`] (or [`MODEL_FORMAT_V1`] in a document read from an older build).
     pub format: String,
     /// Number of tasks M.
     pub tasks: usize,
@@ -30,7 +39,7 @@ pub struct Model {
     pub cv_obs: Vec<Vec<Option<f64>>>,
     /// Inherent diversity, U, `null` where the mean is zero.
     pub cv_div: Vec<Option<f64>>,
-    /// Weight-function parameters.
+    /// Weight formula and its parameters.
     pub params: WeightParams,
     /// Model version; grows with every update a learner publishes.
     pub version: u64,
@@ -106,11 +115,24 @@ impl Model {
         }
     }
 
+    /// The weights under `method` and other weight parameters (e.g. another formula),
+    /// recomputed from the model's CVs: the CVs are the sufficient statistics of every
+    /// formula, so any of them can be applied to a published model.
+    pub fn weights_with(&self, method: Method, params: &WeightParams) -> Vec<Vec<f64>> {
+        infer::weights(&self.cv_obs, &self.cv_div, method, params)
+    }
+
     /// Check the document's internal consistency (format tag, shapes, finite values).
     pub fn validate(&self) -> Result<()> {
-        if self.format != MODEL_FORMAT {
+        if self.format == MODEL_FORMAT_V1 {
+            if self.params.formula != infer::Formula::Paper || self.params.normalize {
+                return Err(Error::Invalid(format!(
+                    "a {MODEL_FORMAT_V1:?} model can only use the paper formula without normalisation (write {MODEL_FORMAT:?})"
+                )));
+            }
+        } else if self.format != MODEL_FORMAT {
             return Err(Error::Invalid(format!(
-                "model format is {:?}, expected {MODEL_FORMAT:?}",
+                "model format is {:?}, expected {MODEL_FORMAT:?} (or {MODEL_FORMAT_V1:?})",
                 self.format
             )));
         }

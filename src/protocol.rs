@@ -5,8 +5,9 @@
 //!
 //! * JSON: the message object itself. Messages that have a `protocol` field carry the
 //!   protocol version there (optional in JSON, default the current version; any other
-//!   value is refused with a clear error). The model object carries its version in
-//!   `format` (`"muster.model/1"`).
+//!   value is refused with a clear error; JSON messages of protocol 1 are accepted, as
+//!   protocol 2 only added optional fields). The model object carries its version in
+//!   `format` (`"muster.model/2"`).
 //! * bincode: a 7-byte header — the magic `MSTR`, the protocol version (u16, little
 //!   endian) and the message kind (u8) — followed by the bincode (standard config) body.
 //!   A peer with another version gets an error naming both versions, never a garbled
@@ -22,8 +23,14 @@ use crate::error::{Error, Location, Result};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
-/// The protocol version this build speaks.
-pub const PROTOCOL_VERSION: u16 = 1;
+/// The protocol version this build speaks. Version 2 added the weight formula to the
+/// model's parameters and `formula` and `objective` to allocation requests; bincode frames
+/// must match the version exactly (their layout changed), JSON messages of version 1 are
+/// still accepted ([`check_protocol`]).
+pub const PROTOCOL_VERSION: u16 = 2;
+
+/// The oldest protocol version accepted in JSON messages.
+pub const MIN_JSON_PROTOCOL_VERSION: u16 = 1;
 /// First bytes of every bincode frame.
 pub const MAGIC: [u8; 4] = *b"MSTR";
 /// Length of the bincode frame header.
@@ -183,11 +190,13 @@ pub fn check_header(kind: Kind, bytes: &[u8]) -> Result<&[u8]> {
     }
 }
 
-/// Check a JSON message's optional `protocol` field.
+/// Check a JSON message's optional `protocol` field: absent, or a version from
+/// [`MIN_JSON_PROTOCOL_VERSION`] to [`PROTOCOL_VERSION`] (JSON is self-describing, and the
+/// later versions only added optional fields).
 pub fn check_protocol(protocol: Option<u16>) -> Result<()> {
     match protocol {
         None => Ok(()),
-        Some(v) if v == PROTOCOL_VERSION => Ok(()),
+        Some(v) if (MIN_JSON_PROTOCOL_VERSION..=PROTOCOL_VERSION).contains(&v) => Ok(()),
         Some(v) => Err(Error::Protocol(format!(
             "the peer speaks muster protocol {v}, this one speaks {PROTOCOL_VERSION}"
         ))),
@@ -373,7 +382,7 @@ mod tests {
         let e = decode_batch(text, Encoding::Json, 1 << 20, 3).unwrap_err();
         assert_eq!(e.kind(), "limit_exceeded");
         let e = decode_batch(
-            br#"{"protocol": 2, "demos": []}"#,
+            br#"{"protocol": 3, "demos": []}"#,
             Encoding::Json,
             1 << 20,
             3,

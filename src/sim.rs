@@ -17,15 +17,19 @@
 //!   best allocation found is used (and a warning logged), which would make that one
 //!   demonstration depend on timing.
 //! * **Target.** `Y*` must be a target the teams can actually approach, so it is taken as
-//!   the mean trait aggregation of random feasible allocations of random teams, as the
-//!   authors did ([`reachable_target`]): [`TARGET_DRAWS`] = 200 draws from one
+//!   the mean trait aggregation of random feasible allocations of random teams
+//!   ([`reachable_target`], muster's own construction; the authors' differs, see
+//!   [`AuthorsStudy`]): [`TARGET_DRAWS`] = 200 draws from one
 //!   `StdRng` seeded with the target seed (default [`TARGET_SEED`]); each draw is a team
 //!   (as above) followed by a random allocation in which every available agent
 //!   independently goes to one of the M tasks or stays unassigned, uniformly over the
 //!   M + 1 outcomes. `Y*` is the mean of the 200 `Y = X Q`. With the paper's setup every
 //!   cell of `Y*` is about `15/4 · 35 = 131.25`.
 //! * **Weights.** `W*` comes from a [`Scenario`]: one row of trait weights applied to every
-//!   task, or a full M×U matrix.
+//!   task, or a full M×U matrix (`equal_perm` is the authors' per-task setting).
+//! * **Objective.** The expert minimises [`Expert::objective`]: the squared weighted
+//!   mismatch (the paper's text, the default) or the sum of per-task weighted norms (the
+//!   authors' code, used by [`AuthorsStudy`]).
 //! * **Seeding.** [`Expert::demonstrations`] uses one `StdRng` seeded with the given seed
 //!   for the whole stream: demonstration `i` consumes the team draws after those of
 //!   demonstrations `0..i` (the allocation itself is deterministic and uses no
@@ -34,7 +38,7 @@
 //!   floating-point ties in the solver); `StdRng`'s algorithm may change between major
 //!   versions of `rand`.
 
-use crate::allocate::{self, Options, Problem};
+use crate::allocate::{self, Objective, Options, Problem};
 use crate::demo::Demonstration;
 use crate::error::{Error, Result};
 use crate::matrix;
@@ -78,6 +82,14 @@ impl Setup {
             available: vec![15; 3],
             tasks: 3,
         }
+    }
+
+    /// The setup of the authors' published code: as [`Setup::paper`] but
+    /// `σ = [[2,1,3],[1,3,2],[3,2,2]]` (one entry differs from the paper's text).
+    pub fn authors() -> Setup {
+        let mut s = Setup::paper();
+        s.sigma[(2, 2)] = 2.0;
+        s
     }
 
     /// Build and validate a setup.
@@ -162,6 +174,29 @@ impl Setup {
     }
 }
 
+impl Setup {
+    /// A random allocation that uses the whole supply, as in the authors' code: every
+    /// available agent of each species (species by species) goes to one of the M tasks,
+    /// uniformly; the whole allocation is redrawn while some task gets no agent (when there
+    /// are fewer agents than tasks, an empty task is accepted).
+    pub fn full_allocation<R: Rng + ?Sized>(&self, rng: &mut R) -> DMatrix<u32> {
+        let m_n = self.tasks;
+        let total: u64 = self.available.iter().map(|&a| a as u64).sum();
+        loop {
+            let mut x = DMatrix::zeros(m_n, self.species());
+            for (s, &a) in self.available.iter().enumerate() {
+                for _ in 0..a {
+                    x[(rng.random_range(0..m_n), s)] += 1;
+                }
+            }
+            let empty = (0..m_n).any(|m| x.row(m).iter().all(|&v| v == 0));
+            if !empty || total < m_n as u64 {
+                return x;
+            }
+        }
+    }
+}
+
 /// A target the teams can approach: the mean aggregation `Y = X Q` (M×U) over
 /// [`TARGET_DRAWS`] draws, each a team from [`Setup::draw_team`] followed by an allocation
 /// from [`Setup::random_allocation`], all from one `StdRng` seeded with `seed`.
@@ -187,15 +222,19 @@ pub enum Scenario {
     Equal,
     /// Close weights: `[0.5, 0.3, 0.2]` for every task.
     Close,
+    /// The authors' shipped per-task setting: a dominant trait that differs per task,
+    /// `[[0.1, 0.8, 0.1], [0.8, 0.1, 0.1], [0.1, 0.1, 0.8]]`.
+    EqualPerm,
     /// User-given weights: one row (applied to every task) or one row per task.
     Custom(Vec<Vec<f64>>),
 }
 
 impl Scenario {
     /// The named scenarios, in the paper's order.
-    pub const NAMED: [&'static str; 4] = ["single", "unique", "equal", "close"];
+    pub const NAMED: [&'static str; 5] = ["single", "unique", "equal", "close", "equal_perm"];
 
-    /// The weight rows for `tasks` tasks: a named scenario's row repeated; a custom
+    /// The weight rows for `tasks` tasks: a named scenario's row repeated (`equal_perm`'s
+    /// three rows cycled); a custom
     /// scenario's single row repeated, or its rows as given (unchecked; see
     /// [`Scenario::weight_matrix`]).
     pub fn weights(&self, tasks: usize) -> Vec<Vec<f64>> {
@@ -204,6 +243,10 @@ impl Scenario {
             Scenario::Unique => vec![0.6, 0.3, 0.1],
             Scenario::Equal => vec![0.8, 0.1, 0.1],
             Scenario::Close => vec![0.5, 0.3, 0.2],
+            Scenario::EqualPerm => {
+                let rows = [[0.1, 0.8, 0.1], [0.8, 0.1, 0.1], [0.1, 0.1, 0.8]];
+                return (0..tasks).map(|m| rows[m % 3].to_vec()).collect();
+            }
             Scenario::Custom(rows) if rows.len() == 1 => rows[0].clone(),
             Scenario::Custom(rows) => return rows.clone(),
         };
@@ -227,6 +270,7 @@ impl fmt::Display for Scenario {
             Scenario::Unique => f.write_str("unique"),
             Scenario::Equal => f.write_str("equal"),
             Scenario::Close => f.write_str("close"),
+            Scenario::EqualPerm => f.write_str("equal_perm"),
             Scenario::Custom(rows) => {
                 f.write_str(&serde_json::to_string(rows).map_err(|_| fmt::Error)?)
             }
@@ -237,7 +281,8 @@ impl fmt::Display for Scenario {
 impl FromStr for Scenario {
     type Err = Error;
 
-    /// A name (`single`, `unique`, `equal`, `close`, case-insensitive) or custom weights as
+    /// A name (`single`, `unique`, `equal`, `close`, `equal_perm`, case-insensitive) or
+    /// custom weights as
     /// JSON: one row (`[0.5, 0.3, 0.2]`) or one row per task (`[[...], [...], [...]]`).
     fn from_str(s: &str) -> Result<Scenario> {
         let t = s.trim();
@@ -246,6 +291,7 @@ impl FromStr for Scenario {
             "unique" => return Ok(Scenario::Unique),
             "equal" => return Ok(Scenario::Equal),
             "close" => return Ok(Scenario::Close),
+            "equal_perm" => return Ok(Scenario::EqualPerm),
             _ => {}
         }
         if t.starts_with('[') {
@@ -257,7 +303,7 @@ impl FromStr for Scenario {
             return Ok(Scenario::Custom(rows));
         }
         Err(Error::Invalid(format!(
-            "unknown scenario {t:?} (expected single, unique, equal, close or a JSON weight matrix)"
+            "unknown scenario {t:?} (expected single, unique, equal, close, equal_perm or a JSON weight matrix)"
         )))
     }
 }
@@ -271,6 +317,8 @@ pub struct Expert {
     pub weights: DMatrix<f64>,
     /// The teams the expert is shown.
     pub setup: Setup,
+    /// What the expert minimises (default: the squared weighted mismatch).
+    pub objective: Objective,
 }
 
 impl Expert {
@@ -284,6 +332,7 @@ impl Expert {
             y_star,
             weights,
             setup,
+            objective: Objective::Squared,
         })
     }
 
@@ -293,7 +342,15 @@ impl Expert {
         Expert::new(Setup::paper(), scenario, TARGET_SEED)
     }
 
-    /// The allocation problem the expert solves for team `q`.
+    /// An expert of the authors' setting, shown any team: [`Setup::authors`], the
+    /// scenario's `W*`, the full-supply target `Y*` of [`AuthorsStudy::new`]'s pool for
+    /// 1000 demonstrations (1500 teams) from `seed`, and the task-norm objective. Its
+    /// preferences matter: the target asks for more than a team can give to every task.
+    pub fn authors(scenario: &Scenario, seed: u64) -> Result<Expert> {
+        Ok(AuthorsStudy::new(scenario, 1000, seed)?.expert)
+    }
+
+    /// The allocation problem the expert solves for team `q` (squared objective).
     pub fn problem(&self, q: &DMatrix<f64>) -> Result<Problem> {
         Problem::new(
             q,
@@ -305,10 +362,18 @@ impl Expert {
         )
     }
 
-    /// The expert's allocation of team `q` (exact solve).
+    /// The expert's allocation of team `q` (exact solve of [`Expert::objective`]).
     pub fn allocate(&self, q: &DMatrix<f64>) -> Result<DMatrix<u32>> {
-        let p = self.problem(q)?;
-        let sol = allocate::solve(&p, &Options::default())?;
+        let sol = allocate::solve_with(
+            self.objective,
+            q,
+            self.setup.available.clone(),
+            false,
+            None,
+            &self.y_star,
+            &self.weights,
+            &Options::default(),
+        )?;
         if !sol.optimal {
             tracing::warn!(
                 objective = sol.objective,
@@ -338,6 +403,94 @@ impl Expert {
     }
 }
 
+/// The authors' construction of the numerical study (their published code), for `n`
+/// demonstrations:
+///
+/// * a pool of `P = n + ⌊n/2⌋` teams from [`Setup::authors`]; team `i` is drawn from its own
+///   `StdRng` seeded with `team_seed(seed, i)`, so team `i` is the same whatever `n`;
+/// * each pool team gets a random allocation using the whole supply
+///   ([`Setup::full_allocation`], one `StdRng` for the pool seeded from `seed`);
+///   `Y*` = mean of those `X⁰Q` (about 175 per cell: the team's whole supply);
+/// * the `n` pool teams whose `X⁰Q` is nearest `Y*` (Frobenius; ties by index) are the
+///   demonstration teams, allocated by an expert who minimises the sum of per-task
+///   weighted norms ([`Objective::TaskNorms`]) with `W*` and `Y*`, at most 15 agents per
+///   species, agents may stay idle;
+/// * the test teams are the first pool teams (team 0, 1, ...), as in the authors' code
+///   (some of them are also demonstration teams).
+#[derive(Debug, Clone)]
+pub struct AuthorsStudy {
+    /// The expert (target `Y*` of the pool, task-norm objective).
+    pub expert: Expert,
+    /// Indices of the demonstration teams, nearest first.
+    pub demo_teams: Vec<usize>,
+    seed: u64,
+}
+
+impl AuthorsStudy {
+    /// Build the pool for `n` demonstrations under `scenario`'s `W*`.
+    pub fn new(scenario: &Scenario, n: usize, seed: u64) -> Result<AuthorsStudy> {
+        let setup = Setup::authors();
+        let weights = scenario.weight_matrix(setup.tasks, setup.traits())?;
+        let pool = n + n / 2;
+        if pool == 0 {
+            return Err(Error::Invalid(
+                "the authors' construction needs at least one demonstration".into(),
+            ));
+        }
+        let mut rng = StdRng::seed_from_u64(seed ^ 0xa110_ca7e);
+        let ys: Vec<DMatrix<f64>> = (0..pool)
+            .map(|i| {
+                let q = AuthorsStudy::draw(&setup, seed, i);
+                setup.full_allocation(&mut rng).map(|v| v as f64) * q
+            })
+            .collect();
+        let y_star = ys
+            .iter()
+            .fold(DMatrix::zeros(setup.tasks, setup.traits()), |acc, y| {
+                acc + y
+            })
+            / pool as f64;
+        let dist: Vec<f64> = ys.iter().map(|y| (y - &y_star).norm()).collect();
+        let mut order: Vec<usize> = (0..pool).collect();
+        order.sort_by(|&a, &b| dist[a].total_cmp(&dist[b]).then(a.cmp(&b)));
+        order.truncate(n);
+        Ok(AuthorsStudy {
+            expert: Expert {
+                y_star,
+                weights,
+                setup,
+                objective: Objective::TaskNorms,
+            },
+            demo_teams: order,
+            seed,
+        })
+    }
+
+    fn draw(setup: &Setup, seed: u64, i: usize) -> DMatrix<f64> {
+        let s = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ (i as u64);
+        setup.draw_team(&mut StdRng::seed_from_u64(s))
+    }
+
+    /// Pool team `i` (also defined past the pool's end, by the same rule).
+    pub fn team(&self, i: usize) -> DMatrix<f64> {
+        AuthorsStudy::draw(&self.expert.setup, self.seed, i)
+    }
+
+    /// The demonstrations, nearest team first.
+    pub fn demonstrations(&self) -> impl Iterator<Item = Result<Demonstration>> + '_ {
+        self.demo_teams.iter().map(move |&i| {
+            let q = self.team(i);
+            let x = self.expert.allocate(&q)?;
+            Demonstration::new(q, x, Some(self.expert.setup.available.clone()))
+        })
+    }
+
+    /// The first `k` pool teams, the authors' test teams.
+    pub fn test_teams(&self, k: usize) -> Vec<DMatrix<f64>> {
+        (0..k).map(|i| self.team(i)).collect()
+    }
+}
+
 /// Whether `learned` weights (one task's row) respect the order of the `truth` row: for
 /// every pair of traits with `truth[a] > truth[b]`, `learned[a] > learned[b]`. Ties in the
 /// truth put no constraint on the learned weights.
@@ -358,9 +511,58 @@ pub fn tasks_ordered(learned: &[Vec<f64>], truth: &DMatrix<f64>) -> Vec<bool> {
         .collect()
 }
 
+/// The authors' ordering check for one task: the share of positions at which the
+/// ascending argsort of `learned` equals that of `truth` (numpy's
+/// `np.argsort(cur) == np.argsort(opt)`, elementwise; ties are broken by index, as numpy's
+/// default sort does for short rows).
+pub fn argsort_agreement(learned: &[f64], truth: &[f64]) -> f64 {
+    let n = learned.len().min(truth.len());
+    if n == 0 {
+        return 1.0;
+    }
+    let argsort = |v: &[f64]| {
+        let mut idx: Vec<usize> = (0..n).collect();
+        idx.sort_by(|&a, &b| v[a].total_cmp(&v[b]).then(a.cmp(&b)));
+        idx
+    };
+    let (a, b) = (argsort(learned), argsort(truth));
+    a.iter().zip(&b).filter(|(x, y)| x == y).count() as f64 / n as f64
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn argsort_agreement_by_hand() {
+        // truth [0.1, 0.8, 0.1] sorts to [0, 2, 1]; learned [0.21, 0.61, 0.18] to [2, 0, 1]:
+        // only the last position agrees.
+        assert!(
+            (argsort_agreement(&[0.21, 0.61, 0.18], &[0.1, 0.8, 0.1]) - 1.0 / 3.0).abs() < 1e-12
+        );
+        assert_eq!(argsort_agreement(&[0.1, 0.9, 0.2], &[0.1, 0.8, 0.1]), 1.0);
+        assert_eq!(
+            argsort_agreement(&[3.0, 2.0, 1.0], &[1.0, 2.0, 3.0]),
+            1.0 / 3.0
+        );
+    }
+
+    #[test]
+    fn full_allocations_use_every_agent_and_every_task() {
+        let s = Setup::authors();
+        let mut rng = StdRng::seed_from_u64(3);
+        for _ in 0..100 {
+            let x = s.full_allocation(&mut rng);
+            for c in 0..3 {
+                assert_eq!(x.column(c).sum(), 15);
+            }
+            for m in 0..3 {
+                assert!(x.row(m).sum() > 0);
+            }
+        }
+        assert_eq!(s.sigma[(2, 2)], 2.0);
+        assert_eq!(Setup::paper().sigma[(2, 2)], 1.0);
+    }
 
     #[test]
     fn scenario_names_round_trip() {

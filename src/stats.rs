@@ -185,6 +185,18 @@ pub fn kruskal(groups: &[&[f64]]) -> Result<TestResult, StatsError> {
     })
 }
 
+/// The alternative hypothesis of a Mann-Whitney U test (SciPy's `alternative`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Alternative {
+    /// The distributions of `x` and `y` differ.
+    TwoSided,
+    /// `x` is stochastically smaller than `y`.
+    Less,
+    /// `x` is stochastically greater than `y`.
+    Greater,
+}
+
 /// Two-sided Mann-Whitney U test, matching
 /// `scipy.stats.mannwhitneyu(x, y, alternative="two-sided",
 /// method="asymptotic", use_continuity=True)`.
@@ -203,6 +215,20 @@ pub fn kruskal(groups: &[&[f64]]) -> Result<TestResult, StatsError> {
 /// [`StatsError::NanInput`], and [`StatsError::AllIdentical`] when every
 /// value in `x` and `y` is equal (SciPy returns `p = 1` there).
 pub fn mann_whitney_u(x: &[f64], y: &[f64]) -> Result<TestResult, StatsError> {
+    mann_whitney_u_alt(x, y, Alternative::TwoSided)
+}
+
+/// Mann-Whitney U test with a chosen alternative, matching
+/// `scipy.stats.mannwhitneyu(x, y, alternative=..., method="asymptotic",
+/// use_continuity=True)`: as [`mann_whitney_u`], but with `U = U1` and
+/// `p = sf(z)` for `Greater`, `U = U2` and `p = sf(z)` for `Less`
+/// (`z = (U − μ − 0.5)/σ` in both), `U = max(U1, U2)` and `p = 2·sf(z)` for
+/// `TwoSided`. The reported statistic is always `U1`.
+pub fn mann_whitney_u_alt(
+    x: &[f64],
+    y: &[f64],
+    alternative: Alternative,
+) -> Result<TestResult, StatsError> {
     validate(&[x, y])?;
     let n1 = x.len() as f64;
     let n2 = y.len() as f64;
@@ -212,11 +238,15 @@ pub fn mann_whitney_u(x: &[f64], y: &[f64]) -> Result<TestResult, StatsError> {
     let r1: f64 = ranks[..x.len()].iter().sum();
     let u1 = r1 - n1 * (n1 + 1.0) / 2.0;
     let u2 = n1 * n2 - u1;
-    let u = u1.max(u2);
+    let (u, factor) = match alternative {
+        Alternative::TwoSided => (u1.max(u2), 2.0),
+        Alternative::Greater => (u1, 1.0),
+        Alternative::Less => (u2, 1.0),
+    };
     let mu = n1 * n2 / 2.0;
     let s = (n1 * n2 / 12.0 * ((n + 1.0) - tie_term / (n * (n - 1.0)))).sqrt();
     let z = (u - mu - 0.5) / s;
-    let p = (2.0 * norm_sf(z)).clamp(0.0, 1.0);
+    let p = (factor * norm_sf(z)).clamp(0.0, 1.0);
     Ok(TestResult {
         statistic: u1,
         pvalue: p,

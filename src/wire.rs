@@ -4,19 +4,24 @@
 //! Request (JSON):
 //! `{"q": S×U, "available": [S], "assign_all": bool?, "task_size": [[lo, hi]; M]?,
 //!   "top_k": k?, "method": "preference" | "no_preference" | "no_inherent_diversity"?,
-//!   "exact": bool?, "time_limit_ms": u64?, "y_star": M×U?, "weights": M×U?}`
+//!   "exact": bool?, "time_limit_ms": u64?, "y_star": M×U?, "weights": M×U?,
+//!   "formula": "paper" | "scaled"?, "objective": "squared" | "task_norms"?}`
 //!
 //! Reply: `{"x": M×S, "objective", "lower_bound", "optimal", "model_version",
 //! "traits_used", "solve_micros"}`; errors: `{"error": {"kind", "message"}}`.
 //!
 //! Where the target and weights come from: `y_star` and `weights` given in the request are
 //! used as they are; otherwise they come from the model (weights under `method`, default
-//! `preference`). `no_preference` needs no weights at all (W ≡ 1). `model_version` is the
+//! `preference`). `no_preference` needs no weights at all (W ≡ 1). `formula` recomputes
+//! the model's weights under another formula from its CVs (the model's own parameters when
+//! it names the model's formula, that formula's defaults otherwise); absent, the model's
+//! formula is used. `objective` picks what is minimised: the squared weighted mismatch
+//! (default) or the authors' sum of per-task weighted norms. `model_version` is the
 //! model's version when anything was taken from it, else null.
 
-use crate::allocate::{self, Options, Problem};
+use crate::allocate::{self, Objective, Options, Problem};
 use crate::error::{Error, Result};
-use crate::infer::Method;
+use crate::infer::{Formula, Method, WeightParams};
 use crate::matrix;
 use crate::model::Model;
 use nalgebra::DMatrix;
@@ -61,6 +66,12 @@ pub struct AllocateRequest {
     /// Weights W (M×U); from the model (or ones for `no_preference`) when absent.
     #[serde(default)]
     pub weights: Option<Vec<Vec<f64>>>,
+    /// The weight formula applied to the model's CVs (default: the model's own).
+    #[serde(default)]
+    pub formula: Option<Formula>,
+    /// What to minimise (default `squared`).
+    #[serde(default)]
+    pub objective: Option<Objective>,
 }
 
 /// The reply to an allocation request.
@@ -128,6 +139,8 @@ impl AllocateRequest {
             time_limit_ms: None,
             y_star: None,
             weights: None,
+            formula: None,
+            objective: None,
         }
     }
 
@@ -182,7 +195,13 @@ pub fn allocate(req: &AllocateRequest, model: Option<&Model>) -> Result<Allocate
         (None, Method::NoPreference, _) => DMatrix::from_element(m_n, u_n, 1.0),
         (None, _, Some(m)) => {
             used_model = true;
-            matrix::from_rows("weights", &m.weights_for(method))?
+            let rows = match req.formula {
+                Some(f) if f != m.params.formula => {
+                    m.weights_with(method, &WeightParams::for_formula(f))
+                }
+                _ => m.weights_for(method),
+            };
+            matrix::from_rows("weights", &rows)?
         }
         (None, _, None) => return Err(need_model("weights")),
     };
@@ -201,13 +220,20 @@ pub fn allocate(req: &AllocateRequest, model: Option<&Model>) -> Result<Allocate
         .task_size
         .as_ref()
         .map(|ts| ts.iter().map(|&[lo, hi]| (lo, hi)).collect());
+    let objective = req.objective.unwrap_or_default();
+    // The task-norm objective is the square root of each task's squared objective under
+    // W∘W, so the same problem data (and the same overflow check) covers both.
+    let quadratic_weights = match objective {
+        Objective::Squared => pick(&weights),
+        Objective::TaskNorms => pick(&weights).map(|w| w * w),
+    };
     let problem = Problem::new(
         &pick(&q),
         req.available.clone(),
         req.assign_all,
-        task_size,
+        task_size.clone(),
         &pick(&y_star),
-        &pick(&weights),
+        &quadratic_weights,
     )?;
     // Values so large that the objective's coefficients (Q diag(W) Qᵀ, Q diag(W) Ŷ*,
     // Σ W Ŷ*²) overflow leave nothing to minimise: the solver's answer would be garbage
@@ -229,7 +255,19 @@ pub fn allocate(req: &AllocateRequest, model: Option<&Model>) -> Result<Allocate
         ..Options::default()
     };
     let start = Instant::now();
-    let sol = allocate::solve(&problem, &opts)?;
+    let sol = match objective {
+        Objective::Squared => allocate::solve(&problem, &opts)?,
+        Objective::TaskNorms => allocate::solve_with(
+            objective,
+            &pick(&q),
+            req.available.clone(),
+            req.assign_all,
+            task_size,
+            &pick(&y_star),
+            &pick(&weights),
+            &opts,
+        )?,
+    };
     if !(sol.objective.is_finite() && sol.lower_bound.is_finite()) {
         return Err(Error::Invalid(format!(
             "the objective of the allocation overflows ({}): scale q, y_star and weights down",

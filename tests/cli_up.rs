@@ -9,7 +9,7 @@ fn up_runs_the_whole_system_and_stops() {
         .args([
             "up", "--demos", "300", "--batch", "50", "--rate", "0", "--teams", "2",
         ])
-        .env("MUSTER_LOG", "warn")
+        .env_remove("MUSTER_LOG")
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -19,13 +19,30 @@ fn up_runs_the_whole_system_and_stops() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(stdout.contains("from 300 demonstrations"), "{stdout}");
-    let teams: Vec<&str> = stdout.lines().filter(|l| l.starts_with("team ")).collect();
-    assert_eq!(teams.len(), 2, "{stdout}");
+    let teams: Vec<&str> = stdout
+        .lines()
+        .filter(|l| l.starts_with("team ") && l.contains("iceoryx2"))
+        .collect();
+    // Two teams, each allocated with preferences and without.
+    assert_eq!(teams.len(), 4, "{stdout}");
     for t in teams {
         assert!(
-            t.contains("optimal true") && t.contains("model version Some(6)"),
+            t.contains("optimal true") && t.contains("model version 6 "),
             "{t}"
         );
     }
+    // Learned weights next to the true ones, per task, with the order verdict.
+    let tasks: Vec<&str> = stdout
+        .lines()
+        .filter(|l| l.trim_start().starts_with("task ") && l.contains(" true "))
+        .collect();
+    assert_eq!(tasks.len(), 3, "{stdout}");
+    assert!(
+        stdout.contains("ground-truth error with preferences"),
+        "{stdout}"
+    );
+    // zenoh's start-up warnings stay out of a normal run.
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("WARN"), "{stderr}");
     assert!(stdout.contains("stopped the learner and the allocator"));
 }

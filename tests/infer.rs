@@ -50,23 +50,57 @@ fn hand_computed_tiny_case() {
     assert!(close(st.cv_div[1].unwrap(), 2.0f64.sqrt(), 1e-12));
     assert_eq!(st.cv_div[2], None);
 
-    let w = st.weights(Method::Preference, &WeightParams::default());
+    // The paper's formula on raw CVs.
+    let paper = WeightParams::paper();
+    let w = st.weights(Method::Preference, &paper);
     assert!(close(w[0][0], 0.626_886_0, 1e-6), "{}", w[0][0]);
     assert!(close(w[0][1], 0.099_428_1, 1e-6), "{}", w[0][1]);
     assert_eq!(w[0][2], 0.5);
 
     // Baselines.
-    let w = st.weights(Method::NoPreference, &WeightParams::default());
+    let w = st.weights(Method::NoPreference, &paper);
     assert_eq!(w, vec![vec![1.0; 3]]);
-    let w = st.weights(Method::NoInherentDiversity, &WeightParams::default());
+    let w = st.weights(Method::NoInherentDiversity, &paper);
     assert!(close(w[0][0], 0.25 * 0.9f64.cos() + 0.5, 1e-12));
     assert!(close(w[0][1], 0.25 * 2.5f64.cos() + 0.5, 1e-12));
     assert_eq!(w[0][2], 0.5);
 
+    // The scaled formula (the default): n = CV_div / max = [0.408248/1.414214, 1, –]
+    // = [0.288675, 1, –]; o = CV_obs / max over the task = [0.2, 1, –]; β = 0:
+    // raw w = [0.288675/2·cos 0.4 + 0.5, 1/2·cos 2 + 0.5, 0.5] = [0.632944, 0.291927, 0.5],
+    // sum 1.424870, normalised [0.444211, 0.204879, 0.350909].
+    let scaled = WeightParams::default();
+    assert_eq!(scaled, WeightParams::scaled());
+    let w = st.weights(Method::Preference, &scaled);
+    for (got, want) in w[0].iter().zip([0.444_211_5, 0.204_879_4, 0.350_909_1]) {
+        assert!(close(*got, want, 1e-6), "{got} vs {want}");
+    }
+    assert!(close(w[0].iter().sum::<f64>(), 1.0, 1e-12));
+    let raw = st.weights(
+        Method::Preference,
+        &WeightParams {
+            normalize: false,
+            ..scaled
+        },
+    );
+    for (got, want) in raw[0].iter().zip([0.632_943_7, 0.291_926_6, 0.5]) {
+        assert!(close(*got, want, 1e-6), "{got} vs {want}");
+    }
+    // No inherent diversity: n = 0.5 for every trait, then normalised:
+    // [0.25·cos 0.4 + 0.5, 0.25·cos 2 + 0.5, 0.5] / sum = [0.449055, 0.243486, 0.307460].
+    let w = st.weights(Method::NoInherentDiversity, &scaled);
+    for (got, want) in w[0].iter().zip([0.449_054_5, 0.243_485_6, 0.307_459_9]) {
+        assert!(close(*got, want, 1e-6), "{got} vs {want}");
+    }
+    assert_eq!(
+        st.weights(Method::NoPreference, &scaled),
+        vec![vec![1.0; 3]]
+    );
+
     // The model document carries the same numbers.
     let model = Model::from_statistics(&st, WeightParams::default(), 1);
     let json = serde_json::to_value(&model).unwrap();
-    assert_eq!(json["format"], "muster.model/1");
+    assert_eq!(json["format"], "muster.model/2");
     assert_eq!(json["cv_obs"][0][2], serde_json::Value::Null);
     assert_eq!(json["cv_div"][2], serde_json::Value::Null);
     let back = Model::from_json(&model.to_json_pretty()).unwrap();
@@ -75,7 +109,7 @@ fn hand_computed_tiny_case() {
 
 #[test]
 fn weight_function_clips_and_handles_undefined() {
-    let p = WeightParams::default();
+    let p = WeightParams::paper();
     // CVs above 1 are clipped to 1, below 0 cannot occur but clip to 0.
     assert_eq!(
         weight(Some(3.0), Some(7.0), &p),
@@ -94,6 +128,7 @@ fn weight_function_clips_and_handles_undefined() {
         beta: 0.0,
         tau: 1.0,
         c: 0.0,
+        ..WeightParams::paper()
     };
     assert!(close(
         weight(Some(0.5), Some(0.5), &p),
@@ -352,7 +387,7 @@ fn flat_batches_equal_two_pass_and_one_by_one() {
 /// 0.061209. With α = 4 (θ ∈ [0.5, 4.5] ∋ π), min cos θ = −1 and min W = 0.5 − 0.5 = 0.
 #[test]
 fn weight_parameters_that_can_give_negative_weights_are_refused() {
-    let p = WeightParams::default();
+    let p = WeightParams::paper();
     assert!((p.min_weight() - (0.5 - 2.5f64.cos().abs() / 2.0)).abs() < 1e-12);
     assert!((p.min_weight() - 0.099428).abs() < 1e-6);
     p.validate().unwrap();
@@ -402,4 +437,49 @@ fn model_validation_covers_cvs_and_half_life() {
     let mut m = good;
     m.half_life = Some(0.0);
     assert!(m.validate().unwrap_err().to_string().contains("half_life"));
+}
+
+/// Scaling by the maximum over traits, by hand: values [2, 4, –, 1] scale to
+/// [0.5, 1, –, 0.25]; all zeros stay zeros (no division by 0); all undefined stay so.
+#[test]
+fn scale_by_max_by_hand() {
+    use muster::infer::scale_by_max;
+    assert_eq!(
+        scale_by_max(&[Some(2.0), Some(4.0), None, Some(1.0)]),
+        vec![Some(0.5), Some(1.0), None, Some(0.25)]
+    );
+    assert_eq!(
+        scale_by_max(&[Some(0.0), Some(0.0)]),
+        vec![Some(0.0), Some(0.0)]
+    );
+    assert_eq!(scale_by_max(&[None, None]), vec![None, None]);
+}
+
+/// A `muster.model/1` document (no formula in its parameters) reads as the paper's
+/// formula without normalisation and keeps its weights; a /1 document claiming the
+/// scaled formula is refused; the scaled model recomputes under another formula.
+#[test]
+fn model_format_1_is_read_as_the_paper_formula() {
+    let mut acc = Accumulator::new();
+    acc.add(&demo(&[&[1.0, 2.0]], &[&[1]])).unwrap();
+    acc.add(&demo(&[&[3.0, 2.0]], &[&[2]])).unwrap();
+    let st = acc.statistics().unwrap();
+    let old = Model::from_statistics(&st, WeightParams::paper(), 3);
+    let mut json = serde_json::to_value(&old).unwrap();
+    json["format"] = "muster.model/1".into();
+    let params = json["params"].as_object_mut().unwrap();
+    for k in ["formula", "normalize", "no_inherent"] {
+        params.remove(k);
+    }
+    let back = Model::from_json(&json.to_string()).unwrap();
+    assert_eq!(back.params, WeightParams::paper());
+    assert_eq!(back.weights, old.weights);
+    json["params"]["formula"] = "scaled".into();
+    let e = Model::from_json(&json.to_string()).unwrap_err().to_string();
+    assert!(e.contains("muster.model/1"), "{e}");
+    let scaled = Model::from_statistics(&st, WeightParams::scaled(), 3);
+    assert_eq!(
+        scaled.weights_with(Method::Preference, &WeightParams::paper()),
+        old.weights
+    );
 }

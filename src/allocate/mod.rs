@@ -21,11 +21,17 @@
 //!    accelerated projected gradient method and *certified* by a Frank-Wolfe duality
 //!    bound ([`task_qp`]), so every bound is valid whatever the solver's accuracy, and a
 //!    branch re-solves only the one task it touches.
+//!
+//! A second objective, the sum of per-task weighted Euclidean norms
+//! `g(X) = Σ_m ‖diag(W_m)(Ŷ*_m − (XQ)_m)‖₂` (the paper's authors' formulation), is solved by
+//! [`norms`] under the same constraints and the same [`Solution`] contract; [`Objective`]
+//! names the two and [`solve_with`] dispatches on it.
 
 // Index loops mirror the formulas (H[i·S + j], x[m·S + s]) throughout the solver.
 #![allow(clippy::needless_range_loop)]
 
 pub mod bnb;
+pub mod norms;
 pub mod relax;
 pub mod round;
 pub mod task_qp;
@@ -33,6 +39,65 @@ pub mod task_qp;
 use crate::error::{Error, Result};
 use nalgebra::DMatrix;
 use std::time::{Duration, Instant};
+
+/// What an allocation minimises.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Objective {
+    /// The paper's text: `Σ_m Σ_u W_mu (Ŷ*_mu − (XQ)_mu)²` (the default).
+    #[default]
+    Squared,
+    /// The authors' code: `Σ_m ‖diag(W_m)(Ŷ*_m − (XQ)_m)‖₂`, a sum of per-task weighted
+    /// Euclidean norms (weights inside the norm, so they act squared).
+    TaskNorms,
+}
+
+impl std::str::FromStr for Objective {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "squared" => Ok(Objective::Squared),
+            "task_norms" => Ok(Objective::TaskNorms),
+            other => Err(Error::Invalid(format!(
+                "unknown objective {other:?} (expected squared or task_norms)"
+            ))),
+        }
+    }
+}
+
+impl std::fmt::Display for Objective {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Objective::Squared => "squared",
+            Objective::TaskNorms => "task_norms",
+        })
+    }
+}
+
+/// Build and solve a problem under `objective`: [`Problem`] and [`solve`] for the squared
+/// objective, the task-norm problem and its solver otherwise.
+#[allow(clippy::too_many_arguments)]
+pub fn solve_with(
+    objective: Objective,
+    q: &DMatrix<f64>,
+    available: Vec<u32>,
+    assign_all: bool,
+    task_size: Option<Vec<(u32, u32)>>,
+    y_star: &DMatrix<f64>,
+    weights: &DMatrix<f64>,
+    opts: &Options,
+) -> Result<Solution> {
+    match objective {
+        Objective::Squared => {
+            let p = Problem::new(q, available, assign_all, task_size, y_star, weights)?;
+            solve(&p, opts)
+        }
+        Objective::TaskNorms => {
+            let p = norms::NormProblem::new(q, available, assign_all, task_size, y_star, weights)?;
+            norms::solve(&p, opts)
+        }
+    }
+}
 
 /// One allocation problem, validated. Traits dropped by top-k are already removed.
 #[derive(Debug, Clone)]

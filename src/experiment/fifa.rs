@@ -9,11 +9,19 @@
 //! * Evaluation: `test_lineups` line-ups from the held-out fold; the allocator (task sizes
 //!   1/4/4/2, every player assigned, exact) places each player; the score of a line-up is
 //!   the share of players placed at their true position.
-//! * Compared: `preference`, `no_preference`, `no_inherent_diversity`, and top-k trait
-//!   pruning of the preference weights for each k in `top_k`; scores and solve times are
-//!   also given normalised by the `no_preference` baseline.
+//! * Compared: `preference`, `no_preference`, `no_inherent_diversity` under
+//!   [`Config::params`] (the scaled formula by default), and top-k trait pruning of the
+//!   preference weights for each k in `top_k`; scores and solve times are also given
+//!   normalised by the `no_preference` baseline.
+//! * Formulas side by side ([`FORMULA_VARIANTS`]): `preference` and
+//!   `no_inherent_diversity` under the paper's formula, the scaled formula, and the
+//!   authors' FIFA variant (scaled, `cos(2o − 0.5)`, no normalisation, `n = 1` for the
+//!   baseline, the task-norm objective as in their code); `no_preference` is the same
+//!   for all (the authors' Frobenius-norm baseline has the minimisers of the squared
+//!   objective with W ≡ 1).
 
 use super::{compare, mean, method_name, Comparison, METHODS};
+use crate::allocate::Objective;
 use crate::demo::Demonstration;
 use crate::error::{Error, Result};
 use crate::fifa::{self, Dataset, LINEUP, LINEUP_SIZE, NUM_POSITIONS, NUM_TRAITS};
@@ -41,7 +49,34 @@ pub struct Config {
     pub seed: u64,
     /// Time limit per allocation, ms.
     pub time_limit_ms: u64,
+    /// The weight formula and parameters of the main comparison and of top-k.
+    pub params: WeightParams,
+    /// Also run the formula variants of [`FORMULA_VARIANTS`].
+    pub formula_variants: bool,
 }
+
+/// The formula variants compared side by side: (name, parameters, objective).
+pub const FORMULA_VARIANTS: [&str; 3] = ["paper", "scaled", "authors_fifa"];
+
+/// Parameters and objective of a formula variant of [`FORMULA_VARIANTS`].
+pub fn formula_variant(name: &str) -> Option<(WeightParams, Objective)> {
+    match name {
+        "paper" => Some((WeightParams::paper(), Objective::Squared)),
+        "scaled" => Some((WeightParams::scaled(), Objective::Squared)),
+        "authors_fifa" => Some((WeightParams::authors_fifa(), Objective::TaskNorms)),
+        _ => None,
+    }
+}
+
+/// The authors' published per-trait-count results (their repository's
+/// `paper_code_files/one_iter_time_data/no_natural_score_<k>traits.json`: mean players at
+/// their true position over their 40 test line-ups), k = 1..=37; their baseline
+/// (`base.json`) scores 7.20.
+pub const AUTHORS_TOPK: [f64; 37] = [
+    5.53, 5.78, 6.53, 6.53, 6.70, 6.80, 6.97, 6.92, 7.05, 7.20, 7.28, 7.17, 7.30, 7.35, 7.28, 7.15,
+    7.15, 7.17, 7.33, 7.58, 7.45, 7.42, 7.47, 7.30, 7.35, 7.22, 7.20, 7.05, 7.08, 6.95, 6.92, 6.90,
+    6.88, 7.12, 7.33, 7.47, 7.53,
+];
 
 impl Default for Config {
     fn default() -> Self {
@@ -52,6 +87,8 @@ impl Default for Config {
             top_k: (1..=NUM_TRAITS).collect(),
             seed: 20,
             time_limit_ms: 5000,
+            params: WeightParams::default(),
+            formula_variants: true,
         }
     }
 }
@@ -94,6 +131,9 @@ pub struct Results {
     pub comparison: Comparison,
     /// The mean learned weight per position and trait, over folds (4×37).
     pub mean_weights: Vec<Vec<f64>>,
+    /// `preference` and `no_inherent_diversity` under each formula variant, named
+    /// `<variant>:<method>`.
+    pub formulas: Vec<Variant>,
 }
 
 fn lineup_demo(ds: &Dataset, lineup: &[usize; LINEUP_SIZE]) -> Result<Demonstration> {
@@ -113,21 +153,17 @@ fn request(
     top_k: Option<usize>,
     time_limit_ms: u64,
 ) -> AllocateRequest {
+    let q = DMatrix::from_fn(LINEUP_SIZE, NUM_TRAITS, |i, u| {
+        ds.players[lineup[i]].traits[u]
+    });
     AllocateRequest {
-        protocol: None,
-        q: lineup
-            .iter()
-            .map(|&p| ds.players[p].traits.to_vec())
-            .collect(),
-        available: vec![1; LINEUP_SIZE],
         assign_all: true,
         task_size: Some(LINEUP.iter().map(|&n| [n as u32, n as u32]).collect()),
         top_k,
         method: Some(method),
         exact: Some(true),
         time_limit_ms: Some(time_limit_ms),
-        y_star: None,
-        weights: None,
+        ..AllocateRequest::for_team(&q, vec![1; LINEUP_SIZE])
     }
 }
 
@@ -139,15 +175,12 @@ struct Tally {
 }
 
 fn evaluate(
-    ds: &Dataset,
     model: &Model,
     lineup: &[usize; LINEUP_SIZE],
-    method: Method,
-    top_k: Option<usize>,
-    cfg: &Config,
+    req: AllocateRequest,
+    ds: &Dataset,
     tally: &mut Tally,
 ) -> Result<()> {
-    let req = request(ds, lineup, method, top_k, cfg.time_limit_ms);
     let reply = wire::allocate(&req, Some(model))?;
     let correct = (0..LINEUP_SIZE)
         .filter(|&i| {
@@ -178,6 +211,18 @@ pub fn run(ds: &Dataset, cfg: &Config, mut progress: impl FnMut(usize, usize)) -
     let mut method_tally: Vec<Tally> = METHODS.iter().map(|_| Tally::default()).collect();
     let mut k_tally: Vec<Tally> = cfg.top_k.iter().map(|_| Tally::default()).collect();
     let mut weight_sum = vec![vec![0.0; NUM_TRAITS]; NUM_POSITIONS];
+    let mut variant_names = Vec::new();
+    let mut variants = Vec::new();
+    if cfg.formula_variants {
+        for name in FORMULA_VARIANTS {
+            let (params, objective) = formula_variant(name).expect("listed variant");
+            for method in [Method::Preference, Method::NoInherentDiversity] {
+                variant_names.push(format!("{name}:{}", method_name(method)));
+                variants.push((params, objective, method));
+            }
+        }
+    }
+    let mut variant_tally: Vec<Tally> = variants.iter().map(|_| Tally::default()).collect();
     let total = cfg.folds * cfg.test_lineups;
     let mut done = 0;
     for (f, test) in folds.iter().enumerate() {
@@ -205,8 +250,8 @@ pub fn run(ds: &Dataset, cfg: &Config, mut progress: impl FnMut(usize, usize)) -
             "attack".into(),
         ]);
         let traits = Some(fifa::TRAIT_NAMES.iter().map(|s| s.to_string()).collect());
-        let model = Model::from_statistics(&st, WeightParams::default(), 1 + f as u64)
-            .with_names(names, traits)?;
+        let model =
+            Model::from_statistics(&st, cfg.params, 1 + f as u64).with_names(names, traits)?;
         for (m, row) in model.weights.iter().enumerate() {
             for (u, w) in row.iter().enumerate() {
                 weight_sum[m][u] += w / cfg.folds as f64;
@@ -215,19 +260,21 @@ pub fn run(ds: &Dataset, cfg: &Config, mut progress: impl FnMut(usize, usize)) -
         for _ in 0..cfg.test_lineups {
             let lineup = fifa::sample_lineup_from_partition(&test_parts, &mut rng)
                 .ok_or_else(|| Error::Invalid(format!("fold {f}: too few test players")))?;
+            let req = |method, k| request(ds, &lineup, method, k, cfg.time_limit_ms);
             for (i, &method) in METHODS.iter().enumerate() {
-                evaluate(ds, &model, &lineup, method, None, cfg, &mut method_tally[i])?;
+                evaluate(&model, &lineup, req(method, None), ds, &mut method_tally[i])?;
             }
             for (i, &k) in cfg.top_k.iter().enumerate() {
-                evaluate(
-                    ds,
-                    &model,
-                    &lineup,
-                    Method::Preference,
-                    Some(k),
-                    cfg,
-                    &mut k_tally[i],
-                )?;
+                let r = req(Method::Preference, Some(k));
+                evaluate(&model, &lineup, r, ds, &mut k_tally[i])?;
+            }
+            for (i, (params, objective, method)) in variants.iter().enumerate() {
+                let r = AllocateRequest {
+                    weights: Some(model.weights_with(*method, params)),
+                    objective: Some(*objective),
+                    ..req(*method, None)
+                };
+                evaluate(&model, &lineup, r, ds, &mut variant_tally[i])?;
             }
             done += 1;
             progress(done, total);
@@ -257,9 +304,15 @@ pub fn run(ds: &Dataset, cfg: &Config, mut progress: impl FnMut(usize, usize)) -
         .zip(&k_tally)
         .map(|(k, t)| variant(format!("top_k={k}"), t))
         .collect();
+    let formulas = variant_names
+        .into_iter()
+        .zip(&variant_tally)
+        .map(|(n, t)| variant(n, t))
+        .collect();
     let names: Vec<&str> = METHODS.iter().map(|&m| method_name(m)).collect();
     let samples: Vec<Vec<f64>> = methods.iter().map(|v| v.scores.clone()).collect();
     Ok(Results {
+        formulas,
         config: cfg.clone(),
         players: ds.len(),
         comparison: compare(&names, &samples),
@@ -350,6 +403,10 @@ pub fn write(results: &Results, dir: &Path) -> Result<()> {
         "{} players, {}-fold cross-validation grouped by nationality, {} training and {} test line-ups per fold (seed {}).\n\n",
         results.players, c.folds, c.train_lineups, c.test_lineups, c.seed
     ));
+    md.push_str(&format!(
+        "Main comparison and top-k under the **{}** formula (α={}, β={}, τ={}, c={}, rows normalised: {}).\n\n",
+        c.params.formula, c.params.alpha, c.params.beta, c.params.tau, c.params.c, c.params.normalize
+    ));
     md.push_str("| method | correct of 11 | score | vs no_preference | solve ms | proven optimal |\n|---|---|---|---|---|---|\n");
     for v in &results.methods {
         md.push_str(&format!(
@@ -371,16 +428,42 @@ pub fn write(results: &Results, dir: &Path) -> Result<()> {
     for (a, b, u, p) in &results.comparison.pairs {
         md.push_str(&format!("| {a} vs {b} | {u:.1} | {} |\n", super::fmt_p(*p)));
     }
-    if !results.top_k.is_empty() {
-        md.push_str("\n## Top-k trait pruning (preference weights)\n\n| k | correct of 11 | score / baseline | time / baseline | solve ms |\n|---|---|---|---|---|\n");
-        for v in &results.top_k {
+    if !results.formulas.is_empty() {
+        md.push_str("\n## Formulas side by side\n\n`paper`: the paper's text (raw CVs, β = 0.5), squared objective. `scaled`: the authors' numerical-study formula (CVs scaled by their maximum, β = 0, rows normalised), squared objective. `authors_fifa`: the authors' FIFA code (scaled, β = −0.5, no normalisation, n = 1 for no_inherent_diversity), task-norm objective. The paper reports 7.49 of 11 with preferences and 7.20 without.\n\n| variant | correct of 11 | score | vs no_preference | solve ms | proven optimal |\n|---|---|---|---|---|---|\n");
+        for v in &results.formulas {
             md.push_str(&format!(
-                "| {} | {:.2} | {:.3} | {:.3} | {:.2} |\n",
-                v.name.trim_start_matches("top_k="),
+                "| {} | {:.2} | {:.1}% | {:.3} | {:.2} | {}/{} |\n",
+                v.name,
                 v.mean_correct,
+                100.0 * v.mean_score,
                 v.normalized_score,
-                v.normalized_time,
-                v.mean_solve_ms
+                v.mean_solve_ms,
+                v.optimal,
+                v.scores.len()
+            ));
+        }
+        if let Some(b) = results.methods.iter().find(|v| v.name == "no_preference") {
+            md.push_str(&format!(
+                "| no_preference (all variants) | {:.2} | {:.1}% | 1.000 | {:.2} | {}/{} |\n",
+                b.mean_correct,
+                100.0 * b.mean_score,
+                b.mean_solve_ms,
+                b.optimal,
+                b.scores.len()
+            ));
+        }
+    }
+    if !results.top_k.is_empty() {
+        md.push_str("\n## Top-k trait pruning (preference weights)\n\nThe authors' column is their published per-trait-count result (mean of 11 over their 40 line-ups; their baseline 7.20).\n\n| k | correct of 11 | score / baseline | time / baseline | solve ms | authors' correct of 11 |\n|---|---|---|---|---|---|\n");
+        for v in &results.top_k {
+            let k: usize = v.name.trim_start_matches("top_k=").parse().unwrap_or(0);
+            let authors = AUTHORS_TOPK
+                .get(k.wrapping_sub(1))
+                .map(|a| format!("{a:.2}"))
+                .unwrap_or_default();
+            md.push_str(&format!(
+                "| {k} | {:.2} | {:.3} | {:.3} | {:.2} | {authors} |\n",
+                v.mean_correct, v.normalized_score, v.normalized_time, v.mean_solve_ms
             ));
         }
         md.push_str("\n![score](topk_score.svg)\n![time](topk_time.svg)\n");

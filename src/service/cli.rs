@@ -38,6 +38,10 @@ pub struct LearnerArgs {
     /// Keep the learner's state durably in this directory and resume from it.
     #[arg(long, env = "MUSTER_STATE_DIR")]
     pub state_dir: Option<PathBuf>,
+    /// Weight formula (`scaled` or `paper`): replaces `[params]` by that formula's
+    /// defaults unless the settings already name it.
+    #[arg(long, env = "MUSTER_FORMULA")]
+    pub formula: Option<crate::infer::Formula>,
 }
 
 /// Run the allocator service: serves allocation requests with the latest weights.
@@ -99,6 +103,12 @@ impl LearnerArgs {
         if let Some(d) = &self.state_dir {
             c.state_dir = Some(d.clone());
         }
+        if let Some(f) = self.formula {
+            if f != c.params.formula {
+                c.params = crate::infer::WeightParams::for_formula(f);
+            }
+        }
+        c.params.validate()?;
         Ok(c)
     }
 }
@@ -192,6 +202,14 @@ mod tests {
         assert_eq!(c.fleet, "f1");
         assert!(c.busy_poll && c.ipc);
         assert_eq!(c.params, crate::WeightParams::default());
+        let l = L::parse_from([
+            "x",
+            "--settings",
+            &format!("{dir}/learner.toml"),
+            "--formula",
+            "paper",
+        ]);
+        assert_eq!(l.a.resolve().unwrap().params, crate::WeightParams::paper());
         let a = A::parse_from([
             "x",
             "--settings",

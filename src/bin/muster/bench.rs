@@ -24,7 +24,8 @@ pub enum Bench {
         repeats: usize,
     },
     /// Solve times of the allocator: (a) the paper's setting, (b) a FIFA-like line-up,
-    /// (c) a large fleet (M=10, S=50, U=40, a_s in 1..=20), and growth with S and U.
+    /// (c) a large fleet (M=10, S=50, U=40, a_s in 1..=20), each under the squared and the
+    /// task-norm objective, and growth with S and U (squared).
     Allocate {
         /// Instances per setting.
         #[arg(long, default_value_t = 200)]
@@ -281,6 +282,17 @@ fn run_setting(
     name: &str,
     n: usize,
     opts: &muster::allocate::Options,
+    make: impl FnMut(&mut StdRng) -> Setting,
+) -> Result<()> {
+    run_objective(name, n, opts, muster::allocate::Objective::Squared, make)
+}
+
+/// One setting under one objective: solve times (problem construction excluded).
+fn run_objective(
+    name: &str,
+    n: usize,
+    opts: &muster::allocate::Options,
+    objective: muster::allocate::Objective,
     mut make: impl FnMut(&mut StdRng) -> Setting,
 ) -> Result<()> {
     let mut rng = StdRng::seed_from_u64(42);
@@ -288,17 +300,35 @@ fn run_setting(
     let (mut optimal, mut worst_gap, mut nodes) = (0usize, 0.0f64, Vec::new());
     for _ in 0..n {
         let st = make(&mut rng);
-        let p = muster::allocate::Problem::new(
-            &st.q,
-            st.available,
-            st.assign_all,
-            st.task_size,
-            &st.y,
-            &st.w,
-        )?;
-        let t = Instant::now();
-        let sol = muster::allocate::solve(&p, opts)?;
-        times.push(t.elapsed().as_secs_f64() * 1e3);
+        let (sol, ms) = match objective {
+            muster::allocate::Objective::Squared => {
+                let p = muster::allocate::Problem::new(
+                    &st.q,
+                    st.available,
+                    st.assign_all,
+                    st.task_size,
+                    &st.y,
+                    &st.w,
+                )?;
+                let t = Instant::now();
+                let sol = muster::allocate::solve(&p, opts)?;
+                (sol, t.elapsed().as_secs_f64() * 1e3)
+            }
+            muster::allocate::Objective::TaskNorms => {
+                let p = muster::allocate::norms::NormProblem::new(
+                    &st.q,
+                    st.available,
+                    st.assign_all,
+                    st.task_size,
+                    &st.y,
+                    &st.w,
+                )?;
+                let t = Instant::now();
+                let sol = muster::allocate::norms::solve(&p, opts)?;
+                (sol, t.elapsed().as_secs_f64() * 1e3)
+            }
+        };
+        times.push(ms);
         optimal += sol.optimal as usize;
         nodes.push(sol.nodes as f64);
         let gap = (sol.objective - sol.lower_bound) / sol.objective.abs().max(1e-12);
@@ -328,6 +358,41 @@ fn allocate(n: usize, large: usize, time_limit_ms: u64) -> Result<()> {
     run_setting("(a) paper 3x3x3, a=15, fast", n, &fast, paper_setting)?;
     run_setting("(b) FIFA-like 4x11x37, exact", n, &exact, fifa_setting)?;
     run_setting("(b) FIFA-like 4x11x37, fast", n, &fast, fifa_setting)?;
+    let norms = muster::allocate::Objective::TaskNorms;
+    run_objective(
+        "(a) paper, task_norms, exact",
+        n,
+        &exact,
+        norms,
+        paper_setting,
+    )?;
+    run_objective(
+        "(a) paper, task_norms, fast",
+        n,
+        &fast,
+        norms,
+        paper_setting,
+    )?;
+    run_objective(
+        "(b) FIFA-like, task_norms, exact",
+        n,
+        &exact,
+        norms,
+        fifa_setting,
+    )?;
+    run_objective(
+        "(b) FIFA-like, task_norms, fast",
+        n,
+        &fast,
+        norms,
+        fifa_setting,
+    )?;
+    run_objective("(c) fleet, task_norms, exact", large, &exact, norms, |r| {
+        fleet_setting(r, 10, 50, 40)
+    })?;
+    run_objective("(c) fleet, task_norms, fast", large, &fast, norms, |r| {
+        fleet_setting(r, 10, 50, 40)
+    })?;
     run_setting("(c) fleet M=10 S=50 U=40, exact", large, &exact, |r| {
         fleet_setting(r, 10, 50, 40)
     })?;

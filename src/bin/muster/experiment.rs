@@ -2,7 +2,10 @@
 
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
+use muster::allocate::Objective;
 use muster::experiment::fifa;
+use muster::experiment::paper::Construction;
+use muster::infer::{Formula, WeightParams};
 use std::io::IsTerminal;
 use std::path::PathBuf;
 
@@ -10,7 +13,23 @@ use std::path::PathBuf;
 pub enum Experiment {
     /// The numerical study: ordering accuracy against N and allocation quality per W*
     /// scenario (report, results, plots).
+    ///
+    /// `--construction authors --formula scaled` (the defaults) is the authors' published
+    /// study, which reproduces the pattern of the paper's Table I; `--construction paper
+    /// --formula paper` is the study as the paper's text describes it.
     Paper {
+        /// `authors` (their published code: full-supply target, nearest-team pool,
+        /// task-norm objective) or `paper` (the paper's text, squared objective).
+        #[arg(long, default_value = "authors")]
+        construction: Construction,
+        /// Weight formula: `scaled` (the authors' code) or `paper` (the paper's text);
+        /// each comes with its own default parameters.
+        #[arg(long, default_value_t = Formula::Scaled)]
+        formula: Formula,
+        /// Allocate every method with this objective (`squared` or `task_norms`) instead of
+        /// the construction's own.
+        #[arg(long)]
+        objective: Option<Objective>,
         /// Output directory.
         #[arg(long, default_value = "out/paper")]
         out: PathBuf,
@@ -26,13 +45,11 @@ pub enum Experiment {
         /// Test teams for allocation quality.
         #[arg(long, default_value_t = 100)]
         test_teams: usize,
-        /// Scenarios (comma separated): single, unique, equal, close.
-        #[arg(
-            long,
-            value_delimiter = ',',
-            default_value = "single,unique,equal,close"
-        )]
-        scenarios: Vec<String>,
+        /// Scenarios (comma separated): single, unique, equal, close, equal_perm, or a JSON
+        /// weight matrix of 3 rows; default equal_perm for the authors' construction and
+        /// single,unique,equal,close for the paper's.
+        #[arg(long, value_delimiter = ';')]
+        scenarios: Option<Vec<String>>,
         /// Base seed.
         #[arg(long, default_value_t = 1)]
         seed: u64,
@@ -60,7 +77,36 @@ pub enum Experiment {
         /// Seed of folds and line-up draws.
         #[arg(long, default_value_t = 20)]
         seed: u64,
+        /// Weight formula of the main comparison and of top-k (`scaled` or `paper`).
+        #[arg(long, default_value_t = Formula::Scaled)]
+        formula: Formula,
+        /// Skip the side-by-side runs of every formula variant.
+        #[arg(long)]
+        no_formula_variants: bool,
     },
+}
+
+/// Split a `--scenarios` value on commas outside JSON brackets
+/// (`single,[[0.1,0.8,0.1],[0.8,0.1,0.1],[0.1,0.1,0.8]]`).
+fn split_scenarios(s: &str) -> Vec<String> {
+    let (mut out, mut cur, mut depth) = (Vec::new(), String::new(), 0i32);
+    for ch in s.chars() {
+        match ch {
+            '[' => depth += 1,
+            ']' => depth -= 1,
+            ',' if depth == 0 => {
+                out.push(std::mem::take(&mut cur));
+                continue;
+            }
+            _ => {}
+        }
+        cur.push(ch);
+    }
+    out.push(cur);
+    out.into_iter()
+        .map(|s| s.trim().to_string())
+        .filter(|s| !s.is_empty())
+        .collect()
 }
 
 pub fn progress_bar(total: u64, what: &str) -> ProgressBar {
@@ -78,6 +124,9 @@ pub fn progress_bar(total: u64, what: &str) -> ProgressBar {
 pub fn run(e: Experiment) -> Result<()> {
     match e {
         Experiment::Paper {
+            construction,
+            formula,
+            objective,
             out,
             repetitions,
             demos,
@@ -87,7 +136,22 @@ pub fn run(e: Experiment) -> Result<()> {
             seed,
         } => {
             use muster::experiment::paper;
+            let scenarios = scenarios
+                .map(|v| {
+                    v.iter()
+                        .flat_map(|s| split_scenarios(s))
+                        .collect::<Vec<_>>()
+                })
+                .unwrap_or_else(|| match construction {
+                    Construction::Authors => vec!["equal_perm".into()],
+                    Construction::Paper => ["single", "unique", "equal", "close"]
+                        .map(String::from)
+                        .to_vec(),
+                });
             let cfg = paper::Config {
+                construction,
+                params: WeightParams::for_formula(formula),
+                objective,
                 scenarios,
                 repetitions,
                 n_max: demos,
@@ -105,17 +169,31 @@ pub fn run(e: Experiment) -> Result<()> {
                     .iter()
                     .map(|(n, a)| format!("{n}:{:.0}%", 100.0 * a))
                     .collect();
-                println!("{:<8} ordering accuracy {}", s.scenario, acc.join(" "));
+                println!("{:<10} ordering accuracy {}", s.scenario, acc.join(" "));
                 let err: Vec<String> = results
                     .methods
                     .iter()
-                    .zip(&s.errors)
-                    .map(|(m, e)| {
-                        let all: Vec<f64> = e.iter().flatten().copied().collect();
+                    .map(|m| {
+                        let all: Vec<f64> = s.errors[m].iter().flatten().copied().collect();
                         format!("{m} {:.4}", muster::experiment::mean(&all))
                     })
                     .collect();
-                println!("{:<8} mean weighted error: {}", "", err.join(", "));
+                println!("{:<10} mean weighted error: {}", "", err.join(", "));
+                for (m, t) in s.p_values.iter().enumerate() {
+                    let p: Vec<String> = t
+                        .pairs
+                        .iter()
+                        .map(|p| {
+                            format!(
+                                "{} vs {} {}",
+                                p.a,
+                                p.b,
+                                muster::experiment::fmt_p(p.two_sided)
+                            )
+                        })
+                        .collect();
+                    println!("{:<10} task {m}: Mann-Whitney p {}", "", p.join(", "));
+                }
             }
             println!("report: {}", out.join("report.md").display());
             Ok(())
@@ -128,6 +206,8 @@ pub fn run(e: Experiment) -> Result<()> {
             test,
             top_k,
             seed,
+            formula,
+            no_formula_variants,
         } => {
             let ds = muster::fifa::Dataset::load(&data)
                 .with_context(|| format!("loading {}", data.display()))?;
@@ -137,13 +217,15 @@ pub fn run(e: Experiment) -> Result<()> {
                 test_lineups: test,
                 top_k: top_k.unwrap_or_else(|| (1..=muster::fifa::NUM_TRAITS).collect()),
                 seed,
+                params: WeightParams::for_formula(formula),
+                formula_variants: !no_formula_variants,
                 ..fifa::Config::default()
             };
             let bar = progress_bar((folds * test) as u64, "test line-ups");
             let results = fifa::run(&ds, &cfg, |done, _| bar.set_position(done as u64))?;
             bar.finish_and_clear();
             fifa::write(&results, &out)?;
-            for v in &results.methods {
+            for v in results.methods.iter().chain(&results.formulas) {
                 println!(
                     "{:<22} {:.2} of 11 correct ({:.1}%), {:.3} x baseline, {:.2} ms per allocation",
                     v.name,

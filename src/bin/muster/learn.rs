@@ -4,6 +4,7 @@
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use muster::demo::JsonLines;
+use muster::infer::Formula;
 use muster::{Accumulator, Model, WeightParams};
 use std::fs::File;
 use std::io::{BufRead, BufReader, IsTerminal, Write};
@@ -12,8 +13,13 @@ use std::path::PathBuf;
 /// Learn a model from demonstrations.
 ///
 /// Reads one demonstration per line, `{"q": S×U traits, "x": M×S counts, "available": [S]?}`,
-/// in constant memory, and prints the model (`muster.model/1` JSON) to stdout or to `-o`.
+/// in constant memory, and prints the model (`muster.model/2` JSON) to stdout or to `-o`.
 /// Any bad line stops the run with an error naming the line.
+///
+/// The weight formula is `scaled` by default (the authors' code: CVs scaled by their
+/// maximum over traits, β = 0, rows normalised), under which learned preferences change
+/// allocations; `--formula paper` is the paper's text (raw CVs, β = 0.5). Each parameter
+/// flag overrides that formula's default.
 #[derive(clap::Args)]
 pub struct Args {
     /// Demonstrations in JSON Lines; `-` reads standard input.
@@ -21,18 +27,27 @@ pub struct Args {
     /// Write the model here instead of standard output.
     #[arg(short, long)]
     pub output: Option<PathBuf>,
-    /// α, frequency of the cosine in CV_obs.
-    #[arg(long, default_value_t = WeightParams::default().alpha)]
-    pub alpha: f64,
-    /// β, phase of the cosine.
-    #[arg(long, default_value_t = WeightParams::default().beta)]
-    pub beta: f64,
-    /// τ, divisor of CV_div.
-    #[arg(long, default_value_t = WeightParams::default().tau)]
-    pub tau: f64,
-    /// c, offset and the weight where a CV is undefined.
-    #[arg(long, default_value_t = WeightParams::default().c)]
-    pub c: f64,
+    /// Weight formula: `scaled` (authors' code, default) or `paper` (paper's text).
+    #[arg(long, default_value_t = Formula::Scaled)]
+    pub formula: Formula,
+    /// α, frequency of the cosine (default 2).
+    #[arg(long)]
+    pub alpha: Option<f64>,
+    /// β, phase of the cosine (default 0 for scaled, 0.5 for paper).
+    #[arg(long, allow_hyphen_values = true)]
+    pub beta: Option<f64>,
+    /// τ, divisor of the diversity term (default 2).
+    #[arg(long)]
+    pub tau: Option<f64>,
+    /// c, offset and the weight where a CV is undefined (default 0.5).
+    #[arg(long)]
+    pub c: Option<f64>,
+    /// Normalise each task's weights to sum to 1 (default true for scaled, false for paper).
+    #[arg(long)]
+    pub normalize: Option<bool>,
+    /// Diversity term of the no_inherent_diversity baseline, in [0, 1] (default 0.5).
+    #[arg(long)]
+    pub no_inherent: Option<f64>,
     /// Forget old demonstrations exponentially with this half-life (in demonstrations).
     #[arg(long)]
     pub half_life: Option<f64>,
@@ -48,11 +63,15 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> Result<()> {
+    let d = WeightParams::for_formula(a.formula);
     let params = WeightParams {
-        alpha: a.alpha,
-        beta: a.beta,
-        tau: a.tau,
-        c: a.c,
+        formula: a.formula,
+        alpha: a.alpha.unwrap_or(d.alpha),
+        beta: a.beta.unwrap_or(d.beta),
+        tau: a.tau.unwrap_or(d.tau),
+        c: a.c.unwrap_or(d.c),
+        normalize: a.normalize.unwrap_or(d.normalize),
+        no_inherent: a.no_inherent.unwrap_or(d.no_inherent),
     };
     params.validate()?;
     let mut acc = match a.half_life {

@@ -1,8 +1,11 @@
 //! `muster up`: the whole system on this host, no servers to install.
 
 use anyhow::{bail, Context, Result};
+use muster::allocate::Objective;
 use muster::client::Client;
-use muster::sim::{Expert, Scenario};
+use muster::experiment::paper::weighted_mismatch;
+use muster::infer::Method;
+use muster::sim::{self, Expert, Scenario};
 use muster::transport::zenoh_link::ZenohArgs;
 use muster::wire::AllocateRequest;
 use std::process::{Child, Command, Stdio};
@@ -12,13 +15,22 @@ use std::time::{Duration, Instant};
 
 /// Start a learner and an allocator as separate processes on this host (iceoryx2 shared
 /// memory between local processes, zenoh peers on loopback for remote clients), stream
-/// simulated demonstrations from the paper's setup over shared memory, show the weights
-/// converging, then allocate a few new teams. Ctrl-C stops everything.
+/// simulated demonstrations over shared memory, show the weights converging, compare the
+/// learned weights with the expert's hidden ones, then allocate new teams with the learned
+/// preferences next to the no-preference baseline. Ctrl-C stops everything.
+///
+/// The default expert is the authors' (per-task preferences `equal_perm`, a full-supply
+/// target, the task-norm objective): one where learning the preferences matters.
 #[derive(clap::Args)]
 pub struct Args {
-    /// W* scenario of the simulated expert.
-    #[arg(long, default_value = "unique")]
+    /// W* scenario of the simulated expert: single, unique, equal, close, equal_perm or a
+    /// JSON matrix.
+    #[arg(long, default_value = "equal_perm")]
     pub scenario: String,
+    /// The simulated expert: `authors` (full-supply target, task-norm objective) or
+    /// `paper` (the paper's text: reachable target, squared objective).
+    #[arg(long, default_value = "authors")]
+    pub expert: muster::experiment::paper::Construction,
     /// Demonstrations to stream.
     #[arg(long, default_value_t = 2000)]
     pub demos: usize,
@@ -40,6 +52,16 @@ pub struct Args {
     /// Seed of the simulated teams.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+}
+
+fn fmt_row(r: &[f64]) -> String {
+    let v: Vec<String> = r.iter().map(|x| format!("{x:.3}")).collect();
+    format!("[{}]", v.join(", "))
+}
+
+fn fmt_rows(rows: &[Vec<f64>]) -> String {
+    let v: Vec<String> = rows.iter().map(|r| fmt_row(r)).collect();
+    format!("[{}]", v.join(", "))
 }
 
 fn free_port() -> Result<u16> {
@@ -88,7 +110,8 @@ fn spawn(name: &str, args: &[String]) -> Result<(String, Child)> {
         .stderr(Stdio::inherit())
         .env(
             "MUSTER_LOG",
-            std::env::var("MUSTER_LOG").unwrap_or_else(|_| "warn".into()),
+            // zenoh's start-up warnings (scouting, no peers yet) are not news in a normal run.
+            std::env::var("MUSTER_LOG").unwrap_or_else(|_| "warn,zenoh=error".into()),
         )
         .spawn()
         .with_context(|| format!("starting the {name}"))?;
@@ -161,11 +184,17 @@ pub fn run(a: Args) -> Result<()> {
     std::thread::sleep(Duration::from_millis(300));
 
     let scenario: Scenario = a.scenario.parse()?;
-    let expert = Expert::paper(&scenario)?;
+    let expert = match a.expert {
+        muster::experiment::paper::Construction::Authors => Expert::authors(&scenario, 0)?,
+        muster::experiment::paper::Construction::Paper => Expert::paper(&scenario)?,
+    };
+    let truth = muster::matrix::to_rows(&expert.weights);
     println!(
-        "streaming {} demonstrations of the simulated expert (scenario {scenario}, W* row {:?})",
+        "streaming {} demonstrations of the simulated expert ({} expert, scenario {scenario}, W* = {}, objective {})",
         a.demos,
-        expert.weights.row(0).iter().collect::<Vec<_>>()
+        a.expert,
+        fmt_rows(&truth),
+        expert.objective
     );
     let bar = crate::experiment::progress_bar(a.demos as u64, "demonstrations");
     let mut demos = expert.demonstrations(a.demos, a.seed);
@@ -188,12 +217,14 @@ pub fn run(a: Args) -> Result<()> {
             last_print = Instant::now();
             let w = last_weights.lock().expect("lock").clone();
             let line = format!(
-                "  N = {:>6}  version {:>4}  weights task 0: {}",
+                "  N = {:>6}  version {:>4}  weights: {}",
                 n_seen.load(Ordering::Relaxed),
                 latest.load(Ordering::Relaxed),
-                w.first()
-                    .map(|r| format!("{:.4?}", r))
-                    .unwrap_or_else(|| "-".into())
+                if w.is_empty() {
+                    "-".to_string()
+                } else {
+                    fmt_rows(&w)
+                }
             );
             if bar.is_hidden() {
                 println!("{line}");
@@ -214,24 +245,75 @@ pub fn run(a: Args) -> Result<()> {
         std::thread::sleep(Duration::from_millis(20));
     };
     println!(
-        "model version {} from {} demonstrations; weights: {:.4?}",
-        model.version, model.demonstrations, model.weights
+        "model version {} from {} demonstrations ({} formula)",
+        model.version, model.demonstrations, model.params.formula
+    );
+    let mut matched = 0;
+    for (m, (learned, t)) in model.weights.iter().zip(&truth).enumerate() {
+        let ok = sim::order_recovered(learned, t);
+        matched += ok as usize;
+        println!(
+            "  task {m}: learned {}  true {}  order {}",
+            fmt_row(learned),
+            fmt_row(t),
+            if ok { "matches" } else { "differs" }
+        );
+    }
+    println!(
+        "  the learned weights order the traits as the expert does in {matched} of {} tasks",
+        truth.len()
     );
     let mut rng = <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(a.seed ^ 0xabc);
+    let y_true = muster::matrix::to_rows(&expert.y_star);
+    let error = |x: &[Vec<u32>], q: &nalgebra::DMatrix<f64>| -> Result<f64> {
+        let y = muster::matrix::from_rows("x", x)?.map(|v| v as f64) * q;
+        let per_task: Vec<f64> = (0..truth.len())
+            .map(|m| {
+                let row: Vec<f64> = y.row(m).iter().copied().collect();
+                weighted_mismatch(&truth[m], &y_true[m], &row)
+            })
+            .collect();
+        Ok(per_task.iter().sum::<f64>() / per_task.len() as f64)
+    };
     for t in 0..a.teams {
         let q = expert.setup.draw_team(&mut rng);
-        let req = AllocateRequest::for_team(&q, expert.setup.available.clone());
-        let deadline = Instant::now() + Duration::from_secs(5);
-        let reply = loop {
-            let r = local.allocate(&req, Duration::from_secs(5))?;
-            if r.model_version >= Some(model.version) || Instant::now() > deadline {
-                break r;
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        };
+        let mut errors = Vec::new();
+        for method in [Method::Preference, Method::NoPreference] {
+            let objective = match method {
+                Method::NoPreference => Objective::Squared,
+                _ => expert.objective,
+            };
+            let req = AllocateRequest {
+                method: Some(method),
+                objective: Some(objective),
+                ..AllocateRequest::for_team(&q, expert.setup.available.clone())
+            };
+            let deadline = Instant::now() + Duration::from_secs(5);
+            let reply = loop {
+                let r = local.allocate(&req, Duration::from_secs(5))?;
+                if r.model_version >= Some(model.version) || Instant::now() > deadline {
+                    break r;
+                }
+                std::thread::sleep(Duration::from_millis(50));
+            };
+            let e = error(&reply.x, &q)?;
+            errors.push(e);
+            println!(
+                "team {t} {:<14} (over iceoryx2): x = {:?}  objective {:.3}  optimal {}  model version {}  ground-truth error {e:.4}  ({} µs)",
+                muster::experiment::method_name(method),
+                reply.x,
+                reply.objective,
+                reply.optimal,
+                reply
+                    .model_version
+                    .map(|v| v.to_string())
+                    .unwrap_or_else(|| "none".into()),
+                reply.solve_micros
+            );
+        }
         println!(
-            "team {t} (over iceoryx2): x = {:?}  objective {:.3}  lower bound {:.3}  optimal {}  model version {:?}  ({} µs)",
-            reply.x, reply.objective, reply.lower_bound, reply.optimal, reply.model_version, reply.solve_micros
+            "team {t}: ground-truth error with preferences {:.4}, without {:.4}",
+            errors[0], errors[1]
         );
     }
     drop(children);

@@ -1,0 +1,601 @@
+//! Team allocation under the **task-norm** objective
+//!
+//! `g(X) = Σ_m ‖diag(W_m)(Ŷ*_m − (XQ)_m)‖₂ = Σ_m sqrt(Σ_u W_mu² (Ŷ*_mu − (XQ)_mu)²)`,
+//!
+//! a sum of per-task weighted Euclidean norms with the weights *inside* the norm (what the
+//! paper's authors minimise with CVXPY/CPLEX), over the same integer teams as the squared
+//! objective of [`super::Problem`]: `X ≥ 0` integer, availability `Σ_m X_ms ≤ a_s` (`= a_s`
+//! with `assign_all`), task sizes `lo_m ≤ Σ_s X_ms ≤ hi_m`.
+//!
+//! Conventions:
+//!
+//! * A task whose weights are all zero costs 0 whatever it gets; traits of weight 0 are
+//!   ignored. A target `Ŷ*` that no team reaches simply leaves a positive residual: the
+//!   solver returns the team closest in the norm; nothing is an error beyond what
+//!   [`super::Problem::new`] refuses (same validation, same errors).
+//! * [`Solution::lower_bound`] is a *proven* lower bound on the optimum of `g` over the
+//!   feasible integer teams (up to floating-point rounding of the bound's own arithmetic,
+//!   from which a margin of `1e-12·(1 + Σ_m ‖W_m∘Ŷ*_m‖)` is subtracted); it never exceeds the
+//!   returned objective and is at least 0. It never relies on a solver's accuracy: bounds
+//!   from clarabel's relaxation are recomputed from its dual point as a Lagrangian
+//!   certificate (see below).
+//! * [`Solution::optimal`] is true only when `objective − lower_bound ≤ gap·objective +
+//!   1e-12·(1 + Σ_m ‖W_m∘Ŷ*_m‖)`. At the time limit the best team found is returned with its
+//!   bound and `optimal = false`.
+//!
+//! Algorithm. When every task's feasible box is small enough to tabulate (at most
+//! [`TABLE_LIMIT`] integer points after the task size, e.g. `16³ = 4096` in the paper's
+//! setting, or the 330 line-ups of 4 out of 11 players) the solver ([`table`]):
+//!
+//! 1. tabulates each task's cost over its box once (incrementally, one residual vector per
+//!    level of the enumeration);
+//! 2. bounds with the Lagrangian dual of the availability constraints,
+//!    `L(μ) = Σ_m min_x [g_m(x) + μᵀx] − μᵀa`, exact per task on the tables and improved by
+//!    projected subgradient steps; a greedy team (the per-task minimisers, repaired to
+//!    feasibility and improved by local search) is the incumbent — the fast mode stops here;
+//! 3. searches depth first over the tasks, candidates sorted by `g_m(x) + μᵀx` so that the
+//!    Lagrangian bound prunes whole suffixes of a list, with the last task's best answer
+//!    looked up (prefix minimum over the dominance order of the remaining availability, or
+//!    the exact remainder with `assign_all`).
+//!
+//! Otherwise ([`bnb`]) the continuous relaxation, a second-order-cone program, is solved with
+//! clarabel ([`socp`]) for a fractional team and dual prices; the team is rounded and
+//! repaired (as for the squared objective) and improved by local search on `g`; branch and
+//! bound then solves one relaxation per node. Node bounds are certificates: for any prices
+//! `μ` (≥ 0 unless `assign_all`) and any `λ_m` with `‖λ_m‖ ≤ 1`,
+//! `g_m(x) ≥ λ_mᵀ W_m∘(Ŷ*_m − Qᵀx)`, so
+//! `Σ_m [λ_mᵀ(W_m∘Ŷ*_m) + min_{x ∈ P_m} (μ − Q diag(W_m) λ_m)ᵀx] − μᵀa` bounds the node from
+//! below, `P_m` being the node's box with the task size (a linear minimisation solved
+//! greedily). `λ_m` is clarabel's cone dual or the normalised residual of the relaxed point,
+//! whichever gives more.
+
+// Index loops mirror the formulas (x[m·S + s], dq[s·K + k]) throughout.
+#![allow(clippy::needless_range_loop)]
+
+pub mod bnb;
+pub mod socp;
+pub mod table;
+
+use super::{Options, Problem, Solution};
+use crate::error::{Error, Result};
+use nalgebra::DMatrix;
+use std::time::Instant;
+
+pub use table::TABLE_LIMIT;
+
+/// One task-norm allocation problem, validated.
+#[derive(Debug, Clone)]
+pub struct NormProblem {
+    /// The constraints (validated by [`Problem::new`] with the same arguments); only its
+    /// availability and task sizes are used here, for feasibility and repair.
+    inner: Problem,
+    m_n: usize,
+    s_n: usize,
+    q: DMatrix<f64>,
+    y_star: DMatrix<f64>,
+    weights: DMatrix<f64>,
+    /// Per task, `W_mu·Ŷ*_mu` over the active traits.
+    dy: Vec<Vec<f64>>,
+    /// Per task, row-major S×K: `W_mu·q_su` over the active traits.
+    dq: Vec<Vec<f64>>,
+    /// Per task, S×S: `Σ_k dq[s][k]·dq[t][k]`.
+    gram: Vec<Vec<f64>>,
+    /// `Σ_m ‖W_m∘Ŷ*_m‖`, the objective of the empty team.
+    scale: f64,
+}
+
+impl NormProblem {
+    /// Build and validate a problem: `q` is S×U (finite, ≥ 0), `y_star` and `weights` are
+    /// M×U (finite; weights ≥ 0), `task_size` has M entries `(lo, hi)` with `lo ≤ hi`.
+    /// Refuses exactly what [`Problem::new`] refuses, with the same errors
+    /// ([`Error::Invalid`], [`Error::Dimension`], [`Error::Infeasible`]), and in addition
+    /// weights whose products with `q` or `y_star` overflow.
+    pub fn new(
+        q: &DMatrix<f64>,
+        available: Vec<u32>,
+        assign_all: bool,
+        task_size: Option<Vec<(u32, u32)>>,
+        y_star: &DMatrix<f64>,
+        weights: &DMatrix<f64>,
+    ) -> Result<NormProblem> {
+        let inner = Problem::new(q, available, assign_all, task_size, y_star, weights)?;
+        let (s_n, u_n, m_n) = (q.nrows(), q.ncols(), y_star.nrows());
+        let mut dy = Vec::with_capacity(m_n);
+        let mut dq = Vec::with_capacity(m_n);
+        let mut gram = Vec::with_capacity(m_n);
+        let mut scale = 0.0;
+        for m in 0..m_n {
+            let a: Vec<usize> = (0..u_n).filter(|&u| weights[(m, u)] > 0.0).collect();
+            let k_n = a.len();
+            let y: Vec<f64> = a
+                .iter()
+                .map(|&u| weights[(m, u)] * y_star[(m, u)])
+                .collect();
+            let mut d = vec![0.0; s_n * k_n];
+            for s in 0..s_n {
+                for (k, &u) in a.iter().enumerate() {
+                    d[s * k_n + k] = weights[(m, u)] * q[(s, u)];
+                }
+            }
+            if y.iter().chain(&d).any(|v| !v.is_finite()) {
+                return Err(Error::Invalid(format!(
+                    "weights of task {m} overflow when multiplied by q or y_star"
+                )));
+            }
+            let mut g = vec![0.0; s_n * s_n];
+            for i in 0..s_n {
+                for j in 0..s_n {
+                    g[i * s_n + j] = (0..k_n).map(|k| d[i * k_n + k] * d[j * k_n + k]).sum();
+                }
+            }
+            scale += y.iter().map(|v| v * v).sum::<f64>().sqrt();
+            dy.push(y);
+            dq.push(d);
+            gram.push(g);
+        }
+        if !scale.is_finite() {
+            return Err(Error::Invalid(
+                "the weighted targets overflow (‖W∘Ŷ*‖ is not finite)".into(),
+            ));
+        }
+        Ok(NormProblem {
+            inner,
+            m_n,
+            s_n,
+            q: q.clone(),
+            y_star: y_star.clone(),
+            weights: weights.clone(),
+            dy,
+            dq,
+            gram,
+            scale,
+        })
+    }
+
+    /// Number of tasks M.
+    pub fn tasks(&self) -> usize {
+        self.m_n
+    }
+    /// Number of species S.
+    pub fn species(&self) -> usize {
+        self.s_n
+    }
+    /// Agents available per species.
+    pub fn available(&self) -> &[u32] {
+        &self.inner.available
+    }
+    /// Whether every available agent must be assigned.
+    pub fn assign_all(&self) -> bool {
+        self.inner.assign_all
+    }
+    /// `(lo, hi)` agents per task (`(0, Σa)` when unconstrained).
+    pub fn task_size(&self) -> &[(u32, u32)] {
+        &self.inner.task_size
+    }
+
+    /// `g(X)` for an integer allocation (M×S; panics on another shape), computed from the
+    /// residuals `W_mu·(Ŷ*_mu − (XQ)_mu)` directly.
+    pub fn objective(&self, x: &DMatrix<u32>) -> f64 {
+        assert_eq!(
+            (x.nrows(), x.ncols()),
+            (self.m_n, self.s_n),
+            "X must be M×S"
+        );
+        let u_n = self.q.ncols();
+        (0..self.m_n)
+            .map(|m| {
+                (0..u_n)
+                    .map(|u| {
+                        let w = self.weights[(m, u)];
+                        if w == 0.0 {
+                            return 0.0;
+                        }
+                        let agg: f64 = (0..self.s_n)
+                            .map(|s| x[(m, s)] as f64 * self.q[(s, u)])
+                            .sum();
+                        let r = w * (self.y_star[(m, u)] - agg);
+                        r * r
+                    })
+                    .sum::<f64>()
+                    .sqrt()
+            })
+            .sum()
+    }
+
+    /// Whether an integer allocation satisfies every constraint.
+    pub fn is_feasible(&self, x: &DMatrix<u32>) -> bool {
+        self.inner.is_feasible(x)
+    }
+
+    /// `Σ_m ‖W_m∘Ŷ*_m‖`: the objective of the empty team, the scale of the tolerances.
+    pub fn scale(&self) -> f64 {
+        self.scale
+    }
+
+    /// Absolute tolerance of the bounds and of `optimal`.
+    fn abs_tol(&self) -> f64 {
+        1e-12 * (1.0 + self.scale)
+    }
+
+    /// Residual `W∘(Ŷ* − Qᵀx)` of task `m` over its active traits, for a (continuous) row.
+    fn residual(&self, m: usize, x: &[f64]) -> Vec<f64> {
+        let k_n = self.dy[m].len();
+        let d = &self.dq[m];
+        let mut r = self.dy[m].clone();
+        for s in 0..self.s_n {
+            let v = x[s];
+            if v != 0.0 {
+                for k in 0..k_n {
+                    r[k] -= v * d[s * k_n + k];
+                }
+            }
+        }
+        r
+    }
+
+    /// `g(X)` of a flat integer team `x[m·S + s]`.
+    fn objective_flat(&self, x: &[u32]) -> f64 {
+        self.objective(&to_matrix(self, x))
+    }
+}
+
+fn norm(v: &[f64]) -> f64 {
+    v.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+/// Flat team to an M×S matrix.
+fn to_matrix(p: &NormProblem, x: &[u32]) -> DMatrix<u32> {
+    let s_n = p.s_n;
+    DMatrix::from_fn(p.m_n, s_n, |m, s| x[m * s_n + s])
+}
+
+/// Solve a task-norm problem. Same contract as [`super::solve`]: a feasible integer team,
+/// its objective `g(X)`, a proven lower bound, `optimal` when the relative gap `opts.gap`
+/// is proven; `opts.exact == false` stops after the relaxation (the Lagrangian dual on
+/// tabulated tasks, or clarabel's relaxation) with rounding and local search; at
+/// `opts.time_limit` the best team found is returned with `optimal = false`.
+pub fn solve(p: &NormProblem, opts: &Options) -> Result<Solution> {
+    let deadline = Instant::now() + opts.time_limit;
+    if let Some(tables) = table::Tables::build(p) {
+        return table::solve(p, &tables, opts, deadline);
+    }
+    bnb::search(p, opts, deadline)
+}
+
+/// The finished answer for a flat team `x` and a proven bound `lb`.
+fn finish(p: &NormProblem, x: &[u32], lb: f64, nodes: u64, opts: &Options) -> Solution {
+    let xm = to_matrix(p, x);
+    let f = p.objective(&xm);
+    let lb = if lb.is_nan() { 0.0 } else { lb.min(f).max(0.0) };
+    Solution {
+        x: xm,
+        objective: f,
+        lower_bound: lb,
+        optimal: f - lb <= opts.gap * f.abs() + p.abs_tol(),
+        nodes,
+    }
+}
+
+/// `min cᵀy` over `{l ≤ y ≤ u, lo ≤ Σy ≤ hi}` (continuous; the minimum is attained at an
+/// integer vertex); `None` when the set is empty.
+fn linmin(c: &[f64], l: &[u32], u: &[u32], lo: u32, hi: u32) -> Option<f64> {
+    let sum_l: u64 = l.iter().map(|&v| v as u64).sum();
+    let sum_u: u64 = u.iter().map(|&v| v as u64).sum();
+    if l.iter().zip(u).any(|(a, b)| a > b) || sum_l > hi as u64 || sum_u < lo as u64 {
+        return None;
+    }
+    let mut order: Vec<usize> = (0..c.len()).filter(|&i| u[i] > l[i]).collect();
+    order.sort_by(|&a, &b| c[a].total_cmp(&c[b]));
+    let mut v: f64 = c.iter().zip(l).map(|(c, &l)| c * l as f64).sum();
+    let mut need = (lo as u64).saturating_sub(sum_l);
+    let mut room = hi as u64 - sum_l;
+    for i in order {
+        let cap = (u[i] - l[i]) as u64;
+        let take = if c[i] < 0.0 {
+            cap.min(room)
+        } else {
+            cap.min(need)
+        };
+        if take == 0 {
+            if c[i] >= 0.0 {
+                break;
+            }
+            continue;
+        }
+        v += c[i] * take as f64;
+        room -= take;
+        need = need.saturating_sub(take);
+    }
+    Some(v)
+}
+
+/// The certified Lagrangian bound of the node `l ≤ x ≤ u` (flat) for prices `mu` (one per
+/// species; clamped at 0 unless `assign_all`) and per-task candidates `lambda[m]` (any
+/// vectors; each is scaled into the unit ball), also trying the normalised residual at
+/// `xhat` and `λ = 0`. `None` when some task's box is empty.
+fn certified_bound(
+    p: &NormProblem,
+    l: &[u32],
+    u: &[u32],
+    mu: &[f64],
+    lambda: &[Vec<f64>],
+    xhat: &[f64],
+) -> Option<f64> {
+    let (m_n, s_n) = (p.m_n, p.s_n);
+    let mu: Vec<f64> = mu
+        .iter()
+        .map(|&v| {
+            let v = if v.is_finite() { v } else { 0.0 };
+            if p.assign_all() {
+                v
+            } else {
+                v.max(0.0)
+            }
+        })
+        .collect();
+    let mut total = 0.0;
+    for m in 0..m_n {
+        let r = m * s_n..(m + 1) * s_n;
+        let (lo, hi) = p.task_size()[m];
+        let k_n = p.dy[m].len();
+        let mut cands: Vec<Vec<f64>> = vec![vec![0.0; k_n]];
+        if let Some(lam) = lambda.get(m) {
+            if lam.len() == k_n && lam.iter().all(|v| v.is_finite()) {
+                cands.push(lam.clone());
+            }
+        }
+        let res = p.residual(m, &xhat[r.clone()]);
+        let rn = norm(&res);
+        if rn > 0.0 && rn.is_finite() {
+            cands.push(res.iter().map(|v| v / rn).collect());
+        }
+        let mut best = f64::NEG_INFINITY;
+        for mut lam in cands {
+            let ln = norm(&lam);
+            if ln > 1.0 {
+                lam.iter_mut().for_each(|v| *v /= ln);
+            }
+            let d = &p.dq[m];
+            let c: Vec<f64> = (0..s_n)
+                .map(|s| mu[s] - (0..k_n).map(|k| d[s * k_n + k] * lam[k]).sum::<f64>())
+                .collect();
+            let lin = linmin(&c, &l[r.clone()], &u[r.clone()], lo, hi)?;
+            let v = lam.iter().zip(&p.dy[m]).map(|(a, b)| a * b).sum::<f64>() + lin;
+            best = best.max(v);
+        }
+        total += best;
+    }
+    let price: f64 = mu
+        .iter()
+        .zip(p.available())
+        .map(|(m, &a)| m * a as f64)
+        .sum();
+    Some(total - price - p.abs_tol())
+}
+
+/// Best-improvement local search on `g` within `l ≤ x ≤ u` and all constraints: moves of
+/// one agent between tasks or to/from the pool, replacement of one agent by one of another
+/// species from the pool, swaps of two agents of different species between tasks. Moves
+/// are ranked through the Gram expansion and accepted only if the residuals recomputed
+/// directly confirm the decrease.
+fn local_search(p: &NormProblem, x: &mut [u32], l: &[u32], u: &[u32], deadline: Instant) {
+    let (m_n, s_n) = (p.m_n, p.s_n);
+    let avail = p.available();
+    let ts = p.task_size();
+    let all = p.assign_all();
+    let mut row = vec![0u64; m_n];
+    let mut col = vec![0u64; s_n];
+    for m in 0..m_n {
+        for s in 0..s_n {
+            row[m] += x[m * s_n + s] as u64;
+            col[s] += x[m * s_n + s] as u64;
+        }
+    }
+    let xf = |x: &[u32], m: usize| -> Vec<f64> {
+        x[m * s_n..(m + 1) * s_n]
+            .iter()
+            .map(|&v| v as f64)
+            .collect()
+    };
+    // Per task: n = ‖R‖², v_s = dq_s·R.
+    let state = |x: &[u32], m: usize| -> (f64, Vec<f64>) {
+        let r = p.residual(m, &xf(x, m));
+        let k_n = r.len();
+        let d = &p.dq[m];
+        let v = (0..s_n)
+            .map(|s| (0..k_n).map(|k| d[s * k_n + k] * r[k]).sum())
+            .collect();
+        (r.iter().map(|a| a * a).sum(), v)
+    };
+    let mut n2 = Vec::with_capacity(m_n);
+    let mut v = Vec::with_capacity(m_n);
+    for m in 0..m_n {
+        let (a, b) = state(x, m);
+        n2.push(a);
+        v.push(b);
+    }
+    let eps = 1e-13 * (1.0 + p.scale);
+    let g = |m: usize, s: usize, t: usize| p.gram[m][s * s_n + t];
+    for iter in 0..100_000u32 {
+        if iter % 8 == 7 && Instant::now() >= deadline {
+            break;
+        }
+        let cur: Vec<f64> = n2.iter().map(|v: &f64| v.sqrt()).collect();
+        let nd = |m: usize, val: f64| val.max(0.0).sqrt() - cur[m];
+        // Change of task m's norm when species s leaves (−1) and t joins (+1); usize::MAX
+        // for "none".
+        let delta = |m: usize, s: usize, t: usize| -> f64 {
+            let mut val = n2[m];
+            if s != usize::MAX {
+                val += 2.0 * v[m][s] + g(m, s, s);
+            }
+            if t != usize::MAX {
+                val += -2.0 * v[m][t] + g(m, t, t);
+            }
+            if s != usize::MAX && t != usize::MAX {
+                val -= 2.0 * g(m, s, t);
+            }
+            nd(m, val)
+        };
+        let no = usize::MAX;
+        let can_add = |x: &[u32], m: usize, s: usize| x[m * s_n + s] < u[m * s_n + s];
+        let can_sub = |x: &[u32], m: usize, s: usize| x[m * s_n + s] > l[m * s_n + s];
+        let mut best: (f64, [(usize, usize, i32); 4], usize) = (-eps, [(0, 0, 0); 4], 0);
+        for s in 0..s_n {
+            let free = col[s] < avail[s] as u64;
+            for m in 0..m_n {
+                let add_ok = row[m] < ts[m].1 as u64;
+                let sub_ok = row[m] > ts[m].0 as u64;
+                if free && add_ok && can_add(x, m, s) {
+                    let d = delta(m, no, s);
+                    if d < best.0 {
+                        best = (d, [(m, s, 1), (0, 0, 0), (0, 0, 0), (0, 0, 0)], 1);
+                    }
+                }
+                if !can_sub(x, m, s) {
+                    continue;
+                }
+                let out = delta(m, s, no);
+                if !all && sub_ok && out < best.0 {
+                    best = (out, [(m, s, -1), (0, 0, 0), (0, 0, 0), (0, 0, 0)], 1);
+                }
+                if sub_ok {
+                    for m2 in 0..m_n {
+                        if m2 == m || row[m2] >= ts[m2].1 as u64 || !can_add(x, m2, s) {
+                            continue;
+                        }
+                        let d = out + delta(m2, no, s);
+                        if d < best.0 {
+                            best = (d, [(m, s, -1), (m2, s, 1), (0, 0, 0), (0, 0, 0)], 2);
+                        }
+                    }
+                }
+                if !all {
+                    for s2 in 0..s_n {
+                        if s2 == s || !can_add(x, m, s2) || col[s2] >= avail[s2] as u64 {
+                            continue;
+                        }
+                        let d = delta(m, s, s2);
+                        if d < best.0 {
+                            best = (d, [(m, s, -1), (m, s2, 1), (0, 0, 0), (0, 0, 0)], 2);
+                        }
+                    }
+                }
+            }
+        }
+        // Swaps: s from m to m2, s2 from m2 to m.
+        for m in 0..m_n {
+            for m2 in (m + 1)..m_n {
+                for s in 0..s_n {
+                    if !can_sub(x, m, s) || !can_add(x, m2, s) {
+                        continue;
+                    }
+                    for s2 in 0..s_n {
+                        if s2 == s || !can_sub(x, m2, s2) || !can_add(x, m, s2) {
+                            continue;
+                        }
+                        let d = delta(m, s, s2) + delta(m2, s2, s);
+                        if d < best.0 {
+                            best = (d, [(m, s, -1), (m2, s, 1), (m2, s2, -1), (m, s2, 1)], 4);
+                        }
+                    }
+                }
+            }
+        }
+        if best.2 == 0 {
+            break;
+        }
+        let changes = &best.1[..best.2];
+        let mut touched: Vec<usize> = changes.iter().map(|c| c.0).collect();
+        touched.sort_unstable();
+        touched.dedup();
+        let before: f64 = touched.iter().map(|&m| cur[m]).sum();
+        let apply = |x: &mut [u32], row: &mut [u64], col: &mut [u64], sign: i32| {
+            for &(m, s, d) in changes {
+                let k = m * s_n + s;
+                if d * sign > 0 {
+                    x[k] += 1;
+                    row[m] += 1;
+                    col[s] += 1;
+                } else {
+                    x[k] -= 1;
+                    row[m] -= 1;
+                    col[s] -= 1;
+                }
+            }
+        };
+        apply(x, &mut row, &mut col, 1);
+        let fresh: Vec<(f64, Vec<f64>)> = touched.iter().map(|&m| state(x, m)).collect();
+        let after: f64 = fresh.iter().map(|f| f.0.sqrt()).sum();
+        if after >= before - 1e-15 * (1.0 + before) {
+            apply(x, &mut row, &mut col, -1);
+            break;
+        }
+        for (&m, (a, b)) in touched.iter().zip(fresh) {
+            n2[m] = a;
+            v[m] = b;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn linmin_respects_the_sum_bounds() {
+        // Must take at least 2 units, at most 3; negative coefficients are taken while room.
+        let c = [1.0, -2.0, 0.5, -1.0];
+        let l = [0, 0, 0, 0];
+        let u = [2, 1, 2, 1];
+        assert_eq!(linmin(&c, &l, &u, 2, 3), Some(-3.0));
+        assert_eq!(linmin(&c, &l, &u, 3, 3), Some(-2.5));
+        assert_eq!(linmin(&[1.0, 2.0], &[0, 0], &[1, 1], 2, 2), Some(3.0));
+        assert_eq!(linmin(&[1.0], &[0], &[1], 2, 2), None);
+        assert_eq!(linmin(&[1.0], &[2], &[3], 0, 1), None);
+    }
+
+    #[test]
+    fn hand_computed_single_task() {
+        // q = [3, 4], y* = [6, 8]: X = 2 reaches the target exactly, X = 1 or 3 are 5 away.
+        let q = DMatrix::from_row_slice(1, 2, &[3.0, 4.0]);
+        let y = DMatrix::from_row_slice(1, 2, &[6.0, 8.0]);
+        let w = DMatrix::from_row_slice(1, 2, &[1.0, 1.0]);
+        let p = NormProblem::new(&q, vec![3], false, None, &y, &w).unwrap();
+        assert_eq!(p.objective(&DMatrix::from_element(1, 1, 1)), 5.0);
+        assert_eq!(p.objective(&DMatrix::from_element(1, 1, 3)), 5.0);
+        let sol = solve(&p, &Options::default()).unwrap();
+        assert_eq!(sol.x[(0, 0)], 2);
+        assert_eq!(sol.objective, 0.0);
+        assert!(sol.optimal);
+    }
+
+    #[test]
+    fn local_search_reaches_a_single_agent_optimum() {
+        // Two tasks, two species; the empty team is improved to the exact targets.
+        let q = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 1.0]);
+        let y = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 1.0]);
+        let w = DMatrix::from_element(2, 2, 1.0);
+        let p = NormProblem::new(&q, vec![1, 1], false, None, &y, &w).unwrap();
+        let mut x = vec![0u32; 4];
+        let far = Instant::now() + std::time::Duration::from_secs(5);
+        local_search(&p, &mut x, &[0; 4], &[1; 4], far);
+        assert_eq!(x, vec![1, 0, 0, 1]);
+        assert_eq!(p.objective_flat(&x), 0.0);
+    }
+
+    #[test]
+    fn certified_bound_is_below_the_optimum() {
+        let q = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 3.0, 0.5]);
+        let y = DMatrix::from_row_slice(2, 2, &[4.0, 3.0, 5.0, 2.0]);
+        let w = DMatrix::from_row_slice(2, 2, &[1.0, 0.5, 0.2, 1.0]);
+        let p = NormProblem::new(&q, vec![3, 2], false, None, &y, &w).unwrap();
+        let sol = solve(&p, &Options::default()).unwrap();
+        let l = vec![0; 4];
+        let u = vec![3, 2, 3, 2];
+        for mu in [[0.0, 0.0], [0.3, 0.1], [2.0, 1.0]] {
+            let b = certified_bound(&p, &l, &u, &mu, &[], &[1.0, 0.5, 0.2, 1.0]).unwrap();
+            assert!(b <= sol.objective + 1e-12, "{b} > {}", sol.objective);
+        }
+    }
+}
