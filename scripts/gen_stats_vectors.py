@@ -8,7 +8,7 @@ is drawn from one seeded numpy Generator, in a fixed order.
 Each case holds 2..4 groups of samples, SciPy's Kruskal-Wallis result for all
 groups together, and SciPy's two-sided asymptotic Mann-Whitney U result (with
 continuity correction) for every ordered pair (i, j), i < j, with x = groups[i]
-and y = groups[j].
+and y = groups[j], with the one-sided results ("less", "greater") beside it.
 
 Usage:  python3 scripts/gen_stats_vectors.py
 Requires numpy and scipy (pip install numpy scipy).
@@ -136,7 +136,11 @@ def main():
                 if np.all(np.concatenate([x, y]) == x[0]):
                     continue  # all identical: muster returns an error here
                 r = stats.mannwhitneyu(x, y, alternative="two-sided", method="asymptotic", use_continuity=True)
-                pairs.append({"i": i, "j": j, "statistic": py_float(r.statistic), "pvalue": py_float(r.pvalue)})
+                pair = {"i": i, "j": j, "statistic": py_float(r.statistic), "pvalue": py_float(r.pvalue)}
+                for alt in ("less", "greater"):
+                    a = stats.mannwhitneyu(x, y, alternative=alt, method="asymptotic", use_continuity=True)
+                    pair[alt] = {"statistic": py_float(a.statistic), "pvalue": py_float(a.pvalue)}
+                pairs.append(pair)
         out_cases.append(
             {
                 "name": name,

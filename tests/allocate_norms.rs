@@ -453,3 +453,39 @@ fn large_fleet_uses_the_relaxation_within_the_time_limit() {
     assert!(exact.objective <= fast.objective + 1e-9);
     assert!(exact.lower_bound >= fast.lower_bound - 1e-9);
 }
+
+/// Availability grids too large for a dense lookup of the last task (2^17 states): the
+/// sorted scan (without assign_all) and the exact-remainder map (with it) agree with the
+/// relaxation-based branch and bound.
+#[test]
+fn large_grid_lookups_agree_with_the_general_path() {
+    let mut rng = StdRng::seed_from_u64(11);
+    let s_n = 17;
+    for (all, sizes) in [
+        (false, [(0u32, 2u32), (0, 2), (0, 3)]),
+        (true, [(1, 1), (2, 2), (14, 14)]),
+    ] {
+        for _ in 0..3 {
+            let q = DMatrix::from_fn(s_n, 4, |_, _| rng.random_range(0.0..1.0));
+            let y = DMatrix::from_fn(3, 4, |m, _| sizes[m].1 as f64 * rng.random_range(0.2..0.6));
+            let w = DMatrix::from_fn(3, 4, |_, _| rng.random_range(0.1..1.0));
+            let p = NormProblem::new(&q, vec![1; s_n], all, Some(sizes.to_vec()), &y, &w).unwrap();
+            assert!(norms::table::Tables::build(&p).is_some());
+            let opts = Options {
+                time_limit: Duration::from_secs(30),
+                ..Options::default()
+            };
+            let tab = norms::solve(&p, &opts).unwrap();
+            let deadline = std::time::Instant::now() + opts.time_limit;
+            let gen = norms::bnb::search(&p, &opts, deadline).unwrap();
+            assert!(tab.optimal && gen.optimal, "{tab:?} {gen:?}");
+            assert!(p.is_feasible(&tab.x) && p.is_feasible(&gen.x));
+            assert!(
+                (tab.objective - gen.objective).abs() <= 1e-8 * (1.0 + gen.objective),
+                "{} vs {}",
+                tab.objective,
+                gen.objective
+            );
+        }
+    }
+}

@@ -7,7 +7,7 @@
 //! Because 1e-6 absolute says nothing about tiny p-values (the vectors go
 //! down to ~1e-147), p-values are also required to match to 1e-9 relative.
 
-use muster::stats::{kruskal, mann_whitney_u};
+use muster::stats::{kruskal, mann_whitney_u, mann_whitney_u_alt, Alternative};
 use serde_json::Value;
 
 const P_ABS_TOL: f64 = 1e-6;
@@ -68,7 +68,7 @@ fn matches_scipy_vectors() {
     let doc = load();
     let cases = doc["cases"].as_array().expect("cases array");
     assert!(!cases.is_empty());
-    let (mut n_kw, mut n_mwu) = (0, 0);
+    let (mut n_kw, mut n_mwu, mut n_one_sided) = (0, 0, 0);
     for case in cases {
         let name = case["name"].as_str().expect("case name");
         let groups = groups(case);
@@ -94,11 +94,25 @@ fn matches_scipy_vectors() {
                 r.pvalue,
                 pair,
             );
+            for (key, alt) in [
+                ("less", Alternative::Less),
+                ("greater", Alternative::Greater),
+            ] {
+                let r = mann_whitney_u_alt(&groups[i], &groups[j], alt)
+                    .unwrap_or_else(|e| panic!("{name} ({i},{j}) {key}: failed: {e}"));
+                check(
+                    &format!("{name} mannwhitneyu ({i},{j}) {key}"),
+                    r.statistic,
+                    r.pvalue,
+                    &pair[key],
+                );
+                n_one_sided += 1;
+            }
             n_mwu += 1;
         }
     }
     assert!(
-        n_kw >= 30 && n_mwu >= 100,
+        n_kw >= 30 && n_mwu >= 100 && n_one_sided == 2 * n_mwu,
         "too few vectors: {n_kw} kruskal, {n_mwu} mwu"
     );
 }

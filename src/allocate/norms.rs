@@ -417,7 +417,7 @@ fn local_search(p: &NormProblem, x: &mut [u32], l: &[u32], u: &[u32], deadline: 
     let eps = 1e-13 * (1.0 + p.scale);
     let g = |m: usize, s: usize, t: usize| p.gram[m][s * s_n + t];
     for iter in 0..100_000u32 {
-        if iter % 8 == 7 && Instant::now() >= deadline {
+        if iter > 0 && Instant::now() >= deadline {
             break;
         }
         let cur: Vec<f64> = n2.iter().map(|v: &f64| v.sqrt()).collect();

@@ -54,7 +54,12 @@ pub fn search(p: &NormProblem, opts: &Options, deadline: Instant) -> Result<Solu
     let inner = &p.inner;
     let tol = |f: f64| opts.gap * f.abs() + p.abs_tol();
     let (l0, u0) = round::root_bounds(inner);
-    let root = socp::solve(p, &l0, &u0);
+    let left = |now: Instant| deadline.saturating_duration_since(now).as_secs_f64();
+    let t0 = Instant::now();
+    let root = socp::solve(p, &l0, &u0, left(t0));
+    // How long one relaxation takes: no node starts one with less time left (clarabel's own
+    // time limit is checked between iterations, after a setup it cannot cut short).
+    let mut socp_time = t0.elapsed();
     let (xhat, mu, lambda) = match root {
         Some(r) => (r.x, r.mu, r.lambda),
         None => {
@@ -118,7 +123,14 @@ pub fn search(p: &NormProblem, opts: &Options, deadline: Instant) -> Result<Solu
             let Some(mut team) = round::repair(inner, &clamp(&node.xhat), &l, &u) else {
                 continue;
             };
-            let relaxed = socp::solve(p, &l, &u);
+            let now = Instant::now();
+            let relaxed = if now + socp_time < deadline {
+                let r = socp::solve(p, &l, &u, left(now));
+                socp_time = socp_time.max(now.elapsed());
+                r
+            } else {
+                None
+            };
             let (xhat, mu, lambda) = match relaxed {
                 Some(r) => (r.x, r.mu, r.lambda),
                 None => (clamp(&node.xhat), node.mu.clone(), node.lambda.clone()),
@@ -132,11 +144,13 @@ pub fn search(p: &NormProblem, opts: &Options, deadline: Instant) -> Result<Solu
                     bound = bound.max(b);
                 }
             }
-            // Incumbent from the node's point.
-            if let Some(t) = round::repair(inner, &xhat, &l, &u) {
-                team = t;
+            // Incumbent from the node's point (past the deadline only the repaired team).
+            if Instant::now() < deadline {
+                if let Some(t) = round::repair(inner, &xhat, &l, &u) {
+                    team = t;
+                }
+                local_search(p, &mut team, &l, &u, deadline);
             }
-            local_search(p, &mut team, &l, &u, deadline);
             let f = p.objective_flat(&team);
             if f < best_f {
                 best_f = f;

@@ -28,9 +28,11 @@ pub struct Relaxed {
 
 type Row = (Vec<(usize, f64)>, f64);
 
-/// Solve the relaxation over `l ≤ x ≤ u`; `None` when clarabel does not report success
-/// (infeasible box or numerical trouble).
-pub fn solve(p: &NormProblem, l: &[u32], u: &[u32]) -> Option<Relaxed> {
+/// Solve the relaxation over `l ≤ x ≤ u` within `time_limit` seconds; `None` when clarabel
+/// finds the box infeasible or returns no finite point. A point cut short (time or
+/// iteration limit, lack of progress) is returned as is: its use is to be rounded and
+/// certified, which needs no accuracy.
+pub fn solve(p: &NormProblem, l: &[u32], u: &[u32], time_limit: f64) -> Option<Relaxed> {
     let (m_n, s_n) = (p.tasks(), p.species());
     let nx = m_n * s_n;
     let n = nx + m_n;
@@ -127,15 +129,21 @@ pub fn solve(p: &NormProblem, l: &[u32], u: &[u32]) -> Option<Relaxed> {
     c[nx..].iter_mut().for_each(|v| *v = 1.0);
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
+        .time_limit(time_limit.max(1e-3))
         .build()
         .ok()?;
     let mut solver = DefaultSolver::new(&pm, &c, &am, &b, &cones, settings).ok()?;
     solver.solve();
     let sol = &solver.solution;
-    if !matches!(
+    let usable = matches!(
         sol.status,
-        SolverStatus::Solved | SolverStatus::AlmostSolved
-    ) {
+        SolverStatus::Solved
+            | SolverStatus::AlmostSolved
+            | SolverStatus::MaxIterations
+            | SolverStatus::MaxTime
+            | SolverStatus::InsufficientProgress
+    );
+    if !usable || sol.x.iter().chain(&sol.z).any(|v| !v.is_finite()) {
         return None;
     }
     let x: Vec<f64> = (0..nx)

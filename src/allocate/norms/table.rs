@@ -20,8 +20,12 @@ pub const TABLE_LIMIT: u64 = 1 << 16;
 const TOTAL_LIMIT: u64 = 1 << 18;
 /// Most remaining-availability states `Π(a_s + 1)` for a dense lookup table of the last task.
 const DENSE_LIMIT: u64 = 1 << 16;
-/// Most projected subgradient steps on the prices.
+/// Most projected subgradient steps on the prices in the fast mode (its bound is the
+/// answer's) and before the exact search (which closes the rest of the gap itself).
 const SUBGRADIENT_STEPS: usize = 40;
+const SUBGRADIENT_STEPS_EXACT: usize = 12;
+/// Steps in a row without a better bound after which the ascent stops.
+const SUBGRADIENT_STALL: usize = 4;
 
 /// Packing of teams into a `u64`, and the dense index of the availability grid.
 struct Layout {
@@ -87,6 +91,8 @@ impl Layout {
 struct Table {
     /// Entries' teams, N×S.
     xs: Vec<u32>,
+    /// The same as f64, for pricing.
+    xf: Vec<f64>,
     cost: Vec<f64>,
     packed: Vec<u64>,
     dense: Vec<u64>,
@@ -138,7 +144,10 @@ struct Builder<'a> {
     hi: u64,
     levels: Vec<f64>,
     x: Vec<u32>,
+    /// Packed and dense codes of the prefix, per level.
+    codes: Vec<(u64, u64)>,
     layout: &'a Layout,
+    dense_stride: Vec<u64>,
     out: Table,
 }
 
@@ -147,25 +156,34 @@ impl Builder<'_> {
         let (s_n, k_n) = (self.s_n, self.k_n);
         if s == s_n {
             let r = &self.levels[s_n * k_n..];
-            self.out
-                .cost
-                .push(r.iter().map(|v| v * v).sum::<f64>().sqrt());
+            let mut n2 = 0.0;
+            for &v in r {
+                n2 += v * v;
+            }
+            self.out.cost.push(n2.sqrt());
             self.out.xs.extend_from_slice(&self.x);
-            self.out.packed.push(self.layout.pack(&self.x));
-            self.out.dense.push(self.layout.dense(&self.x));
+            self.out.xf.extend(self.x.iter().map(|&v| v as f64));
+            let (pk, dn) = self.codes[s_n];
+            self.out.packed.push(pk);
+            self.out.dense.push(dn);
             self.out.count.push(count);
             return;
         }
         let max_v = (self.caps[s] as u64).min(self.hi - count);
+        let (pk, dn) = self.codes[s];
+        let (sh, st) = (self.layout.shift[s], self.dense_stride[s]);
         for v in 0..=max_v {
             if count + v + self.suffix[s + 1] < self.lo {
                 continue;
             }
             self.x[s] = v as u32;
+            self.codes[s + 1] = (pk + (v << sh), dn + v * st);
             let vf = v as f64;
+            let (head, tail) = self.levels.split_at_mut((s + 1) * k_n);
+            let from = &head[s * k_n..];
+            let d = &self.dq[s * k_n..(s + 1) * k_n];
             for k in 0..k_n {
-                self.levels[(s + 1) * k_n + k] =
-                    self.levels[s * k_n + k] - vf * self.dq[s * k_n + k];
+                tail[k] = from[k] - vf * d[k];
             }
             self.rec(s + 1, count + v);
         }
@@ -204,6 +222,7 @@ impl Tables {
             }
             let mut levels = vec![0.0; (s_n + 1) * k_n];
             levels[..k_n].copy_from_slice(&p.dy[m]);
+            let n_est = box_count(caps, lo, hi, TABLE_LIMIT) as usize;
             let mut b = Builder {
                 s_n,
                 k_n,
@@ -214,13 +233,16 @@ impl Tables {
                 hi: hi as u64,
                 levels,
                 x: vec![0; s_n],
+                codes: vec![(0, 0); s_n + 1],
                 layout: &layout,
+                dense_stride: layout.stride.clone().unwrap_or_else(|| vec![0; s_n]),
                 out: Table {
-                    xs: Vec::new(),
-                    cost: Vec::new(),
-                    packed: Vec::new(),
-                    dense: Vec::new(),
-                    count: Vec::new(),
+                    xs: Vec::with_capacity(n_est * s_n),
+                    xf: Vec::with_capacity(n_est * s_n),
+                    cost: Vec::with_capacity(n_est),
+                    packed: Vec::with_capacity(n_est),
+                    dense: Vec::with_capacity(n_est),
+                    count: Vec::with_capacity(n_est),
                 },
             };
             b.rec(0, 0);
@@ -236,9 +258,11 @@ fn lagrangian(t: &Tables, s_n: usize, mu: &[f64]) -> (Vec<f64>, Vec<usize>) {
     let mut args = Vec::with_capacity(t.tables.len());
     for tb in &t.tables {
         let (mut best, mut arg) = (f64::INFINITY, 0);
-        for (e, &c) in tb.cost.iter().enumerate() {
-            let xs = &tb.xs[e * s_n..(e + 1) * s_n];
-            let v = c + xs.iter().zip(mu).map(|(&x, m)| x as f64 * m).sum::<f64>();
+        for (e, (&c, xs)) in tb.cost.iter().zip(tb.xf.chunks_exact(s_n)).enumerate() {
+            let mut v = c;
+            for s in 0..s_n {
+                v += xs[s] * mu[s];
+            }
             if v < best {
                 best = v;
                 arg = e;
@@ -301,7 +325,16 @@ pub fn solve(p: &NormProblem, t: &Tables, opts: &Options, deadline: Instant) -> 
         best_f = p.objective_flat(&best_x);
         let mut step = 1.0;
         let mut cur_bound = root;
-        for _ in 0..SUBGRADIENT_STEPS {
+        let mut stall = 0;
+        let steps = if opts.exact {
+            SUBGRADIENT_STEPS_EXACT
+        } else {
+            SUBGRADIENT_STEPS
+        };
+        for _ in 0..steps {
+            if stall >= SUBGRADIENT_STALL {
+                break;
+            }
             if best_f - root <= tol(best_f) || Instant::now() >= deadline {
                 break;
             }
@@ -341,8 +374,10 @@ pub fn solve(p: &NormProblem, t: &Tables, opts: &Options, deadline: Instant) -> 
                 root = bound;
                 best_mu.clone_from(&mu);
                 best_mins.clone_from(&mn);
+                stall = 0;
             } else {
                 step *= 0.5;
+                stall += 1;
             }
             cur_bound = bound;
             mins = mn;
@@ -360,14 +395,13 @@ pub fn solve(p: &NormProblem, t: &Tables, opts: &Options, deadline: Instant) -> 
     let last_m = order[m_n - 1];
     let lt = &t.tables[last_m];
     let layout = &t.layout;
-    let last = if layout.stride.is_some() {
+    let last = if let Some(st) = &layout.stride {
         let mut arr = vec![(f64::INFINITY, u32::MAX); layout.states as usize];
         for e in 0..lt.cost.len() {
             arr[lt.dense[e] as usize] = (lt.cost[e], e as u32);
         }
         if !all {
             // Prefix minimum over x ≤ r, one species at a time.
-            let st = layout.stride.as_ref().expect("dense");
             for s in 0..s_n {
                 let (stride, radix) = (st[s] as usize, avail[s] as usize + 1);
                 for i in 0..arr.len() {
