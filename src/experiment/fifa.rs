@@ -69,9 +69,9 @@ pub fn formula_variant(name: &str) -> Option<(WeightParams, Objective)> {
 }
 
 /// The authors' published per-trait-count results (their repository's
-/// `paper_code_files/one_iter_time_data/no_natural_score_<k>traits.json`: mean players at
-/// their true position over their 40 test line-ups), k = 1..=37; their baseline
-/// (`base.json`) scores 7.20.
+/// `paper_code_files/one_iter_time_data/no_natural_score_<k>traits.json`, which by its name
+/// was run without the inherent-diversity term: mean players at their true position over
+/// their 40 test line-ups), k = 1..=37; their baseline (`base.json`) scores 7.20.
 pub const AUTHORS_TOPK: [f64; 37] = [
     5.53, 5.78, 6.53, 6.53, 6.70, 6.80, 6.97, 6.92, 7.05, 7.20, 7.28, 7.17, 7.30, 7.35, 7.28, 7.15,
     7.15, 7.17, 7.33, 7.58, 7.45, 7.42, 7.47, 7.30, 7.35, 7.22, 7.20, 7.05, 7.08, 6.95, 6.92, 6.90,
@@ -454,7 +454,7 @@ pub fn write(results: &Results, dir: &Path) -> Result<()> {
         }
     }
     if !results.top_k.is_empty() {
-        md.push_str("\n## Top-k trait pruning (preference weights)\n\nThe authors' column is their published per-trait-count result (mean of 11 over their 40 line-ups; their baseline 7.20).\n\n| k | correct of 11 | score / baseline | time / baseline | solve ms | authors' correct of 11 |\n|---|---|---|---|---|---|\n");
+        md.push_str("\n## Top-k trait pruning (preference weights)\n\nThe authors' column is their published per-trait-count result (`no_natural_score_<k>traits.json` in their repository: mean of 11 over their 40 line-ups; their baseline 7.20).\n\n| k | correct of 11 | score / baseline | time / baseline | solve ms | authors' correct of 11 |\n|---|---|---|---|---|---|\n");
         for v in &results.top_k {
             let k: usize = v.name.trim_start_matches("top_k=").parse().unwrap_or(0);
             let authors = AUTHORS_TOPK
