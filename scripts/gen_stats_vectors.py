@@ -23,7 +23,7 @@ import scipy
 from scipy import stats
 
 SEED = 20240601
-OUT = pathlib.Path(__file__).resolve().parent.parent / "tests" / "data" / "stats_vectors.json"
+OUT = pathlib.Path(__file__).resolve().parent.parent / "paper" / "tests" / "data" / "stats_vectors.json"
 
 
 def continuous(rng, sizes, shifts=None, scale=1.0, decimals=6):

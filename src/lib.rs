@@ -9,25 +9,26 @@
 //! `Q` (S×U, ≥ 0) with `a_s` agents available per species; an allocation is an integer
 //! matrix `X` (M×S) whose trait aggregation is `Y = X Q` (M×U).
 //!
-//! * [`demo`] — demonstrations and their JSON Lines format;
-//! * [`infer`] — the streaming preference inference (Algorithm 1);
-//! * [`model`] — the learned model document.
+//! This crate is the method, with no transport, CLI or plotting dependency:
+//!
+//! * [`demo`] — demonstrations, their JSON Lines format and flat batches;
+//! * [`infer`] — the streaming preference inference (Algorithm 1) and both weight formulas;
+//! * [`model`] — the learned model document;
+//! * [`allocate`] — the integer allocator (squared and task-norm objectives);
+//! * [`wire`] — allocation requests and replies, and serving one with a model;
+//! * [`protocol`] — the bus messages and their JSON and bincode encodings;
+//! * [`matrix`], [`error`] — shared helpers and the typed error.
+//!
+//! The deployment (services, transports, client) is the crate `muster-services`, the
+//! paper's reproduction `muster-paper`, the command line `muster-cli`.
 
 pub mod allocate;
-pub mod client;
 pub mod demo;
 pub mod error;
-pub mod experiment;
-pub mod fifa;
 pub mod infer;
 pub mod matrix;
 pub mod model;
-pub mod plot;
 pub mod protocol;
-pub mod service;
-pub mod sim;
-pub mod stats;
-pub mod transport;
 pub mod wire;
 
 pub use demo::Demonstration;

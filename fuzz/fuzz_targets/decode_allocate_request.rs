@@ -17,8 +17,8 @@ mod common;
 
 use libfuzzer_sys::fuzz_target;
 use muster::protocol::{self, Kind};
-use muster::service::allocator::{Allocator, AllocatorConfig};
-use muster::service::Limits;
+use muster_services::service::allocator::{Allocator, AllocatorConfig};
+use muster_services::service::Limits;
 use muster::wire::{AllocateReply, AllocateRequest, ErrorReply};
 use muster::{Demonstration, Model};
 use std::sync::OnceLock;

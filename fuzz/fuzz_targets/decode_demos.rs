@@ -13,7 +13,7 @@ mod common;
 
 use libfuzzer_sys::fuzz_target;
 use muster::protocol::{self, DemoBatch, Encoding, Kind};
-use muster::service::learner::{Learner, LearnerConfig};
+use muster_services::service::learner::{Learner, LearnerConfig};
 use muster::{Demonstration, Model};
 
 fuzz_target!(|data: &[u8]| {

@@ -13,7 +13,7 @@ mod common;
 
 use libfuzzer_sys::fuzz_target;
 use muster::protocol::{Encoding, Kind};
-use muster::service::allocator::{Allocator, AllocatorConfig};
+use muster_services::service::allocator::{Allocator, AllocatorConfig};
 use muster::wire::{self, AllocateRequest};
 use muster::{Method, Model};
 

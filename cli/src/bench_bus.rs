@@ -1,0 +1,419 @@
+//! `muster bench bus`: allocation round trips over zenoh and iceoryx2 next to the bare
+//! transports (an echo server with the same waiting strategy), learner ingest from
+//! iceoryx2, demonstration-to-weights latency, and the services' peak memory.
+
+use anyhow::{bail, Result};
+use muster::protocol::{self, Encoding, Kind};
+use muster::wire::AllocateRequest;
+use muster_paper::sim::{Expert, Scenario};
+use muster_services::client::Client;
+use muster_services::transport::ipc::{self, IpcClient};
+use muster_services::transport::zenoh_link::{zenoh_encoding, ZenohArgs};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+use zenoh::Wait;
+
+struct Proc(Child);
+impl Drop for Proc {
+    fn drop(&mut self) {
+        unsafe {
+            libc::kill(self.0.id() as i32, libc::SIGTERM);
+        }
+        let t = Instant::now();
+        while t.elapsed() < Duration::from_secs(5) {
+            if let Ok(Some(_)) = self.0.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn port() -> Result<String> {
+    let p = std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port();
+    Ok(format!("tcp/127.0.0.1:{p}"))
+}
+
+fn spawn(args: &[&str]) -> Result<Proc> {
+    let child = Command::new(std::env::current_exe()?)
+        .args(args)
+        .env("MUSTER_LOG", "warn")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .spawn()?;
+    Ok(Proc(child))
+}
+
+fn peak_rss_kb(pid: u32) -> Option<u64> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    s.lines()
+        .find(|l| l.starts_with("VmHWM:"))?
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()
+}
+
+fn stats(mut v: Vec<f64>) -> (f64, f64) {
+    v.sort_by(|a, b| a.total_cmp(b));
+    let p = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+    (p(0.5), p(0.99))
+}
+
+fn print(name: &str, v: Vec<f64>) -> (f64, f64) {
+    let (m, p) = stats(v);
+    println!("{name:<58} median {m:>8.1} µs   p99 {p:>8.1} µs");
+    (m, p)
+}
+
+/// The echo server: answers `muster/<fleet>/allocate` on zenoh and iceoryx2 with the
+/// request's own bytes, waiting like the allocator does.
+pub fn echo_server(fleet: &str, listen: &str, busy: bool) -> Result<()> {
+    let stop = muster_services::service::cli::stop_flag()?;
+    let keys = muster_services::service::Keys::new(fleet)?;
+    let session = ZenohArgs::loopback(vec![listen.to_string()], vec![]).open()?;
+    let _q = session
+        .declare_queryable(keys.allocate.clone())
+        .callback(|q| {
+            if let Some(p) = q.payload() {
+                let enc = q.encoding().cloned().unwrap_or_default();
+                let _ = q
+                    .reply(q.key_expr().clone(), p.to_bytes().to_vec())
+                    .encoding(enc)
+                    .wait();
+            }
+        })
+        .wait()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let node = ipc::node("muster-echo")?;
+    let server = ipc::allocate_service(&node, &keys)?
+        .server_builder()
+        .initial_max_slice_len(ipc::FRAME_SLICE)
+        .allocation_strategy(iceoryx2::prelude::AllocationStrategy::PowerOfTwo)
+        .create()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let (wake, _) = ipc::event(&node, &ipc::allocator_event(&keys))?;
+    while !stop.load(Ordering::Relaxed) {
+        if busy {
+            let _ = wake.try_wait(|_| {});
+            std::hint::spin_loop();
+        } else {
+            let _ = wake.timed_wait(|_| {}, Duration::from_millis(20));
+        }
+        while let Ok(Some(active)) = server.receive() {
+            let body = active.payload().to_vec();
+            if let Ok(resp) = active.loan_slice_uninit(body.len()) {
+                let _ = resp.write_from_slice(&body).send();
+            }
+        }
+    }
+    Ok(())
+}
+
+pub fn run(iters: usize, ingest_batches: usize, busy: bool) -> Result<()> {
+    let fleet = format!("bench-{}", std::process::id());
+    let echo_fleet = format!("{fleet}-echo");
+    let (l_at, a_at, e_at) = (port()?, port()?, port()?);
+    let busy_flag: &[&str] = if busy { &["--busy-poll"] } else { &[] };
+    let with = |mut v: Vec<&'static str>, rest: &[&str]| -> Vec<String> {
+        v.extend_from_slice(busy_flag);
+        v.into_iter()
+            .map(String::from)
+            .chain(rest.iter().map(|s| s.to_string()))
+            .collect()
+    };
+    let spawn_s = |args: Vec<String>| spawn(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    let learner = spawn_s(with(
+        vec!["serve", "learner", "--no-multicast-scouting"],
+        &["--fleet", &fleet, "-l", &l_at],
+    ))?;
+    let allocator = spawn_s(with(
+        vec!["serve", "allocator", "--no-multicast-scouting"],
+        &["--fleet", &fleet, "-e", &l_at, "-l", &a_at],
+    ))?;
+    let _echo = spawn_s(with(
+        vec!["bench", "echo-server"],
+        &["--fleet", &echo_fleet, "--listen", &e_at],
+    ))?;
+    let z = ZenohArgs::loopback(vec![], vec![l_at.clone(), a_at.clone(), e_at.clone()]);
+    let client = Client::connect(&z, &fleet)?;
+    let echo = Client::connect(&z, &echo_fleet)?;
+    client.wait_for_learner(Duration::from_secs(20))?;
+    let rss_start = (peak_rss_kb(learner.0.id()), peak_rss_kb(allocator.0.id()));
+    let expert = Expert::paper(&Scenario::Unique)?;
+    let demos: Vec<_> = expert
+        .demonstrations(200, 1)
+        .collect::<muster::Result<_>>()?;
+    let ack = client.submit_demos(&demos, None, None, Duration::from_secs(10))?;
+    let local = IpcClient::connect(&fleet)?;
+    let local_echo = IpcClient::connect(&echo_fleet)?;
+    let t0 = Instant::now();
+    while !local.has_allocator() || !local_echo.has_allocator() {
+        if t0.elapsed() > Duration::from_secs(20) {
+            bail!("the allocator or echo server did not come up on iceoryx2");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let mut rng = <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(3);
+    let req = AllocateRequest::for_team(
+        &expert.setup.draw_team(&mut rng),
+        expert.setup.available.clone(),
+    );
+    // Wait until the allocator serves the model.
+    let t0 = Instant::now();
+    while client.allocate(&req, Duration::from_secs(5))?.model_version < Some(ack.version) {
+        if t0.elapsed() > Duration::from_secs(20) {
+            bail!("the allocator never got the model");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let frame = protocol::encode(Kind::AllocateRequest, &req, Encoding::Bincode);
+    println!(
+        "request frame {} bytes (bincode), {} round trips each; same host, 2 cores",
+        frame.len(),
+        iters
+    );
+
+    // zenoh: allocation (minus solve time) vs bare get of the same payload.
+    let (mut z_alloc, mut z_bare, mut i_alloc, mut i_bare) = (vec![], vec![], vec![], vec![]);
+    for i in 0..iters + 100 {
+        let t = Instant::now();
+        let r = client.allocate(&req, Duration::from_secs(5))?;
+        let rtt = t.elapsed().as_secs_f64() * 1e6 - r.solve_micros as f64;
+        let t = Instant::now();
+        let replies = echo
+            .session()
+            .get(echo.keys().allocate.clone())
+            .payload(frame.clone())
+            .encoding(zenoh_encoding(Encoding::Bincode))
+            .timeout(Duration::from_secs(5))
+            .wait()
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let _ = replies
+            .recv()
+            .map_err(|e| anyhow::anyhow!("echo reply: {e}"))?;
+        let bare = t.elapsed().as_secs_f64() * 1e6;
+        let t = Instant::now();
+        let r2 = local.allocate(&req, Duration::from_secs(5))?;
+        let irtt = t.elapsed().as_secs_f64() * 1e6 - r2.solve_micros as f64;
+        let t = Instant::now();
+        local_echo.request_frame(&frame, Duration::from_secs(5))?;
+        let ibare = t.elapsed().as_secs_f64() * 1e6;
+        if i >= 100 {
+            z_alloc.push(rtt);
+            z_bare.push(bare);
+            i_alloc.push(irtt);
+            i_bare.push(ibare);
+        }
+    }
+    let (za, _) = print("zenoh allocate round trip minus solve time", z_alloc);
+    let (zb, _) = print("zenoh bare get, same payload (echo server)", z_bare);
+    let (ia, _) = print("iceoryx2 allocate round trip minus solve time", i_alloc);
+    let (ib, _) = print(
+        "iceoryx2 bare request-response, same payload (echo)",
+        i_bare,
+    );
+    println!(
+        "overhead ratio vs bare: zenoh {:.2}x, iceoryx2 {:.2}x ({})",
+        za / zb,
+        ia / ib,
+        if busy {
+            "services busy-polling"
+        } else {
+            "event wake-ups"
+        }
+    );
+
+    // Demonstration to weights, over shared memory: one batch, then the update arrives.
+    let one: Vec<_> = expert
+        .demonstrations(10, 7)
+        .collect::<muster::Result<_>>()?;
+    let _ = local.latest_model()?;
+    let mut lat = vec![];
+    for _ in 0..50 {
+        let before = client.model(Duration::from_secs(2))?.version;
+        let t = Instant::now();
+        local.publish_demos(&one)?;
+        loop {
+            if let Some(m) = local.latest_model()? {
+                if m.version > before {
+                    break;
+                }
+            }
+            if t.elapsed() > Duration::from_secs(2) {
+                break;
+            }
+            std::hint::spin_loop();
+        }
+        lat.push(t.elapsed().as_secs_f64() * 1e6);
+    }
+    print(
+        "iceoryx2 demonstrations published -> weight update received",
+        lat,
+    );
+
+    // Learner ingest from iceoryx2: batches of 1,000 paper-size demonstrations.
+    let batch: Vec<_> = Expert::paper(&Scenario::Unique)?
+        .demonstrations(1000, 9)
+        .collect::<muster::Result<_>>()?;
+    let frame = protocol::encode(
+        Kind::Demos,
+        &protocol::DemoBatch {
+            protocol: None,
+            producer: None,
+            seq: None,
+            demos: batch.iter().cloned().map(Into::into).collect(),
+        },
+        Encoding::Bincode,
+    );
+    // Flow control: at most 16 batches in flight (the subscriber buffer holds 32), the
+    // learner's progress read from its weight updates over shared memory.
+    let _ = local.latest_model()?;
+    let start_n = client.model(Duration::from_secs(2))?.demonstrations;
+    let target = start_n + (ingest_batches * 1000) as u64;
+    let mut n = start_n;
+    let mut sent = 0usize;
+    let t = Instant::now();
+    while n < target && t.elapsed() < Duration::from_secs(60) {
+        if sent < ingest_batches && (sent as u64 * 1000) < n - start_n + 16_000 {
+            local.publish_frame(&frame)?;
+            sent += 1;
+            continue;
+        }
+        if let Some(m) = local.latest_model()? {
+            n = m.demonstrations;
+        } else {
+            std::hint::spin_loop();
+        }
+    }
+    let secs = t.elapsed().as_secs_f64();
+    let got = n - start_n;
+    println!(
+        "learner ingest from iceoryx2: {got} of {} demonstrations in {:.3} s = {:.2} M demos/s (batch frame {} KB)",
+        ingest_batches * 1000,
+        secs,
+        got as f64 / secs / 1e6,
+        frame.len() / 1024
+    );
+    let rss_end = (peak_rss_kb(learner.0.id()), peak_rss_kb(allocator.0.id()));
+    println!(
+        "peak RSS (VmHWM): learner {:?} -> {:?} KB, allocator {:?} -> {:?} KB",
+        rss_start.0, rss_end.0, rss_start.1, rss_end.1
+    );
+    Ok(())
+}
+
+/// A bounded soak on loopback: `clients` concurrent zenoh clients request allocations for
+/// `seconds` while a producer submits demonstrations; prints requests served, errors,
+/// latency and the services' memory at start and end.
+pub fn soak(seconds: u64, clients: usize) -> Result<()> {
+    let fleet = format!("soak-{}", std::process::id());
+    let (l_at, a_at) = (port()?, port()?);
+    let learner = spawn(&[
+        "serve",
+        "learner",
+        "--no-multicast-scouting",
+        "--fleet",
+        &fleet,
+        "-l",
+        &l_at,
+    ])?;
+    let allocator = spawn(&[
+        "serve",
+        "allocator",
+        "--no-multicast-scouting",
+        "--fleet",
+        &fleet,
+        "-e",
+        &l_at,
+        "-l",
+        &a_at,
+    ])?;
+    let z = ZenohArgs::loopback(vec![], vec![l_at.clone(), a_at.clone()]);
+    let producer = Client::connect(&z, &fleet)?;
+    producer.wait_for_learner(Duration::from_secs(20))?;
+    let expert = Expert::paper(&Scenario::Unique)?;
+    let warm: Vec<_> = expert
+        .demonstrations(100, 1)
+        .collect::<muster::Result<_>>()?;
+    producer.submit_demos(&warm, Some("soak"), Some(0), Duration::from_secs(10))?;
+    std::thread::sleep(Duration::from_millis(500));
+    let rss = || (peak_rss_kb(learner.0.id()), peak_rss_kb(allocator.0.id()));
+    let cur_rss = |pid: u32| -> Option<u64> {
+        let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+        s.lines()
+            .find(|l| l.starts_with("VmRSS:"))?
+            .split_whitespace()
+            .nth(1)?
+            .parse()
+            .ok()
+    };
+    let start_rss = (cur_rss(learner.0.id()), cur_rss(allocator.0.id()));
+    let deadline = Instant::now() + Duration::from_secs(seconds);
+    let (lat, errors, demos) = std::thread::scope(|scope| -> Result<(Vec<f64>, u64, u64)> {
+        let mut handles = Vec::new();
+        for c in 0..clients {
+            let (z, fleet, expert) = (z.clone(), fleet.clone(), expert.clone());
+            handles.push(scope.spawn(move || -> Result<(Vec<f64>, u64)> {
+                let client = Client::connect(&z, &fleet)?;
+                let mut rng = <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(c as u64);
+                let (mut lat, mut errors) = (Vec::new(), 0u64);
+                while Instant::now() < deadline {
+                    let req =
+                        AllocateRequest::for_team(&expert.setup.draw_team(&mut rng), vec![15; 3]);
+                    let t = Instant::now();
+                    match client.allocate(&req, Duration::from_secs(5)) {
+                        Ok(_) => lat.push(t.elapsed().as_secs_f64() * 1e6),
+                        Err(_) => errors += 1,
+                    }
+                }
+                Ok((lat, errors))
+            }));
+        }
+        let prod = scope.spawn(|| -> Result<u64> {
+            let mut seq = 1u64;
+            let mut sent = 0u64;
+            let mut stream = expert.demonstrations(usize::MAX, 2);
+            while Instant::now() < deadline {
+                let batch: Vec<_> = stream.by_ref().take(50).collect::<muster::Result<_>>()?;
+                producer.submit_demos(&batch, Some("soak"), Some(seq), Duration::from_secs(5))?;
+                seq += 1;
+                sent += batch.len() as u64;
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            Ok(sent)
+        });
+        let mut lat = Vec::new();
+        let mut errors = 0;
+        for h in handles {
+            let (l, e) = h.join().expect("client thread")?;
+            lat.extend(l);
+            errors += e;
+        }
+        Ok((lat, errors, prod.join().expect("producer thread")?))
+    })?;
+    let end_rss = (cur_rss(learner.0.id()), cur_rss(allocator.0.id()));
+    let served = lat.len();
+    let (p50, p99) = stats(lat);
+    println!(
+        "soak {seconds} s, {clients} clients over zenoh, {demos} demonstrations submitted meanwhile"
+    );
+    println!(
+        "requests served {served} ({:.0}/s), errors {errors}, latency p50 {p50:.0} µs p99 {p99:.0} µs",
+        served as f64 / seconds as f64
+    );
+    println!(
+        "RSS at start / end: learner {:?} / {:?} KB, allocator {:?} / {:?} KB; peak {:?}",
+        start_rss.0,
+        end_rss.0,
+        start_rss.1,
+        end_rss.1,
+        rss()
+    );
+    Ok(())
+}

@@ -1,0 +1,252 @@
+//! `muster experiment`: reproduce the paper's studies and write reports.
+
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use muster::allocate::Objective;
+use muster::infer::{Formula, WeightParams};
+use muster_paper::experiment::fifa;
+use muster_paper::experiment::paper::Construction;
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+#[derive(clap::Subcommand)]
+pub enum Experiment {
+    /// The numerical study: ordering accuracy against N and allocation quality per W*
+    /// scenario (report, results, plots).
+    ///
+    /// `--construction authors --formula scaled` (the defaults) is the authors' published
+    /// study, which reproduces the pattern of the paper's Table I; `--construction paper
+    /// --formula paper` is the study as the paper's text describes it.
+    Paper {
+        /// `authors` (their published code: full-supply target, nearest-team pool,
+        /// task-norm objective) or `paper` (the paper's text, squared objective).
+        #[arg(long, default_value = "authors")]
+        construction: Construction,
+        /// Weight formula: `scaled` (the authors' code) or `paper` (the paper's text);
+        /// each comes with its own default parameters.
+        #[arg(long, default_value_t = Formula::Scaled)]
+        formula: Formula,
+        /// Allocate every method with this objective (`squared` or `task_norms`) instead of
+        /// the construction's own.
+        #[arg(long)]
+        objective: Option<Objective>,
+        /// Output directory.
+        #[arg(long, default_value = "out/paper")]
+        out: PathBuf,
+        /// Repetitions per scenario.
+        #[arg(long, default_value_t = 20)]
+        repetitions: usize,
+        /// Largest number of demonstrations.
+        #[arg(long, default_value_t = 1000)]
+        demos: usize,
+        /// Step between the N at which accuracy is measured.
+        #[arg(long, default_value_t = 100)]
+        step: usize,
+        /// Test teams for allocation quality.
+        #[arg(long, default_value_t = 100)]
+        test_teams: usize,
+        /// Scenarios (comma separated): single, unique, equal, close, equal_perm, or a JSON
+        /// weight matrix of 3 rows; default equal_perm for the authors' construction and
+        /// single,unique,equal,close for the paper's.
+        #[arg(long, value_delimiter = ';')]
+        scenarios: Option<Vec<String>>,
+        /// Base seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// The FIFA 20 study: learn from line-ups, place held-out players (report, results, plots).
+    Fifa {
+        /// players_20.csv of the FIFA 20 data set.
+        #[arg(long, default_value = "../shared/data/fifa20/players_20.csv")]
+        data: PathBuf,
+        /// Output directory.
+        #[arg(long, default_value = "out/fifa")]
+        out: PathBuf,
+        /// Cross-validation folds (grouped by nationality).
+        #[arg(long, default_value_t = 4)]
+        folds: usize,
+        /// Training line-ups per fold.
+        #[arg(long, default_value_t = 1000)]
+        train: usize,
+        /// Test line-ups per fold.
+        #[arg(long, default_value_t = 100)]
+        test: usize,
+        /// Values of k for top-k pruning (comma separated); default 1..=37.
+        #[arg(long, value_delimiter = ',')]
+        top_k: Option<Vec<usize>>,
+        /// Seed of folds and line-up draws.
+        #[arg(long, default_value_t = 20)]
+        seed: u64,
+        /// Weight formula of the main comparison and of top-k (`scaled` or `paper`).
+        #[arg(long, default_value_t = Formula::Scaled)]
+        formula: Formula,
+        /// Skip the side-by-side runs of every formula variant.
+        #[arg(long)]
+        no_formula_variants: bool,
+    },
+}
+
+/// Split a `--scenarios` value on commas outside JSON brackets
+/// (`single,[[0.1,0.8,0.1],[0.8,0.1,0.1],[0.1,0.1,0.8]]`).
+fn split_scenarios(s: &str) -> Vec<String> {
+    let (mut out, mut cur, mut depth) = (Vec::new(), String::new(), 0i32);
+    for ch in s.chars() {
+        match ch {
+            '[' => depth += 1,
+            ']' => depth -= 1,
+            ',' if depth == 0 => {
+                out.push(std::mem::take(&mut cur));
+                continue;
+            }
+            _ => {}
+        }
+        cur.push(ch);
+    }
+    out.push(cur);
+    out.into_iter()
+        .map(|s| s.trim().to_string())
+        .filter(|s| !s.is_empty())
+        .collect()
+}
+
+pub fn progress_bar(total: u64, what: &str) -> ProgressBar {
+    if !std::io::stderr().is_terminal() {
+        return ProgressBar::hidden();
+    }
+    let b = ProgressBar::new(total);
+    b.set_style(
+        ProgressStyle::with_template(&format!("{what} {{bar:40}} {{pos}}/{{len}} ({{eta}})"))
+            .expect("valid template"),
+    );
+    b
+}
+
+pub fn run(e: Experiment) -> Result<()> {
+    match e {
+        Experiment::Paper {
+            construction,
+            formula,
+            objective,
+            out,
+            repetitions,
+            demos,
+            step,
+            test_teams,
+            scenarios,
+            seed,
+        } => {
+            use muster_paper::experiment::paper;
+            let scenarios = scenarios
+                .map(|v| {
+                    v.iter()
+                        .flat_map(|s| split_scenarios(s))
+                        .collect::<Vec<_>>()
+                })
+                .unwrap_or_else(|| match construction {
+                    Construction::Authors => vec!["equal_perm".into()],
+                    Construction::Paper => ["single", "unique", "equal", "close"]
+                        .map(String::from)
+                        .to_vec(),
+                });
+            let cfg = paper::Config {
+                construction,
+                params: WeightParams::for_formula(formula),
+                objective,
+                scenarios,
+                repetitions,
+                n_max: demos,
+                step,
+                test_teams,
+                seed,
+            };
+            let bar = progress_bar(paper::work(&cfg) as u64, "demonstrations");
+            let results = paper::run(&cfg, &|| bar.inc(1))?;
+            bar.finish_and_clear();
+            paper::write(&results, &out)?;
+            for s in &results.scenarios {
+                let acc: Vec<String> = s
+                    .accuracy
+                    .iter()
+                    .map(|(n, a)| format!("{n}:{:.0}%", 100.0 * a))
+                    .collect();
+                println!("{:<10} ordering accuracy {}", s.scenario, acc.join(" "));
+                let err: Vec<String> = results
+                    .methods
+                    .iter()
+                    .map(|m| {
+                        let all: Vec<f64> = s.errors[m].iter().flatten().copied().collect();
+                        format!("{m} {:.4}", muster_paper::experiment::mean(&all))
+                    })
+                    .collect();
+                println!("{:<10} mean weighted error: {}", "", err.join(", "));
+                for (m, t) in s.p_values.iter().enumerate() {
+                    let p: Vec<String> = t
+                        .pairs
+                        .iter()
+                        .map(|p| {
+                            format!(
+                                "{} vs {} {}",
+                                p.a,
+                                p.b,
+                                muster_paper::experiment::fmt_p(p.two_sided)
+                            )
+                        })
+                        .collect();
+                    println!("{:<10} task {m}: Mann-Whitney p {}", "", p.join(", "));
+                }
+            }
+            println!("report: {}", out.join("report.md").display());
+            Ok(())
+        }
+        Experiment::Fifa {
+            data,
+            out,
+            folds,
+            train,
+            test,
+            top_k,
+            seed,
+            formula,
+            no_formula_variants,
+        } => {
+            let ds = muster_paper::fifa::Dataset::load(&data)
+                .with_context(|| format!("loading {}", data.display()))?;
+            let cfg = fifa::Config {
+                folds,
+                train_lineups: train,
+                test_lineups: test,
+                top_k: top_k.unwrap_or_else(|| (1..=muster_paper::fifa::NUM_TRAITS).collect()),
+                seed,
+                params: WeightParams::for_formula(formula),
+                formula_variants: !no_formula_variants,
+                ..fifa::Config::default()
+            };
+            let bar = progress_bar((folds * test) as u64, "test line-ups");
+            let results = fifa::run(&ds, &cfg, |done, _| bar.set_position(done as u64))?;
+            bar.finish_and_clear();
+            fifa::write(&results, &out)?;
+            for v in results.methods.iter().chain(&results.formulas) {
+                println!(
+                    "{:<22} {:.2} of 11 correct ({:.1}%), {:.3} x baseline, {:.2} ms per allocation",
+                    v.name,
+                    v.mean_correct,
+                    100.0 * v.mean_score,
+                    v.normalized_score,
+                    v.mean_solve_ms
+                );
+            }
+            if let Some(best) = results
+                .top_k
+                .iter()
+                .max_by(|a, b| a.mean_score.total_cmp(&b.mean_score))
+            {
+                println!(
+                    "best top-k: {} with {:.2} of 11 ({:.3} x baseline)",
+                    best.name, best.mean_correct, best.normalized_score
+                );
+            }
+            println!("report: {}", out.join("report.md").display());
+            Ok(())
+        }
+    }
+}

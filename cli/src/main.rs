@@ -1,0 +1,93 @@
+//! `muster`: learn an expert's trait preferences from demonstrations and allocate teams.
+
+mod allocate;
+mod bench;
+mod bench_bus;
+mod experiment;
+mod feed;
+mod health;
+mod learn;
+mod simulate;
+mod up;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// Learn which traits an expert cares about from task-allocation demonstrations, and
+/// allocate heterogeneous teams the way that expert would.
+#[derive(Parser)]
+#[command(name = "muster", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Learn a model (target Ŷ* and trait weights W) from demonstrations in JSON Lines.
+    Learn(learn::Args),
+    /// Allocate teams to tasks with a learned model (or a given target and weights).
+    Allocate(allocate::Args),
+    /// The whole system on this host: learner and allocator processes, simulated
+    /// demonstrations streaming in, weights converging, new teams allocated.
+    Up(up::Args),
+    /// Run one service (the same code as the muster-learner / muster-allocator binaries).
+    #[command(subcommand)]
+    Serve(Serve),
+    /// Stream simulated demonstrations to a fleet's learner, acknowledged and retried.
+    Feed(feed::Args),
+    /// Check that a zenoh router, learner or allocator is up (exit status 0 if so).
+    Health(health::Args),
+    /// Write demonstrations of the paper's simulated expert (JSON Lines).
+    Simulate(simulate::Args),
+    /// Reproduce the paper's studies, writing report.md, results.json and plots.
+    #[command(subcommand)]
+    Experiment(experiment::Experiment),
+    /// Measure throughput of the library's hot paths and print the figures.
+    #[command(subcommand)]
+    Bench(bench::Bench),
+}
+
+#[derive(Subcommand)]
+enum Serve {
+    /// The learner service.
+    Learner(muster_services::service::cli::LearnerArgs),
+    /// The allocator service.
+    Allocator(muster_services::service::cli::AllocatorArgs),
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        // Colours only on a terminal, not in log files or `docker logs`.
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("MUSTER_LOG")
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,zenoh=error")),
+        )
+        .init();
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Learn(a) => learn::run(a),
+        Command::Allocate(a) => allocate::run(a),
+        Command::Experiment(e) => experiment::run(e),
+        Command::Simulate(a) => simulate::run(a),
+        Command::Up(a) => up::run(a),
+        Command::Serve(Serve::Learner(a)) => {
+            muster_services::service::cli::learner_main(&a).map_err(Into::into)
+        }
+        Command::Serve(Serve::Allocator(a)) => {
+            muster_services::service::cli::allocator_main(&a).map_err(Into::into)
+        }
+        Command::Bench(b) => bench::run(b),
+        Command::Feed(a) => feed::run(a),
+        Command::Health(a) => health::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("muster: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

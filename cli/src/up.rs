@@ -1,0 +1,322 @@
+//! `muster up`: the whole system on this host, no servers to install.
+
+use anyhow::{bail, Context, Result};
+use muster::allocate::Objective;
+use muster::infer::Method;
+use muster::wire::AllocateRequest;
+use muster_paper::experiment::paper::weighted_mismatch;
+use muster_paper::sim::{self, Expert, Scenario};
+use muster_services::client::Client;
+use muster_services::transport::zenoh_link::ZenohArgs;
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Start a learner and an allocator as separate processes on this host (iceoryx2 shared
+/// memory between local processes, zenoh peers on loopback for remote clients), stream
+/// simulated demonstrations over shared memory, show the weights converging, compare the
+/// learned weights with the expert's hidden ones, then allocate new teams with the learned
+/// preferences next to the no-preference baseline. Ctrl-C stops everything.
+///
+/// The default expert is the authors' (per-task preferences `equal_perm`, a full-supply
+/// target, the task-norm objective): one where learning the preferences matters.
+#[derive(clap::Args)]
+pub struct Args {
+    /// W* scenario of the simulated expert: single, unique, equal, close, equal_perm or a
+    /// JSON matrix.
+    #[arg(long, default_value = "equal_perm")]
+    pub scenario: String,
+    /// The simulated expert: `authors` (full-supply target, task-norm objective) or
+    /// `paper` (the paper's text: reachable target, squared objective).
+    #[arg(long, default_value = "authors")]
+    pub expert: muster_paper::experiment::paper::Construction,
+    /// Demonstrations to stream.
+    #[arg(long, default_value_t = 2000)]
+    pub demos: usize,
+    /// Demonstrations per batch.
+    #[arg(long, default_value_t = 100)]
+    pub batch: usize,
+    /// Demonstrations per second (0: as fast as the expert simulator goes).
+    #[arg(long, default_value_t = 2000)]
+    pub rate: u64,
+    /// New teams to allocate at the end.
+    #[arg(long, default_value_t = 3)]
+    pub teams: usize,
+    /// Fleet name (default: unique to this run).
+    #[arg(long)]
+    pub fleet: Option<String>,
+    /// Loopback port the learner listens on for remote clients (0: any free port).
+    #[arg(long, default_value_t = 0)]
+    pub port: u16,
+    /// Seed of the simulated teams.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+fn fmt_row(r: &[f64]) -> String {
+    let v: Vec<String> = r.iter().map(|x| format!("{x:.3}")).collect();
+    format!("[{}]", v.join(", "))
+}
+
+fn fmt_rows(rows: &[Vec<f64>]) -> String {
+    let v: Vec<String> = rows.iter().map(|r| fmt_row(r)).collect();
+    format!("[{}]", v.join(", "))
+}
+
+fn free_port() -> Result<u16> {
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port())
+}
+
+/// Children stopped with SIGTERM (so they clean up) when dropped.
+struct Children(Vec<(String, Child)>);
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        for (_, c) in &mut self.0 {
+            // SAFETY: kill(2) on our own child's pid.
+            unsafe {
+                libc::kill(c.id() as i32, libc::SIGTERM);
+            }
+        }
+        for (name, c) in &mut self.0 {
+            let deadline = Instant::now() + Duration::from_secs(5);
+            loop {
+                match c.try_wait() {
+                    Ok(Some(_)) => break,
+                    Ok(None) if Instant::now() < deadline => {
+                        std::thread::sleep(Duration::from_millis(20))
+                    }
+                    _ => {
+                        eprintln!("muster up: {name} did not stop; killing it");
+                        let _ = c.kill();
+                        let _ = c.wait();
+                        break;
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn spawn(name: &str, args: &[String]) -> Result<(String, Child)> {
+    let exe = std::env::current_exe()?;
+    let child = Command::new(exe)
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit())
+        .env(
+            "MUSTER_LOG",
+            // zenoh's start-up warnings (scouting, no peers yet) are not news in a normal run.
+            std::env::var("MUSTER_LOG").unwrap_or_else(|_| "warn,zenoh=error".into()),
+        )
+        .spawn()
+        .with_context(|| format!("starting the {name}"))?;
+    Ok((name.to_string(), child))
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let stop = muster_services::service::cli::stop_flag()?;
+    let fleet = a
+        .fleet
+        .clone()
+        .unwrap_or_else(|| format!("up-{}", std::process::id()));
+    let port = if a.port == 0 { free_port()? } else { a.port };
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    // The allocator listens on its own loopback port too, so clients reach it directly.
+    let alloc_endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
+    let common = |role: &str| -> Vec<String> {
+        vec![
+            "serve".into(),
+            role.into(),
+            "--fleet".into(),
+            fleet.clone(),
+            "--no-multicast-scouting".into(),
+        ]
+    };
+    let mut learner = common("learner");
+    learner.extend(["-l".into(), endpoint.clone()]);
+    let mut allocator = common("allocator");
+    allocator.extend([
+        "-e".into(),
+        endpoint.clone(),
+        "-l".into(),
+        alloc_endpoint.clone(),
+    ]);
+    let children = Children(vec![
+        spawn("learner", &learner)?,
+        spawn("allocator", &allocator)?,
+    ]);
+    println!("muster up: fleet {fleet:?}; learner on {endpoint}, allocator on {alloc_endpoint} (remote clients: -e {endpoint} -e {alloc_endpoint})");
+
+    let client = Client::connect(
+        &ZenohArgs::loopback(vec![], vec![endpoint.clone(), alloc_endpoint.clone()]),
+        &fleet,
+    )?;
+    let latest = Arc::new(AtomicU64::new(0));
+    let n_seen = Arc::new(AtomicU64::new(0));
+    let last_weights = Arc::new(std::sync::Mutex::new(Vec::<Vec<f64>>::new()));
+    let _watch = {
+        let (latest, n_seen, last_weights) = (latest.clone(), n_seen.clone(), last_weights.clone());
+        client.watch_weights(move |m| {
+            latest.fetch_max(m.version, Ordering::Relaxed);
+            n_seen.fetch_max(m.demonstrations, Ordering::Relaxed);
+            *last_weights.lock().expect("lock") = m.weights.clone();
+        })?
+    };
+    // Wait for the learner to be reachable.
+    client.wait_for_learner(Duration::from_secs(15))?;
+
+    // This process is local: demonstrations and allocation requests go over iceoryx2
+    // shared memory; zenoh serves the model query and the weight watch (and remote clients).
+    let local = muster_services::transport::ipc::IpcClient::connect(&fleet)?;
+    let t0 = Instant::now();
+    while !local.has_allocator() {
+        if t0.elapsed() > Duration::from_secs(15) || stop.load(Ordering::Relaxed) {
+            bail!("the allocator did not come up within 15 s");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // Let the learner's shared-memory subscriber connect before the first batch.
+    std::thread::sleep(Duration::from_millis(300));
+
+    let scenario: Scenario = a.scenario.parse()?;
+    let expert = match a.expert {
+        muster_paper::experiment::paper::Construction::Authors => Expert::authors(&scenario, 0)?,
+        muster_paper::experiment::paper::Construction::Paper => Expert::paper(&scenario)?,
+    };
+    let truth = muster::matrix::to_rows(&expert.weights);
+    println!(
+        "streaming {} demonstrations of the simulated expert ({} expert, scenario {scenario}, W* = {}, objective {})",
+        a.demos,
+        a.expert,
+        fmt_rows(&truth),
+        expert.objective
+    );
+    let bar = crate::experiment::progress_bar(a.demos as u64, "demonstrations");
+    let mut demos = expert.demonstrations(a.demos, a.seed);
+    let start = Instant::now();
+    let mut sent = 0usize;
+    let mut last_print = Instant::now();
+    while sent < a.demos && !stop.load(Ordering::Relaxed) {
+        let n = a.batch.min(a.demos - sent).max(1);
+        let batch: Vec<_> = demos.by_ref().take(n).collect::<muster::Result<_>>()?;
+        local.publish_demos(&batch)?;
+        sent += batch.len();
+        bar.set_position(sent as u64);
+        if a.rate > 0 {
+            let due = start + Duration::from_secs_f64(sent as f64 / a.rate as f64);
+            if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                std::thread::sleep(wait);
+            }
+        }
+        if last_print.elapsed() > Duration::from_millis(500) || sent == a.demos {
+            last_print = Instant::now();
+            let w = last_weights.lock().expect("lock").clone();
+            let line = format!(
+                "  N = {:>6}  version {:>4}  weights: {}",
+                n_seen.load(Ordering::Relaxed),
+                latest.load(Ordering::Relaxed),
+                if w.is_empty() {
+                    "-".to_string()
+                } else {
+                    fmt_rows(&w)
+                }
+            );
+            if bar.is_hidden() {
+                println!("{line}");
+            } else {
+                bar.println(line);
+            }
+        }
+    }
+    bar.finish_and_clear();
+    // Wait until the learner has every demonstration (shared memory is best effort:
+    // report what arrived).
+    let t0 = Instant::now();
+    let model = loop {
+        let m = client.model(Duration::from_secs(2))?;
+        if m.demonstrations as usize >= sent || t0.elapsed() > Duration::from_secs(5) {
+            break m;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    println!(
+        "model version {} from {} demonstrations ({} formula)",
+        model.version, model.demonstrations, model.params.formula
+    );
+    let mut matched = 0;
+    for (m, (learned, t)) in model.weights.iter().zip(&truth).enumerate() {
+        let ok = sim::order_recovered(learned, t);
+        matched += ok as usize;
+        println!(
+            "  task {m}: learned {}  true {}  order {}",
+            fmt_row(learned),
+            fmt_row(t),
+            if ok { "matches" } else { "differs" }
+        );
+    }
+    println!(
+        "  the learned weights order the traits as the expert does in {matched} of {} tasks",
+        truth.len()
+    );
+    let mut rng = <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(a.seed ^ 0xabc);
+    let y_true = muster::matrix::to_rows(&expert.y_star);
+    let error = |x: &[Vec<u32>], q: &nalgebra::DMatrix<f64>| -> Result<f64> {
+        let y = muster::matrix::from_rows("x", x)?.map(|v| v as f64) * q;
+        let per_task: Vec<f64> = (0..truth.len())
+            .map(|m| {
+                let row: Vec<f64> = y.row(m).iter().copied().collect();
+                weighted_mismatch(&truth[m], &y_true[m], &row)
+            })
+            .collect();
+        Ok(per_task.iter().sum::<f64>() / per_task.len() as f64)
+    };
+    for t in 0..a.teams {
+        let q = expert.setup.draw_team(&mut rng);
+        let mut errors = Vec::new();
+        for method in [Method::Preference, Method::NoPreference] {
+            let objective = match method {
+                Method::NoPreference => Objective::Squared,
+                _ => expert.objective,
+            };
+            let req = AllocateRequest {
+                method: Some(method),
+                objective: Some(objective),
+                ..AllocateRequest::for_team(&q, expert.setup.available.clone())
+            };
+            let deadline = Instant::now() + Duration::from_secs(5);
+            let reply = loop {
+                let r = local.allocate(&req, Duration::from_secs(5))?;
+                if r.model_version >= Some(model.version) || Instant::now() > deadline {
+                    break r;
+                }
+                std::thread::sleep(Duration::from_millis(50));
+            };
+            let e = error(&reply.x, &q)?;
+            errors.push(e);
+            println!(
+                "team {t} {:<14} (over iceoryx2): x = {:?}  objective {:.3}  optimal {}  model version {}  ground-truth error {e:.4}  ({} µs)",
+                muster_paper::experiment::method_name(method),
+                reply.x,
+                reply.objective,
+                reply.optimal,
+                reply
+                    .model_version
+                    .map(|v| v.to_string())
+                    .unwrap_or_else(|| "none".into()),
+                reply.solve_micros
+            );
+        }
+        println!(
+            "team {t}: ground-truth error with preferences {:.4}, without {:.4}",
+            errors[0], errors[1]
+        );
+    }
+    drop(children);
+    println!("muster up: stopped the learner and the allocator");
+    Ok(())
+}

@@ -1,0 +1,475 @@
+//! The FIFA 20 study: learn a coach's implicit preferences from line-ups and place players.
+//!
+//! * Data: the kept players of [`crate::fifa::Dataset`] (4,104 on the real file).
+//! * Folds: `folds`-fold cross-validation grouped by nationality (all players of one
+//!   nationality in the same fold).
+//! * Demonstrations: `train_lineups` line-ups of 11 (1 GK, 4 defence, 4 midfield, 2 attack)
+//!   drawn from the training players; each player is one species (a_s = 1) placed at his
+//!   true position, so Q is 11×37 and X is 4×11.
+//! * Evaluation: `test_lineups` line-ups from the held-out fold; the allocator (task sizes
+//!   1/4/4/2, every player assigned, exact) places each player; the score of a line-up is
+//!   the share of players placed at their true position.
+//! * Compared: `preference`, `no_preference`, `no_inherent_diversity` under
+//!   [`Config::params`] (the scaled formula by default), and top-k trait pruning of the
+//!   preference weights for each k in `top_k`; scores and solve times are also given
+//!   normalised by the `no_preference` baseline.
+//! * Formulas side by side ([`FORMULA_VARIANTS`]): `preference` and
+//!   `no_inherent_diversity` under the paper's formula, the scaled formula, and the
+//!   authors' FIFA variant (scaled, `cos(2o − 0.5)`, no normalisation, `n = 1` for the
+//!   baseline, the task-norm objective as in their code); `no_preference` is the same
+//!   for all (the authors' Frobenius-norm baseline has the minimisers of the squared
+//!   objective with W ≡ 1).
+
+use super::{compare, mean, method_name, Comparison, METHODS};
+use crate::fifa::{self, Dataset, LINEUP, LINEUP_SIZE, NUM_POSITIONS, NUM_TRAITS};
+use muster::allocate::Objective;
+use muster::demo::Demonstration;
+use muster::error::{Error, Result};
+use muster::infer::{Accumulator, Method, WeightParams};
+use muster::model::Model;
+use muster::wire::{self, AllocateRequest};
+use nalgebra::DMatrix;
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+use serde::Serialize;
+use std::path::Path;
+
+/// Settings of the study.
+#[derive(Debug, Clone, Serialize)]
+pub struct Config {
+    /// Cross-validation folds (grouped by nationality).
+    pub folds: usize,
+    /// Training line-ups per fold.
+    pub train_lineups: usize,
+    /// Test line-ups per fold.
+    pub test_lineups: usize,
+    /// Values of k for top-k pruning.
+    pub top_k: Vec<usize>,
+    /// Seed of folds and line-up draws.
+    pub seed: u64,
+    /// Time limit per allocation, ms.
+    pub time_limit_ms: u64,
+    /// The weight formula and parameters of the main comparison and of top-k.
+    pub params: WeightParams,
+    /// Also run the formula variants of [`FORMULA_VARIANTS`].
+    pub formula_variants: bool,
+}
+
+/// The formula variants compared side by side: (name, parameters, objective).
+pub const FORMULA_VARIANTS: [&str; 3] = ["paper", "scaled", "authors_fifa"];
+
+/// Parameters and objective of a formula variant of [`FORMULA_VARIANTS`].
+pub fn formula_variant(name: &str) -> Option<(WeightParams, Objective)> {
+    match name {
+        "paper" => Some((WeightParams::paper(), Objective::Squared)),
+        "scaled" => Some((WeightParams::scaled(), Objective::Squared)),
+        "authors_fifa" => Some((WeightParams::authors_fifa(), Objective::TaskNorms)),
+        _ => None,
+    }
+}
+
+/// The authors' published per-trait-count results (their repository's
+/// `paper_code_files/one_iter_time_data/no_natural_score_<k>traits.json`, which by its name
+/// was run without the inherent-diversity term: mean players at their true position over
+/// their 40 test line-ups), k = 1..=37; their baseline (`base.json`) scores 7.20.
+pub const AUTHORS_TOPK: [f64; 37] = [
+    5.53, 5.78, 6.53, 6.53, 6.70, 6.80, 6.97, 6.92, 7.05, 7.20, 7.28, 7.17, 7.30, 7.35, 7.28, 7.15,
+    7.15, 7.17, 7.33, 7.58, 7.45, 7.42, 7.47, 7.30, 7.35, 7.22, 7.20, 7.05, 7.08, 6.95, 6.92, 6.90,
+    6.88, 7.12, 7.33, 7.47, 7.53,
+];
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            folds: 4,
+            train_lineups: 1000,
+            test_lineups: 100,
+            top_k: (1..=NUM_TRAITS).collect(),
+            seed: 20,
+            time_limit_ms: 5000,
+            params: WeightParams::default(),
+            formula_variants: true,
+        }
+    }
+}
+
+/// Scores and times of one variant (a method or a top-k setting) over all test line-ups.
+#[derive(Debug, Clone, Serialize)]
+pub struct Variant {
+    /// `preference`, `no_preference`, `no_inherent_diversity` or `top_k=K`.
+    pub name: String,
+    /// Share of players at their true position, per test line-up.
+    pub scores: Vec<f64>,
+    /// Solve time per line-up, ms.
+    pub solve_ms: Vec<f64>,
+    /// Line-ups whose allocation was proven optimal.
+    pub optimal: usize,
+    /// Mean score.
+    pub mean_score: f64,
+    /// Mean players placed correctly, of 11.
+    pub mean_correct: f64,
+    /// Mean solve time, ms.
+    pub mean_solve_ms: f64,
+    /// Mean score divided by the no-preference baseline's.
+    pub normalized_score: f64,
+    /// Mean solve time divided by the no-preference baseline's.
+    pub normalized_time: f64,
+}
+
+/// Everything the study measured.
+#[derive(Debug, Clone, Serialize)]
+pub struct Results {
+    /// The settings.
+    pub config: Config,
+    /// Players used.
+    pub players: usize,
+    /// The three methods.
+    pub methods: Vec<Variant>,
+    /// Top-k pruning of the preference weights.
+    pub top_k: Vec<Variant>,
+    /// Kruskal-Wallis and Mann-Whitney U across the three methods' line-up scores.
+    pub comparison: Comparison,
+    /// The mean learned weight per position and trait, over folds (4×37).
+    pub mean_weights: Vec<Vec<f64>>,
+    /// `preference` and `no_inherent_diversity` under each formula variant, named
+    /// `<variant>:<method>`.
+    pub formulas: Vec<Variant>,
+}
+
+fn lineup_demo(ds: &Dataset, lineup: &[usize; LINEUP_SIZE]) -> Result<Demonstration> {
+    let q = DMatrix::from_fn(LINEUP_SIZE, NUM_TRAITS, |i, u| {
+        ds.players[lineup[i]].traits[u]
+    });
+    let x = DMatrix::from_fn(NUM_POSITIONS, LINEUP_SIZE, |m, i| {
+        (ds.players[lineup[i]].position.index() == m) as u32
+    });
+    Demonstration::new(q, x, Some(vec![1; LINEUP_SIZE]))
+}
+
+fn request(
+    ds: &Dataset,
+    lineup: &[usize; LINEUP_SIZE],
+    method: Method,
+    top_k: Option<usize>,
+    time_limit_ms: u64,
+) -> AllocateRequest {
+    let q = DMatrix::from_fn(LINEUP_SIZE, NUM_TRAITS, |i, u| {
+        ds.players[lineup[i]].traits[u]
+    });
+    AllocateRequest {
+        assign_all: true,
+        task_size: Some(LINEUP.iter().map(|&n| [n as u32, n as u32]).collect()),
+        top_k,
+        method: Some(method),
+        exact: Some(true),
+        time_limit_ms: Some(time_limit_ms),
+        ..AllocateRequest::for_team(&q, vec![1; LINEUP_SIZE])
+    }
+}
+
+#[derive(Default)]
+struct Tally {
+    scores: Vec<f64>,
+    solve_ms: Vec<f64>,
+    optimal: usize,
+}
+
+fn evaluate(
+    model: &Model,
+    lineup: &[usize; LINEUP_SIZE],
+    req: AllocateRequest,
+    ds: &Dataset,
+    tally: &mut Tally,
+) -> Result<()> {
+    let reply = wire::allocate(&req, Some(model))?;
+    let correct = (0..LINEUP_SIZE)
+        .filter(|&i| {
+            let truth = ds.players[lineup[i]].position.index();
+            reply.x[truth][i] == 1
+        })
+        .count();
+    tally.scores.push(correct as f64 / LINEUP_SIZE as f64);
+    tally.solve_ms.push(reply.solve_micros as f64 / 1e3);
+    tally.optimal += reply.optimal as usize;
+    Ok(())
+}
+
+/// Run the study. `progress(done, total)` is called after each test line-up.
+pub fn run(ds: &Dataset, cfg: &Config, mut progress: impl FnMut(usize, usize)) -> Result<Results> {
+    if cfg.folds < 2 {
+        return Err(Error::Invalid(
+            "the FIFA study needs at least 2 folds".into(),
+        ));
+    }
+    if let Some(&k) = cfg.top_k.iter().find(|&&k| k == 0 || k > NUM_TRAITS) {
+        return Err(Error::Invalid(format!(
+            "top_k value {k} is out of 1..={NUM_TRAITS}"
+        )));
+    }
+    let folds = ds.nationality_folds(cfg.folds, cfg.seed);
+    let mut rng = StdRng::seed_from_u64(cfg.seed ^ 0x5eed);
+    let mut method_tally: Vec<Tally> = METHODS.iter().map(|_| Tally::default()).collect();
+    let mut k_tally: Vec<Tally> = cfg.top_k.iter().map(|_| Tally::default()).collect();
+    let mut weight_sum = vec![vec![0.0; NUM_TRAITS]; NUM_POSITIONS];
+    let mut variant_names = Vec::new();
+    let mut variants = Vec::new();
+    if cfg.formula_variants {
+        for name in FORMULA_VARIANTS {
+            let (params, objective) = formula_variant(name).expect("listed variant");
+            for method in [Method::Preference, Method::NoInherentDiversity] {
+                variant_names.push(format!("{name}:{}", method_name(method)));
+                variants.push((params, objective, method));
+            }
+        }
+    }
+    let mut variant_tally: Vec<Tally> = variants.iter().map(|_| Tally::default()).collect();
+    let total = cfg.folds * cfg.test_lineups;
+    let mut done = 0;
+    for (f, test) in folds.iter().enumerate() {
+        let train: Vec<usize> = folds
+            .iter()
+            .enumerate()
+            .filter(|&(g, _)| g != f)
+            .flat_map(|(_, v)| v.iter().copied())
+            .collect();
+        let train_parts = ds.partition_by_position(&train);
+        let test_parts = ds.partition_by_position(test);
+        let mut acc = Accumulator::new();
+        for _ in 0..cfg.train_lineups {
+            let lineup = fifa::sample_lineup_from_partition(&train_parts, &mut rng)
+                .ok_or_else(|| Error::Invalid(format!("fold {f}: too few training players")))?;
+            acc.add(&lineup_demo(ds, &lineup)?)?;
+        }
+        let st = acc
+            .statistics()
+            .ok_or_else(|| Error::Invalid("no training line-ups".into()))?;
+        let names = Some(vec![
+            "goalkeeper".to_string(),
+            "defence".into(),
+            "midfield".into(),
+            "attack".into(),
+        ]);
+        let traits = Some(fifa::TRAIT_NAMES.iter().map(|s| s.to_string()).collect());
+        let model =
+            Model::from_statistics(&st, cfg.params, 1 + f as u64).with_names(names, traits)?;
+        for (m, row) in model.weights.iter().enumerate() {
+            for (u, w) in row.iter().enumerate() {
+                weight_sum[m][u] += w / cfg.folds as f64;
+            }
+        }
+        for _ in 0..cfg.test_lineups {
+            let lineup = fifa::sample_lineup_from_partition(&test_parts, &mut rng)
+                .ok_or_else(|| Error::Invalid(format!("fold {f}: too few test players")))?;
+            let req = |method, k| request(ds, &lineup, method, k, cfg.time_limit_ms);
+            for (i, &method) in METHODS.iter().enumerate() {
+                evaluate(&model, &lineup, req(method, None), ds, &mut method_tally[i])?;
+            }
+            for (i, &k) in cfg.top_k.iter().enumerate() {
+                let r = req(Method::Preference, Some(k));
+                evaluate(&model, &lineup, r, ds, &mut k_tally[i])?;
+            }
+            for (i, (params, objective, method)) in variants.iter().enumerate() {
+                let r = AllocateRequest {
+                    weights: Some(model.weights_with(*method, params)),
+                    objective: Some(*objective),
+                    ..req(*method, None)
+                };
+                evaluate(&model, &lineup, r, ds, &mut variant_tally[i])?;
+            }
+            done += 1;
+            progress(done, total);
+        }
+    }
+    let base = &method_tally[1];
+    let (base_score, base_time) = (mean(&base.scores), mean(&base.solve_ms));
+    let variant = |name: String, t: &Tally| Variant {
+        mean_score: mean(&t.scores),
+        mean_correct: mean(&t.scores) * LINEUP_SIZE as f64,
+        mean_solve_ms: mean(&t.solve_ms),
+        normalized_score: mean(&t.scores) / base_score.max(1e-300),
+        normalized_time: mean(&t.solve_ms) / base_time.max(1e-300),
+        name,
+        scores: t.scores.clone(),
+        solve_ms: t.solve_ms.clone(),
+        optimal: t.optimal,
+    };
+    let methods: Vec<Variant> = METHODS
+        .iter()
+        .zip(&method_tally)
+        .map(|(&m, t)| variant(method_name(m).to_string(), t))
+        .collect();
+    let top_k = cfg
+        .top_k
+        .iter()
+        .zip(&k_tally)
+        .map(|(k, t)| variant(format!("top_k={k}"), t))
+        .collect();
+    let formulas = variant_names
+        .into_iter()
+        .zip(&variant_tally)
+        .map(|(n, t)| variant(n, t))
+        .collect();
+    let names: Vec<&str> = METHODS.iter().map(|&m| method_name(m)).collect();
+    let samples: Vec<Vec<f64>> = methods.iter().map(|v| v.scores.clone()).collect();
+    Ok(Results {
+        formulas,
+        config: cfg.clone(),
+        players: ds.len(),
+        comparison: compare(&names, &samples),
+        methods,
+        top_k,
+        mean_weights: weight_sum,
+    })
+}
+
+/// Write `report.md`, `results.json` and the plots into `dir` (created if needed).
+pub fn write(results: &Results, dir: &Path) -> Result<()> {
+    std::fs::create_dir_all(dir)
+        .map_err(|e| Error::io(format!("creating {}", dir.display()), e))?;
+    let json = serde_json::to_string_pretty(results).expect("results serialize");
+    let path = dir.join("results.json");
+    std::fs::write(&path, json).map_err(|e| Error::io(format!("writing {}", path.display()), e))?;
+    let plot_err = |e: crate::plot::PlotError| Error::Invalid(format!("plot: {e}"));
+    let ks: Vec<(f64, &Variant)> = results
+        .config
+        .top_k
+        .iter()
+        .map(|&k| k as f64)
+        .zip(&results.top_k)
+        .collect();
+    if !ks.is_empty() {
+        crate::plot::line_plot(
+            &dir.join("topk_score.svg"),
+            "FIFA 20: score of top-k pruning, normalised by no_preference",
+            "k (traits kept)",
+            "score / no_preference score",
+            &[
+                (
+                    "top-k preference".to_string(),
+                    ks.iter().map(|(k, v)| (*k, v.normalized_score)).collect(),
+                ),
+                (
+                    "no_preference".to_string(),
+                    ks.iter().map(|(k, _)| (*k, 1.0)).collect(),
+                ),
+            ],
+            None,
+        )
+        .map_err(plot_err)?;
+        crate::plot::line_plot(
+            &dir.join("topk_time.svg"),
+            "FIFA 20: solve time of top-k pruning, normalised by no_preference",
+            "k (traits kept)",
+            "time / no_preference time",
+            &[(
+                "top-k preference".to_string(),
+                ks.iter().map(|(k, v)| (*k, v.normalized_time)).collect(),
+            )],
+            None,
+        )
+        .map_err(plot_err)?;
+    }
+    crate::plot::box_plots(
+        &dir.join("scores.svg"),
+        "FIFA 20: share of players at their true position",
+        "share correct per line-up",
+        &[crate::plot::BoxGroup {
+            label: "all folds".to_string(),
+            series: results
+                .methods
+                .iter()
+                .map(|v| (v.name.clone(), v.scores.clone()))
+                .collect(),
+        }],
+        &results
+            .comparison
+            .pairs
+            .iter()
+            .enumerate()
+            .map(|(i, p)| crate::plot::Significance {
+                group: 0,
+                a: [0, 0, 1][i],
+                b: [1, 2, 2][i],
+                pvalue: p.3,
+            })
+            .collect::<Vec<_>>(),
+    )
+    .map_err(plot_err)?;
+
+    let mut md = String::new();
+    let c = &results.config;
+    md.push_str("# FIFA 20 study\n\n");
+    md.push_str(&format!(
+        "{} players, {}-fold cross-validation grouped by nationality, {} training and {} test line-ups per fold (seed {}).\n\n",
+        results.players, c.folds, c.train_lineups, c.test_lineups, c.seed
+    ));
+    md.push_str(&format!(
+        "Main comparison and top-k under the **{}** formula (α={}, β={}, τ={}, c={}, rows normalised: {}).\n\n",
+        c.params.formula, c.params.alpha, c.params.beta, c.params.tau, c.params.c, c.params.normalize
+    ));
+    md.push_str("| method | correct of 11 | score | vs no_preference | solve ms | proven optimal |\n|---|---|---|---|---|---|\n");
+    for v in &results.methods {
+        md.push_str(&format!(
+            "| {} | {:.2} | {:.1}% | {:.3} | {:.2} | {}/{} |\n",
+            v.name,
+            v.mean_correct,
+            100.0 * v.mean_score,
+            v.normalized_score,
+            v.mean_solve_ms,
+            v.optimal,
+            v.scores.len()
+        ));
+    }
+    md.push_str(&format!(
+        "\nKruskal-Wallis across methods: H = {:.3}, p = {}.\n\n| pair | U | p |\n|---|---|---|\n",
+        results.comparison.kruskal_h,
+        super::fmt_p(results.comparison.kruskal_p)
+    ));
+    for (a, b, u, p) in &results.comparison.pairs {
+        md.push_str(&format!("| {a} vs {b} | {u:.1} | {} |\n", super::fmt_p(*p)));
+    }
+    if !results.formulas.is_empty() {
+        md.push_str("\n## Formulas side by side\n\n`paper`: the paper's text (raw CVs, β = 0.5), squared objective. `scaled`: the authors' numerical-study formula (CVs scaled by their maximum, β = 0, rows normalised), squared objective. `authors_fifa`: the authors' FIFA code (scaled, β = −0.5, no normalisation, n = 1 for no_inherent_diversity), task-norm objective. The paper reports 7.49 of 11 with preferences and 7.20 without.\n\n| variant | correct of 11 | score | vs no_preference | solve ms | proven optimal |\n|---|---|---|---|---|---|\n");
+        for v in &results.formulas {
+            md.push_str(&format!(
+                "| {} | {:.2} | {:.1}% | {:.3} | {:.2} | {}/{} |\n",
+                v.name,
+                v.mean_correct,
+                100.0 * v.mean_score,
+                v.normalized_score,
+                v.mean_solve_ms,
+                v.optimal,
+                v.scores.len()
+            ));
+        }
+        if let Some(b) = results.methods.iter().find(|v| v.name == "no_preference") {
+            md.push_str(&format!(
+                "| no_preference (all variants) | {:.2} | {:.1}% | 1.000 | {:.2} | {}/{} |\n",
+                b.mean_correct,
+                100.0 * b.mean_score,
+                b.mean_solve_ms,
+                b.optimal,
+                b.scores.len()
+            ));
+        }
+    }
+    if !results.top_k.is_empty() {
+        md.push_str("\n## Top-k trait pruning (preference weights)\n\nThe authors' column is their published per-trait-count result (`no_natural_score_<k>traits.json` in their repository: mean of 11 over their 40 line-ups; their baseline 7.20).\n\n| k | correct of 11 | score / baseline | time / baseline | solve ms | authors' correct of 11 |\n|---|---|---|---|---|---|\n");
+        for v in &results.top_k {
+            let k: usize = v.name.trim_start_matches("top_k=").parse().unwrap_or(0);
+            let authors = AUTHORS_TOPK
+                .get(k.wrapping_sub(1))
+                .map(|a| format!("{a:.2}"))
+                .unwrap_or_default();
+            md.push_str(&format!(
+                "| {k} | {:.2} | {:.3} | {:.3} | {:.2} | {authors} |\n",
+                v.mean_correct, v.normalized_score, v.normalized_time, v.mean_solve_ms
+            ));
+        }
+        md.push_str("\n![score](topk_score.svg)\n![time](topk_time.svg)\n");
+    }
+    md.push_str("\n![scores](scores.svg)\n\nFor reference, the authors' shipped results: 7.20 of 11 (65.5%) for the baseline, 7.49 of 11 (68.1%) at best, about 1.5 s per allocation (CPLEX).\n");
+    let path = dir.join("report.md");
+    std::fs::write(&path, md).map_err(|e| Error::io(format!("writing {}", path.display()), e))?;
+    Ok(())
+}

@@ -1,0 +1,95 @@
+//! Reproductions of the paper's experiments: the numerical study ([`paper`]) and the
+//! FIFA 20 study ([`fifa`]), each writing `report.md`, `results.json` and SVG plots.
+
+pub mod fifa;
+pub mod paper;
+
+use crate::stats;
+use muster::infer::Method;
+use serde::Serialize;
+
+/// The three methods compared throughout, in report order.
+pub const METHODS: [Method; 3] = [
+    Method::Preference,
+    Method::NoPreference,
+    Method::NoInherentDiversity,
+];
+
+/// Display name of a method (its wire name).
+pub fn method_name(m: Method) -> &'static str {
+    match m {
+        Method::Preference => "preference",
+        Method::NoPreference => "no_preference",
+        Method::NoInherentDiversity => "no_inherent_diversity",
+    }
+}
+
+/// Kruskal-Wallis across methods and pairwise two-sided Mann-Whitney U, as in the paper's
+/// Table I. Where a test is undefined (every value identical) its p-value is reported as
+/// 1 (no evidence of a difference).
+#[derive(Debug, Clone, Serialize)]
+pub struct Comparison {
+    /// Kruskal-Wallis H and p-value across all methods.
+    pub kruskal_h: f64,
+    /// Kruskal-Wallis p-value.
+    pub kruskal_p: f64,
+    /// (method a, method b, U, p-value) for each pair a < b.
+    pub pairs: Vec<(String, String, f64, f64)>,
+}
+
+/// Compare samples of each method (same order as `names`).
+pub fn compare(names: &[&str], samples: &[Vec<f64>]) -> Comparison {
+    let groups: Vec<&[f64]> = samples.iter().map(Vec::as_slice).collect();
+    let (kruskal_h, kruskal_p) = match stats::kruskal(&groups) {
+        Ok(r) => (r.statistic, r.pvalue),
+        Err(_) => (0.0, 1.0),
+    };
+    let mut pairs = Vec::new();
+    for a in 0..samples.len() {
+        for b in (a + 1)..samples.len() {
+            let (u, p) = match stats::mann_whitney_u(&samples[a], &samples[b]) {
+                Ok(r) => (r.statistic, r.pvalue),
+                Err(_) => (f64::NAN, 1.0),
+            };
+            pairs.push((names[a].to_string(), names[b].to_string(), u, p));
+        }
+    }
+    Comparison {
+        kruskal_h,
+        kruskal_p,
+        pairs,
+    }
+}
+
+/// Mean of a sample (0 for an empty one).
+pub fn mean(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        0.0
+    } else {
+        v.iter().sum::<f64>() / v.len() as f64
+    }
+}
+
+/// Median of a sample (0 for an empty one).
+pub fn median(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(|a, b| a.total_cmp(b));
+    let n = s.len();
+    if n % 2 == 1 {
+        s[n / 2]
+    } else {
+        0.5 * (s[n / 2 - 1] + s[n / 2])
+    }
+}
+
+/// Format a p-value for a report.
+pub fn fmt_p(p: f64) -> String {
+    if p < 1e-4 {
+        format!("{p:.2e}")
+    } else {
+        format!("{p:.4}")
+    }
+}

@@ -1,0 +1,153 @@
+//! Reduced versions of the paper's experiments, asserting the qualitative claims.
+
+use muster::infer::WeightParams;
+use muster_paper::experiment::paper::Construction;
+use muster_paper::experiment::{fifa, mean, paper};
+use std::path::Path;
+
+#[test]
+fn preference_beats_no_preference_in_the_simulator() {
+    let cfg = paper::Config {
+        construction: Construction::Paper,
+        scenarios: vec!["single".into()],
+        repetitions: 1,
+        n_max: 300,
+        step: 100,
+        test_teams: 60,
+        seed: 3,
+        ..paper::Config::default()
+    };
+    let r = paper::run(&cfg, &|| {}).unwrap();
+    let s = &r.scenarios[0];
+    let all = |k: &str| -> Vec<f64> { s.errors[k].iter().flatten().copied().collect() };
+    let (pref, nopref) = (mean(&all("preference")), mean(&all("no_preference")));
+    assert!(pref < nopref, "preference {pref} vs no_preference {nopref}");
+    let dir = tempfile::tempdir().unwrap();
+    paper::write(&r, dir.path()).unwrap();
+    for f in [
+        "report.md",
+        "results.json",
+        "accuracy.svg",
+        "weight_function.svg",
+        "errors_single.svg",
+    ] {
+        assert!(dir.path().join(f).metadata().unwrap().len() > 100, "{f}");
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("results.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        json["scenarios"][0]["errors"]["preference"][0]
+            .as_array()
+            .unwrap()
+            .len(),
+        60
+    );
+    let pairs = &json["scenarios"][0]["p_values"][0]["pairs"];
+    assert_eq!(pairs.as_array().unwrap().len(), 3);
+    assert!(pairs[1]["one_sided"].as_f64().unwrap() <= pairs[1]["two_sided"].as_f64().unwrap());
+}
+
+/// The authors' construction at reduced size: the learned per-task preferences make the
+/// allocations measurably better than the no-preference baseline (the pattern of Table I).
+#[test]
+fn authors_construction_shows_the_preference_effect() {
+    let cfg = paper::Config {
+        construction: Construction::Authors,
+        params: WeightParams::scaled(),
+        scenarios: vec!["equal_perm".into()],
+        repetitions: 1,
+        n_max: 200,
+        step: 200,
+        test_teams: 40,
+        seed: 7,
+        objective: None,
+    };
+    let r = paper::run(&cfg, &|| {}).unwrap();
+    let s = &r.scenarios[0];
+    let all = |k: &str| -> Vec<f64> { s.errors[k].iter().flatten().copied().collect() };
+    let (pref, nopref) = (mean(&all("preference")), mean(&all("no_preference")));
+    assert!(
+        pref < 0.8 * nopref,
+        "preference {pref} vs no_preference {nopref}"
+    );
+    for (m, t) in s.p_values.iter().enumerate() {
+        // Pair 2 of Table I: no_preference vs preference.
+        assert_eq!(
+            (t.pairs[1].a.as_str(), t.pairs[1].b.as_str()),
+            ("no_preference", "preference")
+        );
+        assert!(t.pairs[1].two_sided < 1e-2, "task {m}: {:?}", t.pairs[1]);
+    }
+    // The dominant trait of each task gets the largest learned weight.
+    for (m, row) in s.learned_weights.iter().enumerate() {
+        let top = (0..3).max_by(|&a, &b| row[a].total_cmp(&row[b])).unwrap();
+        let truth = (0..3)
+            .max_by(|&a, &b| s.true_weights[m][a].total_cmp(&s.true_weights[m][b]))
+            .unwrap();
+        assert_eq!(top, truth, "task {m}: learned {row:?}");
+    }
+}
+
+#[test]
+fn ordering_accuracy_grows_with_n() {
+    let cfg = paper::Config {
+        construction: Construction::Paper,
+        scenarios: vec!["unique".into()],
+        repetitions: 4,
+        n_max: 500,
+        step: 100,
+        test_teams: 2,
+        seed: 5,
+        ..paper::Config::default()
+    };
+    let r = paper::run(&cfg, &|| {}).unwrap();
+    let acc = &r.scenarios[0].accuracy;
+    let (first, last) = (acc[0].1, acc[acc.len() - 1].1);
+    assert!(last >= first, "{acc:?}");
+    assert!(last >= 0.75, "{acc:?}");
+}
+
+#[test]
+fn fifa_study_places_most_players() {
+    let path =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/fifa20/players_20.csv");
+    if !path.exists() {
+        eprintln!("skipping: {} not found", path.display());
+        return;
+    }
+    let ds = muster_paper::fifa::Dataset::load(&path).unwrap();
+    let cfg = fifa::Config {
+        folds: 4,
+        train_lineups: 200,
+        test_lineups: 5,
+        top_k: vec![1, 37],
+        ..fifa::Config::default()
+    };
+    let r = fifa::run(&ds, &cfg, |_, _| {}).unwrap();
+    // Random placement gets about 37/121 ≈ 31% right; the learned expert far more.
+    assert!(r.methods[0].mean_score > 0.5, "{}", r.methods[0].mean_score);
+    assert_eq!(r.methods[0].scores.len(), 20);
+    assert!((r.methods[1].normalized_score - 1.0).abs() < 1e-12);
+    // k = 37 keeps every trait: the same allocations as the full preference weights.
+    assert_eq!(r.top_k[1].scores, r.methods[0].scores);
+    let dir = tempfile::tempdir().unwrap();
+    fifa::write(&r, dir.path()).unwrap();
+    let report = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
+    assert!(report.contains("Top-k trait pruning"));
+    assert!(report.contains("Formulas side by side"));
+    let names: Vec<&str> = r.formulas.iter().map(|v| v.name.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "paper:preference",
+            "paper:no_inherent_diversity",
+            "scaled:preference",
+            "scaled:no_inherent_diversity",
+            "authors_fifa:preference",
+            "authors_fifa:no_inherent_diversity"
+        ]
+    );
+    // The main comparison runs the scaled formula: its preference scores are the variant's.
+    assert_eq!(r.formulas[2].scores, r.methods[0].scores);
+}

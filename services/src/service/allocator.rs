@@ -1,0 +1,182 @@
+//! The allocator service: holds the latest model (strictly newer versions only) and
+//! serves allocation requests with it.
+
+use super::Limits;
+use muster::error::{Error, Result};
+use muster::model::Model;
+use muster::protocol::{self, Encoding, Kind};
+use muster::wire::{self, AllocateRequest, ErrorReply};
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, RwLock};
+
+/// Allocator settings (configs/allocator.toml).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AllocatorConfig {
+    /// Fleet name.
+    pub fleet: String,
+    /// Id of this replica, in its liveliness token and on every reply it sends
+    /// (default: `allocator-<host>-<pid>`).
+    pub id: Option<String>,
+    /// A model file to serve until the learner publishes one.
+    pub initial_model: Option<PathBuf>,
+    /// Worker threads solving requests.
+    pub workers: usize,
+    /// Also serve local processes over iceoryx2 shared memory (default true).
+    pub ipc: bool,
+    /// Busy-poll iceoryx2 instead of waiting on its events: lowest latency, one core
+    /// spinning (default false).
+    pub busy_poll: bool,
+    /// Input limits.
+    pub limits: Limits,
+}
+
+impl Default for AllocatorConfig {
+    fn default() -> Self {
+        AllocatorConfig {
+            fleet: "default".into(),
+            id: None,
+            initial_model: None,
+            workers: 2,
+            ipc: true,
+            busy_poll: false,
+            limits: Limits::default(),
+        }
+    }
+}
+
+/// Counters of an allocator.
+#[derive(Debug, Default)]
+pub struct AllocatorCounters {
+    /// Requests answered with an allocation.
+    pub served: AtomicU64,
+    /// Requests answered with an error.
+    pub errors: AtomicU64,
+    /// Weight updates applied.
+    pub updates_applied: AtomicU64,
+    /// Weight updates ignored (not newer, or unreadable).
+    pub updates_ignored: AtomicU64,
+}
+
+/// The allocator's state, shared by its transports and workers.
+#[derive(Debug, Default)]
+pub struct Allocator {
+    model: RwLock<Option<Arc<Model>>>,
+    limits: Limits,
+    /// Counters.
+    pub counters: AllocatorCounters,
+}
+
+impl Allocator {
+    /// An allocator, with the configured initial model if any.
+    pub fn new(cfg: &AllocatorConfig) -> Result<Allocator> {
+        let model = match &cfg.initial_model {
+            Some(p) => Some(Arc::new(Model::load(p)?)),
+            None => None,
+        };
+        Ok(Allocator {
+            model: RwLock::new(model),
+            limits: cfg.limits.clone(),
+            counters: AllocatorCounters::default(),
+        })
+    }
+
+    /// The model in use.
+    pub fn model(&self) -> Option<Arc<Model>> {
+        self.model.read().expect("model lock").clone()
+    }
+
+    /// The version of the model in use.
+    pub fn version(&self) -> Option<u64> {
+        self.model().map(|m| m.version)
+    }
+
+    /// Apply a model if it is strictly newer than the one in use. Returns whether it was.
+    pub fn apply(&self, m: Model) -> Result<bool> {
+        m.validate()?;
+        let mut slot = self.model.write().expect("model lock");
+        if slot.as_ref().is_some_and(|cur| m.version <= cur.version) {
+            self.counters
+                .updates_ignored
+                .fetch_add(1, Ordering::Relaxed);
+            return Ok(false);
+        }
+        tracing::info!(
+            version = m.version,
+            demonstrations = m.demonstrations,
+            "model applied"
+        );
+        *slot = Some(Arc::new(m));
+        self.counters
+            .updates_applied
+            .fetch_add(1, Ordering::Relaxed);
+        Ok(true)
+    }
+
+    /// Apply an encoded weight update; unreadable ones are counted and refused.
+    pub fn apply_bytes(&self, bytes: &[u8], enc: Encoding) -> Result<bool> {
+        let r = protocol::decode::<Model>(Kind::Model, bytes, enc, self.limits.max_payload_bytes)
+            .and_then(|m| self.apply(m));
+        if r.is_err() {
+            self.counters
+                .updates_ignored
+                .fetch_add(1, Ordering::Relaxed);
+        }
+        r
+    }
+
+    /// Serve one request.
+    pub fn serve(&self, req: &AllocateRequest) -> Result<wire::AllocateReply> {
+        let l = &self.limits;
+        let species = req.q.len();
+        let traits = req.q.first().map_or(0, Vec::len);
+        let tasks = req
+            .y_star
+            .as_ref()
+            .map(Vec::len)
+            .or_else(|| req.task_size.as_ref().map(Vec::len))
+            .unwrap_or(0);
+        l.check_shape(tasks, species, traits)?;
+        let mut req = req.clone();
+        let cap = l.max_time_limit_ms;
+        req.time_limit_ms = Some(
+            req.time_limit_ms
+                .unwrap_or(wire::DEFAULT_TIME_LIMIT_MS)
+                .min(cap),
+        );
+        let model = self.model();
+        if model.is_none() && (req.y_star.is_none() || req.weights.is_none()) {
+            return Err(Error::NoModel(
+                "the allocator has no model yet (the learner has published none); give y_star and weights in the request or wait".into(),
+            ));
+        }
+        wire::allocate(&req, model.as_deref())
+    }
+
+    /// Serve one encoded request; the answer is encoded like the request. Returns the
+    /// answer and whether it is an error reply.
+    pub fn serve_bytes(&self, bytes: &[u8], enc: Encoding) -> (Vec<u8>, bool) {
+        let r = protocol::decode::<AllocateRequest>(
+            Kind::AllocateRequest,
+            bytes,
+            enc,
+            self.limits.max_payload_bytes,
+        )
+        .and_then(|req| self.serve(&req));
+        match r {
+            Ok(reply) => {
+                self.counters.served.fetch_add(1, Ordering::Relaxed);
+                (protocol::encode(Kind::AllocateReply, &reply, enc), false)
+            }
+            Err(e) => {
+                self.counters.errors.fetch_add(1, Ordering::Relaxed);
+                (
+                    protocol::encode(Kind::Error, &ErrorReply::from(&e), enc),
+                    true,
+                )
+            }
+        }
+    }
+}

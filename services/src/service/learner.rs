@@ -1,0 +1,255 @@
+//! The learner: validates demonstration batches, feeds the streaming accumulator and
+//! produces versioned weight updates.
+
+use super::Limits;
+use muster::error::{Error, Result};
+use muster::infer::{Accumulator, WeightParams};
+use muster::model::Model;
+use muster::protocol::{self, DemoAck, Encoding, Kind};
+use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// Learner settings (configs/learner.toml).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LearnerConfig {
+    /// Fleet name.
+    pub fleet: String,
+    /// Learner id carried in every model and in its liveliness token (default:
+    /// `learner-<host>-<pid>`).
+    pub id: Option<String>,
+    /// Publish at most one weight update per this many milliseconds (0: after every batch).
+    pub publish_interval_ms: u64,
+    /// Weight-function parameters.
+    pub params: WeightParams,
+    /// Forgetting half-life in demonstrations (off when absent).
+    pub half_life: Option<f64>,
+    /// Keep the state here, durably (accumulators, version, applied batch ids); the
+    /// learner resumes from it after a restart. In memory only when absent.
+    pub state_dir: Option<std::path::PathBuf>,
+    /// Also serve local processes over iceoryx2 shared memory (default true).
+    pub ipc: bool,
+    /// Busy-poll iceoryx2 instead of waiting on its events: lowest latency, one core
+    /// spinning (default false).
+    pub busy_poll: bool,
+    /// Input limits.
+    pub limits: Limits,
+}
+
+impl Default for LearnerConfig {
+    fn default() -> Self {
+        LearnerConfig {
+            fleet: "default".into(),
+            id: None,
+            publish_interval_ms: 0,
+            params: WeightParams::default(),
+            half_life: None,
+            state_dir: None,
+            ipc: true,
+            busy_poll: false,
+            limits: Limits::default(),
+        }
+    }
+}
+
+/// Counters of a learner, readable while it runs.
+#[derive(Debug, Default)]
+pub struct LearnerCounters {
+    /// Batches with at least one accepted demonstration.
+    pub batches: AtomicU64,
+    /// Demonstrations accepted.
+    pub accepted: AtomicU64,
+    /// Demonstrations rejected (invalid, wrong shape, over limits).
+    pub rejected: AtomicU64,
+    /// Messages that could not be read at all (garbage, wrong protocol, oversized).
+    pub bad_messages: AtomicU64,
+    /// Batches refused because the durable state could not be written (undone).
+    pub state_errors: AtomicU64,
+}
+
+/// The learner's state.
+#[derive(Debug)]
+pub struct Learner {
+    acc: Accumulator,
+    params: WeightParams,
+    version: u64,
+    id: String,
+    limits: Limits,
+    /// Last sequence number applied per producer (exactly-once submission).
+    applied: std::collections::BTreeMap<String, u64>,
+    store: Option<super::state::StateStore>,
+    /// Counters.
+    pub counters: LearnerCounters,
+}
+
+impl Learner {
+    /// A learner with no demonstrations yet.
+    pub fn new(cfg: &LearnerConfig) -> Result<Learner> {
+        cfg.params.validate()?;
+        let acc = match cfg.half_life {
+            Some(h) => Accumulator::with_half_life(h)?,
+            None => Accumulator::new(),
+        };
+        let store = match &cfg.state_dir {
+            Some(d) => Some(super::state::StateStore::open(d)?),
+            None => None,
+        };
+        let restored = match &store {
+            Some(s) => s.load()?,
+            None => None,
+        };
+        let (acc, version, applied) = match restored {
+            Some(st) => {
+                tracing::info!(
+                    version = st.version,
+                    demonstrations = st.acc.demonstrations(),
+                    "learner state restored"
+                );
+                (st.acc, st.version, st.applied)
+            }
+            None => (acc, 0, Default::default()),
+        };
+        Ok(Learner {
+            acc,
+            params: cfg.params,
+            applied,
+            store,
+            version,
+            id: super::instance_id("learner", cfg.id.as_deref()),
+            limits: cfg.limits.clone(),
+            counters: LearnerCounters::default(),
+        })
+    }
+
+    /// This learner's id (in its models and its liveliness token).
+    pub fn id(&self) -> &str {
+        &self.id
+    }
+
+    /// The current model version (0 before any demonstration).
+    pub fn version(&self) -> u64 {
+        self.version
+    }
+
+    /// Demonstrations accepted so far.
+    pub fn demonstrations(&self) -> u64 {
+        self.acc.demonstrations()
+    }
+
+    /// Ingest one encoded batch. Invalid demonstrations are rejected and counted, the rest
+    /// are kept; the version grows by one when anything was accepted. An unreadable batch
+    /// is an error (counted) and changes nothing.
+    pub fn ingest(&mut self, bytes: &[u8], enc: Encoding) -> Result<DemoAck> {
+        let batch = protocol::decode_batch(
+            bytes,
+            enc,
+            self.limits.max_payload_bytes,
+            self.limits.max_batch,
+        )
+        .inspect_err(|_| {
+            self.counters.bad_messages.fetch_add(1, Ordering::Relaxed);
+        })?;
+        // A retried batch (same producer, sequence number not above the last applied) is
+        // acknowledged again without being applied twice.
+        if let (Some(p), Some(seq)) = (&batch.producer, batch.seq) {
+            if self.applied.get(p).is_some_and(|&last| seq <= last) {
+                return Ok(DemoAck {
+                    accepted: 0,
+                    rejected: vec![],
+                    version: self.version,
+                    demonstrations: self.acc.demonstrations(),
+                    duplicate: true,
+                });
+            }
+        }
+        // With durable state, what to go back to if the state cannot be written: then
+        // the batch is not acknowledged, and its retry must be applied, not taken for a
+        // duplicate.
+        let before = self
+            .store
+            .as_ref()
+            .map(|_| (self.acc.clone(), self.version, self.applied.clone()));
+        let mut rejected: Vec<String> = batch.rejected.iter().map(|(_, e)| e.to_string()).collect();
+        let mut accepted = 0u64;
+        // Demonstrations that fit go into one flat batch (the accumulator's fast path);
+        // the first one fixes the shape when the learner has none yet.
+        let shape = self
+            .acc
+            .shape()
+            .or_else(|| batch.demos.first().map(|d| (d.tasks(), d.traits())));
+        let mut flat = shape.map(|(m, u)| muster::demo::Batch::new(m, u));
+        for (i, d) in batch.demos.iter().enumerate() {
+            let r = self
+                .limits
+                .check_shape(d.tasks(), d.species(), d.traits())
+                .and_then(|_| self.acc.check(d))
+                .and_then(|_| match flat.as_mut() {
+                    Some(b) if self.acc.half_life().is_none() => b.push(d),
+                    _ => self.acc.add(d),
+                });
+            match r {
+                Ok(()) => accepted += 1,
+                Err(e) => rejected.push(format!("valid item {i}: {e}")),
+            }
+        }
+        if let Some(b) = flat.filter(|b| !b.is_empty()) {
+            self.acc.add_flat(&b)?;
+        }
+        if accepted > 0 {
+            self.version += 1;
+        }
+        if let (Some(p), Some(seq)) = (batch.producer, batch.seq) {
+            self.applied.insert(p, seq);
+        }
+        // Durable before the acknowledgement leaves; if it cannot be made durable, the
+        // batch is undone and the producer gets the error.
+        if let Some(store) = &self.store {
+            let saved = store.save(&super::state::LearnerState {
+                acc: self.acc.clone(),
+                version: self.version,
+                applied: self.applied.clone(),
+            });
+            if let Err(e) = saved {
+                if let Some((acc, version, applied)) = before {
+                    (self.acc, self.version, self.applied) = (acc, version, applied);
+                }
+                self.counters.state_errors.fetch_add(1, Ordering::Relaxed);
+                tracing::error!(error = %e, "learner state not saved; batch undone");
+                return Err(e);
+            }
+        }
+        self.counters
+            .rejected
+            .fetch_add(rejected.len() as u64, Ordering::Relaxed);
+        if accepted > 0 {
+            self.counters.batches.fetch_add(1, Ordering::Relaxed);
+            self.counters
+                .accepted
+                .fetch_add(accepted, Ordering::Relaxed);
+        }
+        Ok(DemoAck {
+            accepted,
+            rejected,
+            version: self.version,
+            demonstrations: self.acc.demonstrations(),
+            duplicate: false,
+        })
+    }
+
+    /// The current model, once a demonstration has been accepted.
+    pub fn model(&self) -> Option<Model> {
+        let st = self.acc.statistics()?;
+        let mut m = Model::from_statistics(&st, self.params, self.version);
+        m.half_life = self.acc.half_life();
+        m.learner = Some(self.id.clone());
+        Some(m)
+    }
+
+    /// The current model, encoded; a `no_model` error before the first demonstration.
+    pub fn model_bytes(&self, enc: Encoding) -> Result<Vec<u8>> {
+        let m = self
+            .model()
+            .ok_or_else(|| Error::NoModel("the learner has no demonstrations yet".into()))?;
+        Ok(protocol::encode(Kind::Model, &m, enc))
+    }
+}

@@ -1,0 +1,505 @@
+//! Running the services on the bus: zenoh front ends (subscribers, queryables, publishers)
+//! around the transport-independent [`Learner`] and [`Allocator`].
+//!
+//! * Learner: subscribes to `muster/<fleet>/demos`, answers `muster/<fleet>/model` and
+//!   the acknowledged `muster/<fleet>/demos/submit`, publishes every new model version on
+//!   `muster/<fleet>/weights` (JSON on zenoh), at most once per `publish_interval_ms`.
+//! * Allocator: subscribes to `muster/<fleet>/weights`, asks `muster/<fleet>/model` at
+//!   start, and answers `muster/<fleet>/allocate` from a pool of worker threads.
+//!
+//! Replies use the request's encoding; errors are zenoh error replies carrying
+//! `{"error": {"kind", "message"}}` (or its bincode frame).
+
+use super::allocator::{Allocator, AllocatorConfig};
+use super::learner::{Learner, LearnerConfig};
+use super::Keys;
+use crate::transport::zenoh_link::{encoding_of, zenoh_encoding, zerr, ZenohArgs};
+use muster::error::{Error, Result};
+use muster::protocol::{self, Encoding, Kind};
+use muster::wire::ErrorReply;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use zenoh::query::Query;
+use zenoh::Wait;
+
+/// The encoding a query asks for: its payload's, else `?encoding=bincode|json`, else JSON.
+fn query_encoding(q: &Query) -> Encoding {
+    if let Some(p) = q.payload() {
+        return encoding_of(q.encoding(), &p.to_bytes());
+    }
+    match q.parameters().get("encoding") {
+        Some("bincode") => Encoding::Bincode,
+        _ => Encoding::Json,
+    }
+}
+
+fn reply_error(q: &Query, e: &Error, enc: Encoding) {
+    let body = protocol::encode(Kind::Error, &ErrorReply::from(e), enc);
+    if let Err(err) = q.reply_err(body).encoding(zenoh_encoding(enc)).wait() {
+        tracing::warn!(error = %err, "could not send an error reply");
+    }
+}
+
+fn reply_ok(q: &Query, body: Vec<u8>, enc: Encoding) {
+    reply_ok_from(q, body, enc, None)
+}
+
+/// A reply, with the id of the replica that served it as attachment when given
+/// (see docs/bus.md: allocator replies name their replica).
+fn reply_ok_from(q: &Query, body: Vec<u8>, enc: Encoding, served_by: Option<&str>) {
+    let reply = q
+        .reply(q.key_expr().clone(), body)
+        .encoding(zenoh_encoding(enc))
+        .attachment(served_by.map(|s| s.as_bytes().to_vec()));
+    if let Err(err) = reply.wait() {
+        tracing::warn!(error = %err, "could not send a reply");
+    }
+}
+
+/// Open the service's zenoh session, warning when the configuration turns zenoh's access
+/// control on while iceoryx2 is served too: shared memory is outside zenoh's access
+/// control, so any local process could publish demonstrations or ask allocations.
+fn open_session(z: &ZenohArgs, ipc: bool) -> Result<zenoh::Session> {
+    let config = z.config()?;
+    let guarded = config
+        .get_json("access_control/enabled")
+        .is_ok_and(|v| v.trim() == "true");
+    if guarded && ipc {
+        tracing::warn!(
+            "zenoh access control is on but iceoryx2 is served too, and shared memory is \
+             not covered by it: run with --no-ipc (ipc = false) to lock the service down"
+        );
+    }
+    zenoh::open(config).wait().map_err(|e| zerr("open", e))
+}
+
+/// Publishing state of the learner: rate limit and what is pending.
+struct Publishing {
+    interval: Duration,
+    last: Option<Instant>,
+    published_version: u64,
+}
+
+/// Run a learner until `stop` is set.
+pub fn run_learner(cfg: &LearnerConfig, z: &ZenohArgs, stop: &AtomicBool) -> Result<()> {
+    let keys = Keys::new(&cfg.fleet)?;
+    let session = open_session(z, cfg.ipc)?;
+    let learner = Arc::new(Mutex::new(Learner::new(cfg)?));
+    let publisher = session
+        .declare_publisher(keys.weights.clone())
+        .encoding(zenoh_encoding(Encoding::Json))
+        .wait()
+        .map_err(|e| zerr("publisher", e))?;
+    let publisher = Arc::new(publisher);
+    let publishing = Arc::new(Mutex::new(Publishing {
+        interval: Duration::from_millis(cfg.publish_interval_ms),
+        last: None,
+        published_version: 0,
+    }));
+    // Publish the current model if it is newer than the last published one and the
+    // rate limit allows (or `force`).
+    let publish = {
+        let (learner, publisher, publishing) =
+            (learner.clone(), publisher.clone(), publishing.clone());
+        move |force: bool| {
+            let mut p = publishing.lock().expect("publishing lock");
+            if !force && p.last.is_some_and(|t| t.elapsed() < p.interval) {
+                return;
+            }
+            let l = learner.lock().expect("learner lock");
+            if l.version() <= p.published_version {
+                return;
+            }
+            if let Some(m) = l.model() {
+                let body = protocol::encode(Kind::Model, &m, Encoding::Json);
+                drop(l);
+                match publisher.put(body).wait() {
+                    Ok(()) => {
+                        p.published_version = m.version;
+                        p.last = Some(Instant::now());
+                        tracing::debug!(version = m.version, "weights published");
+                    }
+                    Err(e) => tracing::warn!(error = %e, "could not publish weights"),
+                }
+            }
+        }
+    };
+    let publish = Arc::new(publish);
+
+    let _demos = {
+        let (learner, publish) = (learner.clone(), publish.clone());
+        session
+            .declare_subscriber(keys.demos.clone())
+            .callback(move |sample| {
+                let bytes = sample.payload().to_bytes();
+                let enc = encoding_of(Some(sample.encoding()), &bytes);
+                let r = learner.lock().expect("learner lock").ingest(&bytes, enc);
+                match r {
+                    Ok(ack) => {
+                        if !ack.rejected.is_empty() {
+                            tracing::warn!(rejected = ack.rejected.len(), first = %ack.rejected[0], "demonstrations rejected");
+                        }
+                        if ack.accepted > 0 {
+                            publish(false);
+                        }
+                    }
+                    Err(e) => tracing::warn!(error = %e, "demonstration batch refused"),
+                }
+            })
+            .wait()
+            .map_err(|e| zerr("subscriber", e))?
+    };
+    let _submit = {
+        let (learner, publish) = (learner.clone(), publish.clone());
+        session
+            .declare_queryable(format!("{}/submit", keys.demos))
+            .callback(move |q| {
+                let enc = query_encoding(&q);
+                let Some(payload) = q.payload() else {
+                    reply_error(
+                        &q,
+                        &Error::Invalid("submit needs a demonstration batch as payload".into()),
+                        enc,
+                    );
+                    return;
+                };
+                let bytes = payload.to_bytes();
+                let r = learner.lock().expect("learner lock").ingest(&bytes, enc);
+                match r {
+                    Ok(ack) => {
+                        if ack.accepted > 0 {
+                            publish(false);
+                        }
+                        reply_ok(&q, protocol::encode(Kind::DemoAck, &ack, enc), enc);
+                    }
+                    Err(e) => reply_error(&q, &e, enc),
+                }
+            })
+            .wait()
+            .map_err(|e| zerr("queryable", e))?
+    };
+    let _model = {
+        let learner = learner.clone();
+        session
+            .declare_queryable(keys.model.clone())
+            .callback(move |q| {
+                let enc = query_encoding(&q);
+                let r = learner.lock().expect("learner lock").model_bytes(enc);
+                match r {
+                    Ok(body) => reply_ok(&q, body, enc),
+                    Err(e) => reply_error(&q, &e, enc),
+                }
+            })
+            .wait()
+            .map_err(|e| zerr("queryable", e))?
+    };
+    let id = learner.lock().expect("learner lock").id().to_string();
+    let _alive = session
+        .liveliness()
+        .declare_token(keys.alive("learner", &id))
+        .wait()
+        .map_err(|e| zerr("liveliness token", e))?;
+    tracing::info!(fleet = %cfg.fleet, id = %id, "learner running");
+    std::thread::scope(|scope| -> Result<()> {
+        let ipc = if cfg.ipc {
+            let (learner, publish, keys) = (learner.clone(), publish.clone(), keys.clone());
+            let busy = cfg.busy_poll;
+            Some(scope.spawn(move || ipc_learner(&keys, &learner, &*publish, busy, stop)))
+        } else {
+            None
+        };
+        while !stop.load(Ordering::Relaxed) {
+            std::thread::sleep(Duration::from_millis(20));
+            publish(false); // flush what the rate limit held back
+            if ipc.as_ref().is_some_and(|h| h.is_finished()) {
+                break;
+            }
+        }
+        if let Some(h) = ipc {
+            stop_and_join(h, stop)?;
+        }
+        Ok(())
+    })?;
+    publish(true);
+    let l = learner.lock().expect("learner lock");
+    tracing::info!(
+        version = l.version(),
+        demonstrations = l.demonstrations(),
+        "learner stopped"
+    );
+    Ok(())
+}
+
+fn stop_and_join(
+    h: std::thread::ScopedJoinHandle<'_, Result<()>>,
+    stop: &AtomicBool,
+) -> Result<()> {
+    if h.is_finished() && !stop.load(Ordering::Relaxed) {
+        // The shared-memory side failed on its own: report it.
+        return h.join().expect("ipc thread panicked");
+    }
+    h.join().expect("ipc thread panicked")
+}
+
+/// The learner's iceoryx2 side: demonstration batches in, weight updates out (and the
+/// zenoh publication of updates that arrive this way).
+fn ipc_learner(
+    keys: &Keys,
+    learner: &Mutex<Learner>,
+    publish_zenoh: &(dyn Fn(bool) + Send + Sync),
+    busy_poll: bool,
+    stop: &AtomicBool,
+) -> Result<()> {
+    use crate::transport::ipc;
+    let node = ipc::node("muster-learner")?;
+    let demos = ipc::demos_service(&node, keys)?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| Error::Invalid(format!("iceoryx2 subscriber: {e:?}")))?;
+    let (wake, _) = ipc::event(&node, &keys.demos)?;
+    let weights = ipc::weights_service(&node, keys)?
+        .publisher_builder()
+        .initial_max_slice_len(ipc::FRAME_SLICE)
+        .allocation_strategy(iceoryx2::prelude::AllocationStrategy::PowerOfTwo)
+        .create()
+        .map_err(|e| Error::Invalid(format!("iceoryx2 publisher: {e:?}")))?;
+    let wake_allocator = ipc::notifier(&node, &ipc::allocator_event(keys))?;
+    let submit = ipc::submit_service(&node, keys)?
+        .server_builder()
+        .initial_max_slice_len(ipc::FRAME_SLICE)
+        .allocation_strategy(iceoryx2::prelude::AllocationStrategy::PowerOfTwo)
+        .create()
+        .map_err(|e| Error::Invalid(format!("iceoryx2 server: {e:?}")))?;
+    let mut published = 0u64;
+    let mut connections_checked = Instant::now();
+    while !stop.load(Ordering::Relaxed) {
+        wait(&wake, busy_poll);
+        let mut accepted = false;
+        loop {
+            let sample = match demos.receive() {
+                Ok(Some(s)) => s,
+                Ok(None) => break,
+                Err(e) => {
+                    tracing::warn!(error = ?e, "iceoryx2 receive failed");
+                    break;
+                }
+            };
+            match learner
+                .lock()
+                .expect("learner lock")
+                .ingest(sample.payload(), Encoding::Bincode)
+            {
+                Ok(ack) => accepted |= ack.accepted > 0,
+                Err(e) => tracing::warn!(error = %e, "demonstration batch refused"),
+            }
+        }
+        // Acknowledged batches: the answer leaves after the batch is applied (and durable).
+        while let Ok(Some(active)) = submit.receive() {
+            let r = learner
+                .lock()
+                .expect("learner lock")
+                .ingest(active.payload(), Encoding::Bincode);
+            let body = match r {
+                Ok(ack) => {
+                    accepted |= ack.accepted > 0;
+                    protocol::encode(Kind::DemoAck, &ack, Encoding::Bincode)
+                }
+                Err(e) => protocol::encode(Kind::Error, &ErrorReply::from(&e), Encoding::Bincode),
+            };
+            respond(&active, &body);
+        }
+        if accepted {
+            publish_zenoh(false);
+        }
+        let frame = {
+            let l = learner.lock().expect("learner lock");
+            if l.version() > published {
+                published = l.version();
+                l.model()
+                    .map(|m| protocol::encode(Kind::Model, &m, Encoding::Bincode))
+            } else {
+                None
+            }
+        };
+        if let Some(f) = frame {
+            ipc::send(&weights, &f)?;
+            let _ = wake_allocator.notify();
+        } else if connections_checked.elapsed() >= Duration::from_millis(20) {
+            // Hand the latest model (history 1) to allocators that connected since the
+            // last update, e.g. one restarted after a crash, without waiting for new
+            // demonstrations; at most every 20 ms, not on every spin of busy-polling.
+            use iceoryx2::port::update_connections::UpdateConnections;
+            if let Err(e) = weights.update_connections() {
+                tracing::debug!(error = ?e, "iceoryx2 connection update failed");
+            }
+            connections_checked = Instant::now();
+        }
+    }
+    Ok(())
+}
+
+/// The allocator's iceoryx2 side: weight updates in, allocation requests served.
+fn ipc_allocator(keys: &Keys, alloc: &Allocator, busy_poll: bool, stop: &AtomicBool) -> Result<()> {
+    use crate::transport::ipc;
+    let node = ipc::node("muster-allocator")?;
+    let weights = ipc::weights_service(&node, keys)?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| Error::Invalid(format!("iceoryx2 subscriber: {e:?}")))?;
+    let server = ipc::allocate_service(&node, keys)?
+        .server_builder()
+        .initial_max_slice_len(ipc::FRAME_SLICE)
+        .allocation_strategy(iceoryx2::prelude::AllocationStrategy::PowerOfTwo)
+        .create()
+        .map_err(|e| Error::Invalid(format!("iceoryx2 server: {e:?}")))?;
+    let (wake, _) = ipc::event(&node, &ipc::allocator_event(keys))?;
+    while !stop.load(Ordering::Relaxed) {
+        wait(&wake, busy_poll);
+        while let Ok(Some(s)) = weights.receive() {
+            if let Err(e) = alloc.apply_bytes(s.payload(), Encoding::Bincode) {
+                tracing::warn!(error = %e, "weight update refused");
+            }
+        }
+        while let Ok(Some(active)) = server.receive() {
+            let (body, _) = alloc.serve_bytes(active.payload(), Encoding::Bincode);
+            respond(&active, &body);
+        }
+    }
+    Ok(())
+}
+
+/// Answer an iceoryx2 request with `body`, written into a loaned response.
+fn respond(
+    active: &iceoryx2::active_request::ActiveRequest<
+        iceoryx2::prelude::ipc::Service,
+        [u8],
+        (),
+        [u8],
+        (),
+    >,
+    body: &[u8],
+) {
+    match active.loan_slice_uninit(body.len()) {
+        Ok(resp) => {
+            if let Err(e) = resp.write_from_slice(body).send() {
+                tracing::warn!(error = ?e, "iceoryx2 response failed");
+            }
+        }
+        Err(e) => tracing::warn!(error = ?e, "iceoryx2 loan failed"),
+    }
+}
+
+/// Wait for the next wake-up: on the event (up to 20 ms, so `stop` is seen), or by
+/// spinning in busy-poll mode.
+fn wait(
+    wake: &iceoryx2::port::listener::Listener<iceoryx2::prelude::ipc::Service>,
+    busy_poll: bool,
+) {
+    if busy_poll {
+        let _ = wake.try_wait(|_| {});
+        std::hint::spin_loop();
+    } else {
+        let _ = wake.timed_wait(|_| {}, Duration::from_millis(20));
+    }
+}
+
+/// Ask the fleet's learner for its latest model and apply it.
+pub fn fetch_model(session: &zenoh::Session, keys: &Keys, alloc: &Allocator, timeout: Duration) {
+    let replies = match session.get(keys.model.clone()).timeout(timeout).wait() {
+        Ok(r) => r,
+        Err(e) => {
+            tracing::warn!(error = %e, "could not ask for the model");
+            return;
+        }
+    };
+    while let Ok(reply) = replies.recv() {
+        if let Ok(sample) = reply.result() {
+            let bytes = sample.payload().to_bytes();
+            let enc = encoding_of(Some(sample.encoding()), &bytes);
+            if let Err(e) = alloc.apply_bytes(&bytes, enc) {
+                tracing::warn!(error = %e, "model reply refused");
+            }
+        }
+    }
+}
+
+/// Run an allocator until `stop` is set.
+pub fn run_allocator(cfg: &AllocatorConfig, z: &ZenohArgs, stop: &AtomicBool) -> Result<()> {
+    let keys = Keys::new(&cfg.fleet)?;
+    let session = open_session(z, cfg.ipc)?;
+    let alloc = Arc::new(Allocator::new(cfg)?);
+    let _weights = {
+        let alloc = alloc.clone();
+        session
+            .declare_subscriber(keys.weights.clone())
+            .callback(move |sample| {
+                let bytes = sample.payload().to_bytes();
+                let enc = encoding_of(Some(sample.encoding()), &bytes);
+                if let Err(e) = alloc.apply_bytes(&bytes, enc) {
+                    tracing::warn!(error = %e, "weight update refused");
+                }
+            })
+            .wait()
+            .map_err(|e| zerr("subscriber", e))?
+    };
+    let queryable = Arc::new(
+        session
+            .declare_queryable(keys.allocate.clone())
+            .wait()
+            .map_err(|e| zerr("queryable", e))?,
+    );
+    fetch_model(&session, &keys, &alloc, Duration::from_secs(2));
+    let id = super::instance_id("allocator", cfg.id.as_deref());
+    // Announced once the allocator can serve: health checks and clients look for it.
+    let _alive = session
+        .liveliness()
+        .declare_token(keys.alive("allocator", &id))
+        .wait()
+        .map_err(|e| zerr("liveliness token", e))?;
+    tracing::info!(fleet = %cfg.fleet, id = %id, version = ?alloc.version(), "allocator running");
+    std::thread::scope(|scope| -> Result<()> {
+        let ipc = if cfg.ipc {
+            let (alloc, keys) = (alloc.clone(), keys.clone());
+            let busy = cfg.busy_poll;
+            Some(scope.spawn(move || ipc_allocator(&keys, &alloc, busy, stop)))
+        } else {
+            None
+        };
+        for _ in 0..cfg.workers.max(1) {
+            let (alloc, queryable, id) = (alloc.clone(), queryable.clone(), id.as_str());
+            scope.spawn(move || {
+                while !stop.load(Ordering::Relaxed) {
+                    let q = match queryable.recv_timeout(Duration::from_millis(50)) {
+                        Ok(Some(q)) => q,
+                        Ok(None) => continue,
+                        Err(_) => break,
+                    };
+                    let enc = query_encoding(&q);
+                    let Some(payload) = q.payload() else {
+                        reply_error(
+                            &q,
+                            &Error::Invalid("allocate needs a request as payload".into()),
+                            enc,
+                        );
+                        continue;
+                    };
+                    let (body, is_err) = alloc.serve_bytes(&payload.to_bytes(), enc);
+                    if is_err {
+                        if let Err(e) = q.reply_err(body).encoding(zenoh_encoding(enc)).wait() {
+                            tracing::warn!(error = %e, "could not send an error reply");
+                        }
+                    } else {
+                        reply_ok_from(&q, body, enc, Some(id));
+                    }
+                }
+            });
+        }
+        if let Some(h) = ipc {
+            stop_and_join(h, stop)?;
+        }
+        Ok(())
+    })?;
+    tracing::info!("allocator stopped");
+    Ok(())
+}

@@ -1,0 +1,95 @@
+//! The learner's durable state: accumulators, version and the last sequence number
+//! applied per producer, written atomically (temporary file, fsync, rename, fsync of the
+//! directory) so a crash at any point leaves either the old or the new state on disk.
+
+use muster::error::{Error, Result};
+use muster::infer::Accumulator;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::fs::{File, OpenOptions};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// File name of the state inside the state directory.
+pub const STATE_FILE: &str = "learner.state";
+const MAGIC: &[u8; 8] = b"MSTRLRN1";
+
+/// Everything a learner needs to resume exactly where it stopped.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LearnerState {
+    /// The statistics.
+    pub acc: Accumulator,
+    /// The model version.
+    pub version: u64,
+    /// Per producer, the last batch sequence number applied.
+    pub applied: BTreeMap<String, u64>,
+}
+
+/// Where the state lives.
+#[derive(Debug, Clone)]
+pub struct StateStore {
+    dir: PathBuf,
+}
+
+impl StateStore {
+    /// A store in `dir` (created if needed).
+    pub fn open(dir: &Path) -> Result<StateStore> {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| Error::io(format!("creating state directory {}", dir.display()), e))?;
+        Ok(StateStore {
+            dir: dir.to_path_buf(),
+        })
+    }
+
+    /// The state file's path.
+    pub fn path(&self) -> PathBuf {
+        self.dir.join(STATE_FILE)
+    }
+
+    /// Load the state, if one was saved.
+    pub fn load(&self) -> Result<Option<LearnerState>> {
+        let path = self.path();
+        let bytes = match std::fs::read(&path) {
+            Ok(b) => b,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(Error::io(format!("reading {}", path.display()), e)),
+        };
+        if bytes.len() < MAGIC.len() || &bytes[..MAGIC.len()] != MAGIC {
+            return Err(Error::Invalid(format!(
+                "{} is not a muster learner state file",
+                path.display()
+            )));
+        }
+        let (state, _): (LearnerState, usize) = bincode::serde::decode_from_slice(
+            &bytes[MAGIC.len()..],
+            bincode::config::standard().with_limit::<{ 1 << 30 }>(),
+        )
+        .map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
+        Ok(Some(state))
+    }
+
+    /// Save the state durably and atomically.
+    pub fn save(&self, state: &LearnerState) -> Result<()> {
+        let path = self.path();
+        let tmp = self.dir.join(format!("{STATE_FILE}.tmp"));
+        let io = |what: &str, e| Error::io(format!("{what} {}", tmp.display()), e);
+        let mut bytes = MAGIC.to_vec();
+        bincode::serde::encode_into_std_write(state, &mut bytes, bincode::config::standard())
+            .map_err(|e| Error::Invalid(format!("encoding the learner state: {e}")))?;
+        let mut f = OpenOptions::new()
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .open(&tmp)
+            .map_err(|e| io("creating", e))?;
+        f.write_all(&bytes).map_err(|e| io("writing", e))?;
+        f.sync_all().map_err(|e| io("syncing", e))?;
+        drop(f);
+        std::fs::rename(&tmp, &path)
+            .map_err(|e| Error::io(format!("renaming to {}", path.display()), e))?;
+        File::open(&self.dir)
+            .and_then(|d| d.sync_all())
+            .map_err(|e| Error::io(format!("syncing {}", self.dir.display()), e))?;
+        Ok(())
+    }
+}

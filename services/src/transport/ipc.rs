@@ -1,0 +1,377 @@
+//! iceoryx2 shared-memory transport for processes on one host.
+//!
+//! Services (names as the zenoh keys of the fleet):
+//!
+//! * `muster/<fleet>/demos` — publish-subscribe of `[u8]` bincode frames (demonstration
+//!   batches), plus an event service of the same name that producers notify to wake the
+//!   learner. Best effort: a subscriber buffer of 32 batches, oldest dropped on overflow.
+//! * `muster/<fleet>/weights` — publish-subscribe of model frames with a history of 1,
+//!   so an allocator that starts late gets the latest model at once.
+//! * `muster/<fleet>/demos/submit` — request-response of `[u8]` frames: a batch in, the
+//!   learner's acknowledgement (or error) out once the batch is applied and durable; the
+//!   acknowledged, exactly-once path (batches with producer id and sequence number).
+//! * `muster/<fleet>/allocate` — request-response of `[u8]` frames.
+//! * `muster/<fleet>/allocator` — an event the allocator waits on; the learner notifies it
+//!   after a weight update and clients after sending a request.
+//!
+//! Payloads are written straight into loaned shared-memory samples. Every process cleans
+//! up the stale resources of dead nodes (e.g. after a SIGKILL) when it creates its node.
+
+use crate::service::Keys;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+use iceoryx2::service::port_factory::request_response::PortFactory as RrFactory;
+use muster::error::{Error, Result};
+use std::time::{Duration, Instant};
+
+/// Initial sample size of demonstration batches (grows on demand; a 1,000-demonstration
+/// batch of the paper's size takes about 60 KB).
+pub const DEMOS_SLICE: usize = 128 << 10;
+/// Initial sample size of weight updates, requests and replies.
+pub const FRAME_SLICE: usize = 64 << 10;
+
+/// A `[u8]` → `[u8]` request-response service (allocations, acknowledged submission).
+pub type AllocateFactory = RrFactory<ipc::Service, [u8], (), [u8], ()>;
+
+/// The client port of a `[u8]` → `[u8]` request-response service.
+type RrClient = iceoryx2::port::client::Client<ipc::Service, [u8], (), [u8], ()>;
+
+/// The iceoryx2 node type used throughout.
+pub type IpcNode = Node<ipc::Service>;
+
+fn ierr(what: &str, e: impl std::fmt::Debug) -> Error {
+    Error::Invalid(format!("iceoryx2 {what}: {e:?}"))
+}
+
+fn service_name(name: &str) -> Result<ServiceName> {
+    name.try_into()
+        .map_err(|e| ierr(&format!("service name {name:?}"), e))
+}
+
+/// Create a node, after removing the stale resources of dead nodes. iceoryx2's own log
+/// level is `Error` unless `IOX2_LOG_LEVEL` says otherwise.
+pub fn node(name: &str) -> Result<IpcNode> {
+    set_log_level_from_env_or(LogLevel::Error);
+    let node = NodeBuilder::new()
+        .name(&name.try_into().map_err(|e| ierr("node name", e))?)
+        .create::<ipc::Service>()
+        .map_err(|e| ierr("node", e))?;
+    let st = node.try_cleanup_dead_nodes();
+    if st.cleanups > 0 || st.failed_cleanups > 0 {
+        tracing::info!(
+            cleaned = st.cleanups,
+            failed = st.failed_cleanups,
+            "removed resources of dead iceoryx2 nodes"
+        );
+    }
+    Ok(node)
+}
+
+/// The `[u8]` publish-subscribe service of demonstration batches.
+pub fn demos_service(node: &IpcNode, keys: &Keys) -> Result<PubSubFactory<ipc::Service, [u8], ()>> {
+    node.service_builder(&service_name(&keys.demos)?)
+        .publish_subscribe::<[u8]>()
+        .subscriber_max_buffer_size(32)
+        .history_size(0)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| ierr("demos service", e))
+}
+
+/// The `[u8]` publish-subscribe service of weight updates (history 1).
+pub fn weights_service(
+    node: &IpcNode,
+    keys: &Keys,
+) -> Result<PubSubFactory<ipc::Service, [u8], ()>> {
+    node.service_builder(&service_name(&keys.weights)?)
+        .publish_subscribe::<[u8]>()
+        .subscriber_max_buffer_size(4)
+        .history_size(1)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| ierr("weights service", e))
+}
+
+/// The `[u8]` request-response service of allocations.
+pub fn allocate_service(node: &IpcNode, keys: &Keys) -> Result<AllocateFactory> {
+    node.service_builder(&service_name(&keys.allocate)?)
+        .request_response::<[u8], [u8]>()
+        .max_active_requests_per_client(4)
+        .max_response_buffer_size(4)
+        .open_or_create()
+        .map_err(|e| ierr("allocate service", e))
+}
+
+/// The `[u8]` request-response service of acknowledged demonstration batches.
+pub fn submit_service(node: &IpcNode, keys: &Keys) -> Result<AllocateFactory> {
+    node.service_builder(&service_name(&format!("{}/submit", keys.demos))?)
+        .request_response::<[u8], [u8]>()
+        .max_active_requests_per_client(4)
+        .max_response_buffer_size(4)
+        .open_or_create()
+        .map_err(|e| ierr("submit service", e))
+}
+
+/// An event service's listener and notifier.
+pub fn event(
+    node: &IpcNode,
+    name: &str,
+) -> Result<(Listener<ipc::Service>, Notifier<ipc::Service>)> {
+    let ev = node
+        .service_builder(&service_name(name)?)
+        .event()
+        .open_or_create()
+        .map_err(|e| ierr("event service", e))?;
+    let l = ev
+        .listener_builder()
+        .create()
+        .map_err(|e| ierr("listener", e))?;
+    let n = ev
+        .notifier_builder()
+        .create()
+        .map_err(|e| ierr("notifier", e))?;
+    Ok((l, n))
+}
+
+/// A notifier only.
+pub fn notifier(node: &IpcNode, name: &str) -> Result<Notifier<ipc::Service>> {
+    let ev = node
+        .service_builder(&service_name(name)?)
+        .event()
+        .open_or_create()
+        .map_err(|e| ierr("event service", e))?;
+    ev.notifier_builder()
+        .create()
+        .map_err(|e| ierr("notifier", e))
+}
+
+/// The name of the allocator's wake-up event.
+pub fn allocator_event(keys: &Keys) -> String {
+    format!("{}/allocator", keys.demos.trim_end_matches("/demos"))
+}
+
+/// Publish one frame on a `[u8]` publisher (copied once, into the loaned sample).
+pub fn send(
+    publisher: &iceoryx2::port::publisher::Publisher<ipc::Service, [u8], ()>,
+    bytes: &[u8],
+) -> Result<()> {
+    let sample = publisher
+        .loan_slice_uninit(bytes.len())
+        .map_err(|e| ierr("loan", e))?;
+    sample
+        .write_from_slice(bytes)
+        .send()
+        .map_err(|e| ierr("send", e))?;
+    Ok(())
+}
+
+/// Send one request, wake the server, and wait for its answer (spinning briefly, then
+/// sleeping 50 µs between checks).
+fn round_trip(
+    client: &RrClient,
+    wake: &Notifier<ipc::Service>,
+    frame: &[u8],
+    timeout: Duration,
+    who: &str,
+) -> Result<Vec<u8>> {
+    let req = client
+        .loan_slice_uninit(frame.len())
+        .map_err(|e| ierr("loan", e))?;
+    let pending = req
+        .write_from_slice(frame)
+        .send()
+        .map_err(|e| ierr("send", e))?;
+    wake.notify().map_err(|e| ierr("notify", e))?;
+    let start = Instant::now();
+    let mut spins = 0u32;
+    loop {
+        if let Some(r) = pending.receive().map_err(|e| ierr("receive", e))? {
+            return Ok(r.payload().to_vec());
+        }
+        if start.elapsed() > timeout {
+            return Err(Error::Timeout(format!(
+                "no {who} answered over iceoryx2 within {timeout:?}"
+            )));
+        }
+        spins += 1;
+        if spins < 2000 {
+            std::hint::spin_loop();
+        } else {
+            std::thread::sleep(Duration::from_micros(50));
+        }
+    }
+}
+
+/// A local client: publishes demonstrations and requests allocations over shared memory.
+pub struct IpcClient {
+    node: IpcNode,
+    demos: iceoryx2::port::publisher::Publisher<ipc::Service, [u8], ()>,
+    wake_learner: Notifier<ipc::Service>,
+    alloc_service: AllocateFactory,
+    alloc: RrClient,
+    wake_allocator: Notifier<ipc::Service>,
+    submit_service: AllocateFactory,
+    submit: RrClient,
+    weights: iceoryx2::port::subscriber::Subscriber<ipc::Service, [u8], ()>,
+}
+
+impl IpcClient {
+    /// Open the fleet's services (creating them if no service has yet).
+    pub fn connect(fleet: &str) -> Result<IpcClient> {
+        let keys = Keys::new(fleet)?;
+        let node = node("muster-client")?;
+        let demos = demos_service(&node, &keys)?
+            .publisher_builder()
+            .initial_max_slice_len(DEMOS_SLICE)
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .create()
+            .map_err(|e| ierr("publisher", e))?;
+        let wake_learner = notifier(&node, &keys.demos)?;
+        let alloc_service = allocate_service(&node, &keys)?;
+        let alloc = alloc_service
+            .client_builder()
+            .initial_max_slice_len(FRAME_SLICE)
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .create()
+            .map_err(|e| ierr("client", e))?;
+        let wake_allocator = notifier(&node, &allocator_event(&keys))?;
+        let submit_service = submit_service(&node, &keys)?;
+        let submit = submit_service
+            .client_builder()
+            .initial_max_slice_len(DEMOS_SLICE)
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .create()
+            .map_err(|e| ierr("client", e))?;
+        let weights = weights_service(&node, &keys)?
+            .subscriber_builder()
+            .create()
+            .map_err(|e| ierr("subscriber", e))?;
+        Ok(IpcClient {
+            node,
+            demos,
+            wake_learner,
+            alloc_service,
+            alloc,
+            wake_allocator,
+            submit_service,
+            submit,
+            weights,
+        })
+    }
+
+    /// Publish an encoded demonstration batch (a bincode frame) and wake the learner.
+    pub fn publish_frame(&self, frame: &[u8]) -> Result<()> {
+        send(&self.demos, frame)?;
+        self.wake_learner.notify().map_err(|e| ierr("notify", e))?;
+        Ok(())
+    }
+
+    /// Whether an allocator serves the fleet.
+    pub fn has_allocator(&self) -> bool {
+        self.alloc_service.dynamic_config().number_of_servers() > 0
+    }
+
+    /// Whether a learner serves the fleet's acknowledged submission.
+    pub fn has_learner(&self) -> bool {
+        self.submit_service.dynamic_config().number_of_servers() > 0
+    }
+
+    /// Send an encoded request (bincode frame) and wait for the encoded answer.
+    pub fn request_frame(&self, frame: &[u8], timeout: Duration) -> Result<Vec<u8>> {
+        round_trip(
+            &self.alloc,
+            &self.wake_allocator,
+            frame,
+            timeout,
+            "allocator",
+        )
+    }
+
+    /// Submit an encoded demonstration batch (bincode frame) and wait for the learner's
+    /// encoded acknowledgement or error.
+    pub fn submit_frame(&self, frame: &[u8], timeout: Duration) -> Result<Vec<u8>> {
+        round_trip(&self.submit, &self.wake_learner, frame, timeout, "learner")
+    }
+
+    /// The newest weight-update frame received since the last call, if any.
+    pub fn latest_weights_frame(&self) -> Result<Option<Vec<u8>>> {
+        let mut last = None;
+        while let Some(s) = self.weights.receive().map_err(|e| ierr("receive", e))? {
+            last = Some(s.payload().to_vec());
+        }
+        Ok(last)
+    }
+
+    /// The node (for waiting or inspection).
+    pub fn node(&self) -> &IpcNode {
+        &self.node
+    }
+}
+
+impl IpcClient {
+    /// Publish demonstrations (best effort) and wake the learner.
+    pub fn publish_demos(&self, demos: &[muster::Demonstration]) -> Result<()> {
+        let frame = muster::protocol::encode(
+            muster::protocol::Kind::Demos,
+            &muster::protocol::DemoBatch::new(demos, None, None),
+            muster::protocol::Encoding::Bincode,
+        );
+        self.publish_frame(&frame)
+    }
+
+    /// Submit demonstrations on the acknowledged path and wait for the learner's
+    /// acknowledgement (the batch is applied, and durable with a state directory, when
+    /// this returns). With `producer` and `seq`, a retried batch is applied once.
+    pub fn submit_demos(
+        &self,
+        demos: &[muster::Demonstration],
+        producer: Option<&str>,
+        seq: Option<u64>,
+        timeout: Duration,
+    ) -> Result<muster::protocol::DemoAck> {
+        use muster::protocol::{encode, DemoBatch, Encoding, Kind};
+        let batch = DemoBatch::new(demos, producer, seq);
+        let answer = self.submit_frame(&encode(Kind::Demos, &batch, Encoding::Bincode), timeout)?;
+        decode_answer(Kind::DemoAck, &answer)
+    }
+
+    /// Request an allocation; an error reply becomes an error of the same kind.
+    pub fn allocate(
+        &self,
+        req: &muster::wire::AllocateRequest,
+        timeout: Duration,
+    ) -> Result<muster::wire::AllocateReply> {
+        use muster::protocol::{encode, Encoding, Kind};
+        let frame = encode(Kind::AllocateRequest, req, Encoding::Bincode);
+        let answer = self.request_frame(&frame, timeout)?;
+        decode_answer(Kind::AllocateReply, &answer)
+    }
+
+    /// The newest model received since the last call, if any.
+    pub fn latest_model(&self) -> Result<Option<muster::Model>> {
+        use muster::protocol::{decode, Encoding, Kind};
+        match self.latest_weights_frame()? {
+            Some(f) => Ok(Some(decode(Kind::Model, &f, Encoding::Bincode, 64 << 20)?)),
+            None => Ok(None),
+        }
+    }
+}
+
+/// A service's answer: the expected message, or its error reply as an error of the same
+/// kind.
+fn decode_answer<T: serde::de::DeserializeOwned>(
+    kind: muster::protocol::Kind,
+    answer: &[u8],
+) -> Result<T> {
+    use muster::protocol::{decode, Encoding, Kind};
+    match decode(kind, answer, Encoding::Bincode, 64 << 20) {
+        Ok(r) => Ok(r),
+        Err(_) => {
+            let e: muster::wire::ErrorReply =
+                decode(Kind::Error, answer, Encoding::Bincode, 64 << 20)?;
+            Err(crate::client::remote_error(e))
+        }
+    }
+}

@@ -1,0 +1,106 @@
+//! zenoh sessions and payload helpers.
+//!
+//! Command-line options follow zenoh's own examples: `-c/--config FILE` (a zenoh JSON5
+//! configuration), `-e/--connect ENDPOINT`, `-l/--listen ENDPOINT`, `-m/--mode`,
+//! `--no-multicast-scouting`; flags override the file.
+
+use muster::error::{Error, Result};
+use muster::protocol::Encoding;
+use std::path::PathBuf;
+use zenoh::bytes::Encoding as ZEncoding;
+use zenoh::Wait;
+
+/// How to open a zenoh session.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct ZenohArgs {
+    /// A zenoh configuration file (JSON5).
+    #[arg(short = 'c', long = "config", env = "MUSTER_ZENOH_CONFIG")]
+    pub config: Option<PathBuf>,
+    /// Endpoints to connect to, e.g. `tcp/192.0.2.1:7447` (repeatable).
+    #[arg(short = 'e', long = "connect")]
+    pub connect: Vec<String>,
+    /// Endpoints to listen on, e.g. `tcp/127.0.0.1:7448` (repeatable).
+    #[arg(short = 'l', long = "listen")]
+    pub listen: Vec<String>,
+    /// Session mode: peer (default), client or router.
+    #[arg(short = 'm', long = "mode")]
+    pub mode: Option<String>,
+    /// Disable multicast scouting (discovery of peers on the LAN).
+    #[arg(long)]
+    pub no_multicast_scouting: bool,
+    /// Listen on no endpoint, whatever the configuration file says (for short-lived
+    /// clients such as health checks that share a service's configuration).
+    #[arg(skip)]
+    pub no_listen: bool,
+}
+
+/// A zenoh failure as a typed error, naming what was being done.
+pub(crate) fn zerr(what: &str, e: impl std::fmt::Display) -> Error {
+    Error::Invalid(format!("zenoh {what}: {e}"))
+}
+
+impl ZenohArgs {
+    /// Loopback-only peer settings for tests and `muster up`: listen on `listen`, connect
+    /// to `connect`, no multicast scouting.
+    pub fn loopback(listen: Vec<String>, connect: Vec<String>) -> ZenohArgs {
+        ZenohArgs {
+            config: None,
+            connect,
+            listen,
+            mode: Some("peer".into()),
+            no_multicast_scouting: true,
+            no_listen: false,
+        }
+    }
+
+    /// The zenoh configuration these options describe.
+    pub fn config(&self) -> Result<zenoh::Config> {
+        let mut c = match &self.config {
+            Some(p) => zenoh::Config::from_file(p)
+                .map_err(|e| zerr(&format!("config {}", p.display()), e))?,
+            None => zenoh::Config::default(),
+        };
+        let json = |v: &[String]| serde_json::to_string(v).expect("strings serialize");
+        if let Some(m) = &self.mode {
+            c.insert_json5("mode", &format!("{m:?}"))
+                .map_err(|e| zerr("mode", e))?;
+        }
+        if !self.connect.is_empty() {
+            c.insert_json5("connect/endpoints", &json(&self.connect))
+                .map_err(|e| zerr("connect", e))?;
+        }
+        if self.no_listen {
+            c.insert_json5("listen/endpoints", "[]")
+                .map_err(|e| zerr("listen", e))?;
+        } else if !self.listen.is_empty() {
+            c.insert_json5("listen/endpoints", &json(&self.listen))
+                .map_err(|e| zerr("listen", e))?;
+        }
+        if self.no_multicast_scouting {
+            c.insert_json5("scouting/multicast/enabled", "false")
+                .map_err(|e| zerr("scouting", e))?;
+        }
+        Ok(c)
+    }
+
+    /// Open a session.
+    pub fn open(&self) -> Result<zenoh::Session> {
+        zenoh::open(self.config()?)
+            .wait()
+            .map_err(|e| zerr("open", e))
+    }
+}
+
+/// The muster encoding of a zenoh payload: from its zenoh encoding when known, else sniffed.
+pub fn encoding_of(enc: Option<&ZEncoding>, bytes: &[u8]) -> Encoding {
+    enc.and_then(|e| Encoding::from_mime(&e.to_string()))
+        .unwrap_or_else(|| Encoding::sniff(bytes))
+}
+
+/// The zenoh encoding to put on a payload of `enc`.
+pub fn zenoh_encoding(enc: Encoding) -> ZEncoding {
+    match enc {
+        Encoding::Json => ZEncoding::APPLICATION_JSON,
+        Encoding::Bincode => ZEncoding::from(muster::protocol::BINCODE_MIME),
+    }
+}

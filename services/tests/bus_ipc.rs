@@ -1,0 +1,223 @@
+//! Learner and allocator as separate processes over real iceoryx2 shared memory:
+//! demonstrations in, weight versions out, allocations served with the right version;
+//! garbage frames are dropped; a SIGKILLed service's stale resources are cleaned up by
+//! the next start.
+
+use muster::wire::AllocateRequest;
+use muster_paper::sim::{Expert, Scenario};
+use muster_services::transport::ipc::IpcClient;
+use std::time::{Duration, Instant};
+
+mod common;
+use common::Service;
+
+fn request(expert: &Expert) -> AllocateRequest {
+    let mut rng = <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(5);
+    AllocateRequest::for_team(
+        &expert.setup.draw_team(&mut rng),
+        expert.setup.available.clone(),
+    )
+}
+
+/// A bincode answer frame decoded as `kind`.
+fn decoded<T: serde::de::DeserializeOwned>(kind: muster::protocol::Kind, answer: &[u8]) -> T {
+    muster::protocol::decode(kind, answer, muster::protocol::Encoding::Bincode, 1 << 20).unwrap()
+}
+
+/// Publish batches until the learner's weight updates show `total` demonstrations.
+fn feed(c: &IpcClient, demos: &[muster::Demonstration], total: u64) -> muster::Model {
+    let t0 = Instant::now();
+    let mut sent = false;
+    let mut last = None;
+    loop {
+        if !sent {
+            for chunk in demos.chunks(50) {
+                c.publish_demos(chunk).unwrap();
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            sent = true;
+        }
+        if let Some(m) = c.latest_model().unwrap() {
+            if m.demonstrations >= total {
+                return m;
+            }
+            last = Some(m.demonstrations);
+        }
+        if t0.elapsed() > Duration::from_secs(3)
+            && last.is_none_or(|n| n < total)
+            && t0.elapsed() < Duration::from_secs(4)
+        {
+            // The very first samples may be published before the learner's subscriber
+            // is connected (best effort): publish again once.
+            sent = false;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "learner never reached {total} (last {last:?})"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn learner_and_allocator_over_shared_memory() {
+    let fleet = format!("ipc-{}", std::process::id());
+    let learner = Service::start("learner", &fleet, &["-l", &common::endpoint()]);
+    let _allocator = Service::start("allocator", &fleet, &["-l", &common::endpoint()]);
+    let c = IpcClient::connect(&fleet).unwrap();
+    let t0 = Instant::now();
+    while !c.has_allocator() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "allocator did not come up"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(300)); // let the learner's subscriber connect
+    let expert = Expert::paper(&Scenario::Unique).unwrap();
+    let demos: Vec<_> = expert
+        .demonstrations(200, 4)
+        .collect::<Result<_, _>>()
+        .unwrap();
+    let m = feed(&c, &demos, 200);
+    assert!(m.version >= 1);
+    // Garbage frames are dropped; the learner keeps its state.
+    c.publish_frame(b"garbage").unwrap();
+    c.publish_frame(b"MSTR\x02\x00\x01\xff").unwrap();
+    let req = request(&expert);
+    let t0 = Instant::now();
+    let reply = loop {
+        match c.allocate(&req, Duration::from_secs(5)) {
+            Ok(r) if r.model_version >= Some(m.version) => break r,
+            other => {
+                assert!(t0.elapsed() < Duration::from_secs(20), "{other:?}");
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        }
+    };
+    assert!(reply.optimal);
+    // Malformed request frames get an error reply over shared memory too.
+    let answer = c
+        .request_frame(b"not a frame", Duration::from_secs(5))
+        .unwrap();
+    let e: muster::wire::ErrorReply = decoded(muster::protocol::Kind::Error, &answer);
+    assert_eq!(e.error.kind, "parse_error");
+
+    // SIGKILL the learner: its resources stay behind until the next start cleans them.
+    learner.sigkill();
+    let _learner2 = Service::start("learner", &fleet, &["-l", &common::endpoint()]);
+    let more: Vec<_> = expert
+        .demonstrations(30, 5)
+        .collect::<Result<_, _>>()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(500));
+    let m2 = feed(&c, &more, 30);
+    assert!(m2.demonstrations >= 30);
+    assert_ne!(
+        m2.learner, m.learner,
+        "the update must come from the restarted learner"
+    );
+}
+
+/// Dead iceoryx2 nodes named `name` (left behind by a SIGKILL).
+fn dead_nodes(name: &str) -> usize {
+    use iceoryx2::node::NodeView;
+    use iceoryx2::prelude::*;
+    let mut n = 0;
+    Node::<ipc::Service>::list(iceoryx2::config::Config::global_config(), |state| {
+        if let NodeState::Dead(view) = state {
+            if view
+                .details()
+                .as_ref()
+                .is_some_and(|d| d.name().as_str() == name)
+            {
+                n += 1;
+            }
+        }
+        CallbackProgression::Continue
+    })
+    .unwrap();
+    n
+}
+
+#[test]
+fn acknowledged_submission_and_allocator_restart_over_shared_memory() {
+    let fleet = format!("ipcack-{}", std::process::id());
+    let state = tempfile::tempdir().unwrap();
+    let _learner = Service::start(
+        "learner",
+        &fleet,
+        &[
+            "-l",
+            &common::endpoint(),
+            "--state-dir",
+            state.path().to_str().unwrap(),
+        ],
+    );
+    let allocator = Service::start("allocator", &fleet, &["-l", &common::endpoint()]);
+    let c = IpcClient::connect(&fleet).unwrap();
+    let t0 = Instant::now();
+    while !(c.has_learner() && c.has_allocator()) {
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "services did not come up"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let expert = Expert::paper(&Scenario::Unique).unwrap();
+    let demos: Vec<_> = expert
+        .demonstrations(40, 6)
+        .collect::<Result<_, _>>()
+        .unwrap();
+    // Acknowledged once applied; a retry of the same (producer, seq) is not applied twice.
+    let t = Duration::from_secs(10);
+    let ack = c.submit_demos(&demos[..20], Some("p"), Some(1), t).unwrap();
+    assert_eq!(
+        (ack.accepted, ack.demonstrations, ack.duplicate),
+        (20, 20, false)
+    );
+    let dup = c.submit_demos(&demos[..20], Some("p"), Some(1), t).unwrap();
+    assert!(dup.duplicate && dup.accepted == 0 && dup.demonstrations == 20);
+    // A bad demonstration is rejected in the acknowledgement, the rest kept.
+    let mut bad = muster::protocol::DemoBatch::new(&demos[20..], Some("p"), Some(2));
+    bad.demos[0].q[0][0] = -1.0;
+    let frame = muster::protocol::encode(
+        muster::protocol::Kind::Demos,
+        &bad,
+        muster::protocol::Encoding::Bincode,
+    );
+    let answer = c.submit_frame(&frame, t).unwrap();
+    let ack: muster::protocol::DemoAck = decoded(muster::protocol::Kind::DemoAck, &answer);
+    assert_eq!(
+        (ack.accepted, ack.rejected.len(), ack.demonstrations),
+        (19, 1, 39)
+    );
+    // Garbage gets an error answer, and changes nothing.
+    let answer = c.submit_frame(b"\x00garbage", t).unwrap();
+    let e: muster::wire::ErrorReply = decoded(muster::protocol::Kind::Error, &answer);
+    assert_eq!(e.error.kind, "parse_error");
+    let version = ack.version;
+
+    // SIGKILL the allocator: its node stays behind, dead, until the next start cleans it
+    // up; the restarted allocator serves the latest model at once (weights history).
+    allocator.sigkill();
+    assert!(dead_nodes("muster-allocator") >= 1, "a dead node is left");
+    let _allocator2 = Service::start("allocator", &fleet, &["-l", &common::endpoint()]);
+    let req = request(&expert);
+    let t0 = Instant::now();
+    let reply = loop {
+        match c.allocate(&req, Duration::from_secs(2)) {
+            Ok(r) => break r,
+            Err(e) => {
+                assert!(t0.elapsed() < Duration::from_secs(30), "{e}");
+                std::thread::sleep(Duration::from_millis(50));
+            }
+        }
+    };
+    assert_eq!(reply.model_version, Some(version));
+    assert_eq!(
+        dead_nodes("muster-allocator"),
+        0,
+        "stale resources cleaned up"
+    );
+}

@@ -1,0 +1,479 @@
+//! The compose deployment (docker-compose.yml) under node loss and partitions: a zenoh
+//! router, a learner with durable state, two allocator replicas and a feeder, each in its
+//! own container; this test is a remote client that reaches them through the router.
+//!
+//! It needs a Docker engine, docker-compose and the image (scripts/build-images.sh), so
+//! it is ignored by `cargo test`; `.ci/run` runs it where a Docker engine is present:
+//!
+//! ```text
+//! scripts/build-images.sh && cargo test --test compose -- --ignored --nocapture
+//! ```
+//!
+//! It prints the figures it measures (failover time, requests lost, convergence after a
+//! partition, the learner's restart) as `figure:` lines.
+
+use muster::wire::AllocateRequest;
+use muster_paper::sim::Setup;
+use muster_services::client::Client;
+use muster_services::transport::zenoh_link::ZenohArgs;
+use rand::SeedableRng;
+use std::process::Command;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+const FLEET: &str = "composetest";
+const COMPOSE_FILE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../docker-compose.yml");
+
+/// Run a command: its trimmed stdout, or what it printed when it failed.
+fn output(cmd: &mut Command) -> Result<String, String> {
+    let what = format!("{cmd:?}");
+    let out = cmd.output().map_err(|e| format!("{what}: {e}"))?;
+    if out.status.success() {
+        Ok(String::from_utf8_lossy(&out.stdout).trim().to_string())
+    } else {
+        Err(format!(
+            "{what}: {}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        ))
+    }
+}
+
+fn run(program: &str, args: &[&str]) -> Result<String, String> {
+    output(Command::new(program).args(args))
+}
+
+fn docker(args: &[&str]) -> String {
+    run("docker", args).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// One compose project, torn down (containers, network, volume) when dropped.
+struct Stack {
+    project: String,
+}
+
+impl Stack {
+    fn compose(&self, args: &[&str]) -> Result<String, String> {
+        output(
+            Command::new("docker-compose")
+                .args(["-f", COMPOSE_FILE, "-p", &self.project])
+                .args(args)
+                // The router's port on any free host port of loopback; a brisk feeder.
+                .env("MUSTER_ROUTER_PUBLISH", "127.0.0.1:")
+                .env("MUSTER_FLEET", FLEET)
+                .env("MUSTER_FEED_RATE", "100")
+                .env("MUSTER_LOG", "info"),
+        )
+    }
+
+    fn up() -> Stack {
+        let stack = Stack {
+            project: format!("mustertest{}", std::process::id()),
+        };
+        stack
+            .compose(&["up", "-d"])
+            .unwrap_or_else(|e| panic!("compose up: {e}"));
+        stack
+    }
+
+    fn container(&self, service: &str) -> String {
+        let id = self
+            .compose(&["ps", "-q", service])
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert!(!id.is_empty(), "no container for {service}");
+        id
+    }
+
+    fn health(&self, service: &str) -> String {
+        docker(&[
+            "inspect",
+            "-f",
+            "{{if .State.Health}}{{.State.Health.Status}}{{else}}{{.State.Status}}{{end}}",
+            &self.container(service),
+        ])
+    }
+
+    fn wait_healthy(&self, services: &[&str], timeout: Duration) {
+        let start = Instant::now();
+        for s in services {
+            loop {
+                let h = self.health(s);
+                if h == "healthy" {
+                    break;
+                }
+                if start.elapsed() > timeout {
+                    let logs = self.compose(&["logs", "--tail=30", s]).unwrap_or_default();
+                    panic!("{s} is {h} after {timeout:?}:\n{logs}");
+                }
+                std::thread::sleep(Duration::from_millis(250));
+            }
+        }
+    }
+
+    fn router_endpoint(&self) -> String {
+        let p = self
+            .compose(&["port", "router", "7447"])
+            .unwrap_or_else(|e| panic!("{e}"));
+        format!("tcp/{p}")
+    }
+
+    fn network(&self) -> String {
+        format!("{}_bus", self.project)
+    }
+
+    /// Kill the service's process with SIGKILL, as a crash would.
+    fn kill(&self, service: &str) {
+        docker(&["kill", "-s", "KILL", &self.container(service)]);
+    }
+
+    /// Start the service's container again (Docker's restart policy may already have).
+    fn start(&self, service: &str) {
+        let id = self.container(service);
+        eventually(
+            "the container running again",
+            Duration::from_secs(30),
+            || {
+                let _ = run("docker", &["start", &id]);
+                (docker(&["inspect", "-f", "{{.State.Running}}", &id]) == "true").then_some(())
+            },
+        );
+    }
+}
+
+impl Drop for Stack {
+    fn drop(&mut self) {
+        if std::env::var_os("MUSTER_COMPOSE_KEEP").is_some() {
+            eprintln!("leaving project {} running", self.project);
+            return;
+        }
+        if let Err(e) = self.compose(&["down", "-v", "--remove-orphans", "-t", "5"]) {
+            eprintln!("compose down: {e}");
+        }
+    }
+}
+
+fn client(endpoint: &str) -> Client {
+    let z = ZenohArgs {
+        connect: vec![endpoint.to_string()],
+        mode: Some("client".into()),
+        no_multicast_scouting: true,
+        ..Default::default()
+    };
+    Client::connect(&z, FLEET).expect("a client session through the router")
+}
+
+fn request(seed: u64) -> AllocateRequest {
+    let setup = Setup::paper();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let q = setup.draw_team(&mut rng);
+    AllocateRequest::for_team(&q, setup.available.clone())
+}
+
+/// Poll `f` every 100 ms until it returns `Some`, or panic after `timeout`.
+fn eventually<T>(what: &str, timeout: Duration, mut f: impl FnMut() -> Option<T>) -> T {
+    let start = Instant::now();
+    loop {
+        if let Some(v) = f() {
+            return v;
+        }
+        assert!(start.elapsed() < timeout, "{what}: not within {timeout:?}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// The model version every allocator replica serves, by replica id.
+fn versions(c: &Client, req: &AllocateRequest) -> Vec<(String, Option<u64>)> {
+    let mut v: Vec<_> = c
+        .allocate_each(req, Duration::from_secs(3))
+        .unwrap_or_default()
+        .into_iter()
+        .filter_map(|s| Some((s.by?, s.reply.ok()?.model_version)))
+        .collect();
+    v.sort();
+    v
+}
+
+/// One request's outcome in the background load.
+struct Outcome {
+    sent: Instant,
+    by: Option<String>,
+    ok: bool,
+}
+
+/// Requests sent back to back from a thread until `stop`; `last_by` is the replica
+/// that answered the latest one.
+fn load(
+    endpoint: String,
+    stop: Arc<AtomicBool>,
+    last_by: Arc<Mutex<Option<String>>>,
+) -> std::thread::JoinHandle<Vec<Outcome>> {
+    std::thread::spawn(move || {
+        let c = client(&endpoint);
+        let req = request(99);
+        let mut out = Vec::new();
+        while !stop.load(Ordering::Relaxed) {
+            let sent = Instant::now();
+            let (r, by) = c.allocate_served(&req, Duration::from_secs(2));
+            if r.is_ok() {
+                last_by.lock().unwrap().clone_from(&by);
+            }
+            out.push(Outcome {
+                sent,
+                by,
+                ok: r.is_ok(),
+            });
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        out
+    })
+}
+
+#[test]
+#[ignore = "needs Docker and the muster:local image (scripts/build-images.sh); run by .ci/run"]
+fn compose_stack_survives_node_loss_and_partitions() {
+    let stack = Stack::up();
+    stack.wait_healthy(
+        &["router", "learner", "allocator-a", "allocator-b"],
+        Duration::from_secs(120),
+    );
+    let endpoint = stack.router_endpoint();
+    let c = client(&endpoint);
+    let req = request(1);
+
+    // Allocation requests through the router, answered with the feeder's model.
+    let reply = eventually(
+        "a reply with a learned model",
+        Duration::from_secs(60),
+        || {
+            c.allocate(&req, Duration::from_secs(3))
+                .ok()
+                .filter(|r| r.model_version.is_some_and(|v| v > 0))
+        },
+    );
+    let setup = Setup::paper();
+    assert_eq!(reply.x.len(), setup.tasks, "M rows");
+    for (s, &avail) in setup.available.iter().enumerate() {
+        let used: u32 = reply.x.iter().map(|row| row[s]).sum();
+        assert!(used <= avail, "species {s}: {used} agents of {avail}");
+    }
+    let alive = c.alive("allocator", Duration::from_secs(2)).unwrap();
+    assert_eq!(alive, ["allocator-a", "allocator-b"]);
+    let both = eventually("both replicas on a model", Duration::from_secs(30), || {
+        let v = versions(&c, &req);
+        (v.len() == 2 && v.iter().all(|(_, v)| v.is_some())).then_some(v)
+    });
+    println!("replicas serving: {both:?}");
+
+    // The Python client (eclipse-zenoh only, JSON) as a remote client of the router.
+    let python = std::env::var("PYTHON").unwrap_or_else(|_| "python3".into());
+    let has_zenoh = Command::new(&python)
+        .args(["-c", "import zenoh"])
+        .status()
+        .is_ok_and(|s| s.success());
+    if has_zenoh {
+        let out = Command::new(&python)
+            .arg(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../examples/python/client.py"
+            ))
+            .args(["--mode", "client", "--connect", &endpoint, "--fleet", FLEET])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "python client through the router: {}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        println!("python client through the router: ok");
+    } else {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must install eclipse-zenoh (see .ci/run)"
+        );
+        eprintln!("skipping the Python client: eclipse-zenoh is not installed");
+    }
+
+    // Failover: kill the replica that is answering; the other takes over.
+    let stop = Arc::new(AtomicBool::new(false));
+    let last_by = Arc::new(Mutex::new(None));
+    let worker = load(endpoint.clone(), stop.clone(), last_by.clone());
+    std::thread::sleep(Duration::from_secs(2));
+    let victim = last_by
+        .lock()
+        .unwrap()
+        .clone()
+        .expect("replies name their replica");
+    let survivor = if victim == "allocator-a" {
+        "allocator-b"
+    } else {
+        "allocator-a"
+    };
+    let killed_at = Instant::now();
+    stack.kill(&victim);
+    std::thread::sleep(Duration::from_secs(4));
+    stop.store(true, Ordering::Relaxed);
+    let outcomes = worker.join().unwrap();
+    let after: Vec<&Outcome> = outcomes.iter().filter(|o| o.sent >= killed_at).collect();
+    let before_kill = outcomes.len() - after.len();
+    let by_victim = outcomes
+        .iter()
+        .filter(|o| o.sent < killed_at && o.by.as_deref() == Some(victim.as_str()))
+        .count();
+    println!("before the kill: {by_victim} of {before_kill} requests answered by {victim}");
+    assert!(by_victim > 0, "the killed replica was serving this client");
+    let lost = outcomes.iter().filter(|o| !o.ok).count();
+    let first_survivor = after
+        .iter()
+        .find(|o| o.ok && o.by.as_deref() == Some(survivor))
+        .expect("the surviving replica answers");
+    let failover = first_survivor.sent.duration_since(killed_at);
+    let after_ok = after.iter().filter(|o| o.ok).count();
+    println!(
+        "figure: failover {victim} killed -> {survivor} answering: {} ms; requests {} total, {} failed (in flight at the kill), {} answered after the kill",
+        failover.as_millis(),
+        outcomes.len(),
+        lost,
+        after_ok
+    );
+    // Only requests in flight when the replica died may fail (one per client here,
+    // generously two), and none after the survivor took over.
+    assert!(lost <= 2, "{lost} requests failed");
+    assert!(after
+        .iter()
+        .filter(|o| o.sent >= first_survivor.sent)
+        .all(|o| o.ok));
+    stack.start(&victim);
+    stack.wait_healthy(&[&victim], Duration::from_secs(60));
+
+    // Partition: cut the learner off; the allocators keep serving its last version.
+    let network = stack.network();
+    let learner = stack.container("learner");
+    docker(&["network", "disconnect", &network, &learner]);
+    std::thread::sleep(Duration::from_secs(1));
+    let during = eventually(
+        "both replicas answer in the partition",
+        Duration::from_secs(20),
+        || {
+            let v = versions(&c, &req);
+            (v.len() == 2).then_some(v)
+        },
+    );
+    let v_partition = during.iter().filter_map(|(_, v)| *v).max().unwrap();
+    let partition_started = Instant::now();
+    while partition_started.elapsed() < Duration::from_secs(12) {
+        // Long enough for zenoh's lease (10 s) to expire on both sides.
+        let v = versions(&c, &req);
+        assert_eq!(
+            v.len(),
+            2,
+            "a replica stopped answering in the partition: {v:?}"
+        );
+        assert!(v.iter().all(|(_, v)| *v <= Some(v_partition)), "{v:?}");
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    let still = versions(&c, &req);
+    println!("in the partition (12 s): replicas serve {still:?}, version {v_partition}");
+    let reconnected_at = Instant::now();
+    docker(&["network", "connect", &network, &learner]);
+    let converged = eventually(
+        "every replica on a newer version after the partition",
+        Duration::from_secs(120),
+        || {
+            let v = versions(&c, &req);
+            (v.len() == 2 && v.iter().all(|(_, v)| *v > Some(v_partition))).then_some(v)
+        },
+    );
+    println!(
+        "figure: convergence after the partition healed: {} ms (all replicas past version {v_partition}: {converged:?})",
+        reconnected_at.elapsed().as_millis()
+    );
+
+    // Kill and restart the learner while this test submits: nothing acknowledged is lost.
+    stack
+        .compose(&["stop", "-t", "10", "feeder"])
+        .unwrap_or_else(|e| panic!("{e}"));
+    let before = eventually("the learner's model", Duration::from_secs(30), || {
+        c.model(Duration::from_secs(3)).ok()
+    });
+    let producer = format!("compose-test-{}", std::process::id());
+    let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+    let expert = muster_paper::sim::Expert::paper(&"unique".parse().unwrap()).unwrap();
+    // A second thread SIGKILLs the learner twice, at moments unrelated to the batches
+    // (one second apart), and has it started again; this thread keeps submitting, each
+    // batch retried until acknowledged.
+    let killer = {
+        let project = stack.project.clone();
+        std::thread::spawn(move || {
+            let stack = Stack { project };
+            let mut kills = Vec::new();
+            for pause in [700u64, 1300] {
+                std::thread::sleep(Duration::from_millis(pause));
+                stack.kill("learner");
+                kills.push(Instant::now());
+                stack.start("learner");
+            }
+            std::mem::forget(stack); // not ours to tear down
+            kills
+        })
+    };
+    let (mut acked, mut retries) = (0u64, 0u64);
+    let mut acks: Vec<Instant> = Vec::new();
+    let started = Instant::now();
+    let mut seq = 0u64;
+    while seq < 30 || !killer.is_finished() {
+        seq += 1;
+        let demos: Vec<_> = (0..10)
+            .map(|_| expert.demonstrate(&mut rng).unwrap())
+            .collect();
+        loop {
+            match c.submit_demos(&demos, Some(&producer), Some(seq), Duration::from_secs(3)) {
+                Ok(ack) => {
+                    acked += if ack.duplicate { 10 } else { ack.accepted };
+                    acks.push(Instant::now());
+                    break;
+                }
+                Err(_) => {
+                    retries += 1;
+                    assert!(
+                        started.elapsed() < Duration::from_secs(120),
+                        "the learner did not come back"
+                    );
+                    std::thread::sleep(Duration::from_millis(50));
+                }
+            }
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let kills = killer.join().unwrap();
+    // From each kill to the next acknowledgement: the learner's restart as a producer sees it.
+    let restart_times: Vec<Duration> = kills
+        .iter()
+        .filter_map(|k| acks.iter().find(|a| *a > k).map(|a| a.duration_since(*k)))
+        .collect();
+    let after = c.model(Duration::from_secs(3)).unwrap();
+    println!(
+        "figure: learner SIGKILLed twice while {seq} batches were submitted; acknowledging again {:?} ms after each kill; {acked} demonstrations acknowledged, N {} -> {} ({} retries)",
+        restart_times.iter().map(|d| d.as_millis()).collect::<Vec<_>>(),
+        before.demonstrations,
+        after.demonstrations,
+        retries
+    );
+    assert_eq!(acked, 10 * seq);
+    assert_eq!(restart_times.len(), 2, "acknowledgements after both kills");
+    assert_eq!(after.demonstrations, before.demonstrations + acked);
+    assert!(after.version > before.version);
+
+    // Tear down and check that nothing of the project is left.
+    let project = stack.project.clone();
+    drop(stack);
+    let label = format!("label=com.docker.compose.project={project}");
+    let left = [
+        docker(&["ps", "-aq", "--filter", &label]),
+        docker(&["network", "ls", "-q", "--filter", &label]),
+        docker(&["volume", "ls", "-q", "--filter", &label]),
+    ];
+    assert!(left.iter().all(|s| s.is_empty()), "left behind: {left:?}");
+    println!("figure: torn down, nothing of {project} left");
+}

@@ -1,5 +1,0 @@
-//! Transports: zenoh (across hosts, any client) and iceoryx2 (zero-copy shared memory on
-//! one host). Both carry the same encoded messages ([`crate::protocol`]).
-
-pub mod ipc;
-pub mod zenoh_link;
