@@ -1,0 +1,210 @@
+//! Golden wire tests: a committed sample of every bus message in JSON and in bincode
+//! (`tests/golden/<message>.json`, `.bin`), decoded and re-encoded byte for byte, and
+//! compared with the value built here. A change of a message's fields, their order or their
+//! encoding changes the bytes, and fails here until the samples are deliberately
+//! regenerated (`MUSTER_BLESS=1 cargo test -p muster --test golden`) together with a bump
+//! of `PROTOCOL_VERSION` where bincode peers would misread each other.
+//!
+//! Older JSON documents that must still be read are kept as samples too
+//! (`tests/golden/v1/`): a protocol-1 allocation request and a `muster.model/1` model.
+
+use muster::allocate::Objective;
+use muster::demo::DemonstrationDoc;
+use muster::infer::{Formula, Method, WeightParams};
+use muster::protocol::{self, DemoAck, DemoBatch, Encoding, Kind};
+use muster::wire::{AllocateReply, AllocateRequest, ErrorBody, ErrorReply};
+use muster::Model;
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+use std::fmt::Debug;
+use std::path::PathBuf;
+
+fn dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden")
+}
+
+fn demo_batch() -> DemoBatch {
+    DemoBatch {
+        protocol: Some(protocol::PROTOCOL_VERSION),
+        producer: Some("producer-1".into()),
+        seq: Some(42),
+        demos: vec![
+            DemonstrationDoc {
+                q: vec![vec![10.5, 5.25, 20.0], vec![5.0, 20.125, 10.0]],
+                x: vec![vec![4, 2], vec![1, 5], vec![2, 1]],
+                available: Some(vec![15, 15]),
+            },
+            DemonstrationDoc {
+                q: vec![vec![1.0, 2.0, 3.0]],
+                x: vec![vec![1], vec![0], vec![2]],
+                available: None,
+            },
+        ],
+    }
+}
+
+fn demo_ack() -> DemoAck {
+    DemoAck {
+        accepted: 1,
+        rejected: vec!["item 1: q[0][0] is negative (-1)".into()],
+        version: 7,
+        demonstrations: 1001,
+        duplicate: false,
+    }
+}
+
+fn request() -> AllocateRequest {
+    AllocateRequest {
+        protocol: Some(protocol::PROTOCOL_VERSION),
+        q: vec![vec![10.5, 5.25, 20.0], vec![5.0, 20.125, 10.0]],
+        available: vec![15, 15],
+        assign_all: true,
+        task_size: Some(vec![[1, 10], [0, 30], [2, 2]]),
+        top_k: Some(2),
+        method: Some(Method::NoInherentDiversity),
+        exact: Some(false),
+        time_limit_ms: Some(250),
+        y_star: Some(vec![vec![100.0, 50.0, 75.5]; 3]),
+        weights: Some(vec![vec![0.5, 0.25, 0.25]; 3]),
+        formula: Some(Formula::Paper),
+        objective: Some(Objective::TaskNorms),
+    }
+}
+
+fn reply() -> AllocateReply {
+    AllocateReply {
+        x: vec![vec![4, 2], vec![1, 5], vec![2, 1]],
+        objective: 12.5,
+        lower_bound: 12.25,
+        optimal: false,
+        model_version: Some(9),
+        traits_used: vec![0, 2],
+        solve_micros: 1234,
+    }
+}
+
+fn model() -> Model {
+    Model {
+        format: muster::model::MODEL_FORMAT.into(),
+        tasks: 2,
+        traits: 2,
+        demonstrations: 1000,
+        y_star: vec![vec![131.25, 70.5], vec![120.0, 99.75]],
+        weights: vec![vec![0.625, 0.375], vec![0.5, 0.5]],
+        cv_obs: vec![vec![Some(0.125), None], vec![Some(0.25), Some(0.5)]],
+        cv_div: vec![Some(0.5), None],
+        params: WeightParams::scaled(),
+        version: 12,
+        half_life: Some(5000.0),
+        task_names: Some(vec!["search".into(), "carry".into()]),
+        trait_names: Some(vec!["speed".into(), "payload".into()]),
+        learner: Some("learner-1".into()),
+    }
+}
+
+fn error_reply() -> ErrorReply {
+    ErrorReply {
+        error: ErrorBody {
+            kind: "infeasible".into(),
+            message: "the tasks need at least 3 agents but only 2 are available".into(),
+        },
+    }
+}
+
+/// Decode the committed samples, compare with `value`, and re-encode byte for byte.
+fn check<T: Serialize + DeserializeOwned + PartialEq + Debug>(name: &str, kind: Kind, value: T) {
+    let bless = std::env::var_os("MUSTER_BLESS").is_some();
+    for (enc, ext) in [(Encoding::Json, "json"), (Encoding::Bincode, "bin")] {
+        let path = dir().join(format!("{name}.{ext}"));
+        let bytes = protocol::encode(kind, &value, enc);
+        if bless {
+            std::fs::create_dir_all(dir()).unwrap();
+            std::fs::write(&path, &bytes).unwrap();
+        }
+        let golden = std::fs::read(&path)
+            .unwrap_or_else(|e| panic!("{}: {e} (regenerate with MUSTER_BLESS=1)", path.display()));
+        let decoded: T = protocol::decode(kind, &golden, enc, 1 << 20)
+            .unwrap_or_else(|e| panic!("{}: does not decode: {e}", path.display()));
+        assert_eq!(
+            decoded,
+            value,
+            "{}: decodes to another value",
+            path.display()
+        );
+        assert_eq!(
+            protocol::encode(kind, &decoded, enc),
+            golden,
+            "{}: re-encodes to other bytes (the layout changed)",
+            path.display()
+        );
+    }
+}
+
+#[test]
+fn demo_batch_is_golden() {
+    check("demo_batch", Kind::Demos, demo_batch());
+}
+
+#[test]
+fn demo_ack_is_golden() {
+    check("demo_ack", Kind::DemoAck, demo_ack());
+}
+
+#[test]
+fn allocate_request_is_golden() {
+    check("allocate_request", Kind::AllocateRequest, request());
+}
+
+#[test]
+fn allocate_reply_is_golden() {
+    check("allocate_reply", Kind::AllocateReply, reply());
+}
+
+#[test]
+fn model_is_golden() {
+    check("model", Kind::Model, model());
+}
+
+#[test]
+fn error_reply_is_golden() {
+    check("error_reply", Kind::Error, error_reply());
+}
+
+/// The bincode header carries this build's protocol version: a sample of another version
+/// is refused with both versions named, never misread.
+#[test]
+fn bincode_header_names_the_version() {
+    let golden = std::fs::read(dir().join("allocate_request.bin")).unwrap();
+    assert_eq!(&golden[..4], b"MSTR");
+    assert_eq!(
+        u16::from_le_bytes([golden[4], golden[5]]),
+        protocol::PROTOCOL_VERSION
+    );
+    assert_eq!(golden[6], Kind::AllocateRequest as u8);
+    let mut other = golden.clone();
+    other[4] = other[4].wrapping_add(1);
+    let e = protocol::decode::<AllocateRequest>(
+        Kind::AllocateRequest,
+        &other,
+        Encoding::Bincode,
+        1 << 20,
+    )
+    .unwrap_err();
+    assert_eq!(e.kind(), "protocol_mismatch", "{e}");
+}
+
+/// Protocol-1 JSON documents still decode: an allocation request without `formula` and
+/// `objective`, and a `muster.model/1` model (paper formula, no normalisation).
+#[test]
+fn protocol_1_json_still_reads() {
+    let text = std::fs::read(dir().join("v1/allocate_request.json")).unwrap();
+    let r: AllocateRequest =
+        protocol::decode(Kind::AllocateRequest, &text, Encoding::Json, 1 << 20).unwrap();
+    assert_eq!(r.protocol, Some(1));
+    assert_eq!((r.formula, r.objective), (None, None));
+    muster::protocol::check_protocol(r.protocol).unwrap();
+    let text = std::fs::read_to_string(dir().join("v1/model.json")).unwrap();
+    let m = Model::from_json(&text).unwrap();
+    assert_eq!(m.format, muster::model::MODEL_FORMAT_V1);
+    assert_eq!(m.params, WeightParams::paper());
+}
