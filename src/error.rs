@@ -26,6 +26,86 @@ impl fmt::Display for Location {
     }
 }
 
+/// The stable, machine-readable kind of an [`Error`]: what wire error replies carry in
+/// `{"error": {"kind", ...}}`, and what a client maps a remote error back from. One table
+/// ([`ErrorKind::ALL`], [`ErrorKind::as_str`]) serves both directions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ErrorKind {
+    /// `invalid_input`: input that parses but breaks a rule.
+    InvalidInput,
+    /// `parse_error`: input that does not parse.
+    ParseError,
+    /// `dimension_mismatch`: dimensions that do not agree.
+    DimensionMismatch,
+    /// `infeasible`: constraints that cannot all hold.
+    Infeasible,
+    /// `no_model`: a model is needed and none is loaded.
+    NoModel,
+    /// `solver_error`: a numerical solver failed.
+    SolverError,
+    /// `timeout`: nobody answered in time.
+    Timeout,
+    /// `protocol_mismatch`: a peer speaks another protocol version.
+    ProtocolMismatch,
+    /// `limit_exceeded`: a configured limit was exceeded.
+    LimitExceeded,
+    /// `io_error`: a file or device operation failed.
+    IoError,
+    /// `transport_error`: zenoh or iceoryx2 failed (session, publisher, service, ...).
+    TransportError,
+    /// `internal_error`: the service is in a state it cannot serve from (e.g. a lock
+    /// poisoned by an earlier panic).
+    InternalError,
+}
+
+impl ErrorKind {
+    /// Every kind, in declaration order.
+    pub const ALL: [ErrorKind; 12] = [
+        ErrorKind::InvalidInput,
+        ErrorKind::ParseError,
+        ErrorKind::DimensionMismatch,
+        ErrorKind::Infeasible,
+        ErrorKind::NoModel,
+        ErrorKind::SolverError,
+        ErrorKind::Timeout,
+        ErrorKind::ProtocolMismatch,
+        ErrorKind::LimitExceeded,
+        ErrorKind::IoError,
+        ErrorKind::TransportError,
+        ErrorKind::InternalError,
+    ];
+
+    /// The wire string (`invalid_input`, ...).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ErrorKind::InvalidInput => "invalid_input",
+            ErrorKind::ParseError => "parse_error",
+            ErrorKind::DimensionMismatch => "dimension_mismatch",
+            ErrorKind::Infeasible => "infeasible",
+            ErrorKind::NoModel => "no_model",
+            ErrorKind::SolverError => "solver_error",
+            ErrorKind::Timeout => "timeout",
+            ErrorKind::ProtocolMismatch => "protocol_mismatch",
+            ErrorKind::LimitExceeded => "limit_exceeded",
+            ErrorKind::IoError => "io_error",
+            ErrorKind::TransportError => "transport_error",
+            ErrorKind::InternalError => "internal_error",
+        }
+    }
+
+    /// The kind of a wire string; `None` for a string no kind has (a newer peer's).
+    pub fn from_wire(s: &str) -> Option<ErrorKind> {
+        ErrorKind::ALL.into_iter().find(|k| k.as_str() == s)
+    }
+}
+
+impl fmt::Display for ErrorKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 /// Errors returned by the library.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
@@ -44,9 +124,15 @@ pub enum Error {
     /// A request that needs a model while none is loaded.
     #[error("no model: {0}")]
     NoModel(String),
-    /// A numerical solver failed; the message says which and why.
-    #[error("solver: {0}")]
-    Solver(String),
+    /// A numerical solver failed; `status` is clarabel's status when it got that far
+    /// (`MaxTime`, `NumericalError`, ...), the message says which solve and why.
+    #[error("solver: {message}")]
+    Solver {
+        /// The solver's status, when it reported one.
+        status: Option<clarabel::solver::SolverStatus>,
+        /// What failed.
+        message: String,
+    },
     /// Nobody answered in time.
     #[error("timeout: {0}")]
     Timeout(String),
@@ -56,6 +142,12 @@ pub enum Error {
     /// A configured limit was exceeded.
     #[error("limit exceeded: {0}")]
     Limit(String),
+    /// A transport (zenoh, iceoryx2) failed.
+    #[error("transport: {0}")]
+    Transport(String),
+    /// A state the service cannot serve from, e.g. a lock poisoned by an earlier panic.
+    #[error("internal: {0}")]
+    Internal(String),
     /// An I/O error, with what was being done.
     #[error("{context}: {source}")]
     Io {
@@ -77,20 +169,64 @@ pub enum Error {
 }
 
 impl Error {
-    /// Stable machine-readable kind, as used in wire error replies.
-    pub fn kind(&self) -> &'static str {
+    /// The error's kind.
+    pub fn error_kind(&self) -> ErrorKind {
         match self {
-            Error::Invalid(_) => "invalid_input",
-            Error::Parse(_) => "parse_error",
-            Error::Dimension(_) => "dimension_mismatch",
-            Error::Infeasible(_) => "infeasible",
-            Error::NoModel(_) => "no_model",
-            Error::Solver(_) => "solver_error",
-            Error::Limit(_) => "limit_exceeded",
-            Error::Protocol(_) => "protocol_mismatch",
-            Error::Timeout(_) => "timeout",
-            Error::Io { .. } => "io_error",
-            Error::At { source, .. } => source.kind(),
+            Error::Invalid(_) => ErrorKind::InvalidInput,
+            Error::Parse(_) => ErrorKind::ParseError,
+            Error::Dimension(_) => ErrorKind::DimensionMismatch,
+            Error::Infeasible(_) => ErrorKind::Infeasible,
+            Error::NoModel(_) => ErrorKind::NoModel,
+            Error::Solver { .. } => ErrorKind::SolverError,
+            Error::Limit(_) => ErrorKind::LimitExceeded,
+            Error::Protocol(_) => ErrorKind::ProtocolMismatch,
+            Error::Timeout(_) => ErrorKind::Timeout,
+            Error::Io { .. } => ErrorKind::IoError,
+            Error::Transport(_) => ErrorKind::TransportError,
+            Error::Internal(_) => ErrorKind::InternalError,
+            Error::At { source, .. } => source.error_kind(),
+        }
+    }
+
+    /// Stable machine-readable kind, as used in wire error replies
+    /// (`self.error_kind().as_str()`).
+    pub fn kind(&self) -> &'static str {
+        self.error_kind().as_str()
+    }
+
+    /// An error of `kind` with `message`, e.g. from a peer's error reply. An `io_error`
+    /// becomes [`Error::Io`] with the message as context; a solver error has no status.
+    pub fn from_kind(kind: ErrorKind, message: String) -> Error {
+        match kind {
+            ErrorKind::InvalidInput => Error::Invalid(message),
+            ErrorKind::ParseError => Error::Parse(message),
+            ErrorKind::DimensionMismatch => Error::Dimension(message),
+            ErrorKind::Infeasible => Error::Infeasible(message),
+            ErrorKind::NoModel => Error::NoModel(message),
+            ErrorKind::SolverError => Error::Solver {
+                status: None,
+                message,
+            },
+            ErrorKind::Timeout => Error::Timeout(message),
+            ErrorKind::ProtocolMismatch => Error::Protocol(message),
+            ErrorKind::LimitExceeded => Error::Limit(message),
+            ErrorKind::IoError => Error::Io {
+                context: message,
+                source: std::io::Error::other("reported by the peer"),
+            },
+            ErrorKind::TransportError => Error::Transport(message),
+            ErrorKind::InternalError => Error::Internal(message),
+        }
+    }
+
+    /// A solver failure with clarabel's status.
+    pub fn solver(
+        status: Option<clarabel::solver::SolverStatus>,
+        message: impl Into<String>,
+    ) -> Error {
+        Error::Solver {
+            status,
+            message: message.into(),
         }
     }
 
@@ -108,5 +244,49 @@ impl Error {
             context: context.into(),
             source,
         }
+    }
+}
+
+/// Lock a mutex; a lock poisoned by a panic in an earlier holder is an
+/// [`Error::Internal`] naming `what`, not a second panic.
+pub fn lock<'a, T>(m: &'a std::sync::Mutex<T>, what: &str) -> Result<std::sync::MutexGuard<'a, T>> {
+    m.lock().map_err(|_| {
+        Error::Internal(format!(
+            "the {what} lock is poisoned: an earlier request panicked while holding it"
+        ))
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_kind_round_trips_through_its_wire_string() {
+        for k in ErrorKind::ALL {
+            assert_eq!(ErrorKind::from_wire(k.as_str()), Some(k));
+            assert_eq!(Error::from_kind(k, "m".into()).error_kind(), k);
+            assert_eq!(
+                serde_json::to_string(&k).unwrap(),
+                format!("\"{}\"", k.as_str())
+            );
+        }
+        assert_eq!(ErrorKind::from_wire("bogus"), None);
+        let e = Error::Invalid("x".into()).at(Location::Line(3));
+        assert_eq!(e.kind(), "invalid_input");
+    }
+
+    #[test]
+    fn a_poisoned_lock_is_an_error() {
+        let m = std::sync::Arc::new(std::sync::Mutex::new(1));
+        let m2 = m.clone();
+        let _ = std::thread::spawn(move || {
+            let _g = m2.lock().unwrap();
+            panic!("poison it");
+        })
+        .join();
+        let e = lock(&m, "learner").unwrap_err();
+        assert_eq!(e.error_kind(), ErrorKind::InternalError);
+        assert!(e.to_string().contains("learner lock is poisoned"), "{e}");
     }
 }

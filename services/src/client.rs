@@ -292,18 +292,10 @@ impl Client {
     }
 }
 
-/// Turn a service's error reply into a local error of the same kind.
+/// Turn a service's error reply into a local error of the same kind (a kind this build
+/// does not know, from a newer peer, reads as `invalid_input`).
 pub fn remote_error(e: ErrorReply) -> Error {
-    let m = e.error.message;
-    match e.error.kind.as_str() {
-        "infeasible" => Error::Infeasible(m),
-        "no_model" => Error::NoModel(m),
-        "dimension_mismatch" => Error::Dimension(m),
-        "parse_error" => Error::Parse(m),
-        "limit_exceeded" => Error::Limit(m),
-        "protocol_mismatch" => Error::Protocol(m),
-        "solver_error" => Error::Solver(m),
-        "timeout" => Error::Timeout(m),
-        _ => Error::Invalid(m),
-    }
+    let kind = muster::error::ErrorKind::from_wire(&e.error.kind)
+        .unwrap_or(muster::error::ErrorKind::InvalidInput);
+    Error::from_kind(kind, e.error.message)
 }

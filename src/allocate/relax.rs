@@ -121,11 +121,12 @@ impl Relaxation {
     /// Solve with clarabel; returns the primal point and the row duals `z`. Tries fast
     /// settings (moderate tolerances, no equilibration) first and clarabel's defaults if
     /// those fail.
-    pub fn solve(&self) -> std::result::Result<(Vec<f64>, Vec<f64>), String> {
+    /// A failure is [`Error::Solver`] with clarabel's status (of the robust attempt).
+    pub fn solve(&self) -> Result<(Vec<f64>, Vec<f64>)> {
         self.solve_with(false).or_else(|_| self.solve_with(true))
     }
 
-    fn solve_with(&self, robust: bool) -> std::result::Result<(Vec<f64>, Vec<f64>), String> {
+    fn solve_with(&self, robust: bool) -> Result<(Vec<f64>, Vec<f64>)> {
         let n = self.n;
         let rows = self.b.len();
         let unzip = |t: &[(usize, usize, f64)]| {
@@ -158,15 +159,18 @@ impl Relaxation {
         }
         let settings = builder
             .build()
-            .map_err(|e| format!("clarabel settings: {e:?}"))?;
+            .map_err(|e| Error::solver(None, format!("clarabel settings: {e:?}")))?;
         let mut solver = DefaultSolver::new(&pm, &self.q, &am, &self.b, &cones, settings)
-            .map_err(|e| format!("clarabel setup: {e:?}"))?;
+            .map_err(|e| Error::solver(None, format!("clarabel setup: {e:?}")))?;
         solver.solve();
         match solver.solution.status {
             SolverStatus::Solved | SolverStatus::AlmostSolved => {
                 Ok((solver.solution.x.clone(), solver.solution.z.clone()))
             }
-            other => Err(format!("clarabel status {other:?}")),
+            other => Err(Error::solver(
+                Some(other),
+                format!("clarabel status {other:?}"),
+            )),
         }
     }
 
@@ -229,12 +233,16 @@ pub fn solve(p: &Problem) -> Result<RelaxedSolution> {
             })
         }
         Err(why) => {
+            let status = match &why {
+                Error::Solver { status, .. } => *status,
+                _ => None,
+            };
             let where_ = match r.dump() {
                 Ok(Some(path)) => format!("relaxation dumped to {}", path.display()),
                 Ok(None) => "set MUSTER_DUMP_DIR to keep failing relaxations for replay".into(),
                 Err(e) => format!("could not dump the relaxation: {e}"),
             };
-            Err(Error::Solver(format!("{why}; {where_}")))
+            Err(Error::solver(status, format!("{why}; {where_}")))
         }
     }
 }

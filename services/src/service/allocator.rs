@@ -85,7 +85,13 @@ impl Allocator {
 
     /// The model in use.
     pub fn model(&self) -> Option<Arc<Model>> {
-        self.model.read().expect("model lock").clone()
+        // The slot only ever holds a whole `Arc<Model>` (replaced in one assignment), so a
+        // panic elsewhere while it was held cannot leave it half-written: read through a
+        // poisoned lock instead of panicking again.
+        self.model
+            .read()
+            .unwrap_or_else(|poisoned| poisoned.into_inner())
+            .clone()
     }
 
     /// The version of the model in use.
@@ -96,7 +102,10 @@ impl Allocator {
     /// Apply a model if it is strictly newer than the one in use. Returns whether it was.
     pub fn apply(&self, m: Model) -> Result<bool> {
         m.validate()?;
-        let mut slot = self.model.write().expect("model lock");
+        let mut slot = self
+            .model
+            .write()
+            .unwrap_or_else(|poisoned| poisoned.into_inner());
         if slot.as_ref().is_some_and(|cur| m.version <= cur.version) {
             self.counters
                 .updates_ignored

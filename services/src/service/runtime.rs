@@ -14,7 +14,7 @@ use super::allocator::{Allocator, AllocatorConfig};
 use super::learner::{Learner, LearnerConfig};
 use super::Keys;
 use crate::transport::zenoh_link::{encoding_of, zenoh_encoding, zerr, ZenohArgs};
-use muster::error::{Error, Result};
+use muster::error::{lock, Error, Result};
 use muster::protocol::{self, Encoding, Kind};
 use muster::wire::ErrorReply;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -103,11 +103,18 @@ pub fn run_learner(cfg: &LearnerConfig, z: &ZenohArgs, stop: &AtomicBool) -> Res
         let (learner, publisher, publishing) =
             (learner.clone(), publisher.clone(), publishing.clone());
         move |force: bool| {
-            let mut p = publishing.lock().expect("publishing lock");
+            let locked =
+                lock(&publishing, "publishing").and_then(|p| Ok((p, lock(&learner, "learner")?)));
+            let (mut p, l) = match locked {
+                Ok(both) => both,
+                Err(e) => {
+                    tracing::error!(error = %e, "not publishing weights");
+                    return;
+                }
+            };
             if !force && p.last.is_some_and(|t| t.elapsed() < p.interval) {
                 return;
             }
-            let l = learner.lock().expect("learner lock");
             if l.version() <= p.published_version {
                 return;
             }
@@ -134,7 +141,7 @@ pub fn run_learner(cfg: &LearnerConfig, z: &ZenohArgs, stop: &AtomicBool) -> Res
             .callback(move |sample| {
                 let bytes = sample.payload().to_bytes();
                 let enc = encoding_of(Some(sample.encoding()), &bytes);
-                let r = learner.lock().expect("learner lock").ingest(&bytes, enc);
+                let r = lock(&learner, "learner").and_then(|mut l| l.ingest(&bytes, enc));
                 match r {
                     Ok(ack) => {
                         if !ack.rejected.is_empty() {
@@ -165,7 +172,7 @@ pub fn run_learner(cfg: &LearnerConfig, z: &ZenohArgs, stop: &AtomicBool) -> Res
                     return;
                 };
                 let bytes = payload.to_bytes();
-                let r = learner.lock().expect("learner lock").ingest(&bytes, enc);
+                let r = lock(&learner, "learner").and_then(|mut l| l.ingest(&bytes, enc));
                 match r {
                     Ok(ack) => {
                         if ack.accepted > 0 {
@@ -185,7 +192,7 @@ pub fn run_learner(cfg: &LearnerConfig, z: &ZenohArgs, stop: &AtomicBool) -> Res
             .declare_queryable(keys.model.clone())
             .callback(move |q| {
                 let enc = query_encoding(&q);
-                let r = learner.lock().expect("learner lock").model_bytes(enc);
+                let r = lock(&learner, "learner").and_then(|l| l.model_bytes(enc));
                 match r {
                     Ok(body) => reply_ok(&q, body, enc),
                     Err(e) => reply_error(&q, &e, enc),
@@ -194,7 +201,7 @@ pub fn run_learner(cfg: &LearnerConfig, z: &ZenohArgs, stop: &AtomicBool) -> Res
             .wait()
             .map_err(|e| zerr("queryable", e))?
     };
-    let id = learner.lock().expect("learner lock").id().to_string();
+    let id = lock(&learner, "learner")?.id().to_string();
     let _alive = session
         .liveliness()
         .declare_token(keys.alive("learner", &id))
@@ -217,12 +224,12 @@ pub fn run_learner(cfg: &LearnerConfig, z: &ZenohArgs, stop: &AtomicBool) -> Res
             }
         }
         if let Some(h) = ipc {
-            stop_and_join(h, stop)?;
+            join(h)?;
         }
         Ok(())
     })?;
     publish(true);
-    let l = learner.lock().expect("learner lock");
+    let l = lock(&learner, "learner")?;
     tracing::info!(
         version = l.version(),
         demonstrations = l.demonstrations(),
@@ -231,15 +238,11 @@ pub fn run_learner(cfg: &LearnerConfig, z: &ZenohArgs, stop: &AtomicBool) -> Res
     Ok(())
 }
 
-fn stop_and_join(
-    h: std::thread::ScopedJoinHandle<'_, Result<()>>,
-    stop: &AtomicBool,
-) -> Result<()> {
-    if h.is_finished() && !stop.load(Ordering::Relaxed) {
-        // The shared-memory side failed on its own: report it.
-        return h.join().expect("ipc thread panicked");
-    }
-    h.join().expect("ipc thread panicked")
+fn join(h: std::thread::ScopedJoinHandle<'_, Result<()>>) -> Result<()> {
+    // Whether the shared-memory side failed on its own or was stopped, its result is the
+    // service's; a panic there is an error, not a second panic here.
+    h.join()
+        .unwrap_or_else(|_| Err(Error::Internal("the iceoryx2 thread panicked".into())))
 }
 
 /// The learner's iceoryx2 side: demonstration batches in, weight updates out (and the
@@ -256,21 +259,21 @@ fn ipc_learner(
     let demos = ipc::demos_service(&node, keys)?
         .subscriber_builder()
         .create()
-        .map_err(|e| Error::Invalid(format!("iceoryx2 subscriber: {e:?}")))?;
+        .map_err(|e| ipc::ierr("subscriber", e))?;
     let (wake, _) = ipc::event(&node, &keys.demos)?;
     let weights = ipc::weights_service(&node, keys)?
         .publisher_builder()
         .initial_max_slice_len(ipc::FRAME_SLICE)
         .allocation_strategy(iceoryx2::prelude::AllocationStrategy::PowerOfTwo)
         .create()
-        .map_err(|e| Error::Invalid(format!("iceoryx2 publisher: {e:?}")))?;
+        .map_err(|e| ipc::ierr("publisher", e))?;
     let wake_allocator = ipc::notifier(&node, &ipc::allocator_event(keys))?;
     let submit = ipc::submit_service(&node, keys)?
         .server_builder()
         .initial_max_slice_len(ipc::FRAME_SLICE)
         .allocation_strategy(iceoryx2::prelude::AllocationStrategy::PowerOfTwo)
         .create()
-        .map_err(|e| Error::Invalid(format!("iceoryx2 server: {e:?}")))?;
+        .map_err(|e| ipc::ierr("server", e))?;
     let mut published = 0u64;
     let mut connections_checked = Instant::now();
     while !stop.load(Ordering::Relaxed) {
@@ -285,21 +288,14 @@ fn ipc_learner(
                     break;
                 }
             };
-            match learner
-                .lock()
-                .expect("learner lock")
-                .ingest(sample.payload(), Encoding::Bincode)
-            {
+            match lock(learner, "learner")?.ingest(sample.payload(), Encoding::Bincode) {
                 Ok(ack) => accepted |= ack.accepted > 0,
                 Err(e) => tracing::warn!(error = %e, "demonstration batch refused"),
             }
         }
         // Acknowledged batches: the answer leaves after the batch is applied (and durable).
         while let Ok(Some(active)) = submit.receive() {
-            let r = learner
-                .lock()
-                .expect("learner lock")
-                .ingest(active.payload(), Encoding::Bincode);
+            let r = lock(learner, "learner")?.ingest(active.payload(), Encoding::Bincode);
             let body = match r {
                 Ok(ack) => {
                     accepted |= ack.accepted > 0;
@@ -313,7 +309,7 @@ fn ipc_learner(
             publish_zenoh(false);
         }
         let frame = {
-            let l = learner.lock().expect("learner lock");
+            let l = lock(learner, "learner")?;
             if l.version() > published {
                 published = l.version();
                 l.model()
@@ -346,13 +342,13 @@ fn ipc_allocator(keys: &Keys, alloc: &Allocator, busy_poll: bool, stop: &AtomicB
     let weights = ipc::weights_service(&node, keys)?
         .subscriber_builder()
         .create()
-        .map_err(|e| Error::Invalid(format!("iceoryx2 subscriber: {e:?}")))?;
+        .map_err(|e| ipc::ierr("subscriber", e))?;
     let server = ipc::allocate_service(&node, keys)?
         .server_builder()
         .initial_max_slice_len(ipc::FRAME_SLICE)
         .allocation_strategy(iceoryx2::prelude::AllocationStrategy::PowerOfTwo)
         .create()
-        .map_err(|e| Error::Invalid(format!("iceoryx2 server: {e:?}")))?;
+        .map_err(|e| ipc::ierr("server", e))?;
     let (wake, _) = ipc::event(&node, &ipc::allocator_event(keys))?;
     while !stop.load(Ordering::Relaxed) {
         wait(&wake, busy_poll);
@@ -496,7 +492,7 @@ pub fn run_allocator(cfg: &AllocatorConfig, z: &ZenohArgs, stop: &AtomicBool) ->
             });
         }
         if let Some(h) = ipc {
-            stop_and_join(h, stop)?;
+            join(h)?;
         }
         Ok(())
     })?;

@@ -41,8 +41,8 @@ type RrClient = iceoryx2::port::client::Client<ipc::Service, [u8], (), [u8], ()>
 /// The iceoryx2 node type used throughout.
 pub type IpcNode = Node<ipc::Service>;
 
-fn ierr(what: &str, e: impl std::fmt::Debug) -> Error {
-    Error::Invalid(format!("iceoryx2 {what}: {e:?}"))
+pub(crate) fn ierr(what: &str, e: impl std::fmt::Debug) -> Error {
+    Error::Transport(format!("iceoryx2 {what}: {e:?}"))
 }
 
 fn service_name(name: &str) -> Result<ServiceName> {

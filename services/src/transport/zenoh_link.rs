@@ -36,7 +36,7 @@ pub struct ZenohArgs {
 
 /// A zenoh failure as a typed error, naming what was being done.
 pub(crate) fn zerr(what: &str, e: impl std::fmt::Display) -> Error {
-    Error::Invalid(format!("zenoh {what}: {e}"))
+    Error::Transport(format!("zenoh {what}: {e}"))
 }
 
 impl ZenohArgs {
