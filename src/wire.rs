@@ -19,14 +19,15 @@
 //! (default) or the authors' sum of per-task weighted norms. `model_version` is the
 //! model's version when anything was taken from it, else null.
 
-use crate::allocate::{self, Objective, Options, Problem};
+use crate::allocate::team::{allocate_team, AllocationOptions, Team};
+use crate::allocate::Objective;
 use crate::error::{Error, Result};
 use crate::infer::{Formula, Method, WeightParams};
 use crate::matrix;
 use crate::model::Model;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// Default search time limit of a request.
 pub const DEFAULT_TIME_LIMIT_MS: u64 = 1000;
@@ -150,17 +151,7 @@ impl AllocateRequest {
     }
 }
 
-/// The traits to keep: the `k` of highest total weight over tasks (ties: lower index
-/// first), returned in ascending order.
-pub fn top_k_traits(weights: &DMatrix<f64>, k: usize) -> Vec<usize> {
-    let u_n = weights.ncols();
-    let mut order: Vec<usize> = (0..u_n).collect();
-    let total = |u: usize| weights.column(u).sum();
-    order.sort_by(|&a, &b| total(b).total_cmp(&total(a)).then(a.cmp(&b)));
-    let mut keep: Vec<usize> = order.into_iter().take(k).collect();
-    keep.sort_unstable();
-    keep
-}
+pub use crate::allocate::team::top_k_traits;
 
 /// Serve one request, with the model (if any) supplying what the request leaves out.
 pub fn allocate(req: &AllocateRequest, model: Option<&Model>) -> Result<AllocateReply> {
@@ -206,102 +197,44 @@ pub fn allocate(req: &AllocateRequest, model: Option<&Model>) -> Result<Allocate
         (None, _, None) => return Err(need_model("weights")),
     };
     matrix::check_shape("weights", &weights, m_n, u_n)?;
-    let traits_used = match req.top_k {
-        None => (0..u_n).collect(),
-        Some(k) if k >= 1 && k <= u_n => top_k_traits(&weights, k),
-        Some(k) => {
-            return Err(Error::Invalid(format!(
-                "top_k = {k} is out of range 1..={u_n}"
-            )))
-        }
-    };
-    let pick = |m: &DMatrix<f64>| m.select_columns(traits_used.iter());
-    let task_size = req
+    if req.top_k == Some(0) {
+        return Err(Error::Invalid(format!(
+            "top_k = 0 is out of range 1..={u_n}"
+        )));
+    }
+    let mut opts = AllocationOptions::new()
+        .method(method)
+        .objective(req.objective.unwrap_or_default())
+        .assign_all(req.assign_all)
+        .exact(req.exact.unwrap_or(true))
+        .time_limit(Duration::from_millis(
+            req.time_limit_ms.unwrap_or(DEFAULT_TIME_LIMIT_MS),
+        ));
+    opts.top_k = req.top_k;
+    opts.task_size = req
         .task_size
         .as_ref()
         .map(|ts| ts.iter().map(|&[lo, hi]| (lo, hi)).collect());
-    let objective = req.objective.unwrap_or_default();
-    // The task-norm objective is the square root of each task's squared objective under
-    // W∘W, so the same problem data (and the same overflow check) covers both.
-    let quadratic_weights = match objective {
-        Objective::Squared => pick(&weights),
-        Objective::TaskNorms => pick(&weights).map(|w| w * w),
-    };
-    let problem = Problem::new(
-        &pick(&q),
-        req.available.clone(),
-        req.assign_all,
-        task_size.clone(),
-        &pick(&y_star),
-        &quadratic_weights,
-    )?;
-    // Values so large that the objective's coefficients (Q diag(W) Qᵀ, Q diag(W) Ŷ*,
-    // Σ W Ŷ*²) overflow leave nothing to minimise: the solver's answer would be garbage
-    // and its objective NaN, which JSON cannot carry (found by fuzz/decode_allocate_request).
-    let overflows = (0..problem.tasks()).any(|m| {
-        !problem.constant(m).is_finite()
-            || (problem.hessian(m).iter())
-                .chain(problem.linear(m))
-                .any(|v| !v.is_finite())
-    });
-    if overflows {
-        return Err(Error::Invalid(
-            "q, y_star and weights are too large: the objective overflows (scale them down)".into(),
-        ));
-    }
-    let opts = Options {
-        exact: req.exact.unwrap_or(true),
-        time_limit: Duration::from_millis(req.time_limit_ms.unwrap_or(DEFAULT_TIME_LIMIT_MS)),
-        ..Options::default()
-    };
-    let start = Instant::now();
-    let sol = match objective {
-        Objective::Squared => allocate::solve(&problem, &opts)?,
-        Objective::TaskNorms => allocate::solve_with(
-            objective,
-            &pick(&q),
-            req.available.clone(),
-            req.assign_all,
-            task_size,
-            &pick(&y_star),
-            &pick(&weights),
-            &opts,
-        )?,
-    };
-    if !(sol.objective.is_finite() && sol.lower_bound.is_finite()) {
-        return Err(Error::Invalid(format!(
-            "the objective of the allocation overflows ({}): scale q, y_star and weights down",
-            sol.objective
-        )));
-    }
-    let solve_micros = start.elapsed().as_micros() as u64;
+    let team = Team::new(q, req.available.clone())?;
+    let a = allocate_team(&team, &y_star, &weights, &opts)?;
     Ok(AllocateReply {
-        x: matrix::to_rows(&sol.x),
-        objective: sol.objective,
-        lower_bound: sol.lower_bound,
-        optimal: sol.optimal,
+        x: matrix::to_rows(&a.x),
+        objective: a.objective,
+        lower_bound: a.lower_bound,
+        optimal: a.optimal,
         model_version: if used_model {
             model.map(|m| m.version)
         } else {
             None
         },
-        traits_used,
-        solve_micros,
+        traits_used: a.traits_used,
+        solve_micros: a.solve_time.as_micros() as u64,
     })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn top_k_keeps_heaviest_traits_in_index_order() {
-        // Totals per trait: 2, 0, 6, 2 → k=1 keeps {2}; k=2 keeps {0, 2} (tie 0 vs 3: lower index).
-        let w = DMatrix::from_row_slice(2, 4, &[1.0, 0.0, 3.0, 1.0, 1.0, 0.0, 3.0, 1.0]);
-        assert_eq!(top_k_traits(&w, 1), vec![2]);
-        assert_eq!(top_k_traits(&w, 2), vec![0, 2]);
-        assert_eq!(top_k_traits(&w, 4), vec![0, 1, 2, 3]);
-    }
 
     #[test]
     fn objective_is_under_the_weights_used() {

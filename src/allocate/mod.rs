@@ -35,6 +35,9 @@ pub mod norms;
 pub mod relax;
 pub mod round;
 pub mod task_qp;
+pub mod team;
+
+pub use team::{allocate_team, Allocation, AllocationOptions, Team};
 
 use crate::error::{Error, Result};
 use nalgebra::DMatrix;

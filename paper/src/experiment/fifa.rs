@@ -22,12 +22,11 @@
 
 use super::{compare, mean, method_name, Comparison, METHODS};
 use crate::fifa::{self, Dataset, LINEUP, LINEUP_SIZE, NUM_POSITIONS, NUM_TRAITS};
-use muster::allocate::Objective;
+use muster::allocate::{AllocationOptions, Objective, Team};
 use muster::demo::Demonstration;
 use muster::error::{Error, Result};
 use muster::infer::{Accumulator, Method, WeightParams};
 use muster::model::Model;
-use muster::wire::{self, AllocateRequest};
 use nalgebra::DMatrix;
 use rand::rngs::StdRng;
 use rand::SeedableRng;
@@ -146,25 +145,23 @@ fn lineup_demo(ds: &Dataset, lineup: &[usize; LINEUP_SIZE]) -> Result<Demonstrat
     Demonstration::new(q, x, Some(vec![1; LINEUP_SIZE]))
 }
 
-fn request(
-    ds: &Dataset,
-    lineup: &[usize; LINEUP_SIZE],
-    method: Method,
-    top_k: Option<usize>,
-    time_limit_ms: u64,
-) -> AllocateRequest {
+/// The line-up as a team: each player a species with one agent.
+fn team(ds: &Dataset, lineup: &[usize; LINEUP_SIZE]) -> Result<Team> {
     let q = DMatrix::from_fn(LINEUP_SIZE, NUM_TRAITS, |i, u| {
         ds.players[lineup[i]].traits[u]
     });
-    AllocateRequest {
-        assign_all: true,
-        task_size: Some(LINEUP.iter().map(|&n| [n as u32, n as u32]).collect()),
-        top_k,
-        method: Some(method),
-        exact: Some(true),
-        time_limit_ms: Some(time_limit_ms),
-        ..AllocateRequest::for_team(&q, vec![1; LINEUP_SIZE])
-    }
+    Team::new(q, vec![1; LINEUP_SIZE])
+}
+
+/// Every player placed, 1/4/4/2 per position, exact.
+fn options(method: Method, top_k: Option<usize>, time_limit_ms: u64) -> AllocationOptions {
+    let mut o = AllocationOptions::new()
+        .method(method)
+        .assign_all(true)
+        .task_size(LINEUP.iter().map(|&n| (n as u32, n as u32)).collect())
+        .time_limit(std::time::Duration::from_millis(time_limit_ms));
+    o.top_k = top_k;
+    o
 }
 
 #[derive(Default)]
@@ -177,20 +174,20 @@ struct Tally {
 fn evaluate(
     model: &Model,
     lineup: &[usize; LINEUP_SIZE],
-    req: AllocateRequest,
+    opts: AllocationOptions,
     ds: &Dataset,
     tally: &mut Tally,
 ) -> Result<()> {
-    let reply = wire::allocate(&req, Some(model))?;
+    let a = model.allocate(&team(ds, lineup)?, &opts)?;
     let correct = (0..LINEUP_SIZE)
         .filter(|&i| {
             let truth = ds.players[lineup[i]].position.index();
-            reply.x[truth][i] == 1
+            a.x[(truth, i)] == 1
         })
         .count();
     tally.scores.push(correct as f64 / LINEUP_SIZE as f64);
-    tally.solve_ms.push(reply.solve_micros as f64 / 1e3);
-    tally.optimal += reply.optimal as usize;
+    tally.solve_ms.push(a.solve_time.as_secs_f64() * 1e3);
+    tally.optimal += a.optimal as usize;
     Ok(())
 }
 
@@ -260,7 +257,7 @@ pub fn run(ds: &Dataset, cfg: &Config, mut progress: impl FnMut(usize, usize)) -
         for _ in 0..cfg.test_lineups {
             let lineup = fifa::sample_lineup_from_partition(&test_parts, &mut rng)
                 .ok_or_else(|| Error::Invalid(format!("fold {f}: too few test players")))?;
-            let req = |method, k| request(ds, &lineup, method, k, cfg.time_limit_ms);
+            let req = |method, k| options(method, k, cfg.time_limit_ms);
             for (i, &method) in METHODS.iter().enumerate() {
                 evaluate(&model, &lineup, req(method, None), ds, &mut method_tally[i])?;
             }
@@ -269,11 +266,7 @@ pub fn run(ds: &Dataset, cfg: &Config, mut progress: impl FnMut(usize, usize)) -
                 evaluate(&model, &lineup, r, ds, &mut k_tally[i])?;
             }
             for (i, (params, objective, method)) in variants.iter().enumerate() {
-                let r = AllocateRequest {
-                    weights: Some(model.weights_with(*method, params)),
-                    objective: Some(*objective),
-                    ..req(*method, None)
-                };
+                let r = req(*method, None).params(*params).objective(*objective);
                 evaluate(&model, &lineup, r, ds, &mut variant_tally[i])?;
             }
             done += 1;

@@ -31,13 +31,12 @@
 use super::{fmt_p, mean, median, method_name, METHODS};
 use crate::sim::{self, AuthorsStudy, Expert, Scenario};
 use crate::stats::{self, Alternative};
-use muster::allocate::Objective;
+use muster::allocate::{AllocationOptions, Objective, Team};
 use muster::demo::Demonstration;
 use muster::error::{Error, Result};
 use muster::infer::{Accumulator, Formula, Method, WeightParams};
 use muster::matrix;
 use muster::model::Model;
-use muster::wire::{self, AllocateRequest};
 use nalgebra::DMatrix;
 use rand::rngs::StdRng;
 use rand::SeedableRng;
@@ -377,16 +376,15 @@ fn run_scenario(
         .collect();
     for q in &test_teams {
         for &method in &METHODS {
-            let req = AllocateRequest {
-                method: Some(method),
-                exact: Some(true),
-                time_limit_ms: Some(5000),
-                objective: Some(objective_of(cfg, method)),
-                ..AllocateRequest::for_team(q, expert.setup.available.clone())
-            };
-            let reply = wire::allocate(&req, Some(&model))?;
-            let x = matrix::from_rows("x", &reply.x)?.map(|v| v as f64);
-            let y = x * q;
+            let opts = AllocationOptions::new()
+                .method(method)
+                .objective(objective_of(cfg, method))
+                .time_limit(std::time::Duration::from_secs(5));
+            let a = model.allocate(
+                &Team::new(q.clone(), expert.setup.available.clone())?,
+                &opts,
+            )?;
+            let y = a.x.map(|v| v as f64) * q;
             let e = errors.get_mut(method_name(method)).expect("method");
             for m in 0..m_n {
                 let yrow: Vec<f64> = (0..u_n).map(|u| y[(m, u)]).collect();
