@@ -67,6 +67,45 @@ pub struct LearnerCounters {
     pub state_errors: AtomicU64,
 }
 
+/// What a front end (zenoh or iceoryx2) asks of the learner.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LearnerRequest {
+    /// A best-effort demonstration batch (`muster/<fleet>/demos`): no answer.
+    Publish,
+    /// An acknowledged batch (`muster/<fleet>/demos/submit`): answered with a
+    /// [`DemoAck`] or an error reply.
+    Submit,
+    /// The current model (`muster/<fleet>/model`).
+    Model,
+}
+
+/// The learner's answer to a [`LearnerRequest`], ready for any front end to send.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LearnerAnswer {
+    /// Bytes to send back (none for [`LearnerRequest::Publish`]), in the request's encoding.
+    pub body: Option<Vec<u8>>,
+    /// Whether `body` is an error reply.
+    pub is_error: bool,
+    /// Whether demonstrations were accepted (a weight update may be due).
+    pub accepted: bool,
+}
+
+impl LearnerAnswer {
+    /// The answer to a request that failed before the learner saw it (e.g. its lock is
+    /// poisoned): an error reply for requests that expect one.
+    pub fn error(req: LearnerRequest, e: &Error, enc: Encoding) -> LearnerAnswer {
+        if req == LearnerRequest::Publish {
+            tracing::warn!(error = %e, "demonstration batch refused");
+        }
+        LearnerAnswer {
+            body: (req != LearnerRequest::Publish)
+                .then(|| protocol::encode(Kind::Error, &muster::wire::ErrorReply::from(e), enc)),
+            is_error: true,
+            accepted: false,
+        }
+    }
+}
+
 /// The learner's state.
 #[derive(Debug)]
 pub struct Learner {
@@ -134,6 +173,34 @@ impl Learner {
     /// Demonstrations accepted so far.
     pub fn demonstrations(&self) -> u64 {
         self.acc.demonstrations()
+    }
+
+    /// Serve one request on raw bytes: the one place both front ends go through.
+    pub fn handle(&mut self, req: LearnerRequest, bytes: &[u8], enc: Encoding) -> LearnerAnswer {
+        match req {
+            LearnerRequest::Publish | LearnerRequest::Submit => match self.ingest(bytes, enc) {
+                Ok(ack) => {
+                    if let Some(first) = ack.rejected.first() {
+                        tracing::warn!(rejected = ack.rejected.len(), first = %first, "demonstrations rejected");
+                    }
+                    LearnerAnswer {
+                        body: (req == LearnerRequest::Submit)
+                            .then(|| protocol::encode(Kind::DemoAck, &ack, enc)),
+                        is_error: false,
+                        accepted: ack.accepted > 0,
+                    }
+                }
+                Err(e) => LearnerAnswer::error(req, &e, enc),
+            },
+            LearnerRequest::Model => match self.model_bytes(enc) {
+                Ok(body) => LearnerAnswer {
+                    body: Some(body),
+                    is_error: false,
+                    accepted: false,
+                },
+                Err(e) => LearnerAnswer::error(req, &e, enc),
+            },
+        }
     }
 
     /// Ingest one encoded batch. Invalid demonstrations are rejected and counted, the rest
@@ -251,5 +318,37 @@ impl Learner {
             .model()
             .ok_or_else(|| Error::NoModel("the learner has no demonstrations yet".into()))?;
         Ok(protocol::encode(Kind::Model, &m, enc))
+    }
+}
+
+#[cfg(test)]
+mod handler_tests {
+    use super::*;
+
+    /// Both front ends go through `handle`: a good acknowledged batch is answered with its
+    /// acknowledgement, garbage with an error reply (and a best-effort batch with nothing),
+    /// and the model query with the model once there is one.
+    #[test]
+    fn handle_answers_every_request_kind() {
+        let mut l = Learner::new(&LearnerConfig::default()).unwrap();
+        let none = l.handle(LearnerRequest::Model, &[], Encoding::Json);
+        assert!(none.is_error && none.body.is_some());
+        let bad = l.handle(LearnerRequest::Submit, b"{nope", Encoding::Json);
+        assert!(bad.is_error && !bad.accepted);
+        let text = String::from_utf8(bad.body.unwrap()).unwrap();
+        assert!(text.contains("parse_error"), "{text}");
+        let quiet = l.handle(LearnerRequest::Publish, b"{nope", Encoding::Json);
+        assert_eq!(quiet.body, None);
+        let batch = br#"{"producer": "p", "seq": 1, "demos": [{"q": [[1, 2]], "x": [[2]]}]}"#;
+        let ok = l.handle(LearnerRequest::Submit, batch, Encoding::Json);
+        assert!(!ok.is_error && ok.accepted);
+        let ack: DemoAck = serde_json::from_slice(&ok.body.unwrap()).unwrap();
+        assert_eq!((ack.accepted, ack.version), (1, 1));
+        let again = l.handle(LearnerRequest::Submit, batch, Encoding::Json);
+        assert!(!again.accepted);
+        let model = l.handle(LearnerRequest::Model, &[], Encoding::Json);
+        assert!(!model.is_error);
+        let m = Model::from_json(std::str::from_utf8(&model.body.unwrap()).unwrap()).unwrap();
+        assert_eq!(m.demonstrations, 1);
     }
 }

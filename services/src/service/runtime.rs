@@ -11,7 +11,7 @@
 //! `{"error": {"kind", "message"}}` (or its bincode frame).
 
 use super::allocator::{Allocator, AllocatorConfig};
-use super::learner::{Learner, LearnerConfig};
+use super::learner::{Learner, LearnerAnswer, LearnerConfig, LearnerRequest};
 use super::Keys;
 use crate::transport::zenoh_link::{encoding_of, zenoh_encoding, zerr, ZenohArgs};
 use muster::error::{lock, Error, Result};
@@ -34,15 +34,37 @@ fn query_encoding(q: &Query) -> Encoding {
     }
 }
 
+/// Serve one learner request, whatever the front end; a poisoned lock is answered as an
+/// `internal_error`.
+fn handle(
+    learner: &Mutex<Learner>,
+    req: LearnerRequest,
+    bytes: &[u8],
+    enc: Encoding,
+) -> LearnerAnswer {
+    match lock(learner, "learner") {
+        Ok(mut l) => l.handle(req, bytes, enc),
+        Err(e) => LearnerAnswer::error(req, &e, enc),
+    }
+}
+
+/// Answer a zenoh query with `body`: an error reply when `is_error`, else a reply naming
+/// the replica that served it when given.
+fn reply(q: &Query, body: Vec<u8>, is_error: bool, enc: Encoding, served_by: Option<&str>) {
+    if is_error {
+        if let Err(err) = q.reply_err(body).encoding(zenoh_encoding(enc)).wait() {
+            tracing::warn!(error = %err, "could not send an error reply");
+        }
+    } else {
+        reply_ok_from(q, body, enc, served_by);
+    }
+}
+
 fn reply_error(q: &Query, e: &Error, enc: Encoding) {
     let body = protocol::encode(Kind::Error, &ErrorReply::from(e), enc);
     if let Err(err) = q.reply_err(body).encoding(zenoh_encoding(enc)).wait() {
         tracing::warn!(error = %err, "could not send an error reply");
     }
-}
-
-fn reply_ok(q: &Query, body: Vec<u8>, enc: Encoding) {
-    reply_ok_from(q, body, enc, None)
 }
 
 /// A reply, with the id of the replica that served it as attachment when given
@@ -141,17 +163,9 @@ pub fn run_learner(cfg: &LearnerConfig, z: &ZenohArgs, stop: &AtomicBool) -> Res
             .callback(move |sample| {
                 let bytes = sample.payload().to_bytes();
                 let enc = encoding_of(Some(sample.encoding()), &bytes);
-                let r = lock(&learner, "learner").and_then(|mut l| l.ingest(&bytes, enc));
-                match r {
-                    Ok(ack) => {
-                        if !ack.rejected.is_empty() {
-                            tracing::warn!(rejected = ack.rejected.len(), first = %ack.rejected[0], "demonstrations rejected");
-                        }
-                        if ack.accepted > 0 {
-                            publish(false);
-                        }
-                    }
-                    Err(e) => tracing::warn!(error = %e, "demonstration batch refused"),
+                let a = handle(&learner, LearnerRequest::Publish, &bytes, enc);
+                if a.accepted {
+                    publish(false);
                 }
             })
             .wait()
@@ -171,17 +185,11 @@ pub fn run_learner(cfg: &LearnerConfig, z: &ZenohArgs, stop: &AtomicBool) -> Res
                     );
                     return;
                 };
-                let bytes = payload.to_bytes();
-                let r = lock(&learner, "learner").and_then(|mut l| l.ingest(&bytes, enc));
-                match r {
-                    Ok(ack) => {
-                        if ack.accepted > 0 {
-                            publish(false);
-                        }
-                        reply_ok(&q, protocol::encode(Kind::DemoAck, &ack, enc), enc);
-                    }
-                    Err(e) => reply_error(&q, &e, enc),
+                let a = handle(&learner, LearnerRequest::Submit, &payload.to_bytes(), enc);
+                if a.accepted {
+                    publish(false);
                 }
+                reply(&q, a.body.unwrap_or_default(), a.is_error, enc, None);
             })
             .wait()
             .map_err(|e| zerr("queryable", e))?
@@ -192,11 +200,8 @@ pub fn run_learner(cfg: &LearnerConfig, z: &ZenohArgs, stop: &AtomicBool) -> Res
             .declare_queryable(keys.model.clone())
             .callback(move |q| {
                 let enc = query_encoding(&q);
-                let r = lock(&learner, "learner").and_then(|l| l.model_bytes(enc));
-                match r {
-                    Ok(body) => reply_ok(&q, body, enc),
-                    Err(e) => reply_error(&q, &e, enc),
-                }
+                let a = handle(&learner, LearnerRequest::Model, &[], enc);
+                reply(&q, a.body.unwrap_or_default(), a.is_error, enc, None);
             })
             .wait()
             .map_err(|e| zerr("queryable", e))?
@@ -288,21 +293,24 @@ fn ipc_learner(
                     break;
                 }
             };
-            match lock(learner, "learner")?.ingest(sample.payload(), Encoding::Bincode) {
-                Ok(ack) => accepted |= ack.accepted > 0,
-                Err(e) => tracing::warn!(error = %e, "demonstration batch refused"),
-            }
+            let a = handle(
+                learner,
+                LearnerRequest::Publish,
+                sample.payload(),
+                Encoding::Bincode,
+            );
+            accepted |= a.accepted;
         }
         // Acknowledged batches: the answer leaves after the batch is applied (and durable).
         while let Ok(Some(active)) = submit.receive() {
-            let r = lock(learner, "learner")?.ingest(active.payload(), Encoding::Bincode);
-            let body = match r {
-                Ok(ack) => {
-                    accepted |= ack.accepted > 0;
-                    protocol::encode(Kind::DemoAck, &ack, Encoding::Bincode)
-                }
-                Err(e) => protocol::encode(Kind::Error, &ErrorReply::from(&e), Encoding::Bincode),
-            };
+            let a = handle(
+                learner,
+                LearnerRequest::Submit,
+                active.payload(),
+                Encoding::Bincode,
+            );
+            accepted |= a.accepted;
+            let body = a.body.unwrap_or_default();
             respond(&active, &body);
         }
         if accepted {
@@ -481,13 +489,7 @@ pub fn run_allocator(cfg: &AllocatorConfig, z: &ZenohArgs, stop: &AtomicBool) ->
                         continue;
                     };
                     let (body, is_err) = alloc.serve_bytes(&payload.to_bytes(), enc);
-                    if is_err {
-                        if let Err(e) = q.reply_err(body).encoding(zenoh_encoding(enc)).wait() {
-                            tracing::warn!(error = %e, "could not send an error reply");
-                        }
-                    } else {
-                        reply_ok_from(&q, body, enc, Some(id));
-                    }
+                    reply(&q, body, is_err, enc, Some(id));
                 }
             });
         }
