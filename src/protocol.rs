@@ -203,6 +203,51 @@ pub fn check_protocol(protocol: Option<u16>) -> Result<()> {
     }
 }
 
+/// Keys (zenoh key expressions and iceoryx2 service names) of one fleet.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Keys {
+    /// `muster/<fleet>/demos`: demonstration batches (publish/subscribe).
+    pub demos: String,
+    /// `muster/<fleet>/weights`: weight updates (publish/subscribe).
+    pub weights: String,
+    /// `muster/<fleet>/model`: the latest model (query).
+    pub model: String,
+    /// `muster/<fleet>/allocate`: allocation requests (query / request-response).
+    pub allocate: String,
+    /// `muster/<fleet>/alive`: prefix of the services' zenoh liveliness tokens,
+    /// `muster/<fleet>/alive/<role>/<id>` (see [`Keys::alive`]).
+    pub alive: String,
+}
+
+impl Keys {
+    /// The keys of `fleet`, which must be a single non-empty key chunk without wildcards.
+    pub fn new(fleet: &str) -> Result<Keys> {
+        if fleet.is_empty()
+            || fleet
+                .chars()
+                .any(|c| matches!(c, '/' | '*' | '$' | '?' | '#' | ' '))
+        {
+            return Err(Error::Invalid(format!(
+                "fleet name {fleet:?} must be one non-empty key chunk (no '/', '*', '$', '?', '#', spaces)"
+            )));
+        }
+        let k = |s: &str| format!("muster/{fleet}/{s}");
+        Ok(Keys {
+            demos: k("demos"),
+            weights: k("weights"),
+            model: k("model"),
+            allocate: k("allocate"),
+            alive: k("alive"),
+        })
+    }
+
+    /// The liveliness token of the service `role` (`learner`, `allocator`) with `id`;
+    /// `id` may be `*` to match every instance.
+    pub fn alive(&self, role: &str, id: &str) -> String {
+        format!("{}/{role}/{id}", self.alive)
+    }
+}
+
 /// A batch of demonstrations as sent on `muster/<fleet>/demos`.
 ///
 /// JSON: `{"protocol": 1?, "producer": "id"?, "seq": n?, "demos": [demonstration, ...]}`.

@@ -113,6 +113,16 @@ pub struct ErrorReply {
     pub error: ErrorBody,
 }
 
+impl ErrorReply {
+    /// The local error of the same kind as this reply from a peer (a kind this build does
+    /// not know, from a newer peer, reads as `invalid_input`).
+    pub fn into_error(self) -> Error {
+        let kind = crate::error::ErrorKind::from_wire(&self.error.kind)
+            .unwrap_or(crate::error::ErrorKind::InvalidInput);
+        Error::from_kind(kind, self.error.message)
+    }
+}
+
 impl From<&Error> for ErrorReply {
     fn from(e: &Error) -> Self {
         ErrorReply {

@@ -18,7 +18,7 @@ mod common;
 use libfuzzer_sys::fuzz_target;
 use muster::protocol::{self, Kind};
 use muster_services::service::allocator::{Allocator, AllocatorConfig};
-use muster_services::service::Limits;
+use muster_services::service::AllocatorLimits;
 use muster::wire::{AllocateReply, AllocateRequest, ErrorReply};
 use muster::{Demonstration, Model};
 use std::sync::OnceLock;
@@ -47,9 +47,8 @@ fuzz_target!(|data: &[u8]| {
     let cfg = AllocatorConfig {
         id: Some("fuzz".into()),
         ipc: false,
-        limits: Limits {
+        limits: AllocatorLimits {
             max_payload_bytes: common::LIMIT,
-            max_batch: 16,
             max_tasks: 4,
             max_species: 4,
             max_traits: 4,

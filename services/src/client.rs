@@ -2,11 +2,11 @@
 //! watch weight updates, get the model and request allocations. Messages are bincode by
 //! default (JSON with [`Client::with_encoding`]).
 
-use crate::service::Keys;
 use crate::transport::zenoh_link::{encoding_of, zenoh_encoding, zerr, ZenohArgs};
 use muster::demo::Demonstration;
 use muster::error::{Error, Result};
 use muster::model::Model;
+use muster::protocol::Keys;
 use muster::protocol::{self, DemoAck, DemoBatch, Encoding, Kind};
 use muster::wire::{AllocateReply, AllocateRequest, ErrorReply};
 use std::time::Duration;
@@ -292,10 +292,8 @@ impl Client {
     }
 }
 
-/// Turn a service's error reply into a local error of the same kind (a kind this build
-/// does not know, from a newer peer, reads as `invalid_input`).
+/// Turn a service's error reply into a local error of the same kind
+/// ([`ErrorReply::into_error`]).
 pub fn remote_error(e: ErrorReply) -> Error {
-    let kind = muster::error::ErrorKind::from_wire(&e.error.kind)
-        .unwrap_or(muster::error::ErrorKind::InvalidInput);
-    Error::from_kind(kind, e.error.message)
+    e.into_error()
 }

@@ -1,7 +1,7 @@
 //! The allocator service: holds the latest model (strictly newer versions only) and
 //! serves allocation requests with it.
 
-use super::Limits;
+use super::AllocatorLimits;
 use muster::error::{Error, Result};
 use muster::model::Model;
 use muster::protocol::{self, Encoding, Kind};
@@ -30,7 +30,7 @@ pub struct AllocatorConfig {
     /// spinning (default false).
     pub busy_poll: bool,
     /// Input limits.
-    pub limits: Limits,
+    pub limits: AllocatorLimits,
 }
 
 impl Default for AllocatorConfig {
@@ -42,7 +42,7 @@ impl Default for AllocatorConfig {
             workers: 2,
             ipc: true,
             busy_poll: false,
-            limits: Limits::default(),
+            limits: AllocatorLimits::default(),
         }
     }
 }
@@ -64,7 +64,7 @@ pub struct AllocatorCounters {
 #[derive(Debug, Default)]
 pub struct Allocator {
     model: RwLock<Option<Arc<Model>>>,
-    limits: Limits,
+    limits: AllocatorLimits,
     /// Counters.
     pub counters: AllocatorCounters,
 }

@@ -227,5 +227,14 @@ mod tests {
         let e = l.a.resolve().unwrap_err().to_string();
         assert!(e.contains("bogus") && e.contains("muster-bad"), "{e}");
         let _ = std::fs::remove_file(bad);
+        // Each service has its own limits: the allocator's time cap is not a learner key.
+        let bad = std::env::temp_dir().join(format!("muster-limits-{}.toml", std::process::id()));
+        std::fs::write(&bad, "[limits]\nmax_time_limit_ms = 5\n").unwrap();
+        let l = L::parse_from(["x", "--settings", bad.to_str().unwrap()]);
+        let e = l.a.resolve().unwrap_err().to_string();
+        assert!(e.contains("max_time_limit_ms"), "{e}");
+        let a = A::parse_from(["x", "--settings", bad.to_str().unwrap()]);
+        assert_eq!(a.a.resolve().unwrap().limits.max_time_limit_ms, 5);
+        let _ = std::fs::remove_file(bad);
     }
 }

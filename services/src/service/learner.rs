@@ -1,7 +1,7 @@
 //! The learner: validates demonstration batches, feeds the streaming accumulator and
 //! produces versioned weight updates.
 
-use super::Limits;
+use super::LearnerLimits;
 use muster::error::{Error, Result};
 use muster::infer::{Accumulator, WeightParams};
 use muster::model::Model;
@@ -33,7 +33,7 @@ pub struct LearnerConfig {
     /// spinning (default false).
     pub busy_poll: bool,
     /// Input limits.
-    pub limits: Limits,
+    pub limits: LearnerLimits,
 }
 
 impl Default for LearnerConfig {
@@ -47,7 +47,7 @@ impl Default for LearnerConfig {
             state_dir: None,
             ipc: true,
             busy_poll: false,
-            limits: Limits::default(),
+            limits: LearnerLimits::default(),
         }
     }
 }
@@ -113,7 +113,7 @@ pub struct Learner {
     params: WeightParams,
     version: u64,
     id: String,
-    limits: Limits,
+    limits: LearnerLimits,
     /// Last sequence number applied per producer (exactly-once submission).
     applied: std::collections::BTreeMap<String, u64>,
     store: Option<super::state::StateStore>,

@@ -10,10 +10,11 @@ pub mod state;
 
 use serde::{Deserialize, Serialize};
 
-/// Safe limits on what a service accepts; anything over gets a `limit_exceeded` error.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+/// What a learner accepts; anything over gets a `limit_exceeded` error
+/// (`[limits]` of configs/learner.toml).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct Limits {
+pub struct LearnerLimits {
     /// Largest payload, bytes.
     pub max_payload_bytes: usize,
     /// Most demonstrations in one batch.
@@ -24,15 +25,41 @@ pub struct Limits {
     pub max_species: usize,
     /// Most traits U.
     pub max_traits: usize,
+}
+
+impl Default for LearnerLimits {
+    fn default() -> Self {
+        LearnerLimits {
+            max_payload_bytes: 16 << 20,
+            max_batch: 100_000,
+            max_tasks: 256,
+            max_species: 4096,
+            max_traits: 1024,
+        }
+    }
+}
+
+/// What an allocator accepts; anything over gets a `limit_exceeded` error
+/// (`[limits]` of configs/allocator.toml).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AllocatorLimits {
+    /// Largest payload, bytes.
+    pub max_payload_bytes: usize,
+    /// Most tasks M.
+    pub max_tasks: usize,
+    /// Most species S.
+    pub max_species: usize,
+    /// Most traits U.
+    pub max_traits: usize,
     /// Largest `time_limit_ms` a request may ask for (longer ones are capped).
     pub max_time_limit_ms: u64,
 }
 
-impl Default for Limits {
+impl Default for AllocatorLimits {
     fn default() -> Self {
-        Limits {
+        AllocatorLimits {
             max_payload_bytes: 16 << 20,
-            max_batch: 100_000,
             max_tasks: 256,
             max_species: 4096,
             max_traits: 1024,
@@ -41,69 +68,53 @@ impl Default for Limits {
     }
 }
 
-impl Limits {
+/// Check M, S, U against the largest allowed (tasks, species, traits).
+fn check_shape(
+    max: (usize, usize, usize),
+    tasks: usize,
+    species: usize,
+    traits: usize,
+) -> muster::Result<()> {
+    let over = |what: &str, n: usize, max: usize| {
+        muster::Error::Limit(format!("{n} {what} is over the limit of {max}"))
+    };
+    if tasks > max.0 {
+        return Err(over("tasks", tasks, max.0));
+    }
+    if species > max.1 {
+        return Err(over("species", species, max.1));
+    }
+    if traits > max.2 {
+        return Err(over("traits", traits, max.2));
+    }
+    Ok(())
+}
+
+impl LearnerLimits {
     /// Check M, S, U against the limits.
     pub fn check_shape(&self, tasks: usize, species: usize, traits: usize) -> muster::Result<()> {
-        let over = |what: &str, n: usize, max: usize| {
-            muster::Error::Limit(format!("{n} {what} is over the limit of {max}"))
-        };
-        if tasks > self.max_tasks {
-            return Err(over("tasks", tasks, self.max_tasks));
-        }
-        if species > self.max_species {
-            return Err(over("species", species, self.max_species));
-        }
-        if traits > self.max_traits {
-            return Err(over("traits", traits, self.max_traits));
-        }
-        Ok(())
+        check_shape(
+            (self.max_tasks, self.max_species, self.max_traits),
+            tasks,
+            species,
+            traits,
+        )
     }
 }
 
-/// Keys (zenoh key expressions and iceoryx2 service names) of one fleet.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Keys {
-    /// `muster/<fleet>/demos`: demonstration batches (publish/subscribe).
-    pub demos: String,
-    /// `muster/<fleet>/weights`: weight updates (publish/subscribe).
-    pub weights: String,
-    /// `muster/<fleet>/model`: the latest model (query).
-    pub model: String,
-    /// `muster/<fleet>/allocate`: allocation requests (query / request-response).
-    pub allocate: String,
-    /// `muster/<fleet>/alive`: prefix of the services' zenoh liveliness tokens,
-    /// `muster/<fleet>/alive/<role>/<id>` (see [`Keys::alive`]).
-    pub alive: String,
-}
-
-impl Keys {
-    /// The keys of `fleet`, which must be a single non-empty key chunk without wildcards.
-    pub fn new(fleet: &str) -> muster::Result<Keys> {
-        if fleet.is_empty()
-            || fleet
-                .chars()
-                .any(|c| matches!(c, '/' | '*' | '$' | '?' | '#' | ' '))
-        {
-            return Err(muster::Error::Invalid(format!(
-                "fleet name {fleet:?} must be one non-empty key chunk (no '/', '*', '$', '?', '#', spaces)"
-            )));
-        }
-        let k = |s: &str| format!("muster/{fleet}/{s}");
-        Ok(Keys {
-            demos: k("demos"),
-            weights: k("weights"),
-            model: k("model"),
-            allocate: k("allocate"),
-            alive: k("alive"),
-        })
-    }
-
-    /// The liveliness token of the service `role` (`learner`, `allocator`) with `id`;
-    /// `id` may be `*` to match every instance.
-    pub fn alive(&self, role: &str, id: &str) -> String {
-        format!("{}/{role}/{id}", self.alive)
+impl AllocatorLimits {
+    /// Check M, S, U against the limits.
+    pub fn check_shape(&self, tasks: usize, species: usize, traits: usize) -> muster::Result<()> {
+        check_shape(
+            (self.max_tasks, self.max_species, self.max_traits),
+            tasks,
+            species,
+            traits,
+        )
     }
 }
+
+pub use muster::protocol::Keys;
 
 /// The id of a service instance: `explicit` when given, else `<role>-<host>-<pid>`, so
 /// that replicas on different hosts (or containers) differ.

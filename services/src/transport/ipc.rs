@@ -17,13 +17,13 @@
 //! Payloads are written straight into loaned shared-memory samples. Every process cleans
 //! up the stale resources of dead nodes (e.g. after a SIGKILL) when it creates its node.
 
-use crate::service::Keys;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use iceoryx2::service::port_factory::request_response::PortFactory as RrFactory;
 use muster::error::{Error, Result};
+use muster::protocol::Keys;
 use std::time::{Duration, Instant};
 
 /// Initial sample size of demonstration batches (grows on demand; a 1,000-demonstration
@@ -371,7 +371,7 @@ fn decode_answer<T: serde::de::DeserializeOwned>(
         Err(_) => {
             let e: muster::wire::ErrorReply =
                 decode(Kind::Error, answer, Encoding::Bincode, 64 << 20)?;
-            Err(crate::client::remote_error(e))
+            Err(e.into_error())
         }
     }
 }
