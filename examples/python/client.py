@@ -65,7 +65,7 @@ def main():
         ok, model = get_json(session, f"{base}/model")
         print(json.dumps({"step": "model", "ok": ok, "version": model.get("version"),
                           "demonstrations": model.get("demonstrations")}))
-        if not ok or model["format"] != "muster.model/1":
+        if not ok or model["format"] not in ("muster.model/1", "muster.model/2"):
             return 1
         request = {"q": team, "available": [15, 15, 15]}
         deadline = time.time() + 5
