@@ -21,6 +21,14 @@ use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 use std::time::Instant;
 
+/// The current point of the subgradient ascent on the prices: the prices, the per-task
+/// minimisers under them, and the Lagrangian bound they give.
+struct DualPoint {
+    prices: Vec<f64>,
+    xhat: Vec<f64>,
+    bound: f64,
+}
+
 struct Node {
     bound: f64,
     l: Vec<u32>,
@@ -104,17 +112,23 @@ pub fn search(
     // step towards the incumbent), keeping the best.
     if exact && opts.exact {
         let mut step = 1.0;
-        let mut cur = (prices.clone(), task_bound.clone(), xhat.clone(), root_bound);
+        let mut cur = DualPoint {
+            prices: prices.clone(),
+            xhat: xhat.clone(),
+            bound: root_bound,
+        };
         for _ in 0..SUBGRADIENT_STEPS {
             if best_f - root_bound <= tol(best_f) {
                 break;
             }
             let mut g: Vec<f64> = (0..s_n)
-                .map(|s| (0..m_n).map(|m| cur.2[m * s_n + s]).sum::<f64>() - p.available[s] as f64)
+                .map(|s| {
+                    (0..m_n).map(|m| cur.xhat[m * s_n + s]).sum::<f64>() - p.available[s] as f64
+                })
                 .collect();
             if !p.assign_all {
                 for s in 0..s_n {
-                    if cur.0[s] <= 0.0 && g[s] < 0.0 {
+                    if cur.prices[s] <= 0.0 && g[s] < 0.0 {
                         g[s] = 0.0;
                     }
                 }
@@ -123,15 +137,15 @@ pub fn search(
             if norm2 == 0.0 {
                 break;
             }
-            let t = step * (best_f - cur.3) / norm2;
-            let mut mu: Vec<f64> = cur.0.iter().zip(&g).map(|(m, g)| m + t * g).collect();
+            let t = step * (best_f - cur.bound) / norm2;
+            let mut mu: Vec<f64> = cur.prices.iter().zip(&g).map(|(m, g)| m + t * g).collect();
             if !p.assign_all {
                 mu.iter_mut().for_each(|v| *v = v.max(0.0));
             }
             for (m, qp) in qps.iter_mut().enumerate() {
                 qp.set_prices(p, m, &mu);
             }
-            let (tb, xh, _) = solve_root(&qps, &cur.2);
+            let (tb, xh, _) = solve_root(&qps, &cur.xhat);
             let bound = tb.iter().sum::<f64>() - price_const(&mu);
             if bound > root_bound {
                 root_bound = bound;
@@ -141,7 +155,11 @@ pub fn search(
             } else {
                 step *= 0.5;
             }
-            cur = (mu, tb, xh, bound);
+            cur = DualPoint {
+                prices: mu,
+                xhat: xh,
+                bound,
+            };
         }
         for (m, qp) in qps.iter_mut().enumerate() {
             qp.set_prices(p, m, &prices);

@@ -353,7 +353,7 @@ pub fn solve(p: &Problem, opts: &Options) -> Result<Solution> {
         Ok(r) => Some(r),
         Err(e) => {
             // The search below stays correct without the relaxation (prices μ = 0); the
-            // failing QP has been dumped for replay.
+            // failing QP is dumped for replay when $MUSTER_DUMP_DIR is set.
             tracing::warn!(error = %e, "relaxation failed; continuing without prices");
             None
         }

@@ -209,8 +209,8 @@ impl Relaxation {
     }
 }
 
-/// Solve the relaxation of `p`. On a solver failure the QP is dumped and the error names
-/// the dump file.
+/// Solve the relaxation of `p`. On a solver failure the error carries clarabel's status and,
+/// when `$MUSTER_DUMP_DIR` is set, names the file the QP was dumped to for replay.
 pub fn solve(p: &Problem) -> Result<RelaxedSolution> {
     let r = Relaxation::of(p);
     match r.solve() {

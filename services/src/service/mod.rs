@@ -1,6 +1,8 @@
-//! The learner and allocator services, independent of transport: each takes encoded
-//! messages and returns encoded answers, so the zenoh and iceoryx2 front ends
-//! ([`crate::transport`]) and the tests drive the same logic.
+//! The learner and allocator services. The cores ([`learner::Learner::handle`],
+//! [`allocator::Allocator::serve_bytes`] and `apply_bytes`) take encoded messages and return
+//! encoded answers and know no transport; [`runtime`] wires them to the zenoh and iceoryx2
+//! front ends ([`crate::transport`]), which only move bytes; [`cli`] holds the settings and
+//! flags of the binaries; [`state`] the learner's durable state.
 
 pub mod allocator;
 pub mod cli;
