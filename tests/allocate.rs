@@ -1,6 +1,9 @@
 //! The allocator against exhaustive enumeration (proptest) and on the paper's and a
 //! FIFA-like setting.
 
+mod common;
+
+use common::instance;
 use muster::allocate::{solve, Options, Problem};
 use nalgebra::DMatrix;
 use proptest::prelude::*;
@@ -8,70 +11,21 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use std::time::Duration;
 
-/// Independent brute force: every X with 0 ≤ x_ms ≤ a_s, keep the feasible minimum.
+/// Independent brute force: every X with 0 ≤ x_ms ≤ a_s, keep the feasible minimum of f
+/// computed straight from the definition.
 fn enumerate(p: &Problem, q: &DMatrix<f64>, y: &DMatrix<f64>, w: &DMatrix<f64>) -> Option<f64> {
-    let (m_n, s_n) = (p.tasks(), p.species());
-    let n = m_n * s_n;
-    let mut x = vec![0u32; n];
-    let mut best: Option<f64> = None;
-    loop {
-        let xm = DMatrix::from_fn(m_n, s_n, |m, s| x[m * s_n + s]);
-        if p.is_feasible(&xm) {
-            // f computed directly from the definition.
-            let agg = xm.map(|v| v as f64) * q;
-            let f: f64 = (0..m_n)
+    common::brute_force(
+        p.tasks(),
+        &p.available,
+        |x| p.is_feasible(x),
+        |x| {
+            let agg = x.map(|v| v as f64) * q;
+            (0..y.nrows())
                 .flat_map(|m| (0..q.ncols()).map(move |u| (m, u)))
                 .map(|(m, u)| w[(m, u)] * (y[(m, u)] - agg[(m, u)]).powi(2))
-                .sum();
-            best = Some(best.map_or(f, |b: f64| b.min(f)));
-        }
-        let mut k = 0;
-        loop {
-            if k == n {
-                return best;
-            }
-            if x[k] < p.available[k % s_n] {
-                x[k] += 1;
-                break;
-            }
-            x[k] = 0;
-            k += 1;
-        }
-    }
-}
-
-/// (q, available, y_star, weights, assign_all, task_size)
-type Instance = (
-    DMatrix<f64>,
-    Vec<u32>,
-    DMatrix<f64>,
-    DMatrix<f64>,
-    bool,
-    Option<Vec<(u32, u32)>>,
-);
-
-fn instance() -> impl Strategy<Value = Instance> {
-    (1usize..=3, 1usize..=3, 1usize..=3).prop_flat_map(|(m, s, u)| {
-        (
-            prop::collection::vec(0.0f64..10.0, s * u),
-            prop::collection::vec(0u32..=3, s),
-            prop::collection::vec(0.0f64..20.0, m * u),
-            prop::collection::vec(prop_oneof![Just(0.0), 0.0f64..2.0], m * u),
-            any::<bool>(),
-            prop::option::of(prop::collection::vec((0u32..=2, 0u32..=3), m)),
-        )
-            .prop_map(move |(qv, a, yv, wv, all, ts)| {
-                let ts = ts.map(|v| v.into_iter().map(|(lo, d)| (lo, lo + d)).collect());
-                (
-                    DMatrix::from_row_slice(s, u, &qv),
-                    a,
-                    DMatrix::from_row_slice(m, u, &yv),
-                    DMatrix::from_row_slice(m, u, &wv),
-                    all,
-                    ts,
-                )
-            })
-    })
+                .sum()
+        },
+    )
 }
 
 proptest! {

@@ -2,6 +2,9 @@
 //! paper's and a FIFA-like setting; the general (relaxation + branch and bound) path
 //! against the tabulated one.
 
+mod common;
+
+use common::instance;
 use muster::allocate::norms::{self, NormProblem};
 use muster::allocate::{solve_with, Objective, Options};
 use nalgebra::DMatrix;
@@ -25,63 +28,12 @@ fn g(q: &DMatrix<f64>, y: &DMatrix<f64>, w: &DMatrix<f64>, x: &DMatrix<u32>) -> 
 
 /// Independent brute force: every X with 0 ≤ x_ms ≤ a_s, the feasible minimum of g.
 fn enumerate(p: &NormProblem, q: &DMatrix<f64>, y: &DMatrix<f64>, w: &DMatrix<f64>) -> Option<f64> {
-    let (m_n, s_n) = (p.tasks(), p.species());
-    let n = m_n * s_n;
-    let mut x = vec![0u32; n];
-    let mut best: Option<f64> = None;
-    loop {
-        let xm = DMatrix::from_fn(m_n, s_n, |m, s| x[m * s_n + s]);
-        if p.is_feasible(&xm) {
-            let f = g(q, y, w, &xm);
-            best = Some(best.map_or(f, |b: f64| b.min(f)));
-        }
-        let mut k = 0;
-        loop {
-            if k == n {
-                return best;
-            }
-            if x[k] < p.available()[k % s_n] {
-                x[k] += 1;
-                break;
-            }
-            x[k] = 0;
-            k += 1;
-        }
-    }
-}
-
-/// (q, available, y_star, weights, assign_all, task_size)
-type Instance = (
-    DMatrix<f64>,
-    Vec<u32>,
-    DMatrix<f64>,
-    DMatrix<f64>,
-    bool,
-    Option<Vec<(u32, u32)>>,
-);
-
-fn instance() -> impl Strategy<Value = Instance> {
-    (1usize..=3, 1usize..=3, 1usize..=3).prop_flat_map(|(m, s, u)| {
-        (
-            prop::collection::vec(0.0f64..10.0, s * u),
-            prop::collection::vec(0u32..=3, s),
-            prop::collection::vec(0.0f64..20.0, m * u),
-            prop::collection::vec(prop_oneof![Just(0.0), 0.0f64..2.0], m * u),
-            any::<bool>(),
-            prop::option::of(prop::collection::vec((0u32..=2, 0u32..=3), m)),
-        )
-            .prop_map(move |(qv, a, yv, wv, all, ts)| {
-                let ts = ts.map(|v| v.into_iter().map(|(lo, d)| (lo, lo + d)).collect());
-                (
-                    DMatrix::from_row_slice(s, u, &qv),
-                    a,
-                    DMatrix::from_row_slice(m, u, &yv),
-                    DMatrix::from_row_slice(m, u, &wv),
-                    all,
-                    ts,
-                )
-            })
-    })
+    common::brute_force(
+        p.tasks(),
+        p.available(),
+        |x| p.is_feasible(x),
+        |x| g(q, y, w, x),
+    )
 }
 
 fn check_against_truth(p: &NormProblem, sol: &muster::allocate::Solution, f: f64, exact: bool) {
