@@ -315,6 +315,21 @@ pub fn run(ds: &Dataset, cfg: &Config, mut progress: impl FnMut(usize, usize)) -
     })
 }
 
+/// One row of a report table: name, correct of 11, score, vs no_preference, solve ms,
+/// proven optimal.
+fn variant_row(v: &Variant) -> String {
+    format!(
+        "| {} | {:.2} | {:.1}% | {:.3} | {:.2} | {}/{} |\n",
+        v.name,
+        v.mean_correct,
+        100.0 * v.mean_score,
+        v.normalized_score,
+        v.mean_solve_ms,
+        v.optimal,
+        v.scores.len()
+    )
+}
+
 /// Write `report.md`, `results.json` and the plots into `dir` (created if needed).
 pub fn write(results: &Results, dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir)
@@ -402,16 +417,7 @@ pub fn write(results: &Results, dir: &Path) -> Result<()> {
     ));
     md.push_str("| method | correct of 11 | score | vs no_preference | solve ms | proven optimal |\n|---|---|---|---|---|---|\n");
     for v in &results.methods {
-        md.push_str(&format!(
-            "| {} | {:.2} | {:.1}% | {:.3} | {:.2} | {}/{} |\n",
-            v.name,
-            v.mean_correct,
-            100.0 * v.mean_score,
-            v.normalized_score,
-            v.mean_solve_ms,
-            v.optimal,
-            v.scores.len()
-        ));
+        md.push_str(&variant_row(v));
     }
     md.push_str(&format!(
         "\nKruskal-Wallis across methods: H = {:.3}, p = {}.\n\n| pair | U | p |\n|---|---|---|\n",
@@ -424,16 +430,7 @@ pub fn write(results: &Results, dir: &Path) -> Result<()> {
     if !results.formulas.is_empty() {
         md.push_str("\n## Formulas side by side\n\n`paper`: the paper's text (raw CVs, β = 0.5), squared objective. `scaled`: the authors' numerical-study formula (CVs scaled by their maximum, β = 0, rows normalised), squared objective. `authors_fifa`: the authors' FIFA code (scaled, β = −0.5, no normalisation, n = 1 for no_inherent_diversity), task-norm objective. The paper reports 7.49 of 11 with preferences and 7.20 without.\n\n| variant | correct of 11 | score | vs no_preference | solve ms | proven optimal |\n|---|---|---|---|---|---|\n");
         for v in &results.formulas {
-            md.push_str(&format!(
-                "| {} | {:.2} | {:.1}% | {:.3} | {:.2} | {}/{} |\n",
-                v.name,
-                v.mean_correct,
-                100.0 * v.mean_score,
-                v.normalized_score,
-                v.mean_solve_ms,
-                v.optimal,
-                v.scores.len()
-            ));
+            md.push_str(&variant_row(v));
         }
         if let Some(b) = results.methods.iter().find(|v| v.name == "no_preference") {
             md.push_str(&format!(
