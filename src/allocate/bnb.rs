@@ -14,10 +14,9 @@
 
 use super::round::{self, root_bounds};
 use super::task_qp::TaskQp;
-use super::{Options, Problem, Solution};
+use super::{Bounded, LowestBoundFirst, Options, Problem, Solution};
 use crate::error::Result;
 use nalgebra::DMatrix;
-use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 use std::time::Instant;
 
@@ -37,21 +36,9 @@ struct Node {
     xhat: Vec<f64>,
 }
 
-impl PartialEq for Node {
-    fn eq(&self, o: &Self) -> bool {
-        self.bound == o.bound
-    }
-}
-impl Eq for Node {}
-impl PartialOrd for Node {
-    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-        Some(self.cmp(o))
-    }
-}
-impl Ord for Node {
-    // BinaryHeap is a max-heap: the smallest bound is "greatest".
-    fn cmp(&self, o: &Self) -> Ordering {
-        o.bound.total_cmp(&self.bound)
+impl Bounded for Node {
+    fn bound(&self) -> f64 {
+        self.bound
     }
 }
 
@@ -181,17 +168,17 @@ pub fn search(
     }
 
     let mut heap = BinaryHeap::new();
-    heap.push(Node {
+    heap.push(LowestBoundFirst(Node {
         bound: root_bound,
         l: l0,
         u: u0,
         task_bound,
         xhat,
-    });
+    }));
     // The smallest bound of any node discarded because it could not beat the incumbent
     // by more than the tolerance: with the open nodes, it bounds the optimum from below.
     let mut pruned_floor = f64::INFINITY;
-    while let Some(node) = heap.pop() {
+    while let Some(LowestBoundFirst(node)) = heap.pop() {
         if node.bound >= best_f - tol(best_f) {
             // Best-first: every other open node is at least as bad.
             pruned_floor = pruned_floor.min(node.bound);
@@ -199,7 +186,7 @@ pub fn search(
             break;
         }
         if Instant::now() >= deadline || heap.len() >= MAX_OPEN {
-            heap.push(node);
+            heap.push(LowestBoundFirst(node));
             break;
         }
         nodes += 1;
@@ -244,16 +231,16 @@ pub fn search(
             }
             let mut xhat = node.xhat.clone();
             xhat[r.clone()].copy_from_slice(&tb.x);
-            heap.push(Node {
+            heap.push(LowestBoundFirst(Node {
                 bound,
                 l,
                 u,
                 task_bound,
                 xhat,
-            });
+            }));
         }
     }
-    let open = heap.peek().map(|n| n.bound).unwrap_or(f64::INFINITY);
+    let open = heap.peek().map(|n| n.0.bound).unwrap_or(f64::INFINITY);
     Ok(finish(&best_x, best_f, open.min(pruned_floor), nodes))
 }
 

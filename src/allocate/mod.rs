@@ -102,6 +102,32 @@ pub fn solve_with(
     }
 }
 
+/// A branch-and-bound node with a lower bound on what its subtree can reach.
+pub(crate) trait Bounded {
+    fn bound(&self) -> f64;
+}
+
+/// A node in a `std::collections::BinaryHeap` (a max-heap) ordered so that the node of
+/// lowest bound comes out first: the best-first search of both objectives.
+pub(crate) struct LowestBoundFirst<T>(pub T);
+
+impl<T: Bounded> PartialEq for LowestBoundFirst<T> {
+    fn eq(&self, o: &Self) -> bool {
+        self.0.bound() == o.0.bound()
+    }
+}
+impl<T: Bounded> Eq for LowestBoundFirst<T> {}
+impl<T: Bounded> PartialOrd for LowestBoundFirst<T> {
+    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl<T: Bounded> Ord for LowestBoundFirst<T> {
+    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
+        o.0.bound().total_cmp(&self.0.bound())
+    }
+}
+
 /// One allocation problem, validated. Traits dropped by top-k are already removed.
 #[derive(Debug, Clone)]
 pub struct Problem {

@@ -12,9 +12,8 @@
 //! none) is dropped.
 
 use super::{certified_bound, finish, local_search, socp, NormProblem};
-use crate::allocate::{round, Options, Solution};
+use crate::allocate::{round, Bounded, LowestBoundFirst, Options, Solution};
 use crate::error::{Error, Result};
-use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 use std::time::Instant;
 
@@ -30,21 +29,9 @@ struct Node {
     lambda: Vec<Vec<f64>>,
 }
 
-impl PartialEq for Node {
-    fn eq(&self, o: &Self) -> bool {
-        self.bound == o.bound
-    }
-}
-impl Eq for Node {}
-impl PartialOrd for Node {
-    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-        Some(self.cmp(o))
-    }
-}
-impl Ord for Node {
-    // Max-heap: the smallest bound first.
-    fn cmp(&self, o: &Self) -> Ordering {
-        o.bound.total_cmp(&self.bound)
+impl Bounded for Node {
+    fn bound(&self) -> f64 {
+        self.bound
     }
 }
 
@@ -82,24 +69,24 @@ pub fn search(p: &NormProblem, opts: &Options, deadline: Instant) -> Result<Solu
     }
 
     let mut heap = BinaryHeap::new();
-    heap.push(Node {
+    heap.push(LowestBoundFirst(Node {
         bound: root_bound,
         l: l0,
         u: u0,
         xhat,
         mu,
         lambda,
-    });
+    }));
     let mut nodes = 1u64;
     let mut floor = f64::INFINITY;
-    while let Some(node) = heap.pop() {
+    while let Some(LowestBoundFirst(node)) = heap.pop() {
         if node.bound >= best_f - tol(best_f) {
             floor = floor.min(node.bound);
             heap.clear();
             break;
         }
         if Instant::now() >= deadline || heap.len() >= MAX_OPEN {
-            heap.push(node);
+            heap.push(LowestBoundFirst(node));
             break;
         }
         let Some((k, split)) = choose_branch(p, &node, &mut best_x, &mut best_f, tol) else {
@@ -160,17 +147,17 @@ pub fn search(p: &NormProblem, opts: &Options, deadline: Instant) -> Result<Solu
                 floor = floor.min(bound);
                 continue;
             }
-            heap.push(Node {
+            heap.push(LowestBoundFirst(Node {
                 bound,
                 l,
                 u,
                 xhat,
                 mu,
                 lambda,
-            });
+            }));
         }
     }
-    let open = heap.peek().map(|n| n.bound).unwrap_or(f64::INFINITY);
+    let open = heap.peek().map(|n| n.0.bound).unwrap_or(f64::INFINITY);
     Ok(finish(p, &best_x, open.min(floor), nodes, opts))
 }
 
