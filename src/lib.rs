@@ -15,7 +15,8 @@
 //! * [`infer`] — the streaming preference inference (Algorithm 1) and both weight formulas;
 //! * [`model`] — the learned model document;
 //! * [`allocate`] — the integer allocator (squared and task-norm objectives);
-//! * [`wire`] — allocation requests and replies, and serving one with a model;
+//! * [`wire`] — allocation requests and replies (the messages only);
+//! * [`serve`] — answering a request with a model, within its time limit;
 //! * [`protocol`] — the bus messages and their JSON and bincode encodings;
 //! * [`matrix`], [`error`] — shared helpers and the typed error.
 //!
@@ -29,6 +30,7 @@ pub mod infer;
 pub mod matrix;
 pub mod model;
 pub mod protocol;
+pub mod serve;
 pub mod wire;
 
 pub use demo::Demonstration;

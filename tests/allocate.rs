@@ -9,7 +9,7 @@ use nalgebra::DMatrix;
 use proptest::prelude::*;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// Independent brute force: every X with 0 ≤ x_ms ≤ a_s, keep the feasible minimum of f
 /// computed straight from the definition.
@@ -51,10 +51,19 @@ proptest! {
                 let tol = 1e-7 * (1.0 + f.abs());
                 prop_assert!((sol.objective - f).abs() <= tol, "bnb {} vs enumeration {}", sol.objective, f);
                 prop_assert!(sol.lower_bound <= f + tol);
-                let fast = solve(&p, &Options { exact: false, ..opts }).unwrap();
+                let fast = solve(&p, &Options { exact: false, ..opts.clone() }).unwrap();
                 prop_assert!(p.is_feasible(&fast.x));
                 prop_assert!(fast.objective >= f - tol);
                 prop_assert!(fast.lower_bound <= f + tol, "fast lb {} above optimum {}", fast.lower_bound, f);
+                // The other form of the Hessians (dense or low rank; the fast mode then
+                // also goes through the other relaxation, direct or lifted) agrees.
+                let other = p.clone().with_dense_hessians(!p.hessian(0).is_dense());
+                let sol2 = solve(&other, &opts).unwrap();
+                prop_assert!(sol2.optimal);
+                prop_assert!((sol2.objective - f).abs() <= tol, "other form {} vs {}", sol2.objective, f);
+                let fast2 = solve(&other, &Options { exact: false, ..opts.clone() }).unwrap();
+                prop_assert!(other.is_feasible(&fast2.x));
+                prop_assert!(fast2.lower_bound <= f + tol);
             }
         }
     }
@@ -155,7 +164,7 @@ fn relaxation_dump_replays_to_the_same_solution() {
     let y = DMatrix::from_row_slice(2, 2, &[4.0, 3.0, 5.0, 2.0]);
     let w = DMatrix::from_row_slice(2, 2, &[1.0, 0.5, 0.2, 1.0]);
     let p = Problem::new(&q, vec![3, 2], true, Some(vec![(1, 4), (0, 4)]), &y, &w).unwrap();
-    let direct = relax::solve(&p).unwrap();
+    let direct = relax::solve(&p, None).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let path = Relaxation::of(&p).dump_to(dir.path()).unwrap();
     let (x, _) = Relaxation::load(&path).unwrap().solve().unwrap();
@@ -165,4 +174,116 @@ fn relaxation_dump_replays_to_the_same_solution() {
     // The relaxation is a lower bound of the integer optimum.
     let sol = solve(&p, &Options::default()).unwrap();
     assert!(direct.objective <= sol.objective + 1e-7);
+}
+
+/// A fleet too large to finish in the limit: M tasks, S species (a_s in 1..=20), U traits.
+fn fleet(seed: u64, m: usize, s: usize, u: usize) -> Problem {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let a: Vec<u32> = (0..s).map(|_| rng.random_range(1..=20)).collect();
+    let q = DMatrix::from_fn(s, u, |_, _| rng.random_range(0.0..10.0));
+    let y = DMatrix::from_fn(m, u, |_, j| {
+        let col: f64 = (0..s).map(|i| a[i] as f64 * q[(i, j)]).sum();
+        col / m as f64 * rng.random_range(0.5..1.0)
+    });
+    let w = DMatrix::from_fn(m, u, |_, _| rng.random_range(0.1..1.0));
+    Problem::new(&q, a, false, None, &y, &w).unwrap()
+}
+
+#[test]
+fn a_solve_past_its_deadline_or_cancelled_still_returns_a_feasible_team_and_a_valid_bound() {
+    let p = fleet(3, 10, 50, 40);
+    let reference = solve(
+        &p,
+        &Options {
+            time_limit: Duration::from_secs(2),
+            ..Options::default()
+        },
+    )
+    .unwrap();
+    // The clock started long ago: nothing but the greedy team and the root bound.
+    let late = Options {
+        started: Some(Instant::now() - Duration::from_secs(10)),
+        ..Options::default()
+    };
+    let cancel = muster::allocate::Cancel::new();
+    cancel.cancel();
+    let cancelled = Options {
+        cancel: Some(cancel),
+        ..Options::default()
+    };
+    for opts in [late, cancelled] {
+        let sol = solve(&p, &opts).unwrap();
+        assert!(p.is_feasible(&sol.x));
+        assert!(
+            sol.nodes <= 1,
+            "{} nodes explored past the deadline",
+            sol.nodes
+        );
+        assert!(sol.lower_bound >= 0.0);
+        assert!(sol.lower_bound <= reference.objective * (1.0 + 1e-9));
+        assert!((sol.objective - p.objective(&sol.x)).abs() <= 1e-9 * sol.objective);
+        // Better than doing nothing: the greedy team beats the empty one.
+        let empty = DMatrix::<u32>::zeros(p.tasks(), p.species());
+        assert!(sol.objective < p.objective(&empty));
+    }
+}
+
+#[test]
+fn the_greedy_team_respects_task_sizes_and_assign_all() {
+    use muster::allocate::{round, Deadline};
+    let mut rng = StdRng::seed_from_u64(9);
+    for case in 0..40 {
+        let (m, s, u) = (
+            rng.random_range(1..5),
+            rng.random_range(1..30),
+            rng.random_range(1..6),
+        );
+        let a: Vec<u32> = (0..s).map(|_| rng.random_range(0..5)).collect();
+        let total: u32 = a.iter().sum();
+        let q = DMatrix::from_fn(s, u, |_, _| rng.random_range(0.0..3.0));
+        let y = DMatrix::from_fn(m, u, |_, _| rng.random_range(0.0..20.0));
+        let w = DMatrix::from_fn(m, u, |_, _| rng.random_range(0.0..1.0));
+        let all = case % 2 == 0;
+        let ts: Vec<(u32, u32)> = (0..m)
+            .map(|_| {
+                let lo = rng
+                    .random_range(0..=total / m as u32 / 2 + 1)
+                    .min(total / m as u32);
+                (lo, lo + rng.random_range(0..=total))
+            })
+            .collect();
+        let Ok(p) = Problem::new(&q, a, all, Some(ts), &y, &w) else {
+            continue;
+        };
+        if let Ok(x) = round::construct(&p, &Deadline::after(Duration::from_secs(5))) {
+            assert!(p.is_feasible(&round::to_matrix(&p, &x)), "case {case}");
+        } else {
+            // Refused only when no team fits: then the exact solver finds none either.
+            assert!(solve(&p, &Options::default()).is_err(), "case {case}");
+        }
+    }
+}
+
+#[test]
+fn lifted_and_direct_relaxations_agree() {
+    use muster::allocate::relax;
+    for seed in 0..3 {
+        let p = fleet(seed, 4, 12, 8).with_dense_hessians(true);
+        let direct = relax::solve(&p, None).unwrap();
+        let lifted = relax::solve(&p.clone().with_dense_hessians(false), None).unwrap();
+        let scale = 1.0 + direct.objective.abs();
+        assert!(
+            (direct.objective - lifted.objective).abs() <= 1e-5 * scale,
+            "direct {} lifted {}",
+            direct.objective,
+            lifted.objective
+        );
+        for (a, b) in direct
+            .availability_duals
+            .iter()
+            .zip(&lifted.availability_duals)
+        {
+            assert!((a - b).abs() <= 1e-3 * (1.0 + a.abs()), "duals {a} vs {b}");
+        }
+    }
 }

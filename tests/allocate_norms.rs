@@ -86,7 +86,7 @@ proptest! {
             Some(f) => {
                 let sol = norms::solve(&p, &opts).unwrap();
                 check_against_truth(&p, &sol, f, true);
-                let fast = norms::solve(&p, &Options { exact: false, ..opts }).unwrap();
+                let fast = norms::solve(&p, &Options { exact: false, ..opts.clone() }).unwrap();
                 check_against_truth(&p, &fast, f, false);
             }
         }
@@ -113,14 +113,14 @@ fn general_path_equals_enumeration() {
                 time_limit: Duration::from_secs(20),
                 ..Options::default()
             };
-            let deadline = std::time::Instant::now() + opts.time_limit;
-            let sol = norms::bnb::search(&p, &opts, deadline).unwrap();
+            let deadline = opts.deadline();
+            let sol = norms::bnb::search(&p, &opts, &deadline).unwrap();
             check_against_truth(&p, &sol, f, true);
             let fast = Options {
                 exact: false,
-                ..opts
+                ..opts.clone()
             };
-            let sol = norms::bnb::search(&p, &fast, deadline).unwrap();
+            let sol = norms::bnb::search(&p, &fast, &deadline).unwrap();
             check_against_truth(&p, &sol, f, false);
             Ok(())
         })
@@ -428,8 +428,8 @@ fn large_grid_lookups_agree_with_the_general_path() {
                 ..Options::default()
             };
             let tab = norms::solve(&p, &opts).unwrap();
-            let deadline = std::time::Instant::now() + opts.time_limit;
-            let gen = norms::bnb::search(&p, &opts, deadline).unwrap();
+            let deadline = opts.deadline();
+            let gen = norms::bnb::search(&p, &opts, &deadline).unwrap();
             assert!(tab.optimal && gen.optimal, "{tab:?} {gen:?}");
             assert!(p.is_feasible(&tab.x) && p.is_feasible(&gen.x));
             assert!(

@@ -1,7 +1,7 @@
 //! `muster allocate`: serve allocation requests from files with an optional model.
 
 use anyhow::{Context, Result};
-use muster::wire::{self, AllocateRequest, ErrorReply};
+use muster::wire::{AllocateRequest, ErrorReply};
 use muster::Model;
 use std::io::{BufRead, BufReader, Write};
 use std::path::PathBuf;
@@ -36,7 +36,8 @@ fn open(path: &PathBuf) -> Result<Box<dyn BufRead>> {
 }
 
 fn reply_line(text: &str, model: Option<&Model>) -> (String, bool) {
-    let result = AllocateRequest::from_json(text).and_then(|r| wire::allocate(&r, model));
+    let result = AllocateRequest::from_json(text)
+        .and_then(|r| muster::serve::answer(&r, model, &Default::default()));
     match result {
         Ok(reply) => (
             serde_json::to_string(&reply).expect("reply serializes"),

@@ -36,6 +36,14 @@ pub enum Bench {
         /// Time limit per solve, ms.
         #[arg(long, default_value_t = 1000)]
         time_limit_ms: u64,
+        /// Instead: the growth table at fleet scale (M=20, U=60, S = 50 … 1000, a_s in
+        /// 1..=30 and a_s = 1) and the large fleet's gap at the limit, with `--large`
+        /// instances per row.
+        #[arg(long)]
+        scale: bool,
+        /// The species counts of the growth table.
+        #[arg(long, value_delimiter = ',', default_value = "50,100,200,400,1000")]
+        species: Vec<usize>,
     },
     /// Round trips over zenoh and iceoryx2 next to the bare transports, learner ingest
     /// from iceoryx2, demonstration-to-weights latency, services' peak memory.
@@ -80,9 +88,18 @@ pub fn run(b: Bench) -> Result<()> {
             repeats,
         } => infer(demos, file_demos, repeats),
         Bench::Allocate {
+            large,
+            time_limit_ms,
+            scale: true,
+            species,
+            ..
+        } => crate::bench_scale::run(large, time_limit_ms, &species),
+        Bench::Allocate {
             instances,
             large,
             time_limit_ms,
+            scale: false,
+            ..
         } => allocate(instances, large, time_limit_ms),
         Bench::Bus {
             iters,
@@ -260,21 +277,14 @@ fn fifa_setting(rng: &mut StdRng) -> Setting {
 }
 
 fn fleet_setting(rng: &mut StdRng, m: usize, s: usize, u: usize) -> Setting {
-    let available: Vec<u32> = (0..s).map(|_| rng.random_range(1..=20)).collect();
-    let q = DMatrix::from_fn(s, u, |_, _| rng.random_range(0.0..10.0));
-    // A target that a random split of the fleet reaches roughly.
-    let total: f64 = available.iter().map(|&a| a as f64).sum();
-    let y = DMatrix::from_fn(m, u, |_, j| {
-        let col: f64 = (0..s).map(|i| available[i] as f64 * q[(i, j)]).sum();
-        col / m as f64 * rng.random_range(0.5..1.0) * total / total
-    });
+    let f = crate::bench_scale::fleet(rng, m, s, u, 20);
     Setting {
-        q,
-        available,
+        q: f.q,
+        available: f.available,
         assign_all: false,
         task_size: None,
-        y,
-        w: DMatrix::from_fn(m, u, |_, _| rng.random_range(0.1..1.0)),
+        y: f.y,
+        w: f.w,
     }
 }
 
@@ -352,7 +362,7 @@ fn allocate(n: usize, large: usize, time_limit_ms: u64) -> Result<()> {
     };
     let fast = muster::allocate::Options {
         exact: false,
-        ..exact
+        ..exact.clone()
     };
     run_setting("(a) paper 3x3x3, a=15, exact", n, &exact, paper_setting)?;
     run_setting("(a) paper 3x3x3, a=15, fast", n, &fast, paper_setting)?;

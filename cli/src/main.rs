@@ -3,6 +3,7 @@
 mod allocate;
 mod bench;
 mod bench_bus;
+mod bench_scale;
 mod experiment;
 mod feed;
 mod health;

@@ -1,5 +1,5 @@
 //! Allocation requests (`muster/<fleet>/allocate`), JSON or bincode: the decoder, the
-//! request validation in `wire::allocate` and the allocator service's own checks, through
+//! request validation in `serve::answer` and the allocator service's own checks, through
 //! `Allocator::serve_bytes` exactly as the transports call it.
 //!
 //! Input: a selector byte (bit 0: 0 = JSON, 1 = bincode; bit 1: the allocator holds a

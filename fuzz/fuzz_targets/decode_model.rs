@@ -71,6 +71,6 @@ fuzz_target!(|data: &[u8]| {
                 vec![2],
             )
         };
-        let _ = wire::allocate(&req, Some(&model));
+        let _ = muster::serve::answer(&req, Some(&model), &Default::default());
     }
 });

@@ -96,7 +96,7 @@ fn main() {
     );
 
     // Allocation replies.
-    let reply = wire::allocate(&full, None).unwrap();
+    let reply = muster::serve::answer(&full, None, &Default::default()).unwrap();
     both(
         &dir,
         "decode_allocate_reply",

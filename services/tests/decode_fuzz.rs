@@ -23,7 +23,7 @@ fn valid_frames() -> Vec<(Kind, Vec<u8>, Vec<u8>)> {
         r#"{"q": [[1, 2]], "available": [3], "y_star": [[2, 5]], "weights": [[1, 1]], "task_size": [[0, 3]]}"#,
     )
     .unwrap();
-    let reply = muster::wire::allocate(&req, None).unwrap();
+    let reply = muster::serve::answer(&req, None, &Default::default()).unwrap();
     let mut acc = muster::Accumulator::new();
     acc.add(&Demonstration::from_json(r#"{"q": [[1, 2]], "x": [[1]]}"#).unwrap())
         .unwrap();
@@ -77,12 +77,13 @@ fn decode_all(bytes: &[u8]) {
         let limit = 1 << 20;
         let _ = decode_batch(bytes, enc, limit, 1000);
         let _ = decode::<AllocateRequest>(Kind::AllocateRequest, bytes, enc, limit).map(|r| {
-            muster::wire::allocate(
+            muster::serve::answer(
                 &AllocateRequest {
                     time_limit_ms: Some(50),
                     ..r
                 },
                 None,
+                &Default::default(),
             )
         });
         let _ = decode::<AllocateReply>(Kind::AllocateReply, bytes, enc, limit);
@@ -225,7 +226,7 @@ fn overflowing_objectives_are_errors_not_nan_replies() {
     for text in requests {
         let req: AllocateRequest =
             decode(Kind::AllocateRequest, text, Encoding::Json, 1 << 20).unwrap();
-        let e = muster::wire::allocate(&req, None).unwrap_err();
+        let e = muster::serve::answer(&req, None, &Default::default()).unwrap_err();
         assert_eq!(e.kind(), "invalid_input", "{e}");
         assert!(e.to_string().contains("overflows"), "{e}");
     }
@@ -234,7 +235,7 @@ fn overflowing_objectives_are_errors_not_nan_replies() {
         r#"{"q": [[1e100]], "available": [2], "y_star": [[1e100]], "weights": [[1]]}"#,
     )
     .unwrap();
-    let reply = muster::wire::allocate(&req, None).unwrap();
+    let reply = muster::serve::answer(&req, None, &Default::default()).unwrap();
     assert_eq!(reply.x, vec![vec![1]]);
     let text = protocol::encode(Kind::AllocateReply, &reply, Encoding::Json);
     decode::<AllocateReply>(Kind::AllocateReply, &text, Encoding::Json, 1 << 20).unwrap();

@@ -14,11 +14,10 @@
 
 use super::round::{self, root_bounds};
 use super::task_qp::TaskQp;
-use super::{Bounded, LowestBoundFirst, Options, Problem, Solution};
+use super::{Bounded, Deadline, LowestBoundFirst, Options, Problem, Solution};
 use crate::error::Result;
 use nalgebra::DMatrix;
 use std::collections::BinaryHeap;
-use std::time::Instant;
 
 /// The current point of the subgradient ascent on the prices: the prices, the per-task
 /// minimisers under them, and the Lagrangian bound they give.
@@ -48,14 +47,18 @@ const SUBGRADIENT_STEPS: usize = 4;
 /// Most nodes kept open at once; past it the search stops and reports its gap.
 const MAX_OPEN: usize = 200_000;
 
-/// Run the search from `incumbent` (a feasible team). In the fast mode (`!opts.exact`) only
-/// the root bound is computed.
+/// Run the search from `incumbent` (a feasible team), the root's subproblems warm-started
+/// from `start` (the relaxed point) when given; `floor` is a lower bound proven elsewhere
+/// (0 when none), which the reported bound is never below. In the fast mode (`!opts.exact`) only the
+/// root bound is computed.
 pub fn search(
     p: &Problem,
     prices: &[f64],
     incumbent: DMatrix<u32>,
+    start: Option<&[f64]>,
+    floor: f64,
     opts: &Options,
-    deadline: Instant,
+    deadline: &Deadline,
 ) -> Result<Solution> {
     let (m_n, s_n) = (p.tasks(), p.species());
     let mut prices = prices.to_vec();
@@ -75,7 +78,14 @@ pub fn search(
             let r = m * s_n..(m + 1) * s_n;
             let (lo, hi) = p.task_size[m];
             let tb = qps[m]
-                .solve(&l0[r.clone()], &u0[r.clone()], lo, hi, &warm[r.clone()])
+                .solve(
+                    &l0[r.clone()],
+                    &u0[r.clone()],
+                    lo,
+                    hi,
+                    &warm[r.clone()],
+                    deadline,
+                )
                 .expect("root task box is non-empty");
             task_bound[m] = tb.bound;
             exact &= tb.exact;
@@ -90,9 +100,15 @@ pub fn search(
             .map(|(mu, &a)| mu * a as f64)
             .sum()
     };
-    let warm: Vec<f64> = best_x.iter().map(|&v| v as f64).collect();
+    // The root's subproblems start from the relaxed point (near their minimisers under
+    // the relaxation's prices), else from the incumbent.
+    let warm: Vec<f64> = match start {
+        Some(x) => x.to_vec(),
+        None => best_x.iter().map(|&v| v as f64).collect(),
+    };
     let (mut task_bound, mut xhat, exact) = solve_root(&qps, &warm);
     let mut root_bound = task_bound.iter().sum::<f64>() - price_const(&prices);
+    tracing::debug!(root_bound, incumbent = best_f, "root bound");
 
     // With integer subproblems (enumerated exactly) the Lagrangian dual is stronger than
     // the continuous relaxation: improve the prices by a few subgradient steps (Polyak
@@ -105,7 +121,7 @@ pub fn search(
             bound: root_bound,
         };
         for _ in 0..SUBGRADIENT_STEPS {
-            if best_f - root_bound <= tol(best_f) {
+            if best_f - root_bound <= tol(best_f) || deadline.passed() {
                 break;
             }
             let mut g: Vec<f64> = (0..s_n)
@@ -153,16 +169,9 @@ pub fn search(
         }
     }
     let mut nodes = 1u64;
-    let finish = |x: &[u32], f: f64, lb: f64, nodes: u64| {
-        let lb = lb.min(f).max(0.0);
-        Solution {
-            x: round::to_matrix(p, x),
-            objective: f,
-            lower_bound: lb,
-            optimal: f - lb <= tol(f),
-            nodes,
-        }
-    };
+    let finish =
+        |x: &[u32], f: f64, lb: f64, nodes: u64| finish_at(p, x, f, lb.max(floor), nodes, opts.gap);
+    root_bound = root_bound.max(floor);
     if !opts.exact || root_bound >= best_f - tol(best_f) {
         return Ok(finish(&best_x, best_f, root_bound, 0));
     }
@@ -185,7 +194,7 @@ pub fn search(
             heap.clear();
             break;
         }
-        if Instant::now() >= deadline || heap.len() >= MAX_OPEN {
+        if deadline.passed() || heap.len() >= MAX_OPEN {
             heap.push(LowestBoundFirst(node));
             break;
         }
@@ -194,7 +203,7 @@ pub fn search(
         // Heuristic: repair the node's point into a feasible team and improve it.
         if nodes <= 64 || nodes.is_multiple_of(16) {
             if let Some(mut x) = round::repair(p, &node.xhat, &node.l, &node.u) {
-                round::local_search(p, &mut x, &node.l, &node.u);
+                round::local_search(p, &mut x, &node.l, &node.u, deadline);
                 let f = p.objective(&round::to_matrix(p, &x));
                 if f < best_f {
                     best_f = f;
@@ -216,9 +225,14 @@ pub fn search(
                 l[k] = split + 1;
             }
             let (lo, hi) = p.task_size[m];
-            let Some(tb) =
-                qps[m].solve(&l[r.clone()], &u[r.clone()], lo, hi, &node.xhat[r.clone()])
-            else {
+            let Some(tb) = qps[m].solve(
+                &l[r.clone()],
+                &u[r.clone()],
+                lo,
+                hi,
+                &node.xhat[r.clone()],
+                deadline,
+            ) else {
                 continue; // empty box
             };
             let mut task_bound = node.task_bound.clone();
@@ -242,6 +256,20 @@ pub fn search(
     }
     let open = heap.peek().map(|n| n.0.bound).unwrap_or(f64::INFINITY);
     Ok(finish(&best_x, best_f, open.min(pruned_floor), nodes))
+}
+
+/// The solution for team `x` (flat) of value `f` with the lower bound `lb` (clamped to
+/// `[0, f]`), optimal when the gap is within `gap·|f| + 1e-12·(1 + Σ_m c_m)`.
+pub fn finish_at(p: &Problem, x: &[u32], f: f64, lb: f64, nodes: u64, gap: f64) -> Solution {
+    let scale = 1.0 + (0..p.tasks()).map(|m| p.constant(m)).sum::<f64>();
+    let lb = lb.min(f).max(0.0);
+    Solution {
+        x: round::to_matrix(p, x),
+        objective: f,
+        lower_bound: lb,
+        optimal: f - lb <= gap * f.abs() + 1e-12 * scale,
+        nodes,
+    }
 }
 
 /// Pick the cell to branch on and the split value (children `x ≤ v` and `x ≥ v + 1`), or

@@ -31,16 +31,22 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod bnb;
+pub mod hessian;
 pub mod norms;
+pub mod projected;
 pub mod relax;
 pub mod round;
 pub mod task_qp;
 pub mod team;
+pub mod trait_dual;
 
+pub use hessian::TaskHessian;
 pub use team::{allocate_team, Allocation, AllocationOptions, Team};
 
 use crate::error::{Error, Result};
 use nalgebra::DMatrix;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// What an allocation minimises.
@@ -139,23 +145,69 @@ pub struct Problem {
     pub assign_all: bool,
     /// `(lo, hi)` agents per task (`(0, Σa)` when unconstrained).
     pub task_size: Vec<(u32, u32)>,
-    /// H_m row-major S×S, per task.
-    hess: Vec<Vec<f64>>,
+    /// H_m per task, dense or low rank ([`hessian`]).
+    hess: Vec<TaskHessian>,
     /// g_m per task.
     lin: Vec<Vec<f64>>,
     /// c_m per task.
     constant: Vec<f64>,
+    /// Traits U.
+    u_n: usize,
+    /// Q row-major S×U.
+    q: std::sync::Arc<[f64]>,
+    /// Ŷ* row-major M×U (for the lifted relaxation of low-rank problems).
+    y_star: Vec<f64>,
+    /// W row-major M×U.
+    weights: Vec<f64>,
 }
 
+/// Default time limit of an allocation, ms.
+pub const DEFAULT_TIME_LIMIT_MS: u64 = 1000;
+
 /// Settings of one solve.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct Options {
     /// Prove optimality by branch and bound (default) or stop after rounding and local search.
     pub exact: bool,
-    /// Wall-clock limit of the search.
+    /// Wall-clock limit of the whole solve: a feasible team comes first, then the
+    /// relaxation, the local search and the branch and bound share what is left, and the
+    /// solve returns the best team found and the best bound proven when it runs out.
     pub time_limit: Duration,
     /// Relative optimality gap at which the search stops.
     pub gap: f64,
+    /// When the `time_limit` clock started (default: when the solve starts). A service
+    /// sets it to the request's arrival, so that parsing and queueing count too.
+    pub started: Option<Instant>,
+    /// Set by the caller to stop the solve early (a client gone, a service shutting
+    /// down): it then returns as at its deadline.
+    pub cancel: Option<Cancel>,
+}
+
+/// A flag that stops the solves holding it: cloned into their [`Options`], set once by
+/// whoever decides the answer is no longer wanted. Two handles are equal when they are
+/// the same flag.
+#[derive(Debug, Clone, Default)]
+pub struct Cancel(Arc<AtomicBool>);
+
+impl Cancel {
+    /// A flag not set.
+    pub fn new() -> Cancel {
+        Cancel::default()
+    }
+    /// Set it: every solve holding it returns as at its deadline.
+    pub fn cancel(&self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
+    /// Whether it is set.
+    pub fn is_cancelled(&self) -> bool {
+        self.0.load(Ordering::Relaxed)
+    }
+}
+
+impl PartialEq for Cancel {
+    fn eq(&self, o: &Self) -> bool {
+        Arc::ptr_eq(&self.0, &o.0)
+    }
 }
 
 impl Default for Options {
@@ -164,6 +216,75 @@ impl Default for Options {
             exact: true,
             time_limit: Duration::from_millis(1000),
             gap: 1e-9,
+            started: None,
+            cancel: None,
+        }
+    }
+}
+
+impl Options {
+    /// The deadline of a solve that starts now.
+    pub fn deadline(&self) -> Deadline {
+        let start = self.started.unwrap_or_else(Instant::now);
+        Deadline {
+            start,
+            at: start + self.time_limit,
+            cancel: self.cancel.clone(),
+        }
+    }
+}
+
+/// When a solve must stop: an instant, or earlier when its cancellation flag is set.
+/// Phases of a solve get shares of the time with [`Deadline::share`].
+#[derive(Debug, Clone)]
+pub struct Deadline {
+    start: Instant,
+    at: Instant,
+    cancel: Option<Cancel>,
+}
+
+impl Deadline {
+    /// A deadline `limit` from now, not cancellable.
+    pub fn after(limit: Duration) -> Deadline {
+        let start = Instant::now();
+        Deadline {
+            start,
+            at: start + limit,
+            cancel: None,
+        }
+    }
+
+    /// Whether the time is up or the solve was cancelled.
+    #[inline]
+    pub fn passed(&self) -> bool {
+        Instant::now() >= self.at || self.cancelled()
+    }
+
+    /// Whether the cancellation flag is set.
+    pub fn cancelled(&self) -> bool {
+        self.cancel.as_ref().is_some_and(Cancel::is_cancelled)
+    }
+
+    /// Time since the clock started.
+    pub fn elapsed(&self) -> Duration {
+        self.start.elapsed()
+    }
+
+    /// Time left (zero once passed or cancelled).
+    pub fn left(&self) -> Duration {
+        if self.cancelled() {
+            return Duration::ZERO;
+        }
+        self.at.saturating_duration_since(Instant::now())
+    }
+
+    /// The same deadline, ending once `fraction` (0..=1) of the whole span has passed.
+    pub fn share(&self, fraction: f64) -> Deadline {
+        let span = self.at.saturating_duration_since(self.start);
+        Deadline {
+            start: self.start,
+            at: self.start + span.mul_f64(fraction.clamp(0.0, 1.0)),
+            cancel: self.cancel.clone(),
         }
     }
 }
@@ -251,29 +372,34 @@ impl Problem {
                 "assign_all needs room for {total} agents but the tasks take at most {hi_sum}"
             )));
         }
+        // Q row-major S×U, shared by the tasks' Hessians.
+        let qf: std::sync::Arc<[f64]> = (0..s_n)
+            .flat_map(|i| (0..u_n).map(move |u| (i, u)))
+            .map(|(i, u)| q[(i, u)])
+            .collect();
+        let dense = hessian::use_dense(m_n, s_n, u_n);
+        let gram = (!dense).then(|| hessian::gram(&qf, s_n, u_n));
         let mut hess = Vec::with_capacity(m_n);
         let mut lin = Vec::with_capacity(m_n);
         let mut constant = Vec::with_capacity(m_n);
         for m in 0..m_n {
-            let mut h = vec![0.0; s_n * s_n];
+            let w: Vec<f64> = (0..u_n).map(|u| weights[(m, u)]).collect();
             let mut g = vec![0.0; s_n];
             let mut c = 0.0;
             for u in 0..u_n {
-                let w = weights[(m, u)];
-                if w == 0.0 {
+                let (wu, y) = (w[u], y_star[(m, u)]);
+                if wu == 0.0 {
                     continue;
                 }
-                let y = y_star[(m, u)];
-                c += w * y * y;
-                for i in 0..s_n {
-                    let wqi = w * q[(i, u)];
-                    g[i] += wqi * y;
-                    for j in 0..s_n {
-                        h[i * s_n + j] += wqi * q[(j, u)];
-                    }
+                c += wu * y * y;
+                for (i, gi) in g.iter_mut().enumerate() {
+                    *gi += wu * qf[i * u_n + u] * y;
                 }
             }
-            hess.push(h);
+            hess.push(match &gram {
+                None => TaskHessian::dense(&qf, s_n, u_n, &w),
+                Some(gram) => TaskHessian::low_rank(&qf, gram, s_n, u_n, &w),
+            });
             lin.push(g);
             constant.push(c);
         }
@@ -286,7 +412,35 @@ impl Problem {
             hess,
             lin,
             constant,
+            u_n,
+            q: qf,
+            y_star: (0..m_n)
+                .flat_map(|m| (0..u_n).map(move |u| (m, u)))
+                .map(|(m, u)| y_star[(m, u)])
+                .collect(),
+            weights: (0..m_n)
+                .flat_map(|m| (0..u_n).map(move |u| (m, u)))
+                .map(|(m, u)| weights[(m, u)])
+                .collect(),
         })
+    }
+
+    /// The same problem with its Hessians in the form asked for (dense or low rank, see
+    /// [`hessian`]) instead of the one [`Problem::new`] chose by size: for tests and
+    /// measurements; both forms give the same answers up to rounding.
+    pub fn with_dense_hessians(mut self, dense: bool) -> Problem {
+        let (s_n, u_n) = (self.s_n, self.u_n);
+        let gram = (!dense).then(|| hessian::gram(&self.q, s_n, u_n));
+        self.hess = (0..self.m_n)
+            .map(|m| {
+                let w = &self.weights[m * u_n..(m + 1) * u_n];
+                match &gram {
+                    None => TaskHessian::dense(&self.q, s_n, u_n, w),
+                    Some(g) => TaskHessian::low_rank(&self.q, g, s_n, u_n, w),
+                }
+            })
+            .collect();
+        self
     }
 
     /// Number of tasks M.
@@ -297,12 +451,28 @@ impl Problem {
     pub fn species(&self) -> usize {
         self.s_n
     }
+    /// Number of traits U.
+    pub fn traits(&self) -> usize {
+        self.u_n
+    }
+    /// Q row-major S×U.
+    pub fn species_traits(&self) -> &[f64] {
+        &self.q
+    }
+    /// Ŷ*_m (U).
+    pub fn target(&self, m: usize) -> &[f64] {
+        &self.y_star[m * self.u_n..(m + 1) * self.u_n]
+    }
+    /// W_m (U).
+    pub fn task_weights(&self, m: usize) -> &[f64] {
+        &self.weights[m * self.u_n..(m + 1) * self.u_n]
+    }
     /// Σ_s a_s.
     pub fn total_available(&self) -> u64 {
         self.available.iter().map(|&a| a as u64).sum()
     }
-    /// H_m, row-major S×S.
-    pub fn hessian(&self, m: usize) -> &[f64] {
+    /// H_m (dense or low rank).
+    pub fn hessian(&self, m: usize) -> &TaskHessian {
         &self.hess[m]
     }
     /// g_m.
@@ -316,11 +486,11 @@ impl Problem {
 
     /// f_m(x) for one task's (continuous) row.
     pub fn task_objective(&self, m: usize, x: &[f64]) -> f64 {
-        let (h, g, s_n) = (&self.hess[m], &self.lin[m], self.s_n);
+        let hx = self.hess[m].matvec(x);
+        let g = &self.lin[m];
         let mut v = self.constant[m];
-        for i in 0..s_n {
-            let hx: f64 = (0..s_n).map(|j| h[i * s_n + j] * x[j]).sum();
-            v += x[i] * hx - 2.0 * g[i] * x[i];
+        for i in 0..self.s_n {
+            v += x[i] * hx[i] - 2.0 * g[i] * x[i];
         }
         v
     }
@@ -362,33 +532,124 @@ impl Problem {
     }
 }
 
-/// Solve a problem: relaxation, rounding and local search, then (in exact mode) branch
-/// and bound until the relative gap closes or the time limit passes.
+/// Shares of the time limit by the end of which each phase of [`solve`] stops.
+const RELAXATION_SHARE: f64 = 0.35;
+const LOCAL_SEARCH_SHARE: f64 = 0.7;
+
+/// Largest relaxation (in cells M·S) solved by clarabel; larger ones are solved by
+/// [`projected`]. Measured on the 2-core dev machine: M = 10, S = 50 (500 cells) takes
+/// clarabel 0.1 s, M = 20, S = 50 takes 2 s and M = 20, S = 100 12 s, the time of a single
+/// factorisation of its KKT system growing too fast for its own time limit (checked
+/// between iterations) to hold.
+pub const CLARABEL_MAX_CELLS: usize = 600;
+
+/// Largest problem (in cells M·S) that goes on to branch and bound after the local
+/// search; larger ones spend the rest of their time on the trait-space dual bound
+/// ([`trait_dual`]), which costs O(M·S·U) a step where a node costs O(M·S·U) and more.
+pub const BRANCH_MAX_CELLS: usize = 2000;
+
+/// Solve a problem within `opts.time_limit` (counted from `opts.started`):
+///
+/// 1. a feasible team by [`round::construct`] (greedy, first, so that there is always one
+///    to return);
+/// 2. when the task boxes are too large to enumerate, the relaxation, within 35 % of the
+///    limit: by clarabel up to [`CLARABEL_MAX_CELLS`] cells, else by accelerated
+///    projected gradient ([`projected`]) from the greedy team;
+/// 3. rounding of the relaxed point, the better of it and the greedy team improved by
+///    local search until 70 % of the limit;
+/// 4. branch and bound (or, in the fast mode, the root bound only) until the gap closes
+///    or the limit passes.
+///
+/// Errors: [`Error::Infeasible`] when no team satisfies the constraints.
 pub fn solve(p: &Problem, opts: &Options) -> Result<Solution> {
-    let start = Instant::now();
-    let deadline = start + opts.time_limit;
+    let end = opts.deadline();
+    let (l, u) = round::root_bounds(p);
+    let greedy = round::construct(p, &end)?;
+    let phase = |name: &str| {
+        tracing::debug!(
+            phase = name,
+            elapsed_ms = end.elapsed().as_secs_f64() * 1e3,
+            "solve phase done"
+        );
+    };
+    phase("greedy");
     // When every task's subproblem is solved exactly by enumeration, the exact search
     // gets its prices from subgradient steps on those integer subproblems, which is
     // cheaper than the relaxation and at least as tight; otherwise clarabel's relaxation
     // gives the prices and the point to round.
-    if opts.exact && task_qp::root_enumerable(p) {
-        let incumbent = round::round_and_improve(p, None)?;
-        return bnb::search(p, &vec![0.0; p.species()], incumbent, opts, deadline);
-    }
-    let relaxed = match relax::solve(p) {
-        Ok(r) => Some(r),
-        Err(e) => {
-            // The search below stays correct without the relaxation (prices μ = 0); the
-            // failing QP is dumped for replay when $MUSTER_DUMP_DIR is set.
-            tracing::warn!(error = %e, "relaxation failed; continuing without prices");
-            None
+    let enumerable = opts.exact && task_qp::root_enumerable(p);
+    let relaxed = if enumerable || end.passed() {
+        None
+    } else if p.tasks() * p.species() > CLARABEL_MAX_CELLS {
+        let start: Vec<f64> = greedy.iter().map(|&v| v as f64).collect();
+        Some(projected::solve(p, &start, &end.share(RELAXATION_SHARE)))
+    } else {
+        match relax::solve(p, Some(end.share(RELAXATION_SHARE).left())) {
+            Ok(r) => Some(r),
+            Err(e) => {
+                // The search below stays correct without the relaxation (prices μ = 0).
+                // Running out of its share of the time is expected under a short limit.
+                if matches!(
+                    e,
+                    Error::Solver {
+                        status: Some(clarabel::solver::SolverStatus::MaxTime),
+                        ..
+                    }
+                ) {
+                    tracing::debug!(error = %e, "relaxation out of time; continuing without prices");
+                } else {
+                    tracing::warn!(error = %e, "relaxation failed; continuing without prices");
+                }
+                None
+            }
         }
     };
+    phase("relaxation");
+    if let Some(r) = &relaxed {
+        tracing::debug!(objective = r.objective, "relaxed");
+    }
     let prices = relaxed
         .as_ref()
         .map(|r| r.availability_duals.clone())
         .unwrap_or_else(|| vec![0.0; p.species()]);
-    let start_point = relaxed.as_ref().map(|r| r.x.clone());
-    let incumbent = round::round_and_improve(p, start_point.as_deref())?;
-    bnb::search(p, &prices, incumbent, opts, deadline)
+    let mut x = greedy;
+    if let Some(rx) = relaxed
+        .as_ref()
+        .and_then(|r| round::repair(p, &r.x, &l, &u))
+    {
+        let f = |x: &[u32]| p.objective(&round::to_matrix(p, x));
+        if f(&rx) < f(&x) {
+            x = rx;
+        }
+    }
+    round::local_search(p, &mut x, &l, &u, &end.share(LOCAL_SEARCH_SHARE));
+    phase("local search");
+    let team = round::to_matrix(p, &x);
+    // The trait-space dual: from the relaxed point and the incumbent, a bound in
+    // O(M·S·U) per step (all the time left for large problems, a tenth otherwise).
+    let incumbent = p.objective(&team);
+    let large = p.tasks() * p.species() > BRANCH_MAX_CELLS;
+    let floor = if enumerable {
+        0.0
+    } else {
+        let xf: Vec<f64> = x.iter().map(|&v| v as f64).collect();
+        let mut points: Vec<&[f64]> = vec![&xf];
+        if let Some(r) = &relaxed {
+            points.push(&r.x);
+        }
+        let until = if large {
+            end.clone()
+        } else {
+            end.share(LOCAL_SEARCH_SHARE + 0.03)
+        };
+        trait_dual::improve(p, &points, incumbent, &until)
+    };
+    phase("trait dual");
+    if large {
+        return Ok(bnb::finish_at(p, &x, incumbent, floor, 0, opts.gap));
+    }
+    let start = relaxed.as_ref().map(|r| r.x.as_slice());
+    let sol = bnb::search(p, &prices, team, start, floor, opts, &end);
+    phase("branch and bound");
+    sol
 }

@@ -56,10 +56,9 @@ pub mod bnb;
 pub mod socp;
 pub mod table;
 
-use super::{Options, Problem, Solution};
+use super::{Deadline, Options, Problem, Solution};
 use crate::error::{Error, Result};
 use nalgebra::DMatrix;
-use std::time::Instant;
 
 pub use table::TABLE_LIMIT;
 
@@ -255,7 +254,7 @@ fn to_matrix(p: &NormProblem, x: &[u32]) -> DMatrix<u32> {
 /// tabulated tasks, or clarabel's relaxation) with rounding and local search; at
 /// `opts.time_limit` the best team found is returned with `optimal = false`.
 pub fn solve(p: &NormProblem, opts: &Options) -> Result<Solution> {
-    let deadline = Instant::now() + opts.time_limit;
+    let deadline = &opts.deadline();
     if let Some(tables) = table::Tables::build(p) {
         return table::solve(p, &tables, opts, deadline);
     }
@@ -378,7 +377,7 @@ fn certified_bound(
 /// species from the pool, swaps of two agents of different species between tasks. Moves
 /// are ranked through the Gram expansion and accepted only if the residuals recomputed
 /// directly confirm the decrease.
-fn local_search(p: &NormProblem, x: &mut [u32], l: &[u32], u: &[u32], deadline: Instant) {
+fn local_search(p: &NormProblem, x: &mut [u32], l: &[u32], u: &[u32], deadline: &Deadline) {
     let (m_n, s_n) = (p.m_n, p.s_n);
     let avail = p.available();
     let ts = p.task_size();
@@ -417,7 +416,7 @@ fn local_search(p: &NormProblem, x: &mut [u32], l: &[u32], u: &[u32], deadline: 
     let eps = 1e-13 * (1.0 + p.scale);
     let g = |m: usize, s: usize, t: usize| p.gram[m][s * s_n + t];
     for iter in 0..100_000u32 {
-        if iter > 0 && Instant::now() >= deadline {
+        if iter > 0 && deadline.passed() {
             break;
         }
         let cur: Vec<f64> = n2.iter().map(|v: &f64| v.sqrt()).collect();
@@ -578,8 +577,8 @@ mod tests {
         let w = DMatrix::from_element(2, 2, 1.0);
         let p = NormProblem::new(&q, vec![1, 1], false, None, &y, &w).unwrap();
         let mut x = vec![0u32; 4];
-        let far = Instant::now() + std::time::Duration::from_secs(5);
-        local_search(&p, &mut x, &[0; 4], &[1; 4], far);
+        let far = Deadline::after(std::time::Duration::from_secs(5));
+        local_search(&p, &mut x, &[0; 4], &[1; 4], &far);
         assert_eq!(x, vec![1, 0, 0, 1]);
         assert_eq!(p.objective_flat(&x), 0.0);
     }

@@ -1,11 +1,20 @@
 //! The continuous relaxation of the allocation problem as a QP solved with clarabel.
 //!
-//! Variables `x[m·S + s]` ∈ ℝ, objective `½ xᵀPx + qᵀx` with `P = 2·blockdiag(H_m)` and
-//! `q = −2g` (see [`super::Problem`]), so the objective equals `f(X) − Σ_m c_m`.
-//! Constraints: `x ≥ 0`; availability `Σ_m x_ms ≤ a_s` (`= a_s` with `assign_all`);
-//! task sizes `lo_m ≤ Σ_s x_ms ≤ hi_m` (an equality when `lo = hi`).
+//! Variables `x[m·S + s]` ∈ ℝ. Constraints: `x ≥ 0`; availability `Σ_m x_ms ≤ a_s`
+//! (`= a_s` with `assign_all`); task sizes `lo_m ≤ Σ_s x_ms ≤ hi_m` (an equality when
+//! `lo = hi`). The objective takes one of two forms, chosen with the problem's Hessians
+//! ([`super::hessian`]):
 //!
-//! A relaxation clarabel cannot solve is written to JSON ([`Relaxation`]) so it can be
+//! * **direct** (dense Hessians): `½ xᵀPx + qᵀx` with `P = 2·blockdiag(H_m)` and `q = −2g`,
+//!   so the objective equals `f(X) − Σ_m c_m`;
+//! * **lifted** (low-rank Hessians): extra variables `r_mu = Ŷ*_mu − (XQ)_mu` for every
+//!   trait of positive weight, tied to x by equalities, and `½ rᵀ(2 diag W)r`, which equals
+//!   `f(X)`. P is diagonal and A has M·S·U entries instead of P's M·S²; clarabel's
+//!   factorisation then grows with M·U and S rather than with M·S².
+//!
+//! The solve has a time limit; one that runs out yields no relaxation (the allocator then
+//! goes on without prices), never a stall past the limit. A relaxation clarabel cannot
+//! solve can be written to JSON ([`Relaxation`], opt-in with `$MUSTER_DUMP_DIR`) and
 //! replayed with [`Relaxation::solve`] outside the allocator.
 
 use super::Problem;
@@ -15,6 +24,7 @@ use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
 use serde::{Deserialize, Serialize};
+use std::time::{Duration, Instant};
 
 /// One constraint row: (is an equality, coefficients (variable, value), right-hand side).
 type Row = (bool, Vec<(usize, f64)>, f64);
@@ -50,25 +60,41 @@ pub struct RelaxedSolution {
 }
 
 impl Relaxation {
-    /// Build the relaxation of `p`.
+    /// Build the relaxation of `p` (direct or lifted, see the module doc).
     pub fn of(p: &Problem) -> Relaxation {
-        let (m_n, s_n) = (p.tasks(), p.species());
-        let n = m_n * s_n;
+        let (m_n, s_n, u_n) = (p.tasks(), p.species(), p.traits());
+        let nx = m_n * s_n;
+        let lifted = !p.hessian(0).is_dense();
         let mut pt = Vec::new();
-        for m in 0..m_n {
-            let h = p.hessian(m);
-            for i in 0..s_n {
-                for j in i..s_n {
-                    let v = 2.0 * h[i * s_n + j];
-                    if v != 0.0 {
-                        pt.push((m * s_n + i, m * s_n + j, v));
+        // (task, trait) of each residual variable r, which follows the M·S x variables.
+        let mut residuals: Vec<(usize, usize)> = Vec::new();
+        let q: Vec<f64> = if lifted {
+            for m in 0..m_n {
+                for (u, &w) in p.task_weights(m).iter().enumerate() {
+                    if w > 0.0 {
+                        pt.push((nx + residuals.len(), nx + residuals.len(), 2.0 * w));
+                        residuals.push((m, u));
                     }
                 }
             }
-        }
-        let q: Vec<f64> = (0..m_n)
-            .flat_map(|m| p.linear(m).iter().map(|g| -2.0 * g))
-            .collect();
+            vec![0.0; nx + residuals.len()]
+        } else {
+            for m in 0..m_n {
+                let h = p.hessian(m);
+                for i in 0..s_n {
+                    for j in i..s_n {
+                        let v = 2.0 * h.entry(i, j);
+                        if v != 0.0 {
+                            pt.push((m * s_n + i, m * s_n + j, v));
+                        }
+                    }
+                }
+            }
+            (0..m_n)
+                .flat_map(|m| p.linear(m).iter().map(|g| -2.0 * g))
+                .collect()
+        };
+        let n = q.len();
         // Rows: (is_equality, coefficients, rhs).
         let mut rows: Vec<Row> = Vec::new();
         for s in 0..s_n {
@@ -93,7 +119,17 @@ impl Relaxation {
                 }
             }
         }
-        for k in 0..n {
+        // Lifted: Σ_s Q_su x_ms + r_mu = Ŷ*_mu.
+        let qf = p.species_traits();
+        for (k, &(m, u)) in residuals.iter().enumerate() {
+            let mut coef: Vec<(usize, f64)> = (0..s_n)
+                .filter(|&s| qf[s * u_n + u] != 0.0)
+                .map(|s| (m * s_n + s, qf[s * u_n + u]))
+                .collect();
+            coef.push((nx + k, 1.0));
+            rows.push((true, coef, p.target(m)[u]));
+        }
+        for k in 0..nx {
             rows.push((false, vec![(k, -1.0)], 0.0));
         }
         // Equalities first (clarabel's cones are given in row order).
@@ -120,13 +156,40 @@ impl Relaxation {
 
     /// Solve with clarabel; returns the primal point and the row duals `z`. Tries fast
     /// settings (moderate tolerances, no equilibration) first and clarabel's defaults if
-    /// those fail.
-    /// A failure is [`Error::Solver`] with clarabel's status (of the robust attempt).
+    /// those fail, within `time_limit` in all (`None`: no limit).
+    /// A failure is [`Error::Solver`] with clarabel's status (of the last attempt); a run
+    /// out of time is `MaxTime` and is not retried.
     pub fn solve(&self) -> Result<(Vec<f64>, Vec<f64>)> {
-        self.solve_with(false).or_else(|_| self.solve_with(true))
+        self.solve_within(None)
     }
 
-    fn solve_with(&self, robust: bool) -> Result<(Vec<f64>, Vec<f64>)> {
+    /// [`Relaxation::solve`] within `time_limit`.
+    pub fn solve_within(&self, time_limit: Option<Duration>) -> Result<(Vec<f64>, Vec<f64>)> {
+        let start = Instant::now();
+        match self.solve_with(false, time_limit) {
+            Ok(r) => Ok(r),
+            Err(Error::Solver {
+                status: Some(SolverStatus::MaxTime),
+                message,
+            }) => Err(Error::solver(Some(SolverStatus::MaxTime), message)),
+            Err(_) => {
+                let left = time_limit.map(|t| t.saturating_sub(start.elapsed()));
+                if left.is_some_and(|l| l.is_zero()) {
+                    return Err(Error::solver(
+                        Some(SolverStatus::MaxTime),
+                        "clarabel ran out of time".to_string(),
+                    ));
+                }
+                self.solve_with(true, left)
+            }
+        }
+    }
+
+    fn solve_with(
+        &self,
+        robust: bool,
+        time_limit: Option<Duration>,
+    ) -> Result<(Vec<f64>, Vec<f64>)> {
         let n = self.n;
         let rows = self.b.len();
         let unzip = |t: &[(usize, usize, f64)]| {
@@ -150,6 +213,9 @@ impl Relaxation {
         // for its bounds, whose validity does not depend on the relaxation's accuracy.
         let mut builder = DefaultSettingsBuilder::default();
         builder.verbose(false);
+        if let Some(t) = time_limit {
+            builder.time_limit(t.as_secs_f64());
+        }
         if !robust {
             builder
                 .tol_gap_abs(1e-7)
@@ -209,11 +275,12 @@ impl Relaxation {
     }
 }
 
-/// Solve the relaxation of `p`. On a solver failure the error carries clarabel's status and,
-/// when `$MUSTER_DUMP_DIR` is set, names the file the QP was dumped to for replay.
-pub fn solve(p: &Problem) -> Result<RelaxedSolution> {
+/// Solve the relaxation of `p` within `time_limit` (`None`: no limit). On a solver failure
+/// the error carries clarabel's status and, when `$MUSTER_DUMP_DIR` is set, names the file
+/// the QP was dumped to for replay (a run out of time is not dumped).
+pub fn solve(p: &Problem, time_limit: Option<Duration>) -> Result<RelaxedSolution> {
     let r = Relaxation::of(p);
-    match r.solve() {
+    match r.solve_within(time_limit) {
         Ok((x, z)) => {
             let s_n = p.species();
             // The availability rows are the first S rows of the unsorted list; after the
@@ -224,7 +291,7 @@ pub fn solve(p: &Problem) -> Result<RelaxedSolution> {
             if !p.assign_all {
                 duals.iter_mut().for_each(|d| *d = d.max(0.0));
             }
-            let x: Vec<f64> = x.iter().map(|v| v.max(0.0)).collect();
+            let x: Vec<f64> = x[..p.tasks() * s_n].iter().map(|v| v.max(0.0)).collect();
             let objective = p.objective_continuous(&x);
             Ok(RelaxedSolution {
                 x,
@@ -237,6 +304,9 @@ pub fn solve(p: &Problem) -> Result<RelaxedSolution> {
                 Error::Solver { status, .. } => *status,
                 _ => None,
             };
+            if status == Some(SolverStatus::MaxTime) {
+                return Err(why);
+            }
             let where_ = match r.dump() {
                 Ok(Some(path)) => format!("relaxation dumped to {}", path.display()),
                 Ok(None) => "set MUSTER_DUMP_DIR to keep failing relaxations for replay".into(),

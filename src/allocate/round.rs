@@ -11,7 +11,7 @@
 //!
 //! Teams are flat, `x[m·S + s]`, with per-cell bounds `l ≤ x ≤ u` (branch-and-bound nodes).
 
-use super::Problem;
+use super::{Deadline, Problem};
 use crate::error::{Error, Result};
 use nalgebra::DMatrix;
 use std::collections::VecDeque;
@@ -26,16 +26,108 @@ pub fn root_bounds(p: &Problem) -> (Vec<u32>, Vec<u32>) {
     (l, u)
 }
 
-/// Round `start` (or the empty team) to a feasible integer team and improve it.
-pub fn round_and_improve(p: &Problem, start: Option<&[f64]>) -> Result<DMatrix<u32>> {
+/// Round `start` (or the empty team) to a feasible integer team and improve it by local
+/// search until `deadline`.
+pub fn round_and_improve(
+    p: &Problem,
+    start: Option<&[f64]>,
+    deadline: &Deadline,
+) -> Result<DMatrix<u32>> {
     let (l, u) = root_bounds(p);
-    let zeros = vec![0.0; p.tasks() * p.species()];
-    let target = start.unwrap_or(&zeros);
-    let mut x = repair(p, target, &l, &u).ok_or_else(|| {
-        Error::Infeasible("no allocation satisfies availability and task sizes".into())
-    })?;
-    local_search(p, &mut x, &l, &u);
+    let mut x = match start {
+        Some(target) => repair(p, target, &l, &u).ok_or_else(infeasible)?,
+        None => construct(p, deadline)?,
+    };
+    local_search(p, &mut x, &l, &u, deadline);
     Ok(to_matrix(p, &x))
+}
+
+fn infeasible() -> Error {
+    Error::Infeasible("no allocation satisfies availability and task sizes".into())
+}
+
+/// A feasible team built greedily, cheap enough to come first in every solve: the empty
+/// team repaired to the task sizes (and to `assign_all`), then, task by task in turns, the
+/// free agents of the species whose addition lowers f the most, as many at once as the
+/// one-dimensional minimum `k* = −r_ms / H_ss` asks (capped by what is free and by the
+/// task's room). Stops when no addition helps or at `deadline` (after one full pass over
+/// the tasks, whatever the time). Each step costs O(S) to
+/// choose and one column of `H_m` to apply. [`Error::Infeasible`] when no team satisfies
+/// the constraints.
+pub fn construct(p: &Problem, deadline: &Deadline) -> Result<Vec<u32>> {
+    let (m_n, s_n) = (p.tasks(), p.species());
+    let (l, u) = root_bounds(p);
+    let zeros = vec![0.0; m_n * s_n];
+    let mut x = repair(p, &zeros, &l, &u).ok_or_else(infeasible)?;
+    if p.assign_all {
+        return Ok(x); // nothing is free: only moves can improve it (local search)
+    }
+    let mut sm = sums(p, &x);
+    let mut r = gradients(p, &x);
+    let eps = 1e-12 * (1.0 + (0..m_n).map(|m| p.constant(m)).sum::<f64>());
+    for pass in 0.. {
+        let mut changed = false;
+        for m in 0..m_n {
+            // The first pass runs whatever the time, so that even a request that arrives
+            // late gets more than the empty team.
+            if pass > 0 && deadline.passed() {
+                return Ok(x);
+            }
+            let room = p.task_size[m].1 as u64 - sm.row[m].min(p.task_size[m].1 as u64);
+            if room == 0 {
+                continue;
+            }
+            let h = p.hessian(m);
+            let mut best: Option<(f64, usize, u64)> = None;
+            for s in 0..s_n {
+                let free = (p.available[s] as u64).saturating_sub(sm.col[s]);
+                let cap = free.min(room).min((u[m * s_n + s] - x[m * s_n + s]) as u64);
+                let g = r[m][s];
+                if cap == 0 || g >= 0.0 {
+                    continue;
+                }
+                let a = h.diag(s);
+                let k = if a > 0.0 {
+                    ((-g / a).round().max(1.0) as u64).min(cap)
+                } else {
+                    cap
+                };
+                let d = (k * k) as f64 * a + 2.0 * k as f64 * g;
+                if d < -eps && best.is_none_or(|b| d < b.0) {
+                    best = Some((d, s, k));
+                }
+            }
+            if let Some((_, s, k)) = best {
+                x[m * s_n + s] += k as u32;
+                sm.row[m] += k;
+                sm.col[s] += k;
+                h.add_col(s, k as f64, &mut r[m]);
+                changed = true;
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+    Ok(x)
+}
+
+/// `r_m = H_m x_m − g_m` per task (half the gradient of f_m).
+fn gradients(p: &Problem, x: &[u32]) -> Vec<Vec<f64>> {
+    let s_n = p.species();
+    (0..p.tasks())
+        .map(|m| {
+            let xm: Vec<f64> = x[m * s_n..(m + 1) * s_n]
+                .iter()
+                .map(|&v| v as f64)
+                .collect();
+            let mut hx = p.hessian(m).matvec(&xm);
+            for (v, g) in hx.iter_mut().zip(p.linear(m)) {
+                *v -= g;
+            }
+            hx
+        })
+        .collect()
 }
 
 /// Flat team to an M×S matrix.
@@ -246,31 +338,45 @@ fn augment_species(
     None
 }
 
-/// Best-improvement local search within `l ≤ x ≤ u` and all constraints.
-pub fn local_search(p: &Problem, x: &mut [u32], l: &[u32], u: &[u32]) {
+/// Species per task among which the pair moves (replace, swap) are tried once S is past
+/// [`PAIR_ALL_DENSE`] (dense Hessians) or [`PAIR_ALL_LOW_RANK`] (low rank): the most
+/// promising to remove and to add by their single-agent change of f.
+pub const PAIR_CANDIDATES: usize = 12;
+/// Up to this many species, dense problems try every pair.
+pub const PAIR_ALL_DENSE: usize = 64;
+/// Up to this many species, low-rank problems try every pair.
+pub const PAIR_ALL_LOW_RANK: usize = 16;
+
+/// Best-improvement local search within `l ≤ x ≤ u` and all constraints, until no move
+/// improves f or `deadline` passes (the team stays feasible after every move).
+///
+/// Moves: one agent from the pool, to the pool, or between tasks (all of them, O(M²S) per
+/// step); one agent replaced by another species within a task and two agents of different
+/// species swapped between tasks (every pair while S is small, else among
+/// [`PAIR_CANDIDATES`] per task). The gradient `r_m = H_m x_m − g_m` of every task is kept
+/// up to date: a move changes it by a column of `H_m`, O(S) dense or O(S·U) low rank.
+pub fn local_search(p: &Problem, x: &mut [u32], l: &[u32], u: &[u32], deadline: &Deadline) {
     let (m_n, s_n) = (p.tasks(), p.species());
     let mut sm = sums(p, x);
-    // r_m = H_m x_m − g_m.
-    let mut r: Vec<Vec<f64>> = (0..m_n)
-        .map(|m| {
-            let h = p.hessian(m);
-            (0..s_n)
-                .map(|i| {
-                    (0..s_n)
-                        .map(|j| h[i * s_n + j] * x[m * s_n + j] as f64)
-                        .sum::<f64>()
-                        - p.linear(m)[i]
-                })
-                .collect()
-        })
-        .collect();
+    let mut r = gradients(p, x);
     let scale: f64 = 1.0 + (0..m_n).map(|m| p.constant(m)).sum::<f64>();
     let eps = 1e-12 * scale;
-    let hss = |m: usize, s: usize| p.hessian(m)[s * s_n + s];
-    let hst = |m: usize, s: usize, t: usize| p.hessian(m)[s * s_n + t];
-    let can_add = |x: &[u32], _sm: &Sums, m: usize, s: usize| x[m * s_n + s] < u[m * s_n + s];
+    let hss = |m: usize, s: usize| p.hessian(m).diag(s);
+    let hst = |m: usize, s: usize, t: usize| p.hessian(m).entry(s, t);
+    let can_add = |x: &[u32], m: usize, s: usize| x[m * s_n + s] < u[m * s_n + s];
     let can_sub = |x: &[u32], m: usize, s: usize| x[m * s_n + s] > l[m * s_n + s];
+    let all_pairs = s_n
+        <= if p.hessian(0).is_dense() {
+            PAIR_ALL_DENSE
+        } else {
+            PAIR_ALL_LOW_RANK
+        };
+    let mut out_cand: Vec<Vec<usize>> = vec![Vec::new(); m_n];
+    let mut in_cand: Vec<Vec<usize>> = vec![Vec::new(); m_n];
     for _ in 0..100_000 {
+        if deadline.passed() {
+            break;
+        }
         // (delta, change list [(m, s, ±1)])
         let mut best: (f64, [(usize, usize, i32); 2], usize) = (-eps, [(0, 0, 0); 2], 0);
         for s in 0..s_n {
@@ -281,7 +387,7 @@ pub fn local_search(p: &Problem, x: &mut [u32], l: &[u32], u: &[u32]) {
                 let row_ok_add = sm.row[m] < p.task_size[m].1 as u64;
                 let row_ok_sub = sm.row[m] > p.task_size[m].0 as u64;
                 // From the pool.
-                if free && row_ok_add && can_add(x, &sm, m, s) && add_d < best.0 {
+                if free && row_ok_add && can_add(x, m, s) && add_d < best.0 {
                     best = (add_d, [(m, s, 1), (0, 0, 0)], 1);
                 }
                 if !can_sub(x, m, s) {
@@ -294,10 +400,7 @@ pub fn local_search(p: &Problem, x: &mut [u32], l: &[u32], u: &[u32]) {
                 // To another task.
                 if row_ok_sub {
                     for m2 in 0..m_n {
-                        if m2 == m
-                            || sm.row[m2] >= p.task_size[m2].1 as u64
-                            || !can_add(x, &sm, m2, s)
-                        {
+                        if m2 == m || sm.row[m2] >= p.task_size[m2].1 as u64 || !can_add(x, m2, s) {
                             continue;
                         }
                         let d = sub_d + hss(m2, s) + 2.0 * r[m2][s];
@@ -306,13 +409,29 @@ pub fn local_search(p: &Problem, x: &mut [u32], l: &[u32], u: &[u32]) {
                         }
                     }
                 }
-                // Replace s by s2 within task m (s back to the pool, s2 from the pool).
-                for s2 in 0..s_n {
-                    if s2 == s || !can_add(x, &sm, m, s2) {
-                        continue;
-                    }
-                    let pool_ok = (sm.col[s2] as i64) < p.available[s2] as i64 && !p.assign_all;
-                    if pool_ok {
+            }
+        }
+        // Candidates of the pair moves.
+        for m in 0..m_n {
+            out_cand[m].clear();
+            in_cand[m].clear();
+            out_cand[m].extend((0..s_n).filter(|&s| can_sub(x, m, s)));
+            in_cand[m].extend((0..s_n).filter(|&s| can_add(x, m, s)));
+            if !all_pairs {
+                let sub = |s: &usize| hss(m, *s) - 2.0 * r[m][*s];
+                let add = |s: &usize| hss(m, *s) + 2.0 * r[m][*s];
+                keep_lowest(&mut out_cand[m], PAIR_CANDIDATES, sub);
+                keep_lowest(&mut in_cand[m], PAIR_CANDIDATES, add);
+            }
+        }
+        // Replace s by s2 within task m (s back to the pool, s2 from the pool).
+        if !p.assign_all {
+            for m in 0..m_n {
+                for &s in &out_cand[m] {
+                    for &s2 in &in_cand[m] {
+                        if s2 == s || sm.col[s2] >= p.available[s2] as u64 {
+                            continue;
+                        }
                         let d = hss(m, s) + hss(m, s2) - 2.0 * hst(m, s, s2) - 2.0 * r[m][s]
                             + 2.0 * r[m][s2];
                         if d < best.0 {
@@ -325,12 +444,12 @@ pub fn local_search(p: &Problem, x: &mut [u32], l: &[u32], u: &[u32]) {
         // Swaps: s from m to m2, s2 from m2 to m.
         for m in 0..m_n {
             for m2 in (m + 1)..m_n {
-                for s in 0..s_n {
-                    if !can_sub(x, m, s) || !can_add(x, &sm, m2, s) {
+                for &s in &out_cand[m] {
+                    if !can_add(x, m2, s) {
                         continue;
                     }
-                    for s2 in 0..s_n {
-                        if s2 == s || !can_sub(x, m2, s2) || !can_add(x, &sm, m, s2) {
+                    for &s2 in &out_cand[m2] {
+                        if s2 == s || !can_add(x, m, s2) {
                             continue;
                         }
                         let dm = hss(m, s) + hss(m, s2) - 2.0 * hst(m, s, s2) - 2.0 * r[m][s]
@@ -338,9 +457,7 @@ pub fn local_search(p: &Problem, x: &mut [u32], l: &[u32], u: &[u32]) {
                         let dm2 = hss(m2, s) + hss(m2, s2) - 2.0 * hst(m2, s, s2) + 2.0 * r[m2][s]
                             - 2.0 * r[m2][s2];
                         if dm + dm2 < best.0 {
-                            best = (dm + dm2, [(m, s, -1), (m2, s, 1)], 4);
-                            // encoded below
-                            best.1 = [(m, s, -1), (m2, s2, -1)];
+                            best = (dm + dm2, [(m, s, -1), (m2, s2, -1)], 4);
                         }
                     }
                 }
@@ -366,10 +483,15 @@ pub fn local_search(p: &Problem, x: &mut [u32], l: &[u32], u: &[u32]) {
                 sm.row[m] -= 1;
                 sm.col[s] -= 1;
             }
-            let h = p.hessian(m);
-            for i in 0..s_n {
-                r[m][i] += d as f64 * h[i * s_n + s];
-            }
+            p.hessian(m).add_col(s, d as f64, &mut r[m]);
         }
+    }
+}
+
+/// Keep the `k` entries of `v` with the lowest `key` (all of them when there are ≤ k).
+fn keep_lowest(v: &mut Vec<usize>, k: usize, key: impl Fn(&usize) -> f64) {
+    if v.len() > k {
+        v.select_nth_unstable_by(k - 1, |a, b| key(a).total_cmp(&key(b)));
+        v.truncate(k);
     }
 }

@@ -8,7 +8,7 @@
 //! lower bound on `min_P φ` for any `x̂` — so the branch and bound stays exact whatever the
 //! iterative solver's accuracy; accuracy only decides how tight the bound is.
 
-use super::Problem;
+use super::{Deadline, Problem, TaskHessian};
 use nalgebra::{DMatrix, DVector};
 
 /// Boxes with at most this many integer points are solved exactly by enumeration.
@@ -30,11 +30,14 @@ pub fn root_enumerable(p: &Problem) -> bool {
     })
 }
 
+/// Most free variables of the active-set polish.
+pub const POLISH_MAX_FREE: usize = 160;
+
 /// The subproblem data of one task under fixed prices.
 #[derive(Debug, Clone)]
 pub struct TaskQp {
     s_n: usize,
-    h: Vec<f64>,
+    h: TaskHessian,
     b: Vec<f64>,
     c: f64,
     /// 1/L with L ≥ the Lipschitz constant 2·λmax(H) of ∇φ.
@@ -59,31 +62,19 @@ impl TaskQp {
     /// Task `m` of `p` under prices `prices` (one per species).
     pub fn new(p: &Problem, m: usize, prices: &[f64]) -> TaskQp {
         let s_n = p.species();
-        let h = p.hessian(m).to_vec();
+        let h = p.hessian(m).clone();
         let b: Vec<f64> = p
             .linear(m)
             .iter()
             .zip(prices)
             .map(|(g, mu)| mu - 2.0 * g)
             .collect();
-        // λmax(H) by power iteration, then a safety margin; Gershgorin caps it above.
-        let gersh = (0..s_n)
-            .map(|i| (0..s_n).map(|j| h[i * s_n + j].abs()).sum::<f64>())
-            .fold(0.0, f64::max);
-        let mut v = vec![1.0 / (s_n as f64).sqrt(); s_n];
-        let mut lam = 0.0;
-        for _ in 0..60 {
-            let w = matvec(&h, &v, s_n);
-            let norm = w.iter().map(|x| x * x).sum::<f64>().sqrt();
-            if norm == 0.0 {
-                break;
-            }
-            lam = norm;
-            v = w.into_iter().map(|x| x / norm).collect();
-        }
+        // λmax(H) by power iteration, then a safety margin; a cheap upper bound caps it.
+        let gersh = h.eigen_cap();
+        let lam = h.lambda_max();
         let lip = 2.0 * (lam * 1.05).min(gersh).max(lam);
         let step = if lip > 0.0 { 1.0 / lip } else { 1.0 };
-        let nonneg = h.iter().all(|&v| v >= 0.0);
+        let nonneg = h.nonneg();
         TaskQp {
             s_n,
             h,
@@ -109,9 +100,18 @@ impl TaskQp {
         v
     }
 
-    /// Solve over `P = {l ≤ x ≤ u, lo ≤ Σx ≤ hi}` from the warm start `x0`.
+    /// Solve over `P = {l ≤ x ≤ u, lo ≤ Σx ≤ hi}` from the warm start `x0`, iterating
+    /// until the bound is tight or `deadline` passes (the bound is valid either way).
     /// `None` when P is empty.
-    pub fn solve(&self, l: &[u32], u: &[u32], lo: u32, hi: u32, x0: &[f64]) -> Option<TaskBound> {
+    pub fn solve(
+        &self,
+        l: &[u32],
+        u: &[u32],
+        lo: u32,
+        hi: u32,
+        x0: &[f64],
+        deadline: &Deadline,
+    ) -> Option<TaskBound> {
         let s_n = self.s_n;
         let sum_l: u64 = l.iter().map(|&v| v as u64).sum();
         let sum_u: u64 = u.iter().map(|&v| v as u64).sum();
@@ -128,7 +128,7 @@ impl TaskQp {
         };
         if l == u {
             let x = lf.clone();
-            let hx = matvec(&self.h, &x, s_n);
+            let hx = self.h.matvec(&x);
             return Some(TaskBound {
                 bound: self.value(&x, &hx),
                 x,
@@ -140,7 +140,7 @@ impl TaskQp {
             return Some(tb);
         }
         let mut x = set.project(x0);
-        let mut hx = matvec(&self.h, &x, s_n);
+        let mut hx = self.h.matvec(&x);
         let mut fx = self.value(&x, &hx);
         let mut y = x.clone();
         let mut t = 1.0f64;
@@ -149,12 +149,12 @@ impl TaskQp {
         let tol = 1e-11 * scale;
         let max_iter = 400;
         for k in 0..max_iter {
-            let hy = matvec(&self.h, &y, s_n);
+            let hy = self.h.matvec(&y);
             let z: Vec<f64> = (0..s_n)
                 .map(|i| y[i] - self.step * (2.0 * hy[i] + self.b[i]))
                 .collect();
             let xn = set.project(&z);
-            let hxn = matvec(&self.h, &xn, s_n);
+            let hxn = self.h.matvec(&xn);
             let fxn = self.value(&xn, &hxn);
             if fxn > fx {
                 // Adaptive restart: drop the momentum.
@@ -176,6 +176,9 @@ impl TaskQp {
                 if fx - best <= tol {
                     break;
                 }
+            }
+            if deadline.passed() {
+                break;
             }
         }
         best = best.max(self.frank_wolfe(&set, &x, &hx, fx));
@@ -231,13 +234,13 @@ impl TaskQp {
             f: 0.0,
             best: None,
         };
-        st.hx = matvec(&self.h, &st.x, s_n);
+        st.hx = self.h.matvec(&st.x);
         st.f = self.value(&st.x, &st.hx);
         st.visit(0, 0);
         let (_, x) = st.best?;
         // Re-evaluate the minimizer from scratch (the walk's running value drifts by
         // rounding) and keep a margin of that drift's size, so the bound stays valid.
-        let hx = matvec(&self.h, &x, s_n);
+        let hx = self.h.matvec(&x);
         let exact = self.value(&x, &hx);
         let bound = exact - 1e-13 * (1.0 + exact.abs() + self.c.abs());
         Some(TaskBound {
@@ -250,13 +253,8 @@ impl TaskQp {
     /// Change coordinate k of (x, Hx, φ) by δ.
     #[inline]
     fn shift(&self, k: usize, delta: f64, x: &mut [f64], hx: &mut [f64], f: &mut f64) {
-        let s_n = self.s_n;
-        *f += delta * delta * self.h[k * s_n + k] + 2.0 * delta * hx[k] + delta * self.b[k];
-        // H is symmetric: its column k is the contiguous row k.
-        let col = &self.h[k * s_n..(k + 1) * s_n];
-        for (v, &c) in hx.iter_mut().zip(col) {
-            *v += delta * c;
-        }
+        *f += delta * delta * self.h.diag(k) + 2.0 * delta * hx[k] + delta * self.b[k];
+        self.h.add_col(k, delta, hx);
         x[k] += delta;
     }
 
@@ -276,7 +274,9 @@ impl TaskQp {
         let free: Vec<usize> = (0..s_n)
             .filter(|&i| x[i] > set.l[i] + eps && x[i] < set.u[i] - eps)
             .collect();
-        if free.is_empty() {
+        // An SVD of the free block: O(F³); past POLISH_MAX_FREE the bound stays the
+        // Frank-Wolfe one of the iterate.
+        if free.is_empty() || free.len() > POLISH_MAX_FREE {
             return None;
         }
         let sum: f64 = x.iter().sum();
@@ -293,13 +293,13 @@ impl TaskQp {
         let mut rhs = DVector::<f64>::zeros(dim);
         for (a, &i) in free.iter().enumerate() {
             for (bb, &j) in free.iter().enumerate() {
-                k[(a, bb)] = 2.0 * self.h[i * s_n + j];
+                k[(a, bb)] = 2.0 * self.h.entry(i, j);
             }
             // −b_F − 2 H_FA x_A
             let mut r = -self.b[i];
             for j in 0..s_n {
                 if !free.contains(&j) {
-                    r -= 2.0 * self.h[i * s_n + j] * x[j];
+                    r -= 2.0 * self.h.entry(i, j) * x[j];
                 }
             }
             rhs[a] = r;
@@ -325,7 +325,7 @@ impl TaskQp {
         if sum < set.lo - 1e-9 || sum > set.hi + 1e-9 {
             return None;
         }
-        let hxp = matvec(&self.h, &xp, s_n);
+        let hxp = self.h.matvec(&xp);
         let fp = self.value(&xp, &hxp);
         Some((xp, hxp, fp))
     }
@@ -354,10 +354,9 @@ impl Enum<'_> {
         // are ≥ 0 when H ≥ 0, so the separable minimum bounds every completion from below.
         if self.qp.nonneg && k < self.l.len() {
             if let Some((best, _)) = &self.best {
-                let s_n = self.qp.s_n;
                 let mut lb = self.f;
                 for j in k..self.l.len() {
-                    let a = self.qp.h[j * s_n + j];
+                    let a = self.qp.h.diag(j);
                     let g = 2.0 * self.hx[j] + self.qp.b[j];
                     if g < 0.0 {
                         let dmax = (self.u[j] - self.l[j]) as f64;
@@ -419,21 +418,12 @@ impl Enum<'_> {
     }
 }
 
-fn matvec(h: &[f64], x: &[f64], n: usize) -> Vec<f64> {
-    (0..n)
-        .map(|i| {
-            let row = &h[i * n..(i + 1) * n];
-            row.iter().zip(x).map(|(a, b)| a * b).sum()
-        })
-        .collect()
-}
-
 /// `{l ≤ x ≤ u, lo ≤ Σx ≤ hi}`, assumed non-empty.
-struct Polytope<'a> {
-    l: &'a [f64],
-    u: &'a [f64],
-    lo: f64,
-    hi: f64,
+pub(crate) struct Polytope<'a> {
+    pub(crate) l: &'a [f64],
+    pub(crate) u: &'a [f64],
+    pub(crate) lo: f64,
+    pub(crate) hi: f64,
 }
 
 impl Polytope<'_> {
@@ -456,7 +446,7 @@ impl Polytope<'_> {
 
     /// Euclidean projection: `clip(z − θ, l, u)` with θ = 0 if the sum is in range, else
     /// θ found by bisection so the sum meets the violated bound.
-    fn project(&self, z: &[f64]) -> Vec<f64> {
+    pub(crate) fn project(&self, z: &[f64]) -> Vec<f64> {
         let (y, s) = self.clip_shift(z, 0.0);
         let target = if s < self.lo {
             self.lo

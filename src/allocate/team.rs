@@ -15,7 +15,7 @@
 //! assert!(a.optimal && a.objective.abs() < 1e-12);
 //! ```
 
-use super::{Objective, Options, Problem};
+use super::{Cancel, Objective, Options, Problem};
 use crate::error::{Error, Result};
 use crate::infer::{Method, WeightParams};
 use crate::matrix;
@@ -81,8 +81,13 @@ pub struct AllocationOptions {
     pub top_k: Option<usize>,
     /// Prove optimality (branch and bound) or stop after rounding and local search.
     pub exact: bool,
-    /// Wall-clock limit of the search.
+    /// Wall-clock limit of the whole allocation (checks and problem set-up included).
     pub time_limit: Duration,
+    /// When the limit's clock started (default: when the allocation starts); a service
+    /// sets the arrival of the request.
+    pub started: Option<Instant>,
+    /// A flag that stops the allocation early with the best team found so far.
+    pub cancel: Option<Cancel>,
 }
 
 impl Default for AllocationOptions {
@@ -102,8 +107,20 @@ impl AllocationOptions {
             task_size: None,
             top_k: None,
             exact: true,
-            time_limit: Duration::from_millis(crate::wire::DEFAULT_TIME_LIMIT_MS),
+            time_limit: Duration::from_millis(super::DEFAULT_TIME_LIMIT_MS),
+            started: None,
+            cancel: None,
         }
+    }
+    /// Count the time limit from `t` (e.g. a request's arrival) instead of from the call.
+    pub fn started(mut self, t: Instant) -> Self {
+        self.started = Some(t);
+        self
+    }
+    /// Stop early when `c` is set.
+    pub fn cancel(mut self, c: Cancel) -> Self {
+        self.cancel = Some(c);
+        self
     }
     /// Which weights.
     pub fn method(mut self, m: Method) -> Self {
@@ -205,6 +222,7 @@ pub fn allocate_team(
     weights: &DMatrix<f64>,
     opts: &AllocationOptions,
 ) -> Result<Allocation> {
+    let start = Instant::now();
     opts.validate()?;
     let u_n = team.q.ncols();
     if y_star.ncols() != u_n {
@@ -231,6 +249,17 @@ pub fn allocate_team(
         Objective::Squared => w.clone(),
         Objective::TaskNorms => w.map(|v| v * v),
     };
+    let (m_n, s_n) = (y.nrows(), q.nrows());
+    if opts.objective == Objective::TaskNorms
+        && m_n.saturating_mul(s_n).saturating_mul(s_n) > super::hessian::DENSE_MAX_ENTRIES
+    {
+        return Err(Error::Invalid(format!(
+            "the task_norms objective keeps an S×S matrix per task and takes at most M·S² = {} \
+             entries; this request has M = {m_n}, S = {s_n} (use the squared objective, which \
+             has no such limit)",
+            super::hessian::DENSE_MAX_ENTRIES
+        )));
+    }
     let problem = Problem::new(
         &q,
         team.available.clone(),
@@ -244,9 +273,8 @@ pub fn allocate_team(
     // and its objective NaN, which JSON cannot carry (found by fuzz/decode_allocate_request).
     let overflows = (0..problem.tasks()).any(|m| {
         !problem.constant(m).is_finite()
-            || (problem.hessian(m).iter())
-                .chain(problem.linear(m))
-                .any(|v| !v.is_finite())
+            || problem.hessian(m).overflows()
+            || problem.linear(m).iter().any(|v| !v.is_finite())
     });
     if overflows {
         return Err(Error::Invalid(
@@ -256,9 +284,11 @@ pub fn allocate_team(
     let solver = Options {
         exact: opts.exact,
         time_limit: opts.time_limit,
+        started: Some(opts.started.unwrap_or(start)),
+        cancel: opts.cancel.clone(),
         ..Options::default()
     };
-    let start = Instant::now();
+    let solve_start = Instant::now();
     let sol = match opts.objective {
         Objective::Squared => super::solve(&problem, &solver)?,
         Objective::TaskNorms => super::solve_with(
@@ -284,7 +314,7 @@ pub fn allocate_team(
         lower_bound: sol.lower_bound,
         optimal: sol.optimal,
         traits_used,
-        solve_time: start.elapsed(),
+        solve_time: solve_start.elapsed(),
     })
 }
 

@@ -5,6 +5,7 @@ use super::AllocatorLimits;
 use muster::error::{Error, Result};
 use muster::model::Model;
 use muster::protocol::{self, Encoding, Kind};
+use muster::serve::Serving;
 use muster::wire::{self, AllocateRequest, ErrorReply};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -136,8 +137,9 @@ impl Allocator {
         r
     }
 
-    /// Serve one request.
-    pub fn serve(&self, req: &AllocateRequest) -> Result<wire::AllocateReply> {
+    /// Serve one request: its time limit (capped by the service's) is counted from
+    /// `serving.arrived`, and `serving.cancel` stops it early.
+    pub fn serve(&self, req: &AllocateRequest, serving: &Serving) -> Result<wire::AllocateReply> {
         let l = &self.limits;
         let species = req.q.len();
         let traits = req.q.first().map_or(0, Vec::len);
@@ -161,19 +163,19 @@ impl Allocator {
                 "the allocator has no model yet (the learner has published none); give y_star and weights in the request or wait".into(),
             ));
         }
-        wire::allocate(&req, model.as_deref())
+        muster::serve::answer(&req, model.as_deref(), serving)
     }
 
     /// Serve one encoded request; the answer is encoded like the request. Returns the
     /// answer and whether it is an error reply.
-    pub fn serve_bytes(&self, bytes: &[u8], enc: Encoding) -> (Vec<u8>, bool) {
+    pub fn serve_bytes(&self, bytes: &[u8], enc: Encoding, serving: &Serving) -> (Vec<u8>, bool) {
         let r = protocol::decode::<AllocateRequest>(
             Kind::AllocateRequest,
             bytes,
             enc,
             self.limits.max_payload_bytes,
         )
-        .and_then(|req| self.serve(&req));
+        .and_then(|req| self.serve(&req, serving));
         match r {
             Ok(reply) => {
                 self.counters.served.fetch_add(1, Ordering::Relaxed);

@@ -14,14 +14,20 @@ use super::allocator::{Allocator, AllocatorConfig};
 use super::learner::{Learner, LearnerAnswer, LearnerConfig, LearnerRequest};
 use super::Keys;
 use crate::transport::zenoh_link::{encoding_of, zenoh_encoding, zerr, ZenohArgs};
+use muster::allocate::Cancel;
 use muster::error::{lock, Error, Result};
 use muster::protocol::{self, Encoding, Kind};
+use muster::serve::Serving;
 use muster::wire::ErrorReply;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use zenoh::query::Query;
 use zenoh::Wait;
+
+/// Allocation requests an allocator holds waiting for a worker; past it a request is
+/// answered at once with `limit_exceeded`.
+const QUERY_QUEUE: usize = 256;
 
 /// The encoding a query asks for: its payload's, else `?encoding=bincode|json`, else JSON.
 fn query_encoding(q: &Query) -> Encoding {
@@ -344,7 +350,13 @@ fn ipc_learner(
 }
 
 /// The allocator's iceoryx2 side: weight updates in, allocation requests served.
-fn ipc_allocator(keys: &Keys, alloc: &Allocator, busy_poll: bool, stop: &AtomicBool) -> Result<()> {
+fn ipc_allocator(
+    keys: &Keys,
+    alloc: &Allocator,
+    busy_poll: bool,
+    stop: &AtomicBool,
+    cancel: &Cancel,
+) -> Result<()> {
     use crate::transport::ipc;
     let node = ipc::node("muster-allocator")?;
     let weights = ipc::weights_service(&node, keys)?
@@ -366,7 +378,11 @@ fn ipc_allocator(keys: &Keys, alloc: &Allocator, busy_poll: bool, stop: &AtomicB
             }
         }
         while let Ok(Some(active)) = server.receive() {
-            let (body, _) = alloc.serve_bytes(active.payload(), Encoding::Bincode);
+            let serving = Serving {
+                arrived: Some(Instant::now()),
+                cancel: Some(cancel.clone()),
+            };
+            let (body, _) = alloc.serve_bytes(active.payload(), Encoding::Bincode, &serving);
             respond(&active, &body);
         }
     }
@@ -447,12 +463,27 @@ pub fn run_allocator(cfg: &AllocatorConfig, z: &ZenohArgs, stop: &AtomicBool) ->
             .wait()
             .map_err(|e| zerr("subscriber", e))?
     };
-    let queryable = Arc::new(
-        session
-            .declare_queryable(keys.allocate.clone())
-            .wait()
-            .map_err(|e| zerr("queryable", e))?,
-    );
+    // Queries are stamped on arrival and queued for the workers, so that the time a
+    // request waits counts against its time limit.
+    let (queue_tx, queue_rx) = std::sync::mpsc::sync_channel::<(Instant, Query)>(QUERY_QUEUE);
+    let queue_rx = Mutex::new(queue_rx);
+    let _queryable = session
+        .declare_queryable(keys.allocate.clone())
+        .callback(move |q| {
+            if let Err(std::sync::mpsc::TrySendError::Full((_, q))) =
+                queue_tx.try_send((Instant::now(), q))
+            {
+                reply_error(
+                    &q,
+                    &Error::Limit(format!(
+                        "the allocator has {QUERY_QUEUE} requests waiting; try again later"
+                    )),
+                    query_encoding(&q),
+                );
+            }
+        })
+        .wait()
+        .map_err(|e| zerr("queryable", e))?;
     fetch_model(&session, &keys, &alloc, Duration::from_secs(2));
     let id = super::instance_id("allocator", cfg.id.as_deref());
     // Announced once the allocator can serve: health checks and clients look for it.
@@ -462,22 +493,35 @@ pub fn run_allocator(cfg: &AllocatorConfig, z: &ZenohArgs, stop: &AtomicBool) ->
         .wait()
         .map_err(|e| zerr("liveliness token", e))?;
     tracing::info!(fleet = %cfg.fleet, id = %id, version = ?alloc.version(), "allocator running");
+    // Shutting down cancels the solves in progress: they answer with what they have.
+    let cancel = Cancel::new();
     std::thread::scope(|scope| -> Result<()> {
+        scope.spawn({
+            let cancel = cancel.clone();
+            move || {
+                while !stop.load(Ordering::Relaxed) {
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+                cancel.cancel();
+            }
+        });
         let ipc = if cfg.ipc {
-            let (alloc, keys) = (alloc.clone(), keys.clone());
+            let (alloc, keys, cancel) = (alloc.clone(), keys.clone(), cancel.clone());
             let busy = cfg.busy_poll;
-            Some(scope.spawn(move || ipc_allocator(&keys, &alloc, busy, stop)))
+            Some(scope.spawn(move || ipc_allocator(&keys, &alloc, busy, stop, &cancel)))
         } else {
             None
         };
         for _ in 0..cfg.workers.max(1) {
-            let (alloc, queryable, id) = (alloc.clone(), queryable.clone(), id.as_str());
+            let (alloc, queue, id, cancel) = (alloc.clone(), &queue_rx, id.as_str(), &cancel);
             scope.spawn(move || {
                 while !stop.load(Ordering::Relaxed) {
-                    let q = match queryable.recv_timeout(Duration::from_millis(50)) {
-                        Ok(Some(q)) => q,
-                        Ok(None) => continue,
-                        Err(_) => break,
+                    let next = muster::error::lock(queue, "the allocator's queue")
+                        .map(|rx| rx.recv_timeout(Duration::from_millis(50)));
+                    let (arrived, q) = match next {
+                        Ok(Ok(next)) => next,
+                        Ok(Err(std::sync::mpsc::RecvTimeoutError::Timeout)) => continue,
+                        Ok(Err(_)) | Err(_) => break,
                     };
                     let enc = query_encoding(&q);
                     let Some(payload) = q.payload() else {
@@ -488,7 +532,11 @@ pub fn run_allocator(cfg: &AllocatorConfig, z: &ZenohArgs, stop: &AtomicBool) ->
                         );
                         continue;
                     };
-                    let (body, is_err) = alloc.serve_bytes(&payload.to_bytes(), enc);
+                    let serving = Serving {
+                        arrived: Some(arrived),
+                        cancel: Some(cancel.clone()),
+                    };
+                    let (body, is_err) = alloc.serve_bytes(&payload.to_bytes(), enc, &serving);
                     reply(&q, body, is_err, enc, Some(id));
                 }
             });

@@ -12,7 +12,7 @@
 //! none) is dropped.
 
 use super::{certified_bound, finish, local_search, socp, NormProblem};
-use crate::allocate::{round, Bounded, LowestBoundFirst, Options, Solution};
+use crate::allocate::{round, Bounded, Deadline, LowestBoundFirst, Options, Solution};
 use crate::error::{Error, Result};
 use std::collections::BinaryHeap;
 use std::time::Instant;
@@ -36,14 +36,14 @@ impl Bounded for Node {
 }
 
 /// Relax, round, improve, and (exact mode) branch and bound.
-pub fn search(p: &NormProblem, opts: &Options, deadline: Instant) -> Result<Solution> {
+pub fn search(p: &NormProblem, opts: &Options, deadline: &Deadline) -> Result<Solution> {
     let (m_n, s_n) = (p.tasks(), p.species());
     let inner = &p.inner;
     let tol = |f: f64| opts.gap * f.abs() + p.abs_tol();
     let (l0, u0) = round::root_bounds(inner);
-    let left = |now: Instant| deadline.saturating_duration_since(now).as_secs_f64();
+    let left = || deadline.left().as_secs_f64();
     let t0 = Instant::now();
-    let root = socp::solve(p, &l0, &u0, left(t0));
+    let root = socp::solve(p, &l0, &u0, left());
     // How long one relaxation takes: no node starts one with less time left (clarabel's own
     // time limit is checked between iterations, after a setup it cannot cut short).
     let mut socp_time = t0.elapsed();
@@ -85,7 +85,7 @@ pub fn search(p: &NormProblem, opts: &Options, deadline: Instant) -> Result<Solu
             heap.clear();
             break;
         }
-        if Instant::now() >= deadline || heap.len() >= MAX_OPEN {
+        if deadline.passed() || heap.len() >= MAX_OPEN {
             heap.push(LowestBoundFirst(node));
             break;
         }
@@ -111,8 +111,8 @@ pub fn search(p: &NormProblem, opts: &Options, deadline: Instant) -> Result<Solu
                 continue;
             };
             let now = Instant::now();
-            let relaxed = if now + socp_time < deadline {
-                let r = socp::solve(p, &l, &u, left(now));
+            let relaxed = if socp_time < deadline.left() {
+                let r = socp::solve(p, &l, &u, left());
                 socp_time = socp_time.max(now.elapsed());
                 r
             } else {
@@ -132,7 +132,7 @@ pub fn search(p: &NormProblem, opts: &Options, deadline: Instant) -> Result<Solu
                 }
             }
             // Incumbent from the node's point (past the deadline only the repaired team).
-            if Instant::now() < deadline {
+            if !deadline.passed() {
                 if let Some(t) = round::repair(inner, &xhat, &l, &u) {
                     team = t;
                 }

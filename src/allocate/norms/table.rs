@@ -9,10 +9,9 @@
 //! minimum of its table over `x ≤ r` (or its entry at `x = r` under `assign_all`).
 
 use super::{finish, local_search, NormProblem};
-use crate::allocate::{round, Options, Solution};
+use crate::allocate::{round, Deadline, Options, Solution};
 use crate::error::{Error, Result};
 use std::collections::HashMap;
-use std::time::Instant;
 
 /// Most integer points of one task's feasible box for the table path.
 pub const TABLE_LIMIT: u64 = 1 << 16;
@@ -275,7 +274,7 @@ fn lagrangian(t: &Tables, s_n: usize, mu: &[f64]) -> (Vec<f64>, Vec<usize>) {
 }
 
 /// Solve on the tables: Lagrangian bound and heuristic team, then (exact mode) the search.
-pub fn solve(p: &NormProblem, t: &Tables, opts: &Options, deadline: Instant) -> Result<Solution> {
+pub fn solve(p: &NormProblem, t: &Tables, opts: &Options, deadline: &Deadline) -> Result<Solution> {
     let (m_n, s_n) = (p.tasks(), p.species());
     if t.tables.iter().any(|tb| tb.cost.is_empty()) {
         return Err(Error::Infeasible(
@@ -335,7 +334,7 @@ pub fn solve(p: &NormProblem, t: &Tables, opts: &Options, deadline: Instant) -> 
             if stall >= SUBGRADIENT_STALL {
                 break;
             }
-            if best_f - root <= tol(best_f) || Instant::now() >= deadline {
+            if best_f - root <= tol(best_f) || deadline.passed() {
                 break;
             }
             let x = team(&args);
@@ -521,7 +520,7 @@ struct Dfs<'a> {
     best: Option<Vec<u32>>,
     floor: f64,
     nodes: u64,
-    deadline: Instant,
+    deadline: &'a Deadline,
     aborted: bool,
 }
 
@@ -582,7 +581,7 @@ impl Dfs<'_> {
                 continue;
             }
             self.nodes += 1;
-            if self.nodes.is_multiple_of(1024) && Instant::now() >= self.deadline {
+            if self.nodes.is_multiple_of(1024) && self.deadline.passed() {
                 self.aborted = true;
                 return;
             }

@@ -1,0 +1,152 @@
+//! Answering an allocation request ([`AllocateRequest`]) with a model: the one place where
+//! a wire request becomes an in-process allocation ([`allocate_team`]). It sits above
+//! [`crate::wire`] (the messages) and [`crate::allocate`] (the method), which do not know it.
+//!
+//! Where the target and weights come from: `y_star` and `weights` given in the request are
+//! used as they are; otherwise they come from the model (weights under `method`, default
+//! `preference`). `no_preference` needs no weights at all (W ≡ 1). `formula` recomputes
+//! the model's weights under another formula from its CVs (the model's own parameters when
+//! it names the model's formula, that formula's defaults otherwise); absent, the model's
+//! formula is used. `objective` picks what is minimised: the squared weighted mismatch
+//! (default) or the authors' sum of per-task weighted norms. `model_version` is the
+//! model's version when anything was taken from it, else null.
+//!
+//! The request's `time_limit_ms` bounds the whole answer, counted from
+//! [`Serving::arrived`] (a service passes the arrival of the request, so that waiting in
+//! its queue counts); [`Serving::cancel`] stops it early with the best team so far.
+
+use crate::allocate::{allocate_team, AllocationOptions, Cancel, Team};
+use crate::error::{Error, Result};
+use crate::infer::{Method, WeightParams};
+use crate::matrix;
+use crate::model::Model;
+use crate::wire::{AllocateReply, AllocateRequest, DEFAULT_TIME_LIMIT_MS};
+use nalgebra::DMatrix;
+use std::time::{Duration, Instant};
+
+/// How a request is being served: when it arrived and what can cancel it.
+#[derive(Debug, Clone, Default)]
+pub struct Serving {
+    /// When the request arrived (default: when [`answer`] is called).
+    pub arrived: Option<Instant>,
+    /// Set to stop solving (the service is shutting down, the client went away).
+    pub cancel: Option<Cancel>,
+}
+
+/// Answer one request, with the model (if any) supplying what the request leaves out.
+pub fn answer(
+    req: &AllocateRequest,
+    model: Option<&Model>,
+    serving: &Serving,
+) -> Result<AllocateReply> {
+    let arrived = serving.arrived.unwrap_or_else(Instant::now);
+    crate::protocol::check_protocol(req.protocol)?;
+    let q = matrix::from_rows("q", &req.q)?;
+    matrix::check_nonneg_finite("q", &q)?;
+    let u_n = q.ncols();
+    let method = req.method.unwrap_or_default();
+    let mut used_model = false;
+    let need_model = |what: &str| {
+        Error::NoModel(format!(
+            "the request gives no {what} and no model is loaded (give y_star and weights, or a model)"
+        ))
+    };
+    let y_star = match (&req.y_star, model) {
+        (Some(y), _) => matrix::from_rows("y_star", y)?,
+        (None, Some(m)) => {
+            used_model = true;
+            matrix::from_rows("y_star", &m.y_star)?
+        }
+        (None, None) => return Err(need_model("y_star")),
+    };
+    let m_n = y_star.nrows();
+    if y_star.ncols() != u_n {
+        return Err(Error::Dimension(format!(
+            "q has {u_n} traits but the target has {}",
+            y_star.ncols()
+        )));
+    }
+    let weights = match (&req.weights, method, model) {
+        (Some(w), _, _) => matrix::from_rows("weights", w)?,
+        (None, Method::NoPreference, _) => DMatrix::from_element(m_n, u_n, 1.0),
+        (None, _, Some(m)) => {
+            used_model = true;
+            let rows = match req.formula {
+                Some(f) if f != m.params.formula => {
+                    m.weights_with(method, &WeightParams::for_formula(f))
+                }
+                _ => m.weights_for(method),
+            };
+            matrix::from_rows("weights", &rows)?
+        }
+        (None, _, None) => return Err(need_model("weights")),
+    };
+    matrix::check_shape("weights", &weights, m_n, u_n)?;
+    if req.top_k == Some(0) {
+        return Err(Error::Invalid(format!(
+            "top_k = 0 is out of range 1..={u_n}"
+        )));
+    }
+    let mut opts = AllocationOptions::new()
+        .method(method)
+        .objective(req.objective.unwrap_or_default())
+        .assign_all(req.assign_all)
+        .exact(req.exact.unwrap_or(true))
+        .time_limit(Duration::from_millis(
+            req.time_limit_ms.unwrap_or(DEFAULT_TIME_LIMIT_MS),
+        ));
+    opts.top_k = req.top_k;
+    opts.started = Some(arrived);
+    opts.cancel = serving.cancel.clone();
+    opts.task_size = req
+        .task_size
+        .as_ref()
+        .map(|ts| ts.iter().map(|&[lo, hi]| (lo, hi)).collect());
+    let team = Team::new(q, req.available.clone())?;
+    let a = allocate_team(&team, &y_star, &weights, &opts)?;
+    Ok(AllocateReply {
+        x: matrix::to_rows(&a.x),
+        objective: a.objective,
+        lower_bound: a.lower_bound,
+        optimal: a.optimal,
+        model_version: if used_model {
+            model.map(|m| m.version)
+        } else {
+            None
+        },
+        traits_used: a.traits_used,
+        solve_micros: a.solve_time.as_micros() as u64,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn objective_is_under_the_weights_used() {
+        // One task, one species with traits [1, 1], target [2, 5], weights [1, 1].
+        // X = 2 (at most 3): f = 0 + 9 = 9; X = 3: 1 + 4 = 5 → optimum X = 3 with f = 5.
+        let req = AllocateRequest::from_json(
+            r#"{"q": [[1, 1]], "available": [3], "y_star": [[2, 5]], "weights": [[1, 1]]}"#,
+        )
+        .unwrap();
+        let r = answer(&req, None, &Serving::default()).unwrap();
+        assert_eq!(r.x, vec![vec![3]]);
+        assert!((r.objective - 5.0).abs() < 1e-9 && r.optimal);
+        let req = AllocateRequest::from_json(
+            r#"{"q": [[1, 1]], "available": [3], "y_star": [[2, 5]], "weights": [[1, 2]], "top_k": 1}"#,
+        )
+        .unwrap();
+        let r = answer(&req, None, &Serving::default()).unwrap();
+        // Only trait 1 counts: X = 3 gives 2·(5−3)² = 8.
+        assert_eq!(r.traits_used, vec![1]);
+        assert_eq!(r.x, vec![vec![3]]);
+        assert!((r.objective - 8.0).abs() < 1e-9);
+        let bincode_cfg = bincode::config::standard();
+        let bytes = bincode::serde::encode_to_vec(&r, bincode_cfg).unwrap();
+        let (back, _): (AllocateReply, usize) =
+            bincode::serde::decode_from_slice(&bytes, bincode_cfg).unwrap();
+        assert_eq!(back, r);
+    }
+}
