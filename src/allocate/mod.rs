@@ -33,9 +33,9 @@
 pub mod bnb;
 pub mod hessian;
 pub mod norms;
-pub mod projected;
 pub mod relax;
 pub mod round;
+pub mod species_descent;
 pub mod task_qp;
 pub mod team;
 pub mod trait_dual;
@@ -537,7 +537,7 @@ const RELAXATION_SHARE: f64 = 0.35;
 const LOCAL_SEARCH_SHARE: f64 = 0.7;
 
 /// Largest relaxation (in cells M·S) solved by clarabel; larger ones are solved by
-/// [`projected`]. Measured on the 2-core dev machine: M = 10, S = 50 (500 cells) takes
+/// [`species_descent`]. Measured on the 2-core dev machine: M = 10, S = 50 (500 cells) takes
 /// clarabel 0.1 s, M = 20, S = 50 takes 2 s and M = 20, S = 100 12 s, the time of a single
 /// factorisation of its KKT system growing too fast for its own time limit (checked
 /// between iterations) to hold.
@@ -553,8 +553,8 @@ pub const BRANCH_MAX_CELLS: usize = 2000;
 /// 1. a feasible team by [`round::construct`] (greedy, first, so that there is always one
 ///    to return);
 /// 2. when the task boxes are too large to enumerate, the relaxation, within 35 % of the
-///    limit: by clarabel up to [`CLARABEL_MAX_CELLS`] cells, else by accelerated
-///    projected gradient ([`projected`]) from the greedy team;
+///    limit: by clarabel up to [`CLARABEL_MAX_CELLS`] cells, else by block coordinate
+///    descent over the species ([`species_descent`]) from the greedy team;
 /// 3. rounding of the relaxed point, the better of it and the greedy team improved by
 ///    local search until 70 % of the limit;
 /// 4. branch and bound (or, in the fast mode, the root bound only) until the gap closes
@@ -582,7 +582,11 @@ pub fn solve(p: &Problem, opts: &Options) -> Result<Solution> {
         None
     } else if p.tasks() * p.species() > CLARABEL_MAX_CELLS {
         let start: Vec<f64> = greedy.iter().map(|&v| v as f64).collect();
-        Some(projected::solve(p, &start, &end.share(RELAXATION_SHARE)))
+        Some(species_descent::solve(
+            p,
+            &start,
+            &end.share(RELAXATION_SHARE),
+        ))
     } else {
         match relax::solve(p, Some(end.share(RELAXATION_SHARE).left())) {
             Ok(r) => Some(r),
@@ -628,8 +632,11 @@ pub fn solve(p: &Problem, opts: &Options) -> Result<Solution> {
     // The trait-space dual: from the relaxed point and the incumbent, a bound in
     // O(M·S·U) per step (all the time left for large problems, a tenth otherwise).
     let incumbent = p.objective(&team);
-    let large = p.tasks() * p.species() > BRANCH_MAX_CELLS;
-    let floor = if enumerable {
+    let cells = p.tasks() * p.species();
+    let large = cells > BRANCH_MAX_CELLS;
+    // Where clarabel solved the relaxation, its prices already give the branch and
+    // bound's root the relaxation's value, which no multipliers can beat.
+    let floor = if enumerable || cells <= CLARABEL_MAX_CELLS {
         0.0
     } else {
         let xf: Vec<f64> = x.iter().map(|&v| v as f64).collect();
@@ -637,12 +644,9 @@ pub fn solve(p: &Problem, opts: &Options) -> Result<Solution> {
         if let Some(r) = &relaxed {
             points.push(&r.x);
         }
-        let until = if large {
-            end.clone()
-        } else {
-            end.share(LOCAL_SEARCH_SHARE + 0.03)
-        };
-        trait_dual::improve(p, &points, incumbent, &until)
+        // Exact and large: the rest of the time; otherwise a few hundred steps.
+        let steps = if large && opts.exact { usize::MAX } else { 300 };
+        trait_dual::improve(p, &points, incumbent, steps, &end)
     };
     phase("trait dual");
     if large {

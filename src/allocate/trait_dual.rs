@@ -92,10 +92,17 @@ pub fn evaluate(p: &Problem, nu: &[f64]) -> (f64, Vec<f64>) {
     (value - 1e-11 * scale, grad)
 }
 
-/// The best bound found from the multipliers at each of `points`, improved by
-/// supergradient ascent until `deadline`; `target` is an upper bound on the optimum (the
-/// incumbent's value) for the step sizes. Never below 0 (f ≥ 0).
-pub fn improve(p: &Problem, points: &[&[f64]], target: f64, deadline: &Deadline) -> f64 {
+/// The best bound found from the multipliers at each of `points`, improved by at most
+/// `max_steps` supergradient steps until `deadline` or until a hundred steps in a row
+/// bring nothing; `target` is an upper bound on the optimum (the incumbent's value) for
+/// the step sizes. Never below 0 (f ≥ 0).
+pub fn improve(
+    p: &Problem,
+    points: &[&[f64]],
+    target: f64,
+    max_steps: usize,
+    deadline: &Deadline,
+) -> f64 {
     let mut best = 0.0f64;
     let mut best_nu: Option<Vec<f64>> = None;
     for x in points {
@@ -112,7 +119,10 @@ pub fn improve(p: &Problem, points: &[&[f64]], target: f64, deadline: &Deadline)
     let mut lambda = 1.0;
     let mut since_best = 0;
     let (mut cur, mut grad) = evaluate(p, &nu);
-    for _ in 0..10_000 {
+    let start = best;
+    let mut steps = 0;
+    for _ in 0..max_steps {
+        steps += 1;
         if deadline.passed() || target - best <= 1e-12 * (1.0 + target.abs()) {
             break;
         }
@@ -133,9 +143,13 @@ pub fn improve(p: &Problem, points: &[&[f64]], target: f64, deadline: &Deadline)
             if since_best >= 10 {
                 lambda *= 0.5;
                 since_best = 0;
+                if lambda < 1e-3 {
+                    break; // a hundred steps without progress: the ascent has stalled
+                }
             }
         }
     }
+    tracing::debug!(start, best, steps, target, "trait dual");
     best.max(0.0)
 }
 
