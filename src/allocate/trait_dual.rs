@@ -180,12 +180,8 @@ mod tests {
         assert!((nu[0] + 1.6).abs() < 1e-12 && (nu[1] - 0.8).abs() < 1e-12);
         let (d2, _) = evaluate(&p, &nu);
         assert!((d2 - 0.8).abs() < 1e-9, "{d2}");
-        let b = improve(
-            &p,
-            &[&[0.0]],
-            1.0,
-            &Deadline::after(std::time::Duration::from_secs(1)),
-        );
+        let far = Deadline::after(std::time::Duration::from_secs(5));
+        let b = improve(&p, &[&[0.0]], 1.0, 10_000, &far);
         assert!(b <= 0.8 + 1e-9 && b > 0.7, "{b}");
     }
 }
