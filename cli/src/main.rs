@@ -4,6 +4,7 @@ mod allocate;
 mod bench;
 mod bench_bus;
 mod bench_scale;
+mod certs;
 mod experiment;
 mod feed;
 mod health;
@@ -39,6 +40,9 @@ enum Command {
     Feed(feed::Args),
     /// Check that a zenoh router, learner or allocator is up (exit status 0 if so).
     Health(health::Args),
+    /// Make the fleet's certificates (a CA, a key and certificate per identity) for the
+    /// secure zenoh profiles, without OpenSSL.
+    Certs(certs::Args),
     /// Write demonstrations of the paper's simulated expert (JSON Lines).
     Simulate(simulate::Args),
     /// Reproduce the paper's studies, writing report.md, results.json and plots.
@@ -83,6 +87,7 @@ fn main() -> ExitCode {
         Command::Bench(b) => bench::run(b),
         Command::Feed(a) => feed::run(a),
         Command::Health(a) => health::run(a),
+        Command::Certs(a) => certs::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

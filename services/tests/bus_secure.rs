@@ -5,7 +5,8 @@
 //! with a valid identity that is not allowed to publish weights or demonstrations
 //! change nothing.
 //!
-//! Certificates are made at test time by scripts/gen-certs.sh in a temporary directory;
+//! Certificates are made at test time in a temporary directory, the fleet's by
+//! `muster certs` (muster_services::certs) and another CA's by scripts/gen-certs.sh;
 //! the shipped profiles are copied there with their relative paths made absolute (and
 //! nothing else changed), and the endpoints are given on the command line.
 
@@ -53,7 +54,10 @@ struct Pki {
 impl Pki {
     fn new() -> Pki {
         let dir = tempfile::tempdir().unwrap();
-        gen_certs(&dir.path().join("certs"));
+        // The fleet's PKI by `muster certs` (rcgen), the foreign CA by the OpenSSL script:
+        // both ways of making certificates are exercised.
+        muster_services::certs::issue(&muster_services::certs::Plan::new(dir.path().join("certs")))
+            .unwrap();
         gen_certs(&dir.path().join("other-ca"));
         for role in ["learner", "allocator", "producer", "client"] {
             let shipped = Path::new(REPO).join(format!("configs/zenoh/secure/{role}.json5"));
