@@ -59,8 +59,17 @@ impl Pki {
         muster_services::certs::issue(&muster_services::certs::Plan::new(dir.path().join("certs")))
             .unwrap();
         gen_certs(&dir.path().join("other-ca"));
-        for role in ["learner", "allocator", "producer", "client"] {
-            let shipped = Path::new(REPO).join(format!("configs/zenoh/secure/{role}.json5"));
+        let peer = ["learner", "allocator", "producer", "client"].map(|r| (r.to_string(), r));
+        let routed = ["router", "learner", "allocator", "producer", "client"]
+            .map(|r| (format!("router-{r}"), r));
+        for (role, file) in peer.iter().chain(&routed) {
+            let dir_of = if role.starts_with("router-") {
+                "router/"
+            } else {
+                ""
+            };
+            let shipped =
+                Path::new(REPO).join(format!("configs/zenoh/secure/{dir_of}{file}.json5"));
             let text = std::fs::read_to_string(&shipped).unwrap();
             // The profiles' paths are relative to the working directory (the repository
             // root): point them at the temporary certificates and the shipped dictionary.
@@ -92,6 +101,9 @@ impl Pki {
     fn args(&self, role: &str, connect: &[String]) -> ZenohArgs {
         let mut z = ZenohArgs::loopback(vec![], connect.to_vec());
         z.config = Some(self.profile(role));
+        if role.starts_with("router-") {
+            z.mode = None; // the profile's: a client of the router
+        }
         z
     }
 
@@ -115,9 +127,14 @@ fn tls_endpoint() -> String {
 /// `muster-<role>` with the test copy of its secure profile; zenoh only (the
 /// iceoryx2 side is outside zenoh's access control, see docs/security.md).
 fn serve(pki: &Pki, role: &str, fleet: &str, args: &[&str]) -> Service {
+    serve_with(pki, role, role, fleet, args)
+}
+
+/// `muster-<role>` with the test copy of the profile `profile`.
+fn serve_with(pki: &Pki, role: &str, profile: &str, fleet: &str, args: &[&str]) -> Service {
     let child = Command::new(common::binary(role))
         .args(["--fleet", fleet, "--no-ipc", "-c"])
-        .arg(pki.profile(role))
+        .arg(pki.profile(profile))
         .args(args)
         .env("MUSTER_LOG", "error")
         .stdin(Stdio::null())
@@ -599,4 +616,178 @@ fn gen_certs_keeps_the_ca_and_issues_more_identities() {
         .output()
         .unwrap();
     assert!(!bad.status.success());
+}
+
+/// The router topology (configs/zenoh/secure/router/): a router with the shipped profile
+/// (what zenohd runs: a zenoh session in router mode, here in the test process), the
+/// learner and the allocator as separate client processes, every link mutual TLS with a
+/// password, access control on the router only. Returns the router session, its
+/// endpoint and the services.
+fn routed_fleet(
+    pki: &Pki,
+    fleet: &str,
+    router_edits: &[(&str, String)],
+) -> (zenoh::Session, String, Service, Service) {
+    let at = tls_endpoint();
+    let mut rc = zenoh::Config::from_file(pki.profile("router-router")).unwrap();
+    rc.insert_json5("listen/endpoints", &format!("[{at:?}]"))
+        .unwrap();
+    for (k, v) in router_edits {
+        rc.insert_json5(k, v).unwrap();
+    }
+    let router = zenoh::open(rc).wait().unwrap();
+    let learner = serve_with(pki, "learner", "router-learner", fleet, &["-e", &at]);
+    let allocator = serve_with(pki, "allocator", "router-allocator", fleet, &["-e", &at]);
+    (router, at, learner, allocator)
+}
+
+#[test]
+fn router_topology_admits_authorised_identities_and_refuses_the_rest() {
+    let pki = Pki::new();
+    let fleet = format!("routed-{}", std::process::id());
+    let (_router, at, _learner, _allocator) = routed_fleet(&pki, &fleet, &[]);
+    let via = std::slice::from_ref(&at);
+    // Authorised: the producer submits and publishes, the client gets the model and
+    // allocations made with it.
+    let producer = Client::connect(&pki.args("router-producer", via), &fleet).unwrap();
+    producer.wait_for_learner(PATIENCE).unwrap();
+    let ack = producer
+        .submit_demos(&demos(40, 1), Some("p1"), Some(1), Duration::from_secs(20))
+        .unwrap();
+    assert_eq!((ack.accepted, ack.demonstrations), (40, 40), "{ack:?}");
+    producer.publish_demos(&demos(10, 2)).unwrap();
+    let client = Client::connect(&pki.args("router-client", via), &fleet).unwrap();
+    let t0 = Instant::now();
+    let model = loop {
+        match client.model(Duration::from_secs(5)) {
+            Ok(m) if m.demonstrations == 50 || t0.elapsed() > PATIENCE => break m,
+            Err(e) if t0.elapsed() > PATIENCE => panic!("no model through the router: {e}"),
+            _ => std::thread::sleep(Duration::from_millis(100)),
+        }
+    };
+    assert_eq!(
+        model.demonstrations, 50,
+        "the published batch never arrived"
+    );
+    let req = team_request(7);
+    allocate_at(&client, &req, model.version);
+    let before = state(&client, &req);
+
+    // What the attack of the issue sent: the current model, far newer, as a weight
+    // update; and valid demonstrations.
+    let mut forged = model.clone();
+    forged.version += 1_000_000;
+    forged.learner = Some("rogue".into());
+    let forged = protocol::encode(Kind::Model, &forged, Encoding::Json);
+    let rogue_demos = batch_json(&demos(30, 3));
+
+    // Sessions without the fleet's certificate or password open no session.
+    let fail_fast = vec![
+        ("connect/timeout_ms", "0".to_string()),
+        ("connect/exit_on_failure", "true".to_string()),
+    ];
+    let with = |extra: Vec<(&'static str, String)>| {
+        let mut e = fail_fast.clone();
+        e.extend(extra);
+        e
+    };
+    assert!(
+        !open_fails(pki.config("router-client", via, &fail_fast)),
+        "the client's own profile does not connect to the router"
+    );
+    let refused = [
+        (
+            "no client certificate",
+            with(vec![("transport/link/tls/enable_mtls", "false".into())]),
+        ),
+        (
+            "a client certificate of another CA",
+            with(vec![
+                (
+                    "transport/link/tls/connect_certificate",
+                    pki.cert("other-ca", "client.pem"),
+                ),
+                (
+                    "transport/link/tls/connect_private_key",
+                    pki.cert("other-ca", "client.key"),
+                ),
+            ]),
+        ),
+        (
+            "a wrong password",
+            with(vec![("transport/auth/usrpwd/password", "\"guess\"".into())]),
+        ),
+        (
+            "no user name and password",
+            with(vec![
+                ("transport/auth/usrpwd/user", "null".into()),
+                ("transport/auth/usrpwd/password", "null".into()),
+            ]),
+        ),
+    ];
+    for (what, edits) in refused {
+        assert!(
+            open_fails(pki.config("router-client", via, &edits)),
+            "a session with {what} connected to the router"
+        );
+    }
+    // Authenticated identities that may not: the client and the producer publish the
+    // forged update, the client publishes and submits demonstrations. The router drops
+    // all of it: no model version, no demonstration count changes.
+    for role in ["router-client", "router-producer"] {
+        let s = zenoh::open(pki.config(role, via, &[])).wait().unwrap();
+        let key = |k: &str| format!("muster/{fleet}/{k}");
+        for _ in 0..3 {
+            s.put(key("weights"), forged.clone())
+                .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
+                .wait()
+                .unwrap();
+        }
+        if role == "router-client" {
+            assert!(
+                !attempt_everything(&s, &fleet, &forged, &rogue_demos),
+                "the client's demonstrations were acknowledged"
+            );
+        }
+        std::thread::sleep(Duration::from_millis(500));
+        s.close().wait().unwrap();
+    }
+    assert_eq!(
+        state(&client, &req),
+        before,
+        "a forged update or demonstrations got through the router"
+    );
+}
+
+/// The control of the test above: with the router's access control off, the same
+/// forged update from the client identity takes the allocator over, as the issue found
+/// on the plain stack. So the test above fails when the rules are loosened.
+#[test]
+fn without_the_routers_rules_a_client_takes_the_fleet_over() {
+    let pki = Pki::new();
+    let fleet = format!("loose-{}", std::process::id());
+    let open = [("access_control/enabled", "false".to_string())];
+    let (_router, at, _learner, _allocator) = routed_fleet(&pki, &fleet, &open);
+    let via = std::slice::from_ref(&at);
+    let producer = Client::connect(&pki.args("router-producer", via), &fleet).unwrap();
+    producer.wait_for_learner(PATIENCE).unwrap();
+    producer
+        .submit_demos(&demos(40, 1), Some("p1"), Some(1), Duration::from_secs(20))
+        .unwrap();
+    let client = Client::connect(&pki.args("router-client", via), &fleet).unwrap();
+    let model = client.model(Duration::from_secs(10)).unwrap();
+    let req = team_request(7);
+    allocate_at(&client, &req, model.version);
+    let mut forged = model.clone();
+    forged.version += 1_000_000;
+    let forged = protocol::encode(Kind::Model, &forged, Encoding::Json);
+    let s = zenoh::open(pki.config("router-client", via, &[]))
+        .wait()
+        .unwrap();
+    s.put(format!("muster/{fleet}/weights"), forged)
+        .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
+        .wait()
+        .unwrap();
+    allocate_at(&client, &req, model.version + 1_000_000);
+    s.close().wait().unwrap();
 }
