@@ -44,6 +44,12 @@ pub enum Bench {
         /// The species counts of the growth table.
         #[arg(long, value_delimiter = ',', default_value = "50,100,200,400,1000")]
         species: Vec<usize>,
+        /// Tasks M of the growth table.
+        #[arg(long, default_value_t = 20)]
+        tasks: usize,
+        /// Traits U of the growth table.
+        #[arg(long, default_value_t = 60)]
+        traits: usize,
     },
     /// Round trips over zenoh and iceoryx2 next to the bare transports, learner ingest
     /// from iceoryx2, demonstration-to-weights latency, services' peak memory.
@@ -92,8 +98,10 @@ pub fn run(b: Bench) -> Result<()> {
             time_limit_ms,
             scale: true,
             species,
+            tasks,
+            traits,
             ..
-        } => crate::bench_scale::run(large, time_limit_ms, &species),
+        } => crate::bench_scale::run(large, time_limit_ms, &species, tasks, traits),
         Bench::Allocate {
             instances,
             large,

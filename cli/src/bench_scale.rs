@@ -3,7 +3,8 @@
 //!
 //! For M = 20 tasks and U = 60 traits, S = 50 … 1000 species, with a_s drawn from 1..=30
 //! and with a_s = 1 (individual robots), each row prints over its instances: the time to
-//! the first feasible team (problem set-up and the greedy construction), the wall time of
+//! the first team (problem set-up and the greedy construction's first pass, which run
+//! whatever the limit), the wall time of
 //! the whole allocation as a service runs it (checks, set-up, solve), its ratio to the
 //! limit, the relative gap `(f − bound)/f` at the reply, and the peak resident memory of
 //! the process during the row (VmHWM, reset before each row). Then the gap at the limit
@@ -74,10 +75,11 @@ fn run_row(m: usize, s: usize, u: usize, a_max: u32, n: usize, limit: Duration) 
     };
     for _ in 0..n {
         let f = fleet(&mut rng, m, s, u, a_max);
-        // Time to the first feasible team: set-up and the greedy construction.
+        // Time to the first team a solve has to return: set-up and the greedy
+        // construction's first pass (what runs whatever the time).
         let t = Instant::now();
         let p = Problem::new(&f.q, f.available.clone(), false, None, &f.y, &f.w)?;
-        round::construct(&p, &Deadline::after(limit))?;
+        round::construct(&p, &Deadline::after(Duration::ZERO))?;
         row.first_ms.push(t.elapsed().as_secs_f64() * 1e3);
         drop(p);
         // The whole allocation, as a service runs it.
@@ -97,10 +99,10 @@ fn run_row(m: usize, s: usize, u: usize, a_max: u32, n: usize, limit: Duration) 
 }
 
 /// Print the growth table and the large-fleet gap.
-pub fn run(instances: usize, limit_ms: u64, species: &[usize]) -> Result<()> {
+pub fn run(instances: usize, limit_ms: u64, species: &[usize], m: usize, u: usize) -> Result<()> {
     let limit = Duration::from_millis(limit_ms);
     println!(
-        "growth under a {limit_ms} ms limit, M=20 U=60 ({instances} instances per row; medians, \
+        "growth under a {limit_ms} ms limit, M={m} U={u} ({instances} instances per row; medians, \
          worst reply/limit)"
     );
     println!(
@@ -110,7 +112,7 @@ pub fn run(instances: usize, limit_ms: u64, species: &[usize]) -> Result<()> {
     for a_max in [30u32, 1] {
         for &s in species {
             reset_peak_rss();
-            let r = run_row(20, s, 60, a_max, instances, limit)?;
+            let r = run_row(m, s, u, a_max, instances, limit)?;
             let worst = r.reply_ms.iter().cloned().fold(0.0, f64::max);
             let worst_gap = r.gap.iter().cloned().fold(0.0, f64::max);
             let a = if a_max == 1 {

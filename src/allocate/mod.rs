@@ -533,6 +533,7 @@ impl Problem {
 }
 
 /// Shares of the time limit by the end of which each phase of [`solve`] stops.
+const GREEDY_SHARE: f64 = 0.25;
 const RELAXATION_SHARE: f64 = 0.35;
 const LOCAL_SEARCH_SHARE: f64 = 0.7;
 
@@ -551,7 +552,7 @@ pub const BRANCH_MAX_CELLS: usize = 2000;
 /// Solve a problem within `opts.time_limit` (counted from `opts.started`):
 ///
 /// 1. a feasible team by [`round::construct`] (greedy, first, so that there is always one
-///    to return);
+///    to return; its first pass runs whatever the time, later passes until 25 % of it);
 /// 2. when the task boxes are too large to enumerate, the relaxation, within 35 % of the
 ///    limit: by clarabel up to [`CLARABEL_MAX_CELLS`] cells, else by block coordinate
 ///    descent over the species ([`species_descent`]) from the greedy team;
@@ -564,7 +565,7 @@ pub const BRANCH_MAX_CELLS: usize = 2000;
 pub fn solve(p: &Problem, opts: &Options) -> Result<Solution> {
     let end = opts.deadline();
     let (l, u) = round::root_bounds(p);
-    let greedy = round::construct(p, &end)?;
+    let greedy = round::construct(p, &end.share(GREEDY_SHARE))?;
     let phase = |name: &str| {
         tracing::debug!(
             phase = name,

@@ -56,6 +56,11 @@ pub struct AllocatorLimits {
     pub max_traits: usize,
     /// Largest `time_limit_ms` a request may ask for (longer ones are capped).
     pub max_time_limit_ms: u64,
+    /// Largest problem M·S·U: setting a problem up and building its first team cost
+    /// O(M·S·U) before any time limit can act (on the 2-core dev machine about 35 ms at
+    /// M=20, S=1000, U=60 and 80 ms at the default limit, M=64, S=4000, U=62), so past it
+    /// a request could not be answered in time.
+    pub max_problem_size: u64,
 }
 
 impl Default for AllocatorLimits {
@@ -66,6 +71,7 @@ impl Default for AllocatorLimits {
             max_species: 4096,
             max_traits: 1024,
             max_time_limit_ms: 10_000,
+            max_problem_size: 16_000_000,
         }
     }
 }
@@ -105,14 +111,38 @@ impl LearnerLimits {
 }
 
 impl AllocatorLimits {
-    /// Check M, S, U against the limits.
+    /// Check M, S, U and M·S·U against the limits.
     pub fn check_shape(&self, tasks: usize, species: usize, traits: usize) -> muster::Result<()> {
         check_shape(
             (self.max_tasks, self.max_species, self.max_traits),
             tasks,
             species,
             traits,
-        )
+        )?;
+        let size = (tasks as u64) * (species as u64) * (traits as u64);
+        if size > self.max_problem_size {
+            return Err(muster::Error::Limit(format!(
+                "the problem has M·S·U = {tasks}·{species}·{traits} = {size}, over the limit of {} \
+                 (max_problem_size): split the fleet or drop traits (top_k)",
+                self.max_problem_size
+            )));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_problem_size_is_limited_as_a_product() {
+        let l = AllocatorLimits::default();
+        assert!(l.check_shape(20, 1000, 60).is_ok());
+        assert!(l.check_shape(256, 4096, 1).is_ok());
+        let e = l.check_shape(256, 4096, 1024).unwrap_err();
+        assert_eq!(e.kind(), "limit_exceeded");
+        assert!(e.to_string().contains("max_problem_size"), "{e}");
     }
 }
 
