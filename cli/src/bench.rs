@@ -51,6 +51,13 @@ pub enum Bench {
         #[arg(long, default_value_t = 60)]
         traits: usize,
     },
+    /// Allocation round trips through a zenoh router: plain TCP against the secure router
+    /// profiles (mutual TLS, password, access control). Run from the repository root.
+    Router {
+        /// Round trips per measurement.
+        #[arg(long, default_value_t = 1000)]
+        iters: usize,
+    },
     /// Round trips over zenoh and iceoryx2 next to the bare transports, learner ingest
     /// from iceoryx2, demonstration-to-weights latency, services' peak memory.
     Bus {
@@ -109,6 +116,7 @@ pub fn run(b: Bench) -> Result<()> {
             scale: false,
             ..
         } => allocate(instances, large, time_limit_ms),
+        Bench::Router { iters } => crate::bench_router::run(iters),
         Bench::Bus {
             iters,
             ingest_batches,
