@@ -62,13 +62,22 @@
 //!   [`LINEUP`] (`[1, 4, 4, 2]`) players per task (1-4-4-2).
 
 use std::collections::BTreeMap;
-use std::fmt;
-use std::io::Read;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
+
+mod error;
+mod parse;
+mod position;
+
+pub use error::FifaError;
+pub use parse::{
+    trait_columns, CLUB_COLUMNS, ID_COLUMNS, NAME_COLUMNS, NATIONALITY_COLUMNS, OVERALL_COLUMNS,
+    POSITION_COLUMNS, TRAIT_ALIASES,
+};
+pub use position::Position;
 
 /// Number of traits per player (length of [`TRAIT_NAMES`]).
 pub const NUM_TRAITS: usize = 37;
@@ -144,218 +153,9 @@ pub const LINEUP_POSITIONS: [Position; LINEUP_SIZE] = [
     Position::Attack,
 ];
 
-/// Accepted header names of the player id column, preferred first.
-pub const ID_COLUMNS: &[&str] = &["id", "sofifa_id"];
-
-/// Accepted header names of the player name column, preferred first (Kaggle files have both
-/// `short_name` and `long_name`; the short name matches the trimmed copy's `name`).
-pub const NAME_COLUMNS: &[&str] = &["name", "short_name", "long_name"];
-
-/// Accepted header names of the (optional) club column, preferred first.
-pub const CLUB_COLUMNS: &[&str] = &["club", "club_name"];
-
-/// Accepted header names of the nationality column, preferred first.
-pub const NATIONALITY_COLUMNS: &[&str] = &["nationality", "nationality_name"];
-
-/// Accepted header names of the club line-up position column, preferred first.
-pub const POSITION_COLUMNS: &[&str] = &["team_position", "club_position"];
-
-/// Accepted header names of the overall rating column.
-pub const OVERALL_COLUMNS: &[&str] = &["overall"];
-
-/// Traits whose column was renamed in some seasons: the [`TRAIT_NAMES`] entry and all the
-/// header names accepted for it, preferred first. Other traits are accepted only under their
-/// [`TRAIT_NAMES`] entry.
-pub const TRAIT_ALIASES: [(&str, &[&str]); 1] = [(
-    "defending_marking",
-    &["defending_marking", "defending_marking_awareness"],
-)];
-
-/// Accepted header names of trait `j` ([`TRAIT_NAMES`]`[j]`), preferred first.
-///
-/// # Panics
-/// If `j >= NUM_TRAITS`.
-pub fn trait_columns(j: usize) -> Vec<&'static str> {
-    let name = TRAIT_NAMES[j];
-    TRAIT_ALIASES
-        .iter()
-        .find(|(t, _)| *t == name)
-        .map_or_else(|| vec![name], |(_, aliases)| aliases.to_vec())
-}
-
-/// Inclusive range of `overall` ratings kept by the paper's filter.
-const OVERALL_RANGE: std::ops::RangeInclusive<u32> = 60..=70;
-
-/// One of the four tasks a player can be allocated to, derived from `team_position`.
-///
-/// Index (see [`Position::index`]) and mapping of `team_position` codes:
-///
-/// | index | variant      | `team_position` codes                                  |
-/// |-------|--------------|--------------------------------------------------------|
-/// | 0     | `Goalkeeper` | GK                                                     |
-/// | 1     | `Defence`    | CB, LCB, RCB, LB, RB, LWB, RWB                         |
-/// | 2     | `Midfield`   | CDM, LDM, RDM, CM, LCM, RCM, CAM, LAM, RAM, LM, RM     |
-/// | 3     | `Attack`     | LW, RW, LF, RF, CF, ST, LS, RS                         |
-///
-/// The derived `Ord` follows the index.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
-)]
-pub enum Position {
-    /// Goalkeeper (index 0).
-    Goalkeeper,
-    /// Defence (index 1).
-    Defence,
-    /// Midfield (index 2).
-    Midfield,
-    /// Attack (index 3).
-    Attack,
-}
-
-impl Position {
-    /// All positions in index order.
-    pub const ALL: [Position; NUM_POSITIONS] = [
-        Position::Goalkeeper,
-        Position::Defence,
-        Position::Midfield,
-        Position::Attack,
-    ];
-
-    /// Task index in `0..4` (Goalkeeper 0, Defence 1, Midfield 2, Attack 3).
-    pub fn index(self) -> usize {
-        self as usize
-    }
-
-    /// Inverse of [`Position::index`]; `None` for `i >= 4`.
-    pub fn from_index(i: usize) -> Option<Position> {
-        Self::ALL.get(i).copied()
-    }
-
-    /// Maps a FIFA `team_position` code (exact, upper case, e.g. `"LCB"`) to its task;
-    /// `None` for anything else, including `SUB`, `RES` and the empty string.
-    pub fn from_team_position(code: &str) -> Option<Position> {
-        match code {
-            "GK" => Some(Position::Goalkeeper),
-            "CB" | "LCB" | "RCB" | "LB" | "RB" | "LWB" | "RWB" => Some(Position::Defence),
-            "CDM" | "LDM" | "RDM" | "CM" | "LCM" | "RCM" | "CAM" | "LAM" | "RAM" | "LM" | "RM" => {
-                Some(Position::Midfield)
-            }
-            "LW" | "RW" | "LF" | "RF" | "CF" | "ST" | "LS" | "RS" => Some(Position::Attack),
-            _ => None,
-        }
-    }
-
-    /// Lower-case name: `"goalkeeper"`, `"defence"`, `"midfield"` or `"attack"`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Position::Goalkeeper => "goalkeeper",
-            Position::Defence => "defence",
-            Position::Midfield => "midfield",
-            Position::Attack => "attack",
-        }
-    }
-}
-
-impl fmt::Display for Position {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
 /// Index of a trait in [`TRAIT_NAMES`] (and [`Player::traits`]), by exact column name.
 pub fn trait_index(name: &str) -> Option<usize> {
     TRAIT_NAMES.iter().position(|&t| t == name)
-}
-
-/// Errors from loading `players_20.csv`.
-#[derive(Debug, thiserror::Error)]
-pub enum FifaError {
-    /// The file could not be opened.
-    #[error("cannot open FIFA data file {}: {source}", path.display())]
-    Io {
-        /// The path given to [`Dataset::load`].
-        path: PathBuf,
-        /// The underlying I/O error.
-        #[source]
-        source: std::io::Error,
-    },
-    /// The CSV itself is malformed (unequal field counts, invalid UTF-8, read error, ...).
-    /// `line` is the 1-based line number where the csv crate located the problem, if known.
-    #[error("malformed FIFA CSV{}: {source}", line.map(|l| format!(" at line {l}")).unwrap_or_default())]
-    Csv {
-        /// 1-based line number, if known.
-        line: Option<u64>,
-        /// The underlying csv error.
-        #[source]
-        source: csv::Error,
-    },
-    /// A required column is absent from the header under every accepted name.
-    #[error("{}: no column for \"{column}\" (looked for: {})", origin(path), aliases.join(", "))]
-    MissingColumn {
-        /// The file, when loaded with [`Dataset::load`]; `None` from [`Dataset::from_reader`].
-        path: Option<PathBuf>,
-        /// The column looked for (`"id"`, `"name"`, `"nationality"`, `"team_position"`,
-        /// `"overall"` or a [`TRAIT_NAMES`] entry).
-        column: &'static str,
-        /// The header names accepted for it, in order of preference.
-        aliases: Vec<&'static str>,
-    },
-    /// The header name chosen for a required column appears more than once (ambiguous).
-    #[error(
-        "{}: column \"{column}\" appears more than once in the header",
-        origin(path)
-    )]
-    DuplicateColumn {
-        /// The file, when loaded with [`Dataset::load`]; `None` from [`Dataset::from_reader`].
-        path: Option<PathBuf>,
-        /// The repeated header name, as spelt in the file.
-        column: &'static str,
-    },
-    /// A value could not be parsed (after trimming whitespace).
-    #[error("FIFA CSV line {line}, column `{column}`: invalid value {value:?} ({expected})")]
-    BadValue {
-        /// 1-based line number in the file (header is line 1).
-        line: u64,
-        /// Name of the offending column, as spelt in the file (e.g. `sofifa_id`).
-        column: &'static str,
-        /// The offending value as found (trimmed).
-        value: String,
-        /// What was expected, e.g. `"unsigned integer"`.
-        expected: &'static str,
-    },
-    /// A kept player has a `team_position` that is none of the 27 known codes.
-    #[error("FIFA CSV line {line}: unknown team_position {value:?} for a kept player")]
-    UnknownPosition {
-        /// 1-based line number in the file (header is line 1).
-        line: u64,
-        /// The unrecognised `team_position` value.
-        value: String,
-    },
-}
-
-/// Where a header error comes from, for messages: the file, or `FIFA CSV` for a reader.
-fn origin(path: &Option<PathBuf>) -> String {
-    path.as_ref()
-        .map_or_else(|| "FIFA CSV".to_owned(), |p| p.display().to_string())
-}
-
-impl FifaError {
-    /// Records the file a header error was found in (other errors are returned unchanged).
-    fn in_file(mut self, file: &Path) -> Self {
-        if let FifaError::MissingColumn { path, .. } | FifaError::DuplicateColumn { path, .. } =
-            &mut self
-        {
-            *path = Some(file.to_path_buf());
-        }
-        self
-    }
-}
-
-impl From<csv::Error> for FifaError {
-    fn from(source: csv::Error) -> Self {
-        let line = source.position().map(|p| p.line());
-        FifaError::Csv { line, source }
-    }
 }
 
 /// One kept player.
@@ -386,98 +186,6 @@ pub struct Dataset {
     pub players: Vec<Player>,
 }
 
-/// A column found in the file at hand: its index and its header name as spelt in the file.
-#[derive(Clone, Copy)]
-struct Column {
-    idx: usize,
-    header: &'static str,
-}
-
-/// The columns the loader reads, located in the file at hand.
-struct Columns {
-    id: Column,
-    name: Column,
-    club: Option<Column>,
-    nationality: Column,
-    team_position: Column,
-    overall: Column,
-    traits: [Column; NUM_TRAITS],
-}
-
-impl Columns {
-    fn from_headers(headers: &csv::StringRecord) -> Result<Columns, FifaError> {
-        let names: Vec<&str> = headers
-            .iter()
-            .enumerate()
-            .map(|(i, h)| {
-                if i == 0 {
-                    h.trim_start_matches('\u{feff}').trim()
-                } else {
-                    h
-                }
-            })
-            .collect();
-        // The first accepted name present wins; it must then occur exactly once.
-        let locate = |aliases: &[&'static str]| -> Result<Option<Column>, FifaError> {
-            for &header in aliases {
-                let mut hits = names.iter().enumerate().filter(|(_, &n)| n == header);
-                match (hits.next(), hits.next()) {
-                    (None, _) => continue,
-                    (Some(_), Some(_)) => {
-                        return Err(FifaError::DuplicateColumn {
-                            path: None,
-                            column: header,
-                        })
-                    }
-                    (Some((idx, _)), None) => return Ok(Some(Column { idx, header })),
-                }
-            }
-            Ok(None)
-        };
-        let find = |column: &'static str, aliases: &[&'static str]| -> Result<Column, FifaError> {
-            locate(aliases)?.ok_or_else(|| FifaError::MissingColumn {
-                path: None,
-                column,
-                aliases: aliases.to_vec(),
-            })
-        };
-        let id = find("id", ID_COLUMNS)?;
-        let name = find("name", NAME_COLUMNS)?;
-        let club = locate(CLUB_COLUMNS)?;
-        let nationality = find("nationality", NATIONALITY_COLUMNS)?;
-        let team_position = find("team_position", POSITION_COLUMNS)?;
-        let overall = find("overall", OVERALL_COLUMNS)?;
-        let mut traits = [id; NUM_TRAITS];
-        for (j, slot) in traits.iter_mut().enumerate() {
-            *slot = find(TRAIT_NAMES[j], &trait_columns(j))?;
-        }
-        let cols = Columns {
-            id,
-            name,
-            club,
-            nationality,
-            team_position,
-            overall,
-            traits,
-        };
-        Ok(cols)
-    }
-}
-
-/// Field `idx` of `record` (present: csv enforces equal field counts).
-fn field(record: &csv::StringRecord, idx: usize) -> &str {
-    record.get(idx).unwrap_or("")
-}
-
-fn bad_value(line: u64, column: &'static str, value: &str, expected: &'static str) -> FifaError {
-    FifaError::BadValue {
-        line,
-        column,
-        value: value.to_owned(),
-        expected,
-    }
-}
-
 impl Dataset {
     /// Loads and preprocesses `players_20.csv` from `path` (see the module docs).
     pub fn load(path: &Path) -> Result<Dataset, FifaError> {
@@ -486,61 +194,6 @@ impl Dataset {
             source,
         })?;
         Self::from_reader(std::io::BufReader::new(file)).map_err(|e| e.in_file(path))
-    }
-
-    /// Reads and preprocesses FIFA CSV data from any reader (see the module docs for the
-    /// conventions). An input whose rows are all filtered out gives an empty dataset.
-    pub fn from_reader<R: Read>(r: R) -> Result<Dataset, FifaError> {
-        let mut reader = csv::ReaderBuilder::new()
-            .has_headers(true)
-            .trim(csv::Trim::All)
-            .from_reader(r);
-        let cols = Columns::from_headers(reader.headers()?)?;
-
-        let mut players = Vec::new();
-        let mut record = csv::StringRecord::new();
-        while reader.read_record(&mut record)? {
-            let line = record.position().map_or(0, |p| p.line());
-            let id_str = field(&record, cols.id.idx);
-            let id: u64 = id_str
-                .parse()
-                .map_err(|_| bad_value(line, cols.id.header, id_str, "unsigned integer"))?;
-            let overall_str = field(&record, cols.overall.idx);
-            let overall: u32 = overall_str.parse().map_err(|_| {
-                bad_value(line, cols.overall.header, overall_str, "unsigned integer")
-            })?;
-            let team_position = field(&record, cols.team_position.idx);
-            if !OVERALL_RANGE.contains(&overall) || matches!(team_position, "SUB" | "RES" | "") {
-                continue;
-            }
-            let position = Position::from_team_position(team_position).ok_or_else(|| {
-                FifaError::UnknownPosition {
-                    line,
-                    value: team_position.to_owned(),
-                }
-            })?;
-            let mut traits = [0.0; NUM_TRAITS];
-            for (slot, col) in traits.iter_mut().zip(&cols.traits) {
-                let s = field(&record, col.idx);
-                *slot = s
-                    .parse::<f64>()
-                    .ok()
-                    .filter(|v| v.is_finite())
-                    .ok_or_else(|| bad_value(line, col.header, s, "finite number"))?;
-            }
-            players.push(Player {
-                id,
-                name: field(&record, cols.name.idx).to_owned(),
-                club: cols
-                    .club
-                    .map_or_else(String::new, |c| field(&record, c.idx).to_owned()),
-                nationality: field(&record, cols.nationality.idx).to_owned(),
-                position,
-                traits,
-            });
-        }
-        normalise(&mut players);
-        Ok(Dataset { players })
     }
 
     /// Number of kept players.
@@ -660,26 +313,6 @@ pub fn sample_lineup_from_partition<R: Rng + ?Sized>(
         start += need;
     }
     Some(lineup)
-}
-
-/// Min-max normalises each trait over `players` in place (constant trait -> 0).
-fn normalise(players: &mut [Player]) {
-    for j in 0..NUM_TRAITS {
-        let (lo, hi) = players
-            .iter()
-            .map(|p| p.traits[j])
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
-                (lo.min(v), hi.max(v))
-            });
-        let range = hi - lo;
-        for p in players.iter_mut() {
-            p.traits[j] = if range > 0.0 {
-                (p.traits[j] - lo) / range
-            } else {
-                0.0
-            };
-        }
-    }
 }
 
 #[cfg(test)]

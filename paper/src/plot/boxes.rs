@@ -163,7 +163,40 @@ pub fn box_plots(
     if groups.is_empty() {
         return Err(PlotError::Empty("box plot has no groups".into()));
     }
-    // Statistics per group and series, colour index per series name.
+    let (names, stats) = group_stats(groups)?;
+    check_marks(groups, marks)?;
+    let layout = BoxLayout::new(&stats, marks);
+
+    let total_boxes: usize = groups.iter().map(|g| g.series.len()).sum();
+    let width = (180 + total_boxes * 52 + groups.len() * 30).clamp(720, 1800) as u32;
+    let legend = box_legend(&names);
+
+    render_svg(path, (width, 580), |root| {
+        let body = draw_title(root, title)?;
+        let body = draw_legend(&body, &legend)?;
+        let mut chart = draw_box_axes(&body, y_label, groups, layout.y_range.clone())?;
+        for (g, row) in stats.iter().enumerate() {
+            let half = 0.35 * slot(groups, g);
+            for (i, (c, st)) in row.iter().enumerate() {
+                draw_box(&mut chart, centre(groups, g, i), half, palette(*c), st)?;
+            }
+        }
+        for (m, &y) in marks.iter().zip(&layout.bracket_y) {
+            draw_bracket(&mut chart, groups, m, y, layout.step)?;
+        }
+        Ok(())
+    })
+}
+
+/// The chart of a box plot: group clusters along x, sample values along y.
+type BoxChart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<GroupAxis, RangedCoordf64>>;
+
+/// Box statistics per group and series, each with the colour index of its series.
+type GroupStats = Vec<Vec<(usize, BoxStats)>>;
+
+/// Box statistics per group and series, each with its colour index, and the series names in
+/// colour order: a name's colour is its position in order of first appearance.
+fn group_stats(groups: &[BoxGroup]) -> Result<(Vec<&str>, GroupStats), PlotError> {
     let mut names: Vec<&str> = Vec::new();
     let mut stats: Vec<Vec<(usize, BoxStats)>> = Vec::with_capacity(groups.len());
     for g in groups {
@@ -196,6 +229,12 @@ pub fn box_plots(
         }
         stats.push(row);
     }
+    Ok((names, stats))
+}
+
+/// Checks every significance mark: a finite p-value in [0, 1], an existing group and two
+/// distinct boxes of it.
+fn check_marks(groups: &[BoxGroup], marks: &[Significance]) -> Result<(), PlotError> {
     for m in marks {
         if !m.pvalue.is_finite() {
             return Err(PlotError::NonFinite(format!(
@@ -225,34 +264,60 @@ pub fn box_plots(
             )));
         }
     }
+    Ok(())
+}
 
-    // Data extent (whiskers and outliers included).
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for st in stats.iter().flatten().map(|(_, s)| s) {
-        let smin = st
-            .outliers
-            .first()
-            .map_or(st.whisker_lo, |&o| o.min(st.whisker_lo));
-        let smax = st
-            .outliers
-            .last()
-            .map_or(st.whisker_hi, |&o| o.max(st.whisker_hi));
-        lo = lo.min(smin);
-        hi = hi.max(smax);
+/// The vertical layout of a box plot: the y range, the distance between stacked brackets
+/// and the height of each mark's bracket.
+struct BoxLayout {
+    y_range: std::ops::Range<f64>,
+    /// Vertical distance between stacked brackets.
+    step: f64,
+    /// Height of each mark's bracket, in `marks` order.
+    bracket_y: Vec<f64>,
+}
+
+impl BoxLayout {
+    fn new(stats: &[Vec<(usize, BoxStats)>], marks: &[Significance]) -> BoxLayout {
+        // Data extent (whiskers and outliers included).
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for st in stats.iter().flatten().map(|(_, s)| s) {
+            let smin = st
+                .outliers
+                .first()
+                .map_or(st.whisker_lo, |&o| o.min(st.whisker_lo));
+            let smax = st
+                .outliers
+                .last()
+                .map_or(st.whisker_hi, |&o| o.max(st.whisker_hi));
+            lo = lo.min(smin);
+            hi = hi.max(smax);
+        }
+        let data_span = if hi > lo {
+            hi - lo
+        } else {
+            lo.abs().max(1.0) * 0.1
+        };
+        let step = 0.09 * data_span; // vertical distance between stacked brackets
+        let bracket_y = place_brackets(stats, marks, step);
+        let top = bracket_y
+            .iter()
+            .copied()
+            .fold(hi, f64::max)
+            .max(hi + 0.4 * step)
+            + if marks.is_empty() { 0.0 } else { 0.9 * step };
+        let y_range = (lo - 0.06 * data_span)..(top + 0.02 * data_span);
+        BoxLayout {
+            y_range,
+            step,
+            bracket_y,
+        }
     }
-    let data_span = if hi > lo {
-        hi - lo
-    } else {
-        lo.abs().max(1.0) * 0.1
-    };
-    let step = 0.09 * data_span; // vertical distance between stacked brackets
+}
 
-    // Box geometry: group g is centred on x = g; its boxes share 80% of the unit slot.
-    let slot = |g: usize| 0.8 / groups[g].series.len() as f64;
-    let centre = |g: usize, i: usize| g as f64 - 0.4 + (i as f64 + 0.5) * slot(g);
-
-    // Bracket placement: narrow brackets first, each above the boxes it spans and above any
-    // already placed bracket it overlaps.
+/// Bracket placement: narrow brackets first, each `step` above the boxes it spans and above
+/// any already placed bracket it overlaps. Returns each mark's bracket height.
+fn place_brackets(stats: &[Vec<(usize, BoxStats)>], marks: &[Significance], step: f64) -> Vec<f64> {
     let mut order: Vec<usize> = (0..marks.len()).collect();
     order.sort_by_key(|&k| (marks[k].group, marks[k].a.abs_diff(marks[k].b)));
     let mut placed: Vec<(usize, usize, usize, f64)> = Vec::new(); // (group, left, right, y)
@@ -277,17 +342,22 @@ pub fn box_plots(
         bracket_y[k] = y;
         placed.push((m.group, l, r, y));
     }
-    let top = bracket_y
-        .iter()
-        .copied()
-        .fold(hi, f64::max)
-        .max(hi + 0.4 * step)
-        + if marks.is_empty() { 0.0 } else { 0.9 * step };
-    let y_range = (lo - 0.06 * data_span)..(top + 0.02 * data_span);
+    bracket_y
+}
 
-    let total_boxes: usize = groups.iter().map(|g| g.series.len()).sum();
-    let width = (180 + total_boxes * 52 + groups.len() * 30).clamp(720, 1800) as u32;
-    let legend: Vec<LegendEntry> = names
+/// Width of one box's slot in group `g`: the group's boxes share 80% of the unit slot.
+fn slot(groups: &[BoxGroup], g: usize) -> f64 {
+    0.8 / groups[g].series.len() as f64
+}
+
+/// Centre of box `i` of group `g`; group `g` is centred on x = g.
+fn centre(groups: &[BoxGroup], g: usize, i: usize) -> f64 {
+    g as f64 - 0.4 + (i as f64 + 0.5) * slot(groups, g)
+}
+
+/// One legend entry per series name, in colour order.
+fn box_legend(names: &[&str]) -> Vec<LegendEntry> {
+    names
         .iter()
         .enumerate()
         .map(|(c, n)| LegendEntry {
@@ -295,103 +365,117 @@ pub fn box_plots(
             color: palette(c),
             swatch: Swatch::Block,
         })
-        .collect();
-
-    render_svg(path, (width, 580), |root| {
-        let body = draw_title(root, title)?;
-        let body = draw_legend(&body, &legend)?;
-        let mut chart = ChartBuilder::on(&body)
-            .margin_left(10)
-            .margin_right(20)
-            .margin_top(8)
-            .margin_bottom(8)
-            .x_label_area_size(40)
-            .y_label_area_size(76)
-            .build_cartesian_2d(GroupAxis(groups.len()), y_range.clone())?;
-        let y_dec = axis_decimals(y_range.start, y_range.end, BOX_Y_LABELS);
-        chart
-            .configure_mesh()
-            .disable_x_mesh()
-            .bold_line_style(BLACK.mix(0.12))
-            .light_line_style(TRANSPARENT)
-            .y_desc(y_label)
-            .axis_desc_style(font(LABEL_PX))
-            .label_style(font(TICK_PX))
-            .x_label_style(font(LABEL_PX))
-            .x_label_formatter(&|x| {
-                let g = x.round();
-                if g >= 0.0 && (g as usize) < groups.len() {
-                    groups[g as usize].label.clone()
-                } else {
-                    String::new()
-                }
-            })
-            .y_labels(BOX_Y_LABELS)
-            .y_label_formatter(&|v| fmt_fixed(*v, y_dec))
-            .draw()?;
-
-        for (g, row) in stats.iter().enumerate() {
-            let half = 0.35 * slot(g);
-            for (i, (c, st)) in row.iter().enumerate() {
-                let x = centre(g, i);
-                let colour = palette(*c);
-                let line = colour.stroke_width(2);
-                chart.draw_series([
-                    PathElement::new(vec![(x, st.q3), (x, st.whisker_hi)], line),
-                    PathElement::new(vec![(x, st.q1), (x, st.whisker_lo)], line),
-                    PathElement::new(
-                        vec![
-                            (x - half / 2.0, st.whisker_hi),
-                            (x + half / 2.0, st.whisker_hi),
-                        ],
-                        line,
-                    ),
-                    PathElement::new(
-                        vec![
-                            (x - half / 2.0, st.whisker_lo),
-                            (x + half / 2.0, st.whisker_lo),
-                        ],
-                        line,
-                    ),
-                ])?;
-                chart.draw_series(std::iter::once(Rectangle::new(
-                    [(x - half, st.q1), (x + half, st.q3)],
-                    colour.mix(0.45).filled(),
-                )))?;
-                chart.draw_series(std::iter::once(Rectangle::new(
-                    [(x - half, st.q1), (x + half, st.q3)],
-                    line,
-                )))?;
-                chart.draw_series(std::iter::once(PathElement::new(
-                    vec![(x - half, st.median), (x + half, st.median)],
-                    BLACK.stroke_width(3),
-                )))?;
-                chart.draw_series(
-                    st.outliers
-                        .iter()
-                        .map(|&o| Circle::new((x, o), 3, colour.filled())),
-                )?;
-            }
-        }
-
-        let tick = 0.25 * step;
-        for (m, &y) in marks.iter().zip(&bracket_y) {
-            let (xa, xb) = (centre(m.group, m.a), centre(m.group, m.b));
-            let (xl, xr) = (xa.min(xb), xa.max(xb));
-            chart.draw_series(std::iter::once(PathElement::new(
-                vec![(xl, y - tick), (xl, y), (xr, y), (xr, y - tick)],
-                BLACK.stroke_width(1),
-            )))?;
-            chart.draw_series(std::iter::once(Text::new(
-                stars(m.pvalue).to_string(),
-                ((xl + xr) / 2.0, y + 0.08 * step),
-                font(TICK_PX).pos(Pos::new(HPos::Center, VPos::Bottom)),
-            )))?;
-        }
-        Ok(())
-    })
+        .collect()
 }
 
-// ---------------------------------------------------------------------------------------
-// Line plots
-// ---------------------------------------------------------------------------------------
+/// The chart and its axes: group labels under the clusters, `y_label` and fixed-decimal
+/// ticks on the y axis, horizontal grid lines only.
+fn draw_box_axes<'a, 'b>(
+    body: &'a Area<'b>,
+    y_label: &str,
+    groups: &[BoxGroup],
+    y_range: std::ops::Range<f64>,
+) -> Result<BoxChart<'a, 'b>, PlotError> {
+    let mut chart = ChartBuilder::on(body)
+        .margin_left(10)
+        .margin_right(20)
+        .margin_top(8)
+        .margin_bottom(8)
+        .x_label_area_size(40)
+        .y_label_area_size(76)
+        .build_cartesian_2d(GroupAxis(groups.len()), y_range.clone())?;
+    let y_dec = axis_decimals(y_range.start, y_range.end, BOX_Y_LABELS);
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .bold_line_style(BLACK.mix(0.12))
+        .light_line_style(TRANSPARENT)
+        .y_desc(y_label)
+        .axis_desc_style(font(LABEL_PX))
+        .label_style(font(TICK_PX))
+        .x_label_style(font(LABEL_PX))
+        .x_label_formatter(&|x| {
+            let g = x.round();
+            if g >= 0.0 && (g as usize) < groups.len() {
+                groups[g as usize].label.clone()
+            } else {
+                String::new()
+            }
+        })
+        .y_labels(BOX_Y_LABELS)
+        .y_label_formatter(&|v| fmt_fixed(*v, y_dec))
+        .draw()?;
+    Ok(chart)
+}
+
+/// One Tukey box centred at `x`, `2·half` wide: whiskers with caps, the box from Q1 to Q3
+/// (filled, then outlined), the median line and the outliers.
+fn draw_box(
+    chart: &mut BoxChart<'_, '_>,
+    x: f64,
+    half: f64,
+    colour: RGBColor,
+    st: &BoxStats,
+) -> Result<(), PlotError> {
+    let line = colour.stroke_width(2);
+    chart.draw_series([
+        PathElement::new(vec![(x, st.q3), (x, st.whisker_hi)], line),
+        PathElement::new(vec![(x, st.q1), (x, st.whisker_lo)], line),
+        PathElement::new(
+            vec![
+                (x - half / 2.0, st.whisker_hi),
+                (x + half / 2.0, st.whisker_hi),
+            ],
+            line,
+        ),
+        PathElement::new(
+            vec![
+                (x - half / 2.0, st.whisker_lo),
+                (x + half / 2.0, st.whisker_lo),
+            ],
+            line,
+        ),
+    ])?;
+    chart.draw_series(std::iter::once(Rectangle::new(
+        [(x - half, st.q1), (x + half, st.q3)],
+        colour.mix(0.45).filled(),
+    )))?;
+    chart.draw_series(std::iter::once(Rectangle::new(
+        [(x - half, st.q1), (x + half, st.q3)],
+        line,
+    )))?;
+    chart.draw_series(std::iter::once(PathElement::new(
+        vec![(x - half, st.median), (x + half, st.median)],
+        BLACK.stroke_width(3),
+    )))?;
+    chart.draw_series(
+        st.outliers
+            .iter()
+            .map(|&o| Circle::new((x, o), 3, colour.filled())),
+    )?;
+    Ok(())
+}
+
+/// The bracket of mark `m` at height `y` over its two boxes, with ticks down at both ends
+/// and the [`stars`] of its p-value above.
+fn draw_bracket(
+    chart: &mut BoxChart<'_, '_>,
+    groups: &[BoxGroup],
+    m: &Significance,
+    y: f64,
+    step: f64,
+) -> Result<(), PlotError> {
+    let tick = 0.25 * step;
+    let (xa, xb) = (centre(groups, m.group, m.a), centre(groups, m.group, m.b));
+    let (xl, xr) = (xa.min(xb), xa.max(xb));
+    chart.draw_series(std::iter::once(PathElement::new(
+        vec![(xl, y - tick), (xl, y), (xr, y), (xr, y - tick)],
+        BLACK.stroke_width(1),
+    )))?;
+    chart.draw_series(std::iter::once(Text::new(
+        stars(m.pvalue).to_string(),
+        ((xl + xr) / 2.0, y + 0.08 * step),
+        font(TICK_PX).pos(Pos::new(HPos::Center, VPos::Bottom)),
+    )))?;
+    Ok(())
+}

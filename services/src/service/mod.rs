@@ -131,21 +131,6 @@ impl AllocatorLimits {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_problem_size_is_limited_as_a_product() {
-        let l = AllocatorLimits::default();
-        assert!(l.check_shape(20, 1000, 60).is_ok());
-        assert!(l.check_shape(256, 4096, 1).is_ok());
-        let e = l.check_shape(256, 4096, 1024).unwrap_err();
-        assert_eq!(e.kind(), "limit_exceeded");
-        assert!(e.to_string().contains("max_problem_size"), "{e}");
-    }
-}
-
 pub use muster::protocol::Keys;
 
 /// The id of a service instance: `explicit` when given, else `<role>-<host>-<pid>`, so
@@ -172,5 +157,20 @@ pub fn instance_id(role: &str, explicit: Option<&str>) -> String {
         format!("{role}-{}", std::process::id())
     } else {
         format!("{role}-{host}-{}", std::process::id())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_problem_size_is_limited_as_a_product() {
+        let l = AllocatorLimits::default();
+        assert!(l.check_shape(20, 1000, 60).is_ok());
+        assert!(l.check_shape(256, 4096, 1).is_ok());
+        let e = l.check_shape(256, 4096, 1024).unwrap_err();
+        assert_eq!(e.kind(), "limit_exceeded");
+        assert!(e.to_string().contains("max_problem_size"), "{e}");
     }
 }

@@ -1,0 +1,204 @@
+//! The paper's numerical study, per W* scenario, under one of two constructions:
+//!
+//! * [`Construction::Paper`] — the study as the paper's text describes it, muster's own
+//!   construction ([`crate::sim::Expert::paper`]): teams from the paper's σ, a target the
+//!   teams can approach, an expert minimising the squared weighted mismatch, one stream of
+//!   demonstrations per repetition, independent test teams; every method allocates with
+//!   the squared objective.
+//! * [`Construction::Authors`] — the authors' published code ([`AuthorsStudy`]): their σ,
+//!   a pool of `N + ⌊N/2⌋` teams with a full-supply target, the `N` teams nearest it as
+//!   demonstrations, an expert minimising the sum of per-task weighted norms, the first
+//!   pool teams as test teams; `preference` and `no_inherent_diversity` allocate with the
+//!   task-norm objective and `no_preference` with the plain Frobenius norm (the squared
+//!   objective with W ≡ 1, which has the same minimisers), as the authors' code does.
+//!
+//! Measured:
+//!
+//! * **Ordering accuracy** at N = step, 2·step, …, n_max over the repetitions, under two
+//!   rules: muster's tie-insensitive one ([`sim::order_recovered`]: a task counts when
+//!   every strict order of W* holds in the learned weights) and the authors' elementwise
+//!   argsort rule ([`sim::argsort_agreement`], the share of positions at which the argsorts
+//!   agree). Paper construction: one stream per repetition, read at every N. Authors'
+//!   construction: a pool per (repetition, N), as their construction depends on N.
+//! * **Allocation quality**: the model of repetition 0 at `n_max` (weights under
+//!   [`Config::params`], target its Ŷ*) allocates the test teams with each method; per task
+//!   the ground-truth-weighted mismatch `‖W*⊙(Y* − XQ)‖₂ / ‖W*⊙Y*‖₂` (Y*, W* the expert's
+//!   hidden ones).
+//! * **Statistics** per task: Kruskal-Wallis across the methods, and Mann-Whitney U for the
+//!   pairs of the paper's Table I, two-sided and one-sided (alternative: the second method
+//!   of the pair has smaller errors).
+//!
+//! The study runner lives in `study`, the report with its tables and plots in `report`.
+//!
+//! [`AuthorsStudy`]: crate::sim::AuthorsStudy
+//! [`sim::order_recovered`]: crate::sim::order_recovered
+//! [`sim::argsort_agreement`]: crate::sim::argsort_agreement
+
+mod report;
+mod study;
+
+pub use report::write;
+pub use study::{objective_of, run, task_tests, weighted_mismatch, work};
+
+use muster::allocate::Objective;
+use muster::error::{Error, Result};
+use muster::infer::{Method, WeightParams};
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// Which construction of the study to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Construction {
+    /// The paper's text (muster's construction).
+    Paper,
+    /// The authors' published code.
+    Authors,
+}
+
+impl std::str::FromStr for Construction {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "paper" => Ok(Construction::Paper),
+            "authors" => Ok(Construction::Authors),
+            other => Err(Error::Invalid(format!(
+                "unknown construction {other:?} (expected paper or authors)"
+            ))),
+        }
+    }
+}
+
+impl std::fmt::Display for Construction {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Construction::Paper => "paper",
+            Construction::Authors => "authors",
+        })
+    }
+}
+
+/// The pairs of the paper's Table I, in its order: (first, second); the one-sided test's
+/// alternative is that the second method's errors are smaller.
+pub const PAIRS: [(Method, Method); 3] = [
+    (Method::NoPreference, Method::NoInherentDiversity),
+    (Method::NoPreference, Method::Preference),
+    (Method::NoInherentDiversity, Method::Preference),
+];
+
+/// Table I of the paper: Mann-Whitney p-values per pair (rows, [`PAIRS`] order) and task.
+pub const PAPER_TABLE_I: [[f64; 3]; 3] = [
+    [7.6e-7, 4.4e-8, 1.8e-5],
+    [8.3e-11, 5.1e-12, 1.1e-7],
+    [0.027, 0.057, 0.231],
+];
+
+/// The paper's ordering accuracy (scenario `unique`), (N, %).
+pub const PAPER_ACCURACY: [(usize, f64); 5] = [
+    (100, 81.3),
+    (200, 86.3),
+    (800, 95.4),
+    (900, 98.5),
+    (1000, 100.0),
+];
+
+/// Settings of the study.
+#[derive(Debug, Clone, Serialize)]
+pub struct Config {
+    /// Which construction.
+    pub construction: Construction,
+    /// The weight formula and its parameters used for learning.
+    pub params: WeightParams,
+    /// Allocate every method with this objective instead of the construction's own.
+    pub objective: Option<Objective>,
+    /// Scenarios (by name or custom JSON), in report order.
+    pub scenarios: Vec<String>,
+    /// Repetitions per scenario.
+    pub repetitions: usize,
+    /// Largest N.
+    pub n_max: usize,
+    /// Step between the N at which accuracy is measured.
+    pub step: usize,
+    /// Test teams for allocation quality.
+    pub test_teams: usize,
+    /// Base seed.
+    pub seed: u64,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            construction: Construction::Authors,
+            params: WeightParams::default(),
+            objective: None,
+            scenarios: vec!["equal_perm".into()],
+            repetitions: 20,
+            n_max: 1000,
+            step: 100,
+            test_teams: 100,
+            seed: 1,
+        }
+    }
+}
+
+/// A Mann-Whitney comparison of two methods' errors on one task.
+#[derive(Debug, Clone, Serialize)]
+pub struct PairTest {
+    /// First method.
+    pub a: String,
+    /// Second method.
+    pub b: String,
+    /// U1 of `a`.
+    pub u: f64,
+    /// Two-sided p-value.
+    pub two_sided: f64,
+    /// One-sided p-value, alternative: `b`'s errors are smaller than `a`'s.
+    pub one_sided: f64,
+}
+
+/// The tests of one task.
+#[derive(Debug, Clone, Serialize)]
+pub struct TaskTests {
+    /// Kruskal-Wallis H across the three methods.
+    pub kruskal_h: f64,
+    /// Kruskal-Wallis p-value.
+    pub kruskal_p: f64,
+    /// The pairs of Table I, in [`PAIRS`] order.
+    pub pairs: Vec<PairTest>,
+}
+
+/// Results of one scenario.
+#[derive(Debug, Clone, Serialize)]
+pub struct ScenarioResults {
+    /// Scenario name.
+    pub scenario: String,
+    /// The hidden weights W* (M×U).
+    pub true_weights: Vec<Vec<f64>>,
+    /// The expert's hidden target Y* (M×U).
+    pub true_target: Vec<Vec<f64>>,
+    /// (N, ordering accuracy) under the tie-insensitive rule.
+    pub accuracy: Vec<(usize, f64)>,
+    /// (N, ordering accuracy) under the authors' elementwise argsort rule.
+    pub accuracy_argsort: Vec<(usize, f64)>,
+    /// The learned weights of repetition 0 at `n_max`.
+    pub learned_weights: Vec<Vec<f64>>,
+    /// The no_inherent_diversity weights of the same model.
+    pub no_inherent_weights: Vec<Vec<f64>>,
+    /// The objective each method allocated with.
+    pub objectives: BTreeMap<String, Objective>,
+    /// errors.<method>[task][team]: the raw per-test-team errors.
+    pub errors: BTreeMap<String, Vec<Vec<f64>>>,
+    /// Per task: the tests as reported.
+    pub p_values: Vec<TaskTests>,
+}
+
+/// All results.
+#[derive(Debug, Clone, Serialize)]
+pub struct Results {
+    /// The settings.
+    pub config: Config,
+    /// Methods, in report order.
+    pub methods: Vec<String>,
+    /// Per scenario.
+    pub scenarios: Vec<ScenarioResults>,
+}

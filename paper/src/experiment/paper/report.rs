@@ -1,0 +1,205 @@
+//! The study's report: `report.md` with its accuracy and allocation-quality tables,
+//! `results.json`, and the SVG plots.
+
+use super::{objective_of, Results, PAIRS, PAPER_ACCURACY, PAPER_TABLE_I};
+use crate::experiment::{fmt_p, mean, median, method_name, METHODS};
+use muster::error::{Error, Result};
+use muster::infer::{Formula, Method};
+use std::path::Path;
+
+fn fmt_rows(rows: &[Vec<f64>]) -> String {
+    let r: Vec<String> = rows
+        .iter()
+        .map(|r| {
+            let v: Vec<String> = r.iter().map(|v| format!("{v:.3}")).collect();
+            format!("[{}]", v.join(", "))
+        })
+        .collect();
+    format!("[{}]", r.join(", "))
+}
+
+/// Write `report.md`, `results.json` and the plots (`weight_function.svg`,
+/// `errors_<scenario>.svg`, `accuracy.svg`) into `dir`.
+pub fn write(results: &Results, dir: &Path) -> Result<()> {
+    std::fs::create_dir_all(dir)
+        .map_err(|e| Error::io(format!("creating {}", dir.display()), e))?;
+    let path = dir.join("results.json");
+    std::fs::write(
+        &path,
+        serde_json::to_string_pretty(results).expect("serializes"),
+    )
+    .map_err(|e| Error::io(format!("writing {}", path.display()), e))?;
+    let plot_err = |e: crate::plot::PlotError| Error::Invalid(format!("plot: {e}"));
+    let c = &results.config;
+    let params = c.params;
+    let (xlabel, ylabel) = match params.formula {
+        Formula::Paper => ("CV_obs", "CV_div"),
+        Formula::Scaled => ("o = CV_obs / max", "n = CV_div / max"),
+    };
+    crate::plot::weight_heatmap(
+        &dir.join("weight_function.svg"),
+        |o, d| muster::infer::weight(Some(o), Some(d), &params),
+        &format!(
+            "Weight function ({} formula, {xlabel}, {ylabel}), α={}, β={}, τ={}, c={}, before normalisation",
+            params.formula, params.alpha, params.beta, params.tau, params.c
+        ),
+    )
+    .map_err(plot_err)?;
+    let mut series: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+    for s in &results.scenarios {
+        let pct = |v: &[(usize, f64)]| v.iter().map(|&(n, a)| (n as f64, 100.0 * a)).collect();
+        series.push((s.scenario.clone(), pct(&s.accuracy)));
+        series.push((
+            format!("{} (argsort)", s.scenario),
+            pct(&s.accuracy_argsort),
+        ));
+    }
+    crate::plot::line_plot(
+        &dir.join("accuracy.svg"),
+        "Ordering accuracy of the inferred weights",
+        "demonstrations N",
+        "ordering accuracy (%)",
+        &series,
+        Some((0.0, 100.0)),
+    )
+    .map_err(plot_err)?;
+    let mut md = String::from("# Numerical study\n\n");
+    md.push_str(&format!(
+        "Construction: **{}**. Formula: **{}** (α={}, β={}, τ={}, c={}, rows normalised: {}, no-inherent value {}). \
+         3 tasks, 3 species of 15 agents, 3 traits; {} repetitions per scenario, N up to {} in steps of {}, {} test teams, seed {}.\n\n\
+         Objectives: {}.\n\n\
+         ![weight function](weight_function.svg)\n\n## Ordering accuracy\n\n![accuracy](accuracy.svg)\n\n",
+        c.construction,
+        params.formula,
+        params.alpha,
+        params.beta,
+        params.tau,
+        params.c,
+        params.normalize,
+        params.no_inherent,
+        c.repetitions,
+        c.n_max,
+        c.step,
+        c.test_teams,
+        c.seed,
+        METHODS
+            .iter()
+            .map(|&m| format!("{} `{:?}`", method_name(m), objective_of(c, m)))
+            .collect::<Vec<_>>()
+            .join(", ")
+    ));
+    md.push_str("Tie-insensitive rule (a task counts when every strict order of W* holds) / the authors' elementwise argsort rule (share of positions where the argsorts agree).\n\n| N |");
+    for s in &results.scenarios {
+        md.push_str(&format!(" {} |", s.scenario));
+    }
+    md.push_str(" paper (`unique`) |\n|---|");
+    md.push_str(&"---|".repeat(results.scenarios.len() + 1));
+    md.push('\n');
+    if let Some(first) = results.scenarios.first() {
+        for (i, &(n, _)) in first.accuracy.iter().enumerate() {
+            md.push_str(&format!("| {n} |"));
+            for s in &results.scenarios {
+                md.push_str(&format!(
+                    " {:.1}% / {:.1}% |",
+                    100.0 * s.accuracy[i].1,
+                    100.0 * s.accuracy_argsort[i].1
+                ));
+            }
+            match PAPER_ACCURACY.iter().find(|p| p.0 == n) {
+                Some(p) => md.push_str(&format!(" {:.1}% |\n", p.1)),
+                None => md.push_str(" |\n"),
+            }
+        }
+    }
+    md.push_str("\n## Allocation quality\n\nGround-truth-weighted mismatch ‖W*⊙(Y* − XQ)‖₂ / ‖W*⊙Y*‖₂ per task: median (mean) over test teams; Kruskal-Wallis p across methods; Mann-Whitney U p-values for the pairs of the paper's Table I, two-sided / one-sided (alternative: the second method has smaller errors), next to Table I's.\n\n");
+    for s in &results.scenarios {
+        md.push_str(&format!(
+            "### {}\n\nW* = {}; learned (rep 0, N = {}) = {}; no_inherent_diversity = {}\n\n| task |",
+            s.scenario,
+            fmt_rows(&s.true_weights),
+            c.n_max,
+            fmt_rows(&s.learned_weights),
+            fmt_rows(&s.no_inherent_weights),
+        ));
+        for m in &results.methods {
+            md.push_str(&format!(" {m} |"));
+        }
+        md.push_str(" KW p |");
+        for (a, b) in PAIRS {
+            md.push_str(&format!(
+                " {} vs {} | Table I |",
+                method_name(a),
+                method_name(b)
+            ));
+        }
+        md.push_str("\n|---|");
+        md.push_str(&"---|".repeat(results.methods.len() + 1 + 2 * PAIRS.len()));
+        md.push('\n');
+        for (m, t) in s.p_values.iter().enumerate() {
+            md.push_str(&format!("| {m} |"));
+            for name in &results.methods {
+                let e = &s.errors[name][m];
+                md.push_str(&format!(" {:.4} ({:.4}) |", median(e), mean(e)));
+            }
+            md.push_str(&format!(" {} |", fmt_p(t.kruskal_p)));
+            for (i, p) in t.pairs.iter().enumerate() {
+                let paper = PAPER_TABLE_I[i]
+                    .get(m)
+                    .map(|&v| fmt_p(v))
+                    .unwrap_or_default();
+                md.push_str(&format!(
+                    " {} / {} | {paper} |",
+                    fmt_p(p.two_sided),
+                    fmt_p(p.one_sided)
+                ));
+            }
+            md.push('\n');
+        }
+        let file = format!("errors_{}.svg", sanitize(&s.scenario));
+        let groups: Vec<crate::plot::BoxGroup> = (0..s.p_values.len())
+            .map(|m| crate::plot::BoxGroup {
+                label: format!("task {m}"),
+                series: results
+                    .methods
+                    .iter()
+                    .map(|name| (name.clone(), s.errors[name][m].clone()))
+                    .collect(),
+            })
+            .collect();
+        let index = |m: Method| METHODS.iter().position(|&x| x == m).expect("method listed");
+        let marks: Vec<crate::plot::Significance> = s
+            .p_values
+            .iter()
+            .enumerate()
+            .flat_map(|(m, t)| {
+                t.pairs
+                    .iter()
+                    .zip(PAIRS)
+                    .map(move |(p, (a, b))| crate::plot::Significance {
+                        group: m,
+                        a: index(a).min(index(b)),
+                        b: index(a).max(index(b)),
+                        pvalue: p.two_sided,
+                    })
+            })
+            .collect();
+        crate::plot::box_plots(
+            &dir.join(&file),
+            &format!("Weighted allocation error, scenario {}", s.scenario),
+            "‖W*⊙(Y*−XQ)‖ / ‖W*⊙Y*‖",
+            &groups,
+            &marks,
+        )
+        .map_err(plot_err)?;
+        md.push_str(&format!("\n![errors]({file})\n\n"));
+    }
+    let path = dir.join("report.md");
+    std::fs::write(&path, md).map_err(|e| Error::io(format!("writing {}", path.display()), e))?;
+    Ok(())
+}
+
+fn sanitize(s: &str) -> String {
+    s.chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .collect()
+}
