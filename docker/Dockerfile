@@ -1,6 +1,6 @@
 # The muster image: static binaries in an empty root file system (no base image, so it
 # builds with no container registry). Built by scripts/build-images.sh, which prepares
-# the build context (bin/, configs/, tmp/, var/lib/muster/).
+# the build context (bin/, configs/, tmp/, var/lib/muster/, certs/).
 #
 # /bin/zenohd            zenoh's router (cargo install zenohd, same version as the crate)
 # /bin/muster            the CLI: feed, health, allocate, ... (also `serve learner|allocator`)
@@ -14,6 +14,9 @@ COPY configs/ /configs/
 # learner's durable state (mount a volume on /var/lib/muster).
 COPY --chown=65534:65534 tmp/ /tmp/
 COPY --chown=65534:65534 var/ /var/
+# The fleet's certificates (docker-compose.yml mounts a volume here, which takes this
+# ownership on first use, so that `muster certs` can write it as that user).
+COPY --chown=65534:65534 certs/ /certs/
 USER 65534:65534
 ENV MUSTER_LOG=info
 WORKDIR /

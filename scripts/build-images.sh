@@ -31,7 +31,7 @@ fi
 echo "== image $IMAGE"
 ctx=$(mktemp -d)
 trap 'rm -rf "$ctx"' EXIT
-mkdir -p "$ctx/bin" "$ctx/tmp" "$ctx/var/lib/muster"
+mkdir -p "$ctx/bin" "$ctx/tmp" "$ctx/var/lib/muster" "$ctx/certs"
 for b in muster muster-learner muster-allocator; do
   # Without debug info: the image is about 30 MB per binary instead of 170.
   strip --strip-debug -o "$ctx/bin/$b" "$TARGET_DIR/$TRIPLE/release/$b"

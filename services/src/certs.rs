@@ -204,8 +204,11 @@ pub fn issue(plan: &Plan) -> Result<Vec<Issued>> {
             "::1".to_string(),
             id.clone(),
         ];
-        names.extend(extra.iter().cloned());
-        names.dedup();
+        for n in &extra {
+            if !names.contains(n) {
+                names.push(n.clone());
+            }
+        }
         let mut params =
             CertificateParams::new(names).map_err(|e| cert_error(&format!("{id}: names"), e))?;
         params.distinguished_name = DistinguishedName::new();

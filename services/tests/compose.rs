@@ -1,6 +1,11 @@
-//! The compose deployment (docker-compose.yml) under node loss and partitions: a zenoh
-//! router, a learner with durable state, two allocator replicas and a feeder, each in its
-//! own container; this test is a remote client that reaches them through the router.
+//! The compose deployment (docker-compose.yml, secure by default) under node loss and
+//! partitions: a zenoh router, a learner with durable state, two allocator replicas and a
+//! feeder, each in its own container, every link mutual TLS with a password and access
+//! control on the router; this test is a remote client that reaches them through the
+//! router with the client identity (and the producer identity to submit), its
+//! certificates taken out of the stack's `certs` volume as a remote client would. It also
+//! checks that a session without a certificate opens none, and that the client identity's
+//! forged weight update changes no replica's model version.
 //!
 //! It needs a Docker engine, docker-compose and the image (scripts/build-images.sh), so
 //! it is ignored by `cargo test`; `.ci/run` runs it where a Docker engine is present:
@@ -17,13 +22,16 @@ use muster_paper::sim::Setup;
 use muster_services::client::Client;
 use muster_services::transport::zenoh_link::ZenohArgs;
 use rand::SeedableRng;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
+use zenoh::Wait;
 
 const FLEET: &str = "composetest";
 const COMPOSE_FILE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../docker-compose.yml");
+const REPO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
 
 /// Run a command: its trimmed stdout, or what it printed when it failed.
 fn output(cmd: &mut Command) -> Result<String, String> {
@@ -115,7 +123,26 @@ impl Stack {
         let p = self
             .compose(&["port", "router", "7447"])
             .unwrap_or_else(|e| panic!("{e}"));
-        format!("tcp/{p}")
+        format!("tls/{p}")
+    }
+
+    /// What a remote client is given (docs/deploy.md): the stack's certificates, copied
+    /// out of the `certs` volume, and the router profiles of the client and the producer
+    /// with their paths made absolute.
+    fn identities(&self, dir: &Path) {
+        docker(&[
+            "cp",
+            &format!("{}:/certs", self.container("certs")),
+            &dir.join("certs").display().to_string(),
+        ]);
+        for role in ["client", "producer"] {
+            let text = std::fs::read_to_string(
+                Path::new(REPO).join(format!("configs/zenoh/secure/router/{role}.json5")),
+            )
+            .unwrap();
+            let text = text.replace("\"certs/", &format!("\"{}/", dir.join("certs").display()));
+            std::fs::write(dir.join(format!("{role}.json5")), text).unwrap();
+        }
     }
 
     fn network(&self) -> String {
@@ -153,14 +180,23 @@ impl Drop for Stack {
     }
 }
 
-fn client(endpoint: &str) -> Client {
+/// The profile of `role` (client or producer) written by [`Stack::identities`].
+fn profile(dir: &Path, role: &str) -> PathBuf {
+    dir.join(format!("{role}.json5"))
+}
+
+/// A client session through the router with the identity `role`.
+fn client_as(dir: &Path, role: &str, endpoint: &str) -> Client {
     let z = ZenohArgs {
+        config: Some(profile(dir, role)),
         connect: vec![endpoint.to_string()],
-        mode: Some("client".into()),
-        no_multicast_scouting: true,
         ..Default::default()
     };
     Client::connect(&z, FLEET).expect("a client session through the router")
+}
+
+fn client(dir: &Path, endpoint: &str) -> Client {
+    client_as(dir, "client", endpoint)
 }
 
 fn request(seed: u64) -> AllocateRequest {
@@ -204,12 +240,13 @@ struct Outcome {
 /// Requests sent back to back from a thread until `stop`; `last_by` is the replica
 /// that answered the latest one.
 fn load(
+    dir: PathBuf,
     endpoint: String,
     stop: Arc<AtomicBool>,
     last_by: Arc<Mutex<Option<String>>>,
 ) -> std::thread::JoinHandle<Vec<Outcome>> {
     std::thread::spawn(move || {
-        let c = client(&endpoint);
+        let c = client(&dir, &endpoint);
         let req = request(99);
         let mut out = Vec::new();
         while !stop.load(Ordering::Relaxed) {
@@ -238,7 +275,9 @@ fn compose_stack_survives_node_loss_and_partitions() {
         Duration::from_secs(120),
     );
     let endpoint = stack.router_endpoint();
-    let c = client(&endpoint);
+    let ids = tempfile::tempdir().unwrap();
+    stack.identities(ids.path());
+    let c = client(ids.path(), &endpoint);
     let req = request(1);
 
     // Allocation requests through the router, answered with the feeder's model.
@@ -265,6 +304,75 @@ fn compose_stack_survives_node_loss_and_partitions() {
     });
     println!("replicas serving: {both:?}");
 
+    // The router's port is TLS only with mutual authentication: plain TCP, or TLS
+    // without the client's certificate, opens no session.
+    let fails = |edits: &[(&str, &str)]| {
+        let mut z = ZenohArgs {
+            config: Some(profile(ids.path(), "client")),
+            connect: vec![endpoint.clone()],
+            ..Default::default()
+        }
+        .config()
+        .unwrap();
+        for (k, v) in [
+            ("connect/timeout_ms", "0"),
+            ("connect/exit_on_failure", "true"),
+        ]
+        .iter()
+        .chain(edits)
+        {
+            z.insert_json5(k, v).unwrap();
+        }
+        zenoh::open(z).wait().is_err()
+    };
+    assert!(!fails(&[]), "the client identity does not connect");
+    let plain = format!("[{:?}]", endpoint.replacen("tls/", "tcp/", 1));
+    assert!(
+        fails(&[
+            ("connect/endpoints", &plain),
+            ("transport/link/protocols", "[\"tcp\"]")
+        ]),
+        "a plain TCP session opened through the router's port"
+    );
+    assert!(
+        fails(&[("transport/link/tls/enable_mtls", "false")]),
+        "a session without a client certificate opened"
+    );
+    // The attack on the plain stack: the current model, far newer, put as a weight
+    // update by an authenticated client. The router drops it.
+    let mut forged = c.model(Duration::from_secs(5)).unwrap();
+    forged.version += 1_000_000;
+    let forged_version = forged.version;
+    let raw = ZenohArgs {
+        config: Some(profile(ids.path(), "client")),
+        connect: vec![endpoint.clone()],
+        ..Default::default()
+    }
+    .open()
+    .unwrap();
+    for _ in 0..3 {
+        raw.put(
+            format!("muster/{FLEET}/weights"),
+            muster::protocol::encode(
+                muster::protocol::Kind::Model,
+                &forged,
+                muster::protocol::Encoding::Json,
+            ),
+        )
+        .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
+        .wait()
+        .unwrap();
+    }
+    std::thread::sleep(Duration::from_secs(1));
+    let after_forgery = versions(&c, &req);
+    assert_eq!(after_forgery.len(), 2);
+    assert!(
+        after_forgery.iter().all(|(_, v)| *v < Some(forged_version)),
+        "the client's forged update was applied: {after_forgery:?}"
+    );
+    raw.close().wait().unwrap();
+    println!("security: plain TCP and certificate-less sessions refused, forged update dropped");
+
     // The Python client (eclipse-zenoh only, JSON) as a remote client of the router.
     let python = std::env::var("PYTHON").unwrap_or_else(|_| "python3".into());
     let has_zenoh = Command::new(&python)
@@ -277,7 +385,9 @@ fn compose_stack_survives_node_loss_and_partitions() {
                 env!("CARGO_MANIFEST_DIR"),
                 "/../examples/python/client.py"
             ))
-            .args(["--mode", "client", "--connect", &endpoint, "--fleet", FLEET])
+            .arg("--config")
+            .arg(profile(ids.path(), "client"))
+            .args(["--connect", &endpoint, "--fleet", FLEET, "--no-demos"])
             .output()
             .unwrap();
         assert!(
@@ -298,7 +408,12 @@ fn compose_stack_survives_node_loss_and_partitions() {
     // Failover: kill the replica that is answering; the other takes over.
     let stop = Arc::new(AtomicBool::new(false));
     let last_by = Arc::new(Mutex::new(None));
-    let worker = load(endpoint.clone(), stop.clone(), last_by.clone());
+    let worker = load(
+        ids.path().to_path_buf(),
+        endpoint.clone(),
+        stop.clone(),
+        last_by.clone(),
+    );
     std::thread::sleep(Duration::from_secs(2));
     let victim = last_by
         .lock()
@@ -398,6 +513,7 @@ fn compose_stack_survives_node_loss_and_partitions() {
         c.model(Duration::from_secs(3)).ok()
     });
     let producer = format!("compose-test-{}", std::process::id());
+    let submitter = client_as(ids.path(), "producer", &endpoint);
     let mut rng = rand::rngs::StdRng::seed_from_u64(5);
     let expert = muster_paper::sim::Expert::paper(&"unique".parse().unwrap()).unwrap();
     // A second thread SIGKILLs the learner twice, at moments unrelated to the batches
@@ -428,7 +544,8 @@ fn compose_stack_survives_node_loss_and_partitions() {
             .map(|_| expert.demonstrate(&mut rng).unwrap())
             .collect();
         loop {
-            match c.submit_demos(&demos, Some(&producer), Some(seq), Duration::from_secs(3)) {
+            match submitter.submit_demos(&demos, Some(&producer), Some(seq), Duration::from_secs(3))
+            {
                 Ok(ack) => {
                     acked += if ack.duplicate { 10 } else { ack.accepted };
                     acks.push(Instant::now());
