@@ -5,7 +5,7 @@
 //!   the acknowledged `muster/<fleet>/demos/submit`, publishes every new model version on
 //!   `muster/<fleet>/weights` (JSON on zenoh), at most once per `publish_interval_ms`.
 //! * Allocator: subscribes to `muster/<fleet>/weights`, asks `muster/<fleet>/model` at
-//!   start, and answers `muster/<fleet>/allocate` from a pool of worker threads.
+//!   start and every 5 s (a pushed update that got lost is caught up), and answers `muster/<fleet>/allocate` from a pool of worker threads.
 //!
 //! Replies use the request's encoding; errors are zenoh error replies carrying
 //! `{"error": {"kind", "message"}}` (or its bincode frame).
@@ -24,6 +24,9 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use zenoh::query::Query;
 use zenoh::Wait;
+
+/// How often an allocator asks the learner for its model, besides the pushed updates.
+const MODEL_RESYNC: Duration = Duration::from_secs(5);
 
 /// Allocation requests an allocator holds waiting for a worker; past it a request is
 /// answered at once with `limit_exceeded`.
@@ -503,6 +506,23 @@ pub fn run_allocator(cfg: &AllocatorConfig, z: &ZenohArgs, stop: &AtomicBool) ->
                     std::thread::sleep(Duration::from_millis(20));
                 }
                 cancel.cancel();
+            }
+        });
+        // Weight updates are pushed once per version; one that never arrives (a link
+        // re-established at that moment, a partition) would leave this replica behind
+        // until the next version. So it also asks the learner for its model every
+        // MODEL_RESYNC and applies it when newer.
+        scope.spawn({
+            let (session, keys, alloc) = (&session, &keys, alloc.clone());
+            move || {
+                let mut last = Instant::now();
+                while !stop.load(Ordering::Relaxed) {
+                    std::thread::sleep(Duration::from_millis(50));
+                    if last.elapsed() >= MODEL_RESYNC {
+                        fetch_model(session, keys, &alloc, Duration::from_secs(2));
+                        last = Instant::now();
+                    }
+                }
             }
         });
         let ipc = if cfg.ipc {
