@@ -19,6 +19,25 @@ pub fn use_dense(m_n: usize, s_n: usize, u_n: usize) -> bool {
     s_n <= 2 * u_n.max(1) && m_n.saturating_mul(s_n).saturating_mul(s_n) <= DENSE_MAX_ENTRIES
 }
 
+/// `H_m = Q diag(W_m) Qᵀ` of every task, in the form asked for: `q` row-major S×U,
+/// `weights` row-major M×U.
+pub fn of_tasks(
+    q: &Arc<[f64]>,
+    s_n: usize,
+    u_n: usize,
+    weights: &[f64],
+    dense: bool,
+) -> Vec<TaskHessian> {
+    let gram = (!dense).then(|| gram(q, s_n, u_n));
+    weights
+        .chunks(u_n.max(1))
+        .map(|w| match &gram {
+            None => TaskHessian::dense(q, s_n, u_n, w),
+            Some(g) => TaskHessian::low_rank(q, g, s_n, u_n, w),
+        })
+        .collect()
+}
+
 /// `H_m` of one task (see the module doc).
 #[derive(Debug, Clone)]
 pub enum TaskHessian {

@@ -100,34 +100,29 @@ impl Problem {
                 "assign_all needs room for {total} agents but the tasks take at most {hi_sum}"
             )));
         }
-        // Q row-major S×U, shared by the tasks' Hessians.
-        let qf: std::sync::Arc<[f64]> = (0..s_n)
-            .flat_map(|i| (0..u_n).map(move |u| (i, u)))
-            .map(|(i, u)| q[(i, u)])
-            .collect();
-        let dense = hessian::use_dense(m_n, s_n, u_n);
-        let gram = (!dense).then(|| hessian::gram(&qf, s_n, u_n));
-        let mut hess = Vec::with_capacity(m_n);
+        // Q (S×U), Ŷ* and W (M×U) row-major; Q shared by the tasks' Hessians.
+        let qf: std::sync::Arc<[f64]> = row_major(q).into();
+        let (y_flat, w_flat) = (row_major(y_star), row_major(weights));
+        let hess = hessian::of_tasks(&qf, s_n, u_n, &w_flat, hessian::use_dense(m_n, s_n, u_n));
         let mut lin = Vec::with_capacity(m_n);
         let mut constant = Vec::with_capacity(m_n);
         for m in 0..m_n {
-            let w: Vec<f64> = (0..u_n).map(|u| weights[(m, u)]).collect();
+            let (w, y) = (
+                &w_flat[m * u_n..(m + 1) * u_n],
+                &y_flat[m * u_n..(m + 1) * u_n],
+            );
             let mut g = vec![0.0; s_n];
             let mut c = 0.0;
             for u in 0..u_n {
-                let (wu, y) = (w[u], y_star[(m, u)]);
+                let (wu, yu) = (w[u], y[u]);
                 if wu == 0.0 {
                     continue;
                 }
-                c += wu * y * y;
+                c += wu * yu * yu;
                 for (i, gi) in g.iter_mut().enumerate() {
-                    *gi += wu * qf[i * u_n + u] * y;
+                    *gi += wu * qf[i * u_n + u] * yu;
                 }
             }
-            hess.push(match &gram {
-                None => TaskHessian::dense(&qf, s_n, u_n, &w),
-                Some(gram) => TaskHessian::low_rank(&qf, gram, s_n, u_n, &w),
-            });
             lin.push(g);
             constant.push(c);
         }
@@ -142,14 +137,8 @@ impl Problem {
             constant,
             u_n,
             q: qf,
-            y_star: (0..m_n)
-                .flat_map(|m| (0..u_n).map(move |u| (m, u)))
-                .map(|(m, u)| y_star[(m, u)])
-                .collect(),
-            weights: (0..m_n)
-                .flat_map(|m| (0..u_n).map(move |u| (m, u)))
-                .map(|(m, u)| weights[(m, u)])
-                .collect(),
+            y_star: y_flat,
+            weights: w_flat,
         })
     }
 
@@ -157,17 +146,7 @@ impl Problem {
     /// [`hessian`]) instead of the one [`Problem::new`] chose by size: for tests and
     /// measurements; both forms give the same answers up to rounding.
     pub fn with_dense_hessians(mut self, dense: bool) -> Problem {
-        let (s_n, u_n) = (self.s_n, self.u_n);
-        let gram = (!dense).then(|| hessian::gram(&self.q, s_n, u_n));
-        self.hess = (0..self.m_n)
-            .map(|m| {
-                let w = &self.weights[m * u_n..(m + 1) * u_n];
-                match &gram {
-                    None => TaskHessian::dense(&self.q, s_n, u_n, w),
-                    Some(g) => TaskHessian::low_rank(&self.q, g, s_n, u_n, w),
-                }
-            })
-            .collect();
+        self.hess = hessian::of_tasks(&self.q, self.s_n, self.u_n, &self.weights, dense);
         self
     }
 
@@ -258,4 +237,9 @@ impl Problem {
             n >= lo as u64 && n <= hi as u64
         })
     }
+}
+
+/// The entries of `a` row by row.
+fn row_major(a: &DMatrix<f64>) -> Vec<f64> {
+    a.transpose().as_slice().to_vec()
 }
