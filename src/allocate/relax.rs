@@ -168,10 +168,12 @@ impl Relaxation {
         let start = Instant::now();
         match self.solve_with(false, time_limit) {
             Ok(r) => Ok(r),
-            Err(Error::Solver {
-                status: Some(SolverStatus::MaxTime),
-                message,
-            }) => Err(Error::solver(Some(SolverStatus::MaxTime), message)),
+            Err(
+                e @ Error::Solver {
+                    status: Some(SolverStatus::MaxTime),
+                    ..
+                },
+            ) => Err(e),
             Err(_) => {
                 let left = time_limit.map(|t| t.saturating_sub(start.elapsed()));
                 if left.is_some_and(|l| l.is_zero()) {
