@@ -136,12 +136,14 @@ pub fn to_matrix(p: &Problem, x: &[u32]) -> DMatrix<u32> {
     DMatrix::from_fn(p.tasks(), s_n, |m, s| x[m * s_n + s])
 }
 
-struct Sums {
-    row: Vec<u64>,
-    col: Vec<u64>,
+/// Agents per task (`row`) and per species (`col`) of a flat team.
+pub(crate) struct Sums {
+    pub(crate) row: Vec<u64>,
+    pub(crate) col: Vec<u64>,
 }
 
-fn sums(p: &Problem, x: &[u32]) -> Sums {
+/// The [`Sums`] of `x`.
+pub(crate) fn sums(p: &Problem, x: &[u32]) -> Sums {
     let (m_n, s_n) = (p.tasks(), p.species());
     let mut row = vec![0u64; m_n];
     let mut col = vec![0u64; s_n];

@@ -20,14 +20,8 @@ pub(super) fn local_search(
     let avail = p.available();
     let ts = p.task_size();
     let all = p.assign_all();
-    let mut row = vec![0u64; m_n];
-    let mut col = vec![0u64; s_n];
-    for m in 0..m_n {
-        for s in 0..s_n {
-            row[m] += x[m * s_n + s] as u64;
-            col[s] += x[m * s_n + s] as u64;
-        }
-    }
+    let crate::allocate::round::Sums { mut row, mut col } =
+        crate::allocate::round::sums(&p.inner, x);
     let xf = |x: &[u32], m: usize| -> Vec<f64> {
         x[m * s_n..(m + 1) * s_n]
             .iter()
