@@ -759,19 +759,9 @@ fn router_topology_admits_authorised_identities_and_refuses_the_rest() {
     );
 
     // The stock Python client (eclipse-zenoh, JSON) with the client identity over TLS.
-    let python = std::env::var("PYTHON").unwrap_or_else(|_| "python3".into());
-    let has_zenoh = Command::new(&python)
-        .args(["-c", "import zenoh"])
-        .status()
-        .is_ok_and(|s| s.success());
-    if !has_zenoh {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI must install eclipse-zenoh (see .ci/run)"
-        );
-        eprintln!("skipping the Python client: eclipse-zenoh is not installed");
+    let Some(python) = common::python_with_zenoh() else {
         return;
-    }
+    };
     let out = Command::new(&python)
         .arg(Path::new(REPO).join("examples/python/client.py"))
         .arg("--config")

@@ -227,19 +227,9 @@ fn malformed_payloads_get_errors_and_change_nothing() {
 
 #[test]
 fn python_client_against_the_services() {
-    let python = std::env::var("PYTHON").unwrap_or_else(|_| "python3".into());
-    let has_zenoh = Command::new(&python)
-        .args(["-c", "import zenoh"])
-        .status()
-        .is_ok_and(|s| s.success());
-    if !has_zenoh {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI must install eclipse-zenoh (see .ci/run)"
-        );
-        eprintln!("skipping: the eclipse-zenoh Python package is not installed");
+    let Some(python) = common::python_with_zenoh() else {
         return;
-    }
+    };
     let f = fleet("py");
     let _c = client(&f);
     let out = Command::new(&python)

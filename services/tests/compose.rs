@@ -29,6 +29,8 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use zenoh::Wait;
 
+mod common;
+
 const FLEET: &str = "composetest";
 const COMPOSE_FILE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../docker-compose.yml");
 const REPO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
@@ -374,12 +376,7 @@ fn compose_stack_survives_node_loss_and_partitions() {
     println!("security: plain TCP and certificate-less sessions refused, forged update dropped");
 
     // The Python client (eclipse-zenoh only, JSON) as a remote client of the router.
-    let python = std::env::var("PYTHON").unwrap_or_else(|_| "python3".into());
-    let has_zenoh = Command::new(&python)
-        .args(["-c", "import zenoh"])
-        .status()
-        .is_ok_and(|s| s.success());
-    if has_zenoh {
+    if let Some(python) = common::python_with_zenoh() {
         let out = Command::new(&python)
             .arg(concat!(
                 env!("CARGO_MANIFEST_DIR"),
@@ -397,12 +394,6 @@ fn compose_stack_survives_node_loss_and_partitions() {
             String::from_utf8_lossy(&out.stderr)
         );
         println!("python client through the router: ok");
-    } else {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI must install eclipse-zenoh (see .ci/run)"
-        );
-        eprintln!("skipping the Python client: eclipse-zenoh is not installed");
     }
 
     // Failover: kill the replica that is answering; the other takes over.

@@ -66,3 +66,23 @@ pub fn endpoint() -> String {
         .port();
     format!("tcp/127.0.0.1:{port}")
 }
+
+/// The Python interpreter (`$PYTHON`, else `python3`) when it has the eclipse-zenoh
+/// package; `None`, after saying so, when it has not, which CI does not allow (`.ci/run`
+/// installs it).
+pub fn python_with_zenoh() -> Option<String> {
+    let python = std::env::var("PYTHON").unwrap_or_else(|_| "python3".into());
+    let has_zenoh = Command::new(&python)
+        .args(["-c", "import zenoh"])
+        .status()
+        .is_ok_and(|s| s.success());
+    if has_zenoh {
+        return Some(python);
+    }
+    assert!(
+        std::env::var_os("CI").is_none(),
+        "CI must install eclipse-zenoh (see .ci/run)"
+    );
+    eprintln!("skipping the Python client: the eclipse-zenoh package is not installed");
+    None
+}
