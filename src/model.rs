@@ -1,11 +1,13 @@
 //! The learned model: target Ŷ*, weights W and the statistics behind them, in the
 //! `muster.model/2` JSON format written by `muster learn` and published by the learner.
 //!
-//! Format versions: `muster.model/2` records the weight formula and all its parameters
-//! in `params` (`formula`, `alpha`, `beta`, `tau`, `c`, `normalize`, `no_inherent`).
-//! `muster.model/1` documents (written before there was a choice of formula) are still
-//! read: their `params` have no `formula` and mean the paper's formula without row
-//! normalisation, which is how they are read.
+//! Format versions: `muster.model/3` (written by this build) adds `inverse`, the record of
+//! the inverse-optimisation fit that made the weights and target (`null` for a model of
+//! the CV formulas). `muster.model/2` records the weight formula and all its parameters
+//! in `params` (`formula`, `alpha`, `beta`, `tau`, `c`, `normalize`, `no_inherent`) and is
+//! still read (as a CV-formula model). `muster.model/1` documents (written before there
+//! was a choice of formula) are still read too: their `params` have no `formula` and mean
+//! the paper's formula without row normalisation, which is how they are read.
 
 use crate::error::{Error, Result};
 use crate::infer::{self, Method, Statistics, WeightParams};
@@ -13,7 +15,10 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// Format tag of the model documents this build writes.
-pub const MODEL_FORMAT: &str = "muster.model/2";
+pub const MODEL_FORMAT: &str = "muster.model/3";
+
+/// The format before inverse optimisation, still read (a CV-formula model).
+pub const MODEL_FORMAT_V2: &str = "muster.model/2";
 
 /// The earlier format tag, still read (paper formula, no normalisation).
 pub const MODEL_FORMAT_V1: &str = "muster.model/1";
@@ -55,6 +60,49 @@ pub struct Model {
     /// Identifier of the learner that produced the model, when published on the bus.
     #[serde(default)]
     pub learner: Option<String>,
+    /// The inverse-optimisation fit that made `weights` and `y_star`, or `None` (`null`)
+    /// when they come from the CV formulas under `params` ([`Model::kind`]).
+    #[serde(default)]
+    pub inverse: Option<infer::inverse::Fit>,
+}
+
+/// Which method made a model's weights and target.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModelKind {
+    /// The CV formulas of the paper (Algorithm 1) under the model's `params`.
+    CvFormula,
+    /// Inverse optimisation ([`infer::inverse`]).
+    Inverse,
+}
+
+impl ModelKind {
+    /// The wire name (`cv_formula`, `inverse`).
+    pub fn name(self) -> &'static str {
+        match self {
+            ModelKind::CvFormula => "cv_formula",
+            ModelKind::Inverse => "inverse",
+        }
+    }
+}
+
+impl std::fmt::Display for ModelKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for ModelKind {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "cv_formula" | "formula" | "cv" => Ok(ModelKind::CvFormula),
+            "inverse" => Ok(ModelKind::Inverse),
+            other => Err(Error::Invalid(format!(
+                "unknown model kind {other:?} (expected cv_formula or inverse)"
+            ))),
+        }
+    }
 }
 
 impl Model {
@@ -75,6 +123,16 @@ impl Model {
             task_names: None,
             trait_names: None,
             learner: None,
+            inverse: None,
+        }
+    }
+
+    /// Which method made the weights and target.
+    pub fn kind(&self) -> ModelKind {
+        if self.inverse.is_some() {
+            ModelKind::Inverse
+        } else {
+            ModelKind::CvFormula
         }
     }
 
@@ -125,14 +183,23 @@ impl Model {
     /// Check the document's internal consistency (format tag, shapes, finite values).
     pub fn validate(&self) -> Result<()> {
         if self.format == MODEL_FORMAT_V1 {
-            if self.params.formula != infer::Formula::Paper || self.params.normalize {
+            if self.params.formula != infer::Formula::Paper
+                || self.params.normalize
+                || self.inverse.is_some()
+            {
                 return Err(Error::Invalid(format!(
-                    "a {MODEL_FORMAT_V1:?} model can only use the paper formula without normalisation (write {MODEL_FORMAT:?})"
+                    "a {MODEL_FORMAT_V1:?} model can only use the paper formula without normalisation and no inverse fit (write {MODEL_FORMAT:?})"
+                )));
+            }
+        } else if self.format == MODEL_FORMAT_V2 {
+            if self.inverse.is_some() {
+                return Err(Error::Invalid(format!(
+                    "a {MODEL_FORMAT_V2:?} model cannot carry an inverse fit (write {MODEL_FORMAT:?})"
                 )));
             }
         } else if self.format != MODEL_FORMAT {
             return Err(Error::Invalid(format!(
-                "model format is {:?}, expected {MODEL_FORMAT:?} (or {MODEL_FORMAT_V1:?})",
+                "model format is {:?}, expected {MODEL_FORMAT:?} (or {MODEL_FORMAT_V2:?}, {MODEL_FORMAT_V1:?})",
                 self.format
             )));
         }
@@ -194,6 +261,13 @@ impl Model {
                 return Err(Error::Invalid(format!(
                     "model half_life = {h} must be a positive number of demonstrations"
                 )));
+            }
+        }
+        if let Some(fit) = &self.inverse {
+            fit.scaling.validate(m, u)?;
+            fit.theta.validate(&fit.scaling)?;
+            if !(fit.loss.is_finite() && fit.loss_bound.is_finite()) {
+                return Err(Error::Invalid("model inverse loss is not finite".into()));
             }
         }
         if let Some(t) = &self.task_names {

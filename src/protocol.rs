@@ -5,9 +5,9 @@
 //!
 //! * JSON: the message object itself. Messages that have a `protocol` field carry the
 //!   protocol version there (optional in JSON, default the current version; any other
-//!   value is refused with a clear error; JSON messages of protocol 1 are accepted, as
-//!   protocol 2 only added optional fields). The model object carries its version in
-//!   `format` (`"muster.model/2"`).
+//!   value is refused with a clear error; JSON messages of protocols 1 and 2 are accepted,
+//!   as the later protocols only added optional fields). The model object carries its
+//!   version in `format` (`"muster.model/3"`).
 //! * bincode: a 7-byte header — the magic `MSTR`, the protocol version (u16, little
 //!   endian) and the message kind (u8) — followed by the bincode (standard config) body.
 //!   A peer with another version gets an error naming both versions, never a garbled
@@ -23,11 +23,12 @@ use crate::error::{Error, Location, Result};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
-/// The protocol version this build speaks. Version 2 added the weight formula to the
-/// model's parameters and `formula` and `objective` to allocation requests; bincode frames
-/// must match the version exactly (their layout changed), JSON messages of version 1 are
-/// still accepted ([`check_protocol`]).
-pub const PROTOCOL_VERSION: u16 = 2;
+/// The protocol version this build speaks. Version 3 added the model's `inverse` fit
+/// (`muster.model/3`); version 2 added the weight formula to the model's parameters and
+/// `formula` and `objective` to allocation requests. Bincode frames must match the version
+/// exactly (their layout changed); JSON messages of versions 1 and 2 are still accepted
+/// ([`check_protocol`]), as the later versions only added optional fields.
+pub const PROTOCOL_VERSION: u16 = 3;
 
 /// The oldest protocol version accepted in JSON messages.
 pub const MIN_JSON_PROTOCOL_VERSION: u16 = 1;
@@ -427,7 +428,7 @@ mod tests {
         let e = decode_batch(text, Encoding::Json, 1 << 20, 3).unwrap_err();
         assert_eq!(e.kind(), "limit_exceeded");
         let e = decode_batch(
-            br#"{"protocol": 3, "demos": []}"#,
+            br#"{"protocol": 4, "demos": []}"#,
             Encoding::Json,
             1 << 20,
             3,

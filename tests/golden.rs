@@ -6,7 +6,8 @@
 //! of `PROTOCOL_VERSION` where bincode peers would misread each other.
 //!
 //! Older JSON documents that must still be read are kept as samples too
-//! (`tests/golden/v1/`): a protocol-1 allocation request and a `muster.model/1` model.
+//! (`tests/golden/v1/`, `tests/golden/v2/`): allocation requests of protocols 1 and 2, a
+//! `muster.model/1` and a `muster.model/2` model.
 
 use muster::allocate::Objective;
 use muster::demo::DemonstrationDoc;
@@ -99,6 +100,36 @@ fn model() -> Model {
         task_names: Some(vec!["search".into(), "carry".into()]),
         trait_names: Some(vec!["speed".into(), "payload".into()]),
         learner: Some("learner-1".into()),
+        inverse: None,
+    }
+}
+
+/// A model made by inverse optimisation: the fit is recorded with it.
+fn model_inverse() -> Model {
+    use muster::infer::inverse::{Fit, Mode, Scaling, Theta};
+    Model {
+        y_star: vec![vec![125.0, 70.5], vec![120.0, 110.25]],
+        weights: vec![vec![1.5, 0.25], vec![0.125, 0.125]],
+        inverse: Some(Fit {
+            mode: Mode::Batch,
+            theta: Theta {
+                weights: vec![vec![0.75, 0.25], vec![0.5, 0.5]],
+                shift: vec![vec![0.125, 0.0], vec![0.0, -0.25]],
+            },
+            scaling: Scaling {
+                mean: vec![vec![131.25, 70.5], vec![120.0, 99.75]],
+                spread: 0.25,
+            },
+            loss: 0.0009765625,
+            loss_bound: 0.001953125,
+            optimal_share: 1.0,
+            demonstrations: 1000,
+            passes: 42,
+            oracle_calls: 43000,
+            seconds: 1.5,
+            history: Vec::new(),
+        }),
+        ..model()
     }
 }
 
@@ -166,6 +197,12 @@ fn model_is_golden() {
 }
 
 #[test]
+fn inverse_model_is_golden() {
+    check("model_inverse", Kind::Model, model_inverse());
+    model_inverse().validate().unwrap();
+}
+
+#[test]
 fn error_reply_is_golden() {
     check("error_reply", Kind::Error, error_reply());
 }
@@ -191,6 +228,22 @@ fn bincode_header_names_the_version() {
     )
     .unwrap_err();
     assert_eq!(e.kind(), "protocol_mismatch", "{e}");
+}
+
+/// Protocol-2 JSON documents still decode: a request, and a `muster.model/2` model (a
+/// CV-formula model, no `inverse` field).
+#[test]
+fn protocol_2_json_still_reads() {
+    let text = std::fs::read(dir().join("v2/allocate_request.json")).unwrap();
+    let r: AllocateRequest =
+        protocol::decode(Kind::AllocateRequest, &text, Encoding::Json, 1 << 20).unwrap();
+    assert_eq!(r.protocol, Some(2));
+    muster::protocol::check_protocol(r.protocol).unwrap();
+    let text = std::fs::read_to_string(dir().join("v2/model.json")).unwrap();
+    let m = Model::from_json(&text).unwrap();
+    assert_eq!(m.format, muster::model::MODEL_FORMAT_V2);
+    assert_eq!(m.kind(), muster::model::ModelKind::CvFormula);
+    assert_eq!(m.weights, model().weights);
 }
 
 /// Protocol-1 JSON documents still decode: an allocation request without `formula` and

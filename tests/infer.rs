@@ -100,7 +100,7 @@ fn hand_computed_tiny_case() {
     // The model document carries the same numbers.
     let model = Model::from_statistics(&st, WeightParams::default(), 1);
     let json = serde_json::to_value(&model).unwrap();
-    assert_eq!(json["format"], "muster.model/2");
+    assert_eq!(json["format"], "muster.model/3");
     assert_eq!(json["cv_obs"][0][2], serde_json::Value::Null);
     assert_eq!(json["cv_div"][2], serde_json::Value::Null);
     let back = Model::from_json(&model.to_json_pretty()).unwrap();

@@ -81,6 +81,29 @@ pub enum Bench {
         #[arg(long, default_value_t = 4)]
         clients: usize,
     },
+    /// Learning by inverse optimisation next to the CV formulas: time and oracle calls of
+    /// the batch and online learners for paper-size demonstrations and FIFA line-ups, and
+    /// the online learner's sustained rate on the bus (a learner process, zenoh loopback).
+    Inverse {
+        /// Numbers of paper-size demonstrations (comma separated).
+        #[arg(long, value_delimiter = ',', default_value = "100,1000,10000")]
+        sizes: Vec<usize>,
+        /// Cap on the batch learner's passes.
+        #[arg(long, default_value_t = 150)]
+        passes: usize,
+        /// Demonstrations per batch step (0: one full step per pass).
+        #[arg(long, default_value_t = 0)]
+        batch: usize,
+        /// FIFA 20 players file.
+        #[arg(long, default_value = "../shared/data/fifa20/players_20.csv")]
+        fifa: std::path::PathBuf,
+        /// FIFA training line-ups (0 skips FIFA).
+        #[arg(long, default_value_t = 1000)]
+        fifa_lineups: usize,
+        /// Demonstrations streamed to a learner process for the bus rate (0 skips it).
+        #[arg(long, default_value_t = 2000)]
+        bus_demos: usize,
+    },
     /// (internal) The echo server of `bench bus`.
     #[command(hide = true)]
     EchoServer {
@@ -122,6 +145,14 @@ pub fn run(b: Bench) -> Result<()> {
             ingest_batches,
             busy_poll,
         } => crate::bench_bus::run(iters, ingest_batches, busy_poll),
+        Bench::Inverse {
+            sizes,
+            passes,
+            batch,
+            fifa,
+            fifa_lineups,
+            bus_demos,
+        } => crate::bench_inverse::run(&sizes, passes, batch, &fifa, fifa_lineups, bus_demos),
         Bench::Soak { seconds, clients } => crate::bench_bus::soak(seconds, clients),
         Bench::EchoServer {
             fleet,

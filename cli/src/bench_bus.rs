@@ -39,6 +39,16 @@ fn port() -> Result<String> {
     Ok(format!("tcp/127.0.0.1:{p}"))
 }
 
+/// A free loopback TCP endpoint for a service to listen on.
+pub fn free_endpoint() -> Result<String> {
+    port()
+}
+
+/// A service process of this binary, stopped (SIGTERM) when the handle drops.
+pub fn spawn_service(args: &[&str]) -> Result<impl Drop> {
+    spawn(args)
+}
+
 fn spawn(args: &[&str]) -> Result<Proc> {
     let child = Command::new(std::env::current_exe()?)
         .args(args)

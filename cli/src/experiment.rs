@@ -6,6 +6,7 @@ use muster::allocate::Objective;
 use muster::infer::{Formula, WeightParams};
 use muster_paper::experiment::fifa;
 use muster_paper::experiment::paper::Construction;
+use muster_paper::sim::Noise;
 use std::io::IsTerminal;
 use std::path::PathBuf;
 
@@ -53,6 +54,27 @@ pub enum Experiment {
         /// Base seed.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// How the simulated expert errs: `none`, `perturbed:σ` (optimal for W* times a
+        /// log-normal factor of σ per demonstration) or `mistakes:p` (with probability p
+        /// one agent of the optimal team moved).
+        #[arg(long, default_value = "none")]
+        noise: Noise,
+        /// Cap on the inverse batch learner's passes.
+        #[arg(long, default_value_t = 150)]
+        inverse_passes: usize,
+        /// Demonstrations per step of the inverse batch learner (0: one full step per pass).
+        #[arg(long, default_value_t = 0)]
+        inverse_batch: usize,
+        /// Repetitions whose ordering accuracy is also measured with the inverse weights
+        /// (each N its own fit; 0 skips it).
+        #[arg(long, default_value_t = 1)]
+        inverse_repetitions: usize,
+        /// Cap on the passes of those accuracy fits.
+        #[arg(long, default_value_t = 30)]
+        inverse_accuracy_passes: usize,
+        /// Demonstrations that fix the online inverse learner's scaling.
+        #[arg(long, default_value_t = 100)]
+        inverse_warmup: usize,
     },
     /// The FIFA 20 study: learn from line-ups, place held-out players (report, results, plots).
     Fifa {
@@ -83,6 +105,15 @@ pub enum Experiment {
         /// Skip the side-by-side runs of every formula variant.
         #[arg(long)]
         no_formula_variants: bool,
+        /// Skip the inverse-optimisation learners.
+        #[arg(long)]
+        no_inverse: bool,
+        /// Cap on the inverse batch learner's passes per fold.
+        #[arg(long, default_value_t = 40)]
+        inverse_passes: usize,
+        /// Line-ups per step of the inverse batch learner (0: one full step per pass).
+        #[arg(long, default_value_t = 100)]
+        inverse_batch: usize,
     },
 }
 
@@ -134,6 +165,12 @@ pub fn run(e: Experiment) -> Result<()> {
             test_teams,
             scenarios,
             seed,
+            noise,
+            inverse_passes,
+            inverse_batch,
+            inverse_repetitions,
+            inverse_accuracy_passes,
+            inverse_warmup,
         } => {
             use muster_paper::experiment::paper;
             let scenarios = scenarios
@@ -158,6 +195,14 @@ pub fn run(e: Experiment) -> Result<()> {
                 step,
                 test_teams,
                 seed,
+                inverse: paper::InverseSettings {
+                    max_passes: inverse_passes,
+                    batch: inverse_batch,
+                    repetitions: inverse_repetitions,
+                    accuracy_passes: inverse_accuracy_passes,
+                    warmup: inverse_warmup,
+                },
+                noise,
             };
             let bar = progress_bar(paper::work(&cfg) as u64, "demonstrations");
             let results = paper::run(&cfg, &|| bar.inc(1))?;
@@ -179,6 +224,26 @@ pub fn run(e: Experiment) -> Result<()> {
                     })
                     .collect();
                 println!("{:<10} mean weighted error: {}", "", err.join(", "));
+                let closed: Vec<String> = s
+                    .gap
+                    .closed
+                    .iter()
+                    .filter(|(m, _)| m.as_str() != "no_preference" && m.as_str() != "oracle")
+                    .map(|(m, v)| match v {
+                        Some(v) => format!("{m} {:.1}%", 100.0 * v),
+                        None => format!("{m} –"),
+                    })
+                    .collect();
+                println!(
+                    "{:<10} gap closed (gap {:.1}% of no_preference): {}; pooled p preference vs inverse {}",
+                    "",
+                    100.0 * s.gap.relative,
+                    closed.join(", "),
+                    s.pooled
+                        .first()
+                        .map(|t| muster_paper::experiment::fmt_p(t.one_sided))
+                        .unwrap_or_default()
+                );
                 for (m, t) in s.p_values.iter().enumerate() {
                     let p: Vec<String> = t
                         .pairs
@@ -208,6 +273,9 @@ pub fn run(e: Experiment) -> Result<()> {
             seed,
             formula,
             no_formula_variants,
+            no_inverse,
+            inverse_passes,
+            inverse_batch,
         } => {
             let ds = muster_paper::fifa::Dataset::load(&data)
                 .with_context(|| format!("loading {}", data.display()))?;
@@ -219,13 +287,23 @@ pub fn run(e: Experiment) -> Result<()> {
                 seed,
                 params: WeightParams::for_formula(formula),
                 formula_variants: !no_formula_variants,
+                inverse: (!no_inverse).then(|| fifa::InverseSettings {
+                    max_passes: inverse_passes,
+                    batch: inverse_batch,
+                    ..fifa::InverseSettings::default()
+                }),
                 ..fifa::Config::default()
             };
             let bar = progress_bar((folds * test) as u64, "test line-ups");
             let results = fifa::run(&ds, &cfg, |done, _| bar.set_position(done as u64))?;
             bar.finish_and_clear();
             fifa::write(&results, &out)?;
-            for v in results.methods.iter().chain(&results.formulas) {
+            for v in results
+                .methods
+                .iter()
+                .chain(&results.inverse)
+                .chain(&results.formulas)
+            {
                 println!(
                     "{:<22} {:.2} of 11 correct ({:.1}%), {:.3} x baseline, {:.2} ms per allocation",
                     v.name,

@@ -3,6 +3,7 @@
 mod allocate;
 mod bench;
 mod bench_bus;
+mod bench_inverse;
 mod bench_router;
 mod bench_scale;
 mod certs;

@@ -36,7 +36,8 @@ fn learn_from_file_and_stdin() {
     assert!(st.success());
     let model: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&out_path).unwrap()).unwrap();
-    assert_eq!(model["format"], "muster.model/2");
+    assert_eq!(model["format"], "muster.model/3");
+    assert_eq!(model["inverse"], serde_json::Value::Null);
     assert_eq!(model["demonstrations"], 2);
     assert_eq!(model["tasks"], 1);
     assert_eq!(model["traits"], 3);

@@ -92,7 +92,7 @@ def model_and_allocate(session, base, team):
     ok, model = get_json(session, f"{base}/model")
     print(json.dumps({"step": "model", "ok": ok, "version": model.get("version"),
                       "demonstrations": model.get("demonstrations")}))
-    if not ok or model["format"] not in ("muster.model/1", "muster.model/2"):
+    if not ok or model["format"] not in ("muster.model/1", "muster.model/2", "muster.model/3"):
         return True
     request = {"q": team, "available": [15, 15, 15]}
     deadline = time.time() + 5

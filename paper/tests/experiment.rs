@@ -3,7 +3,94 @@
 use muster::infer::WeightParams;
 use muster_paper::experiment::paper::Construction;
 use muster_paper::experiment::{fifa, mean, paper};
+use muster_paper::sim::Noise;
 use std::path::Path;
+
+/// Inverse-learner settings for the tests that are not about it: few passes, no
+/// inverse ordering accuracy.
+fn quick_inverse() -> paper::InverseSettings {
+    paper::InverseSettings {
+        max_passes: 20,
+        repetitions: 0,
+        ..paper::InverseSettings::default()
+    }
+}
+
+/// The authors' construction at reduced size: inverse optimisation closes most of the
+/// gap between no preference and the oracle, more than the scaled formula, and its loss
+/// falls and is certified.
+#[test]
+fn inverse_closes_most_of_the_gap() {
+    let cfg = paper::Config {
+        construction: Construction::Authors,
+        scenarios: vec!["equal_perm".into()],
+        repetitions: 1,
+        n_max: 200,
+        step: 100,
+        test_teams: 40,
+        seed: 7,
+        inverse: paper::InverseSettings {
+            max_passes: 60,
+            repetitions: 1,
+            ..paper::InverseSettings::default()
+        },
+        ..paper::Config::default()
+    };
+    let r = paper::run(&cfg, &|| {}).unwrap();
+    let s = &r.scenarios[0];
+    assert_eq!(r.methods.len(), 6);
+    let closed = |m: &str| s.gap.closed[m].expect("a gap");
+    assert!(s.gap.relative > 0.3, "{:?}", s.gap);
+    assert!(closed("inverse") > 0.85, "{:?}", s.gap);
+    assert!(closed("inverse") > closed("preference"), "{:?}", s.gap);
+    assert!((closed("oracle") - 1.0).abs() < 1e-12);
+    let f = &s.inverse_fit;
+    assert!(
+        f.loss <= f.loss_bound + 1e-12 && f.loss < 0.5 * f.start_loss,
+        "{f:?}"
+    );
+    assert!(s.cost["inverse"].oracle_calls >= 200);
+    // The inverse weights put the dominant trait of each task first.
+    for (m, row) in s.inverse_weights.iter().enumerate() {
+        let top = (0..3).max_by(|&a, &b| row[a].total_cmp(&row[b])).unwrap();
+        let truth = (0..3)
+            .max_by(|&a, &b| s.true_weights[m][a].total_cmp(&s.true_weights[m][b]))
+            .unwrap();
+        assert_eq!(top, truth, "task {m}: inverse {row:?}");
+    }
+    assert_eq!(s.accuracy_inverse.len(), 2);
+    let dir = tempfile::tempdir().unwrap();
+    paper::write(&r, dir.path()).unwrap();
+    let report = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
+    assert!(report.contains("## Gap closed") && report.contains("inverse_online"));
+}
+
+/// A noisy expert: the loss no longer reaches 0, and the inverse learner still beats
+/// no preference.
+#[test]
+fn noisy_expert_leaves_a_loss_and_inverse_still_helps() {
+    let cfg = paper::Config {
+        construction: Construction::Paper,
+        scenarios: vec!["single".into()],
+        repetitions: 1,
+        n_max: 150,
+        step: 150,
+        test_teams: 30,
+        seed: 11,
+        inverse: paper::InverseSettings {
+            max_passes: 40,
+            repetitions: 0,
+            ..paper::InverseSettings::default()
+        },
+        noise: "mistakes:0.3".parse().unwrap(),
+        ..paper::Config::default()
+    };
+    let r = paper::run(&cfg, &|| {}).unwrap();
+    let s = &r.scenarios[0];
+    assert!(s.inverse_fit.loss > 1e-6, "{:?}", s.inverse_fit);
+    let closed = s.gap.closed["inverse"].expect("a gap");
+    assert!(closed > 0.5, "{:?}", s.gap);
+}
 
 #[test]
 fn preference_beats_no_preference_in_the_simulator() {
@@ -15,6 +102,7 @@ fn preference_beats_no_preference_in_the_simulator() {
         step: 100,
         test_teams: 60,
         seed: 3,
+        inverse: quick_inverse(),
         ..paper::Config::default()
     };
     let r = paper::run(&cfg, &|| {}).unwrap();
@@ -62,6 +150,8 @@ fn authors_construction_shows_the_preference_effect() {
         test_teams: 40,
         seed: 7,
         objective: None,
+        inverse: quick_inverse(),
+        noise: Noise::None,
     };
     let r = paper::run(&cfg, &|| {}).unwrap();
     let s = &r.scenarios[0];
@@ -99,6 +189,7 @@ fn ordering_accuracy_grows_with_n() {
         step: 100,
         test_teams: 2,
         seed: 5,
+        inverse: quick_inverse(),
         ..paper::Config::default()
     };
     let r = paper::run(&cfg, &|| {}).unwrap();
@@ -122,6 +213,11 @@ fn fifa_study_places_most_players() {
         train_lineups: 200,
         test_lineups: 5,
         top_k: vec![1, 37],
+        inverse: Some(fifa::InverseSettings {
+            max_passes: 3,
+            batch: 50,
+            warmup: 50,
+        }),
         ..fifa::Config::default()
     };
     let r = fifa::run(&ds, &cfg, |_, _| {}).unwrap();
@@ -150,4 +246,14 @@ fn fifa_study_places_most_players() {
     );
     // The main comparison runs the scaled formula: its preference scores are the variant's.
     assert_eq!(r.formulas[2].scores, r.methods[0].scores);
+    // The inverse learners are scored on the same line-ups, and their cost is reported.
+    let inv: Vec<&str> = r.inverse.iter().map(|v| v.name.as_str()).collect();
+    assert_eq!(inv, ["inverse", "inverse_online"]);
+    assert!(r.inverse.iter().all(|v| v.scores.len() == 20));
+    assert!(r.inverse[0].mean_score > 0.4, "{}", r.inverse[0].mean_score);
+    assert_eq!(r.inverse_tests.len(), 4);
+    let c = &r.cost["inverse"];
+    assert!(c.oracle_calls >= 4 * 200 && c.loss <= c.loss_bound + 1e-12);
+    assert_eq!(r.cost["inverse_online"].oracle_calls, 4 * 200);
+    assert!(report.contains("## Inverse optimisation"));
 }

@@ -13,6 +13,13 @@
 //!   [`Config::params`] (the scaled formula by default), and top-k trait pruning of the
 //!   preference weights for each k in `top_k`; scores and solve times are also given
 //!   normalised by the `no_preference` baseline.
+//! * Inverse optimisation ([`muster::infer::inverse`], when [`Config::inverse`] is set):
+//!   per fold the batch learner on the training line-ups (oracle: the same exact
+//!   allocator with every player assigned and the line-up's 1/4/4/2 shape) and one pass of
+//!   the online learner (scaling fixed after its warm-up line-ups); both allocate with the
+//!   squared objective; scored like the others, tested against `preference` and
+//!   `no_preference` (Mann-Whitney U, two-sided), with their cost (time, oracle calls)
+//!   next to the CV formulas'.
 //! * Formulas side by side ([`FORMULA_VARIANTS`]): `preference` and
 //!   `no_inherent_diversity` under the paper's formula, the scaled formula, and the
 //!   authors' FIFA variant (scaled, `cos(2o − 0.5)`, no normalisation, `n = 1` for the
@@ -25,6 +32,9 @@ use crate::fifa::{self, Dataset, LINEUP, LINEUP_SIZE, NUM_POSITIONS, NUM_TRAITS}
 use muster::allocate::{AllocationOptions, Objective, Team};
 use muster::demo::Demonstration;
 use muster::error::{Error, Result};
+use muster::infer::inverse::{
+    self, BatchConfig, Constraints, Online, OnlineConfig, Scaling, TaskSizes, Theta,
+};
 use muster::infer::{Accumulator, Method, WeightParams};
 use muster::model::Model;
 use nalgebra::DMatrix;
@@ -32,6 +42,7 @@ use rand::rngs::StdRng;
 use rand::SeedableRng;
 use serde::Serialize;
 use std::path::Path;
+use std::time::Instant;
 
 /// Settings of the study.
 #[derive(Debug, Clone, Serialize)]
@@ -52,6 +63,47 @@ pub struct Config {
     pub params: WeightParams,
     /// Also run the formula variants of [`FORMULA_VARIANTS`].
     pub formula_variants: bool,
+    /// Run the inverse learners with these settings (`None`: skip them).
+    pub inverse: Option<InverseSettings>,
+}
+
+/// Settings of the inverse learners in the FIFA study.
+#[derive(Debug, Clone, Serialize)]
+pub struct InverseSettings {
+    /// Cap on the batch learner's passes (default 40).
+    pub max_passes: usize,
+    /// Line-ups per step of the batch learner (default 100; 0: one full step per pass).
+    pub batch: usize,
+    /// Line-ups whose statistics fix the online learner's scaling (default 100).
+    pub warmup: usize,
+}
+
+impl Default for InverseSettings {
+    fn default() -> Self {
+        InverseSettings {
+            max_passes: 40,
+            batch: 100,
+            warmup: 100,
+        }
+    }
+}
+
+/// What a learner cost over all folds.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Cost {
+    /// Wall-clock seconds.
+    pub seconds: f64,
+    /// Allocations asked of the oracle.
+    pub oracle_calls: u64,
+    /// Passes (batch: summed over folds).
+    pub passes: usize,
+    /// Mean loss at the start and of the learned points over folds (batch) or over the
+    /// last window (online), and its certified bound.
+    pub start_loss: f64,
+    /// See `start_loss`.
+    pub loss: f64,
+    /// See `start_loss`.
+    pub loss_bound: f64,
 }
 
 /// The formula variants compared side by side: (name, parameters, objective).
@@ -88,6 +140,7 @@ impl Default for Config {
             time_limit_ms: 5000,
             params: WeightParams::default(),
             formula_variants: true,
+            inverse: Some(InverseSettings::default()),
         }
     }
 }
@@ -133,9 +186,18 @@ pub struct Results {
     /// `preference` and `no_inherent_diversity` under each formula variant, named
     /// `<variant>:<method>`.
     pub formulas: Vec<Variant>,
+    /// `inverse` and `inverse_online` (empty when not run).
+    pub inverse: Vec<Variant>,
+    /// Mann-Whitney U (two-sided) of `preference` and `no_preference` against each inverse
+    /// variant: (a, b, U, p).
+    pub inverse_tests: Vec<(String, String, f64, f64)>,
+    /// Cost of each learner over all folds: `formulas`, `inverse`, `inverse_online`.
+    pub cost: std::collections::BTreeMap<String, Cost>,
 }
 
-fn lineup_demo(ds: &Dataset, lineup: &[usize; LINEUP_SIZE]) -> Result<Demonstration> {
+/// The demonstration of one line-up: each player a species of one agent, placed at his
+/// true position.
+pub fn lineup_demo(ds: &Dataset, lineup: &[usize; LINEUP_SIZE]) -> Result<Demonstration> {
     let q = DMatrix::from_fn(LINEUP_SIZE, NUM_TRAITS, |i, u| {
         ds.players[lineup[i]].traits[u]
     });
@@ -220,6 +282,8 @@ pub fn run(ds: &Dataset, cfg: &Config, mut progress: impl FnMut(usize, usize)) -
         }
     }
     let mut variant_tally: Vec<Tally> = variants.iter().map(|_| Tally::default()).collect();
+    let mut inverse_tally: Vec<Tally> = INVERSE_VARIANTS.iter().map(|_| Tally::default()).collect();
+    let mut cost: std::collections::BTreeMap<String, Cost> = std::collections::BTreeMap::new();
     let total = cfg.folds * cfg.test_lineups;
     let mut done = 0;
     for (f, test) in folds.iter().enumerate() {
@@ -231,15 +295,23 @@ pub fn run(ds: &Dataset, cfg: &Config, mut progress: impl FnMut(usize, usize)) -
             .collect();
         let train_parts = ds.partition_by_position(&train);
         let test_parts = ds.partition_by_position(test);
-        let mut acc = Accumulator::new();
+        let mut demos = Vec::with_capacity(cfg.train_lineups);
         for _ in 0..cfg.train_lineups {
             let lineup = fifa::sample_lineup_from_partition(&train_parts, &mut rng)
                 .ok_or_else(|| Error::Invalid(format!("fold {f}: too few training players")))?;
-            acc.add(&lineup_demo(ds, &lineup)?)?;
+            demos.push(lineup_demo(ds, &lineup)?);
+        }
+        let t = Instant::now();
+        let mut acc = Accumulator::new();
+        for d in &demos {
+            acc.add(d)?;
         }
         let st = acc
             .statistics()
             .ok_or_else(|| Error::Invalid("no training line-ups".into()))?;
+        let _ = st.weights(Method::Preference, &cfg.params);
+        let c = cost.entry("formulas".into()).or_default();
+        c.seconds += t.elapsed().as_secs_f64();
         let names = Some(vec![
             "goalkeeper".to_string(),
             "defence".into(),
@@ -254,6 +326,10 @@ pub fn run(ds: &Dataset, cfg: &Config, mut progress: impl FnMut(usize, usize)) -
                 weight_sum[m][u] += w / cfg.folds as f64;
             }
         }
+        let inverse_models = match &cfg.inverse {
+            Some(inv) => learn_inverse(&demos, &st, cfg, inv, &mut cost)?,
+            None => Vec::new(),
+        };
         for _ in 0..cfg.test_lineups {
             let lineup = fifa::sample_lineup_from_partition(&test_parts, &mut rng)
                 .ok_or_else(|| Error::Invalid(format!("fold {f}: too few test players")))?;
@@ -268,6 +344,10 @@ pub fn run(ds: &Dataset, cfg: &Config, mut progress: impl FnMut(usize, usize)) -
             for (i, (params, objective, method)) in variants.iter().enumerate() {
                 let r = req(*method, None).params(*params).objective(*objective);
                 evaluate(&model, &lineup, r, ds, &mut variant_tally[i])?;
+            }
+            for (i, m) in inverse_models.iter().enumerate() {
+                let r = req(Method::Preference, None);
+                evaluate(m, &lineup, r, ds, &mut inverse_tally[i])?;
             }
             done += 1;
             progress(done, total);
@@ -302,9 +382,36 @@ pub fn run(ds: &Dataset, cfg: &Config, mut progress: impl FnMut(usize, usize)) -
         .zip(&variant_tally)
         .map(|(n, t)| variant(n, t))
         .collect();
+    let inverse: Vec<Variant> = if cfg.inverse.is_some() {
+        INVERSE_VARIANTS
+            .iter()
+            .zip(&inverse_tally)
+            .map(|(n, t)| variant(n.to_string(), t))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let mut inverse_tests = Vec::new();
+    for v in &inverse {
+        for base in &methods[..2] {
+            let (u, p) = match crate::stats::mann_whitney_u(&base.scores, &v.scores) {
+                Ok(r) => (r.statistic, r.pvalue),
+                Err(_) => (f64::NAN, 1.0),
+            };
+            inverse_tests.push((base.name.clone(), v.name.clone(), u, p));
+        }
+    }
+    for c in cost.values_mut() {
+        c.start_loss /= cfg.folds as f64;
+        c.loss /= cfg.folds as f64;
+        c.loss_bound /= cfg.folds as f64;
+    }
     let names: Vec<&str> = METHODS.iter().map(|&m| method_name(m)).collect();
     let samples: Vec<Vec<f64>> = methods.iter().map(|v| v.scores.clone()).collect();
     Ok(Results {
+        inverse,
+        inverse_tests,
+        cost,
         formulas,
         config: cfg.clone(),
         players: ds.len(),
@@ -313,6 +420,70 @@ pub fn run(ds: &Dataset, cfg: &Config, mut progress: impl FnMut(usize, usize)) -
         top_k,
         mean_weights: weight_sum,
     })
+}
+
+/// The inverse learners compared.
+pub const INVERSE_VARIANTS: [&str; 2] = ["inverse", "inverse_online"];
+
+/// The FIFA oracle's feasible set: every player placed, each position filled to the size
+/// it has in the line-up.
+pub fn lineup_constraints() -> Constraints {
+    Constraints {
+        assign_all: true,
+        task_sizes: TaskSizes::AsDemonstrated,
+    }
+}
+
+/// The batch and online inverse models of one fold (in [`INVERSE_VARIANTS`] order), their
+/// cost added to `cost`.
+fn learn_inverse(
+    demos: &[Demonstration],
+    st: &muster::infer::Statistics,
+    cfg: &Config,
+    inv: &InverseSettings,
+    cost: &mut std::collections::BTreeMap<String, Cost>,
+) -> Result<Vec<Model>> {
+    let batch = BatchConfig {
+        constraints: lineup_constraints(),
+        max_passes: inv.max_passes,
+        batch: inv.batch,
+        oracle_time_limit_ms: cfg.time_limit_ms,
+        ..BatchConfig::default()
+    };
+    let fit = inverse::fit(demos, &batch)?;
+    let c = cost.entry("inverse".into()).or_default();
+    c.seconds += fit.seconds;
+    c.oracle_calls += fit.oracle_calls;
+    c.passes += fit.passes;
+    c.start_loss += fit.history.first().copied().unwrap_or(fit.loss);
+    c.loss += fit.loss;
+    c.loss_bound += fit.loss_bound;
+    let batch_model = fit.model(st, cfg.params, 1);
+    let t = Instant::now();
+    let warm = &demos[..inv.warmup.clamp(1, demos.len())];
+    let mut acc = Accumulator::new();
+    for d in warm {
+        acc.add(d)?;
+    }
+    let scaling = Scaling::from_statistics(&acc.statistics().expect("seen"))?;
+    let (m_n, u_n) = scaling.shape();
+    let online_cfg = OnlineConfig {
+        constraints: lineup_constraints(),
+        oracle_time_limit_ms: cfg.time_limit_ms,
+        ..OnlineConfig::default()
+    };
+    let mut online = Online::new(scaling, Theta::uniform(m_n, u_n), online_cfg)?;
+    for d in demos {
+        online.learn(d)?;
+    }
+    let of = online.fit();
+    let c = cost.entry("inverse_online".into()).or_default();
+    c.seconds += t.elapsed().as_secs_f64();
+    c.oracle_calls += of.oracle_calls;
+    c.passes += 1;
+    c.loss += of.loss;
+    c.loss_bound += of.loss_bound;
+    Ok(vec![batch_model, of.model(st, cfg.params, 1)])
 }
 
 /// One row of a report table: name, correct of 11, score, vs no_preference, solve ms,
@@ -440,6 +611,23 @@ pub fn write(results: &Results, dir: &Path) -> Result<()> {
                 b.mean_solve_ms,
                 b.optimal,
                 b.scores.len()
+            ));
+        }
+    }
+    if !results.inverse.is_empty() {
+        md.push_str("\n## Inverse optimisation\n\n`inverse`: the batch learner per fold on the training line-ups; `inverse_online`: one pass of the online learner. Both allocate with the squared objective.\n\n| variant | correct of 11 | score | vs no_preference | solve ms | proven optimal |\n|---|---|---|---|---|---|\n");
+        for v in &results.inverse {
+            md.push_str(&variant_row(v));
+        }
+        md.push_str("\n| pair | U | p (two-sided) |\n|---|---|---|\n");
+        for (a, b, u, p) in &results.inverse_tests {
+            md.push_str(&format!("| {a} vs {b} | {u:.1} | {} |\n", super::fmt_p(*p)));
+        }
+        md.push_str("\nCost over all folds (the loss is the mean over folds: batch from its start point to the learned point, ≤ its certified bound; online over its last window):\n\n| learner | seconds | oracle calls | passes | loss |\n|---|---|---|---|---|\n");
+        for (name, c) in &results.cost {
+            md.push_str(&format!(
+                "| {name} | {:.3} | {} | {} | {:.3e} → {:.3e} ≤ {:.3e} |\n",
+                c.seconds, c.oracle_calls, c.passes, c.start_loss, c.loss, c.loss_bound
             ));
         }
     }

@@ -1,7 +1,7 @@
 //! The authors' construction of the numerical study ([`AuthorsStudy`]): the pool of teams,
 //! its full-supply target, the demonstration teams nearest it and the test teams.
 
-use super::{Expert, Scenario, Setup};
+use super::{Expert, Noise, Scenario, Setup};
 use muster::allocate::Objective;
 use muster::demo::Demonstration;
 use muster::error::{Error, Result};
@@ -66,6 +66,7 @@ impl AuthorsStudy {
                 weights,
                 setup,
                 objective: Objective::TaskNorms,
+                noise: Noise::None,
             },
             demo_teams: order,
             seed,
@@ -82,13 +83,24 @@ impl AuthorsStudy {
         AuthorsStudy::draw(&self.expert.setup, self.seed, i)
     }
 
-    /// The demonstrations, nearest team first.
+    /// The demonstrations, nearest team first. With a noisy expert
+    /// ([`AuthorsStudy::with_noise`]), the noise of team `i` is drawn from its own `StdRng`,
+    /// so a team's demonstration is the same whatever `n`.
     pub fn demonstrations(&self) -> impl Iterator<Item = Result<Demonstration>> + '_ {
         self.demo_teams.iter().map(move |&i| {
             let q = self.team(i);
-            let x = self.expert.allocate(&q)?;
+            let s = self.seed.wrapping_mul(0x2545_f491_4f6c_dd1d) ^ (i as u64) ^ 0x0a15_e000;
+            let x = self
+                .expert
+                .allocate_noisy(&q, &mut StdRng::seed_from_u64(s))?;
             Demonstration::new(q, x, Some(self.expert.setup.available.clone()))
         })
+    }
+
+    /// The same study with a noisy expert.
+    pub fn with_noise(mut self, noise: Noise) -> AuthorsStudy {
+        self.expert.noise = noise;
+        self
     }
 
     /// The first `k` pool teams, the authors' test teams.

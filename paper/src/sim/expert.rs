@@ -1,7 +1,7 @@
 //! The simulated expert ([`Expert`]): allocates every team exactly for its hidden `Y*` and
 //! `W*`, and records the demonstrations.
 
-use super::{reachable_target, AuthorsStudy, Scenario, Setup, TARGET_SEED};
+use super::{reachable_target, AuthorsStudy, Noise, Scenario, Setup, TARGET_SEED};
 use muster::allocate::{self, Objective, Options, Problem};
 use muster::demo::Demonstration;
 use muster::error::Result;
@@ -20,6 +20,8 @@ pub struct Expert {
     pub setup: Setup,
     /// What the expert minimises (default: the squared weighted mismatch).
     pub objective: Objective,
+    /// How the expert errs (default: never).
+    pub noise: Noise,
 }
 
 impl Expert {
@@ -34,6 +36,7 @@ impl Expert {
             weights,
             setup,
             objective: Objective::Squared,
+            noise: Noise::None,
         })
     }
 
@@ -65,6 +68,25 @@ impl Expert {
 
     /// The expert's allocation of team `q` (exact solve of [`Expert::objective`]).
     pub fn allocate(&self, q: &DMatrix<f64>) -> Result<DMatrix<u32>> {
+        self.allocate_with(q, &self.weights)
+    }
+
+    /// The team the expert records for `q` under its [`Expert::noise`] (drawing from
+    /// `rng` only when there is noise): [`Expert::allocate`] when noiseless.
+    pub fn allocate_noisy<R: Rng + ?Sized>(
+        &self,
+        q: &DMatrix<f64>,
+        rng: &mut R,
+    ) -> Result<DMatrix<u32>> {
+        if self.noise == Noise::None {
+            return self.allocate(q);
+        }
+        let w = self.noise.weights(&self.weights, rng);
+        let x = self.allocate_with(q, &w)?;
+        Ok(self.noise.team(x, rng))
+    }
+
+    fn allocate_with(&self, q: &DMatrix<f64>, weights: &DMatrix<f64>) -> Result<DMatrix<u32>> {
         let sol = allocate::solve_with(
             self.objective,
             q,
@@ -72,7 +94,7 @@ impl Expert {
             false,
             None,
             &self.y_star,
-            &self.weights,
+            weights,
             &Options::default(),
         )?;
         if !sol.optimal {
@@ -85,10 +107,11 @@ impl Expert {
         Ok(sol.x)
     }
 
-    /// One demonstration: draw a team, allocate it, and record it with its availability.
+    /// One demonstration: draw a team, allocate it (with the expert's noise), and record
+    /// it with its availability.
     pub fn demonstrate<R: Rng + ?Sized>(&self, rng: &mut R) -> Result<Demonstration> {
         let q = self.setup.draw_team(rng);
-        let x = self.allocate(&q)?;
+        let x = self.allocate_noisy(&q, rng)?;
         Demonstration::new(q, x, Some(self.setup.available.clone()))
     }
 

@@ -42,12 +42,14 @@
 
 mod authors;
 mod expert;
+mod noise;
 mod order;
 mod scenario;
 mod setup;
 
 pub use authors::AuthorsStudy;
 pub use expert::Expert;
+pub use noise::Noise;
 pub use order::{argsort_agreement, order_recovered, tasks_ordered};
 pub use scenario::Scenario;
 pub use setup::{reachable_target, Setup, TARGET_DRAWS, TARGET_SEED};

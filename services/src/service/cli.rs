@@ -42,6 +42,10 @@ pub struct LearnerArgs {
     /// defaults unless the settings already name it.
     #[arg(long, env = "MUSTER_FORMULA")]
     pub formula: Option<muster::infer::Formula>,
+    /// Which method makes the published models: `cv_formula` (the CV formulas, the
+    /// default) or `inverse` (inverse optimisation, settings in `[inverse]`).
+    #[arg(long = "model-kind", env = "MUSTER_MODEL_KIND")]
+    pub model_kind: Option<muster::model::ModelKind>,
 }
 
 /// Run the allocator service: serves allocation requests with the latest weights.
@@ -108,7 +112,11 @@ impl LearnerArgs {
                 c.params = muster::infer::WeightParams::for_formula(f);
             }
         }
+        if let Some(k) = self.model_kind {
+            c.model = k;
+        }
         c.params.validate()?;
+        c.inverse.validate()?;
         Ok(c)
     }
 }
@@ -210,6 +218,19 @@ mod tests {
             "paper",
         ]);
         assert_eq!(l.a.resolve().unwrap().params, muster::WeightParams::paper());
+        let l = L::parse_from([
+            "x",
+            "--settings",
+            &format!("{dir}/learner.toml"),
+            "--model-kind",
+            "inverse",
+        ]);
+        let c = l.a.resolve().unwrap();
+        assert_eq!(c.model, muster::model::ModelKind::Inverse);
+        assert_eq!(
+            c.inverse,
+            super::super::inverse::InverseLearnerConfig::default()
+        );
         let a = A::parse_from([
             "x",
             "--settings",

@@ -1,10 +1,11 @@
 //! The learner: validates demonstration batches, feeds the streaming accumulator and
 //! produces versioned weight updates.
 
+use super::inverse::{InverseLearner, InverseLearnerConfig};
 use super::LearnerLimits;
 use muster::error::{Error, Result};
 use muster::infer::{Accumulator, WeightParams};
-use muster::model::Model;
+use muster::model::{Model, ModelKind};
 use muster::protocol::{self, DemoAck, Encoding, Kind};
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -34,6 +35,12 @@ pub struct LearnerConfig {
     pub busy_poll: bool,
     /// Input limits.
     pub limits: LearnerLimits,
+    /// Which method makes the published models: `cv_formula` (the paper's CV formulas
+    /// under `params`, the default) or `inverse` (inverse optimisation; during its warm-up
+    /// the CV-formula model is published, and each model says which it is).
+    pub model: ModelKind,
+    /// Settings of the `inverse` model kind.
+    pub inverse: InverseLearnerConfig,
 }
 
 impl Default for LearnerConfig {
@@ -48,6 +55,8 @@ impl Default for LearnerConfig {
             ipc: true,
             busy_poll: false,
             limits: LearnerLimits::default(),
+            model: ModelKind::CvFormula,
+            inverse: InverseLearnerConfig::default(),
         }
     }
 }
@@ -65,6 +74,9 @@ pub struct LearnerCounters {
     pub bad_messages: AtomicU64,
     /// Batches refused because the durable state could not be written (undone).
     pub state_errors: AtomicU64,
+    /// Accepted demonstrations the inverse learner could not learn from (its oracle
+    /// failed); they stay in the statistics.
+    pub inverse_errors: AtomicU64,
 }
 
 /// What a front end (zenoh or iceoryx2) asks of the learner.
@@ -117,6 +129,8 @@ pub struct Learner {
     /// Last sequence number applied per producer (exactly-once submission).
     applied: std::collections::BTreeMap<String, u64>,
     store: Option<super::state::StateStore>,
+    /// The inverse learner (model kind `inverse`).
+    inverse: Option<InverseLearner>,
     /// Counters.
     pub counters: LearnerCounters,
 }
@@ -137,16 +151,20 @@ impl Learner {
             Some(s) => s.load()?,
             None => None,
         };
-        let (acc, version, applied) = match restored {
+        let (acc, version, applied, snapshot) = match restored {
             Some(st) => {
                 tracing::info!(
                     version = st.version,
                     demonstrations = st.acc.demonstrations(),
                     "learner state restored"
                 );
-                (st.acc, st.version, st.applied)
+                (st.acc, st.version, st.applied, st.inverse)
             }
-            None => (acc, 0, Default::default()),
+            None => (acc, 0, Default::default(), None),
+        };
+        let inverse = match cfg.model {
+            ModelKind::Inverse => Some(InverseLearner::new(&cfg.inverse, snapshot)?),
+            ModelKind::CvFormula => None,
         };
         Ok(Learner {
             acc,
@@ -156,6 +174,7 @@ impl Learner {
             version,
             id: super::instance_id("learner", cfg.id.as_deref()),
             limits: cfg.limits.clone(),
+            inverse,
             counters: LearnerCounters::default(),
         })
     }
@@ -245,6 +264,7 @@ impl Learner {
             .shape()
             .or_else(|| batch.demos.first().map(|d| (d.tasks(), d.traits())));
         let mut flat = shape.map(|(m, u)| muster::demo::Batch::new(m, u));
+        let mut learned = Vec::new();
         for (i, d) in batch.demos.iter().enumerate() {
             let r = self
                 .limits
@@ -255,7 +275,12 @@ impl Learner {
                     _ => self.acc.add(d),
                 });
             match r {
-                Ok(()) => accepted += 1,
+                Ok(()) => {
+                    accepted += 1;
+                    if self.inverse.is_some() {
+                        learned.push(i);
+                    }
+                }
                 Err(e) => rejected.push(format!("valid item {i}: {e}")),
             }
         }
@@ -275,6 +300,7 @@ impl Learner {
                 acc: self.acc.clone(),
                 version: self.version,
                 applied: self.applied.clone(),
+                inverse: self.inverse.as_ref().and_then(InverseLearner::snapshot),
             });
             if let Err(e) = saved {
                 if let Some((acc, version, applied)) = before {
@@ -284,6 +310,17 @@ impl Learner {
                 tracing::error!(error = %e, "learner state not saved; batch undone");
                 return Err(e);
             }
+        }
+        // The inverse learner learns once the batch is durable (its point is saved with
+        // the next batch).
+        if let (Some(inv), false) = (self.inverse.as_mut(), learned.is_empty()) {
+            let demos: Vec<_> = learned.iter().map(|&i| batch.demos[i].clone()).collect();
+            let st = self.acc.statistics().expect("demonstrations accepted");
+            let before = inv.oracle_errors;
+            inv.learn(&demos, &st);
+            self.counters
+                .inverse_errors
+                .fetch_add(inv.oracle_errors - before, Ordering::Relaxed);
         }
         self.counters
             .rejected
@@ -303,10 +340,16 @@ impl Learner {
         })
     }
 
-    /// The current model, once a demonstration has been accepted.
+    /// The current model, once a demonstration has been accepted: by inverse
+    /// optimisation once its warm-up is done (model kind `inverse`), else by the CV
+    /// formulas.
     pub fn model(&self) -> Option<Model> {
         let st = self.acc.statistics()?;
-        let mut m = Model::from_statistics(&st, self.params, self.version);
+        let fit = self.inverse.as_ref().and_then(InverseLearner::fit);
+        let mut m = match fit {
+            Some(f) => f.model(&st, self.params, self.version),
+            None => Model::from_statistics(&st, self.params, self.version),
+        };
         m.half_life = self.acc.half_life();
         m.learner = Some(self.id.clone());
         Some(m)

@@ -6,6 +6,7 @@
 
 pub mod allocator;
 pub mod cli;
+pub mod inverse;
 pub mod learner;
 pub mod runtime;
 pub mod state;

@@ -12,7 +12,9 @@ use std::path::{Path, PathBuf};
 
 /// File name of the state inside the state directory.
 pub const STATE_FILE: &str = "learner.state";
-const MAGIC: &[u8; 8] = b"MSTRLRN1";
+const MAGIC: &[u8; 8] = b"MSTRLRN2";
+/// The format before the inverse learner's snapshot, still read.
+const MAGIC_V1: &[u8; 8] = b"MSTRLRN1";
 
 /// Everything a learner needs to resume exactly where it stopped.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -23,6 +25,16 @@ pub struct LearnerState {
     pub version: u64,
     /// Per producer, the last batch sequence number applied.
     pub applied: BTreeMap<String, u64>,
+    /// The inverse learner's scaling and points (model kind `inverse`, once warmed up).
+    pub inverse: Option<super::inverse::InverseSnapshot>,
+}
+
+/// The state as `MSTRLRN1` files hold it.
+#[derive(Deserialize)]
+struct LearnerStateV1 {
+    acc: Accumulator,
+    version: u64,
+    applied: BTreeMap<String, u64>,
 }
 
 /// Where the state lives.
@@ -54,17 +66,29 @@ impl StateStore {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
             Err(e) => return Err(Error::io(format!("reading {}", path.display()), e)),
         };
-        if bytes.len() < MAGIC.len() || &bytes[..MAGIC.len()] != MAGIC {
+        let magic = bytes.get(..MAGIC.len());
+        if magic != Some(MAGIC) && magic != Some(MAGIC_V1) {
             return Err(Error::Invalid(format!(
                 "{} is not a muster learner state file",
                 path.display()
             )));
         }
-        let (state, _): (LearnerState, usize) = bincode::serde::decode_from_slice(
-            &bytes[MAGIC.len()..],
-            bincode::config::standard().with_limit::<{ 1 << 30 }>(),
-        )
-        .map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
+        let config = bincode::config::standard().with_limit::<{ 1 << 30 }>();
+        let bad =
+            |e: bincode::error::DecodeError| Error::Invalid(format!("{}: {e}", path.display()));
+        let body = &bytes[MAGIC.len()..];
+        if magic == Some(MAGIC_V1) {
+            let (v1, _): (LearnerStateV1, usize) =
+                bincode::serde::decode_from_slice(body, config).map_err(bad)?;
+            return Ok(Some(LearnerState {
+                acc: v1.acc,
+                version: v1.version,
+                applied: v1.applied,
+                inverse: None,
+            }));
+        }
+        let (state, _): (LearnerState, usize) =
+            bincode::serde::decode_from_slice(body, config).map_err(bad)?;
         Ok(Some(state))
     }
 

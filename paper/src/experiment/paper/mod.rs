@@ -27,6 +27,16 @@
 //! * **Statistics** per task: Kruskal-Wallis across the methods, and Mann-Whitney U for the
 //!   pairs of the paper's Table I, two-sided and one-sided (alternative: the second method
 //!   of the pair has smaller errors).
+//! * **Inverse optimisation** ([`muster::infer::inverse`]) as a fourth method, `inverse`
+//!   (the batch learner on the demonstrations of repetition 0 at `n_max`), beside
+//!   `inverse_online` (one pass of the online learner over the same stream, its scaling
+//!   fixed after [`InverseSettings::warmup`] demonstrations) and `oracle` (the expert's own
+//!   W*, Y* and objective: the best any learner can do). Both inverse models allocate with
+//!   the squared objective, their model family. Reported besides: the share of the
+//!   no-preference-to-oracle gap each method closes, Mann-Whitney tests pooled over tasks,
+//!   the ordering accuracy of the inverse weights (over [`InverseSettings::repetitions`]
+//!   repetitions, each N its own fit) and the cost of each learner (time, oracle calls).
+//! * **Noise** ([`crate::sim::Noise`]): the expert may err, for every construction.
 //!
 //! The study runner lives in `study`, the report with its tables and plots in `report`.
 //!
@@ -40,6 +50,7 @@ mod study;
 pub use report::write;
 pub use study::{objective_of, run, task_tests, weighted_mismatch, work};
 
+use crate::sim::Noise;
 use muster::allocate::Objective;
 use muster::error::{Error, Result};
 use muster::infer::{Method, WeightParams};
@@ -123,6 +134,88 @@ pub struct Config {
     pub test_teams: usize,
     /// Base seed.
     pub seed: u64,
+    /// The inverse-optimisation method's settings.
+    pub inverse: InverseSettings,
+    /// How the simulated expert errs.
+    pub noise: Noise,
+}
+
+/// Settings of the inverse-optimisation method in the study.
+#[derive(Debug, Clone, Serialize)]
+pub struct InverseSettings {
+    /// Cap on the batch learner's passes (default 150).
+    pub max_passes: usize,
+    /// Demonstrations per step of the batch learner (default 0: one full step per pass).
+    pub batch: usize,
+    /// Repetitions whose ordering accuracy is measured with the inverse weights (each N
+    /// its own batch fit; default 1; 0 skips it).
+    pub repetitions: usize,
+    /// Cap on the passes of those accuracy fits (default 30: the order of the weights
+    /// settles long before the loss does).
+    pub accuracy_passes: usize,
+    /// Demonstrations whose statistics fix the online learner's scaling (default 100).
+    pub warmup: usize,
+}
+
+impl Default for InverseSettings {
+    fn default() -> Self {
+        InverseSettings {
+            max_passes: 150,
+            batch: 0,
+            repetitions: 1,
+            accuracy_passes: 30,
+            warmup: 100,
+        }
+    }
+}
+
+/// The methods of the allocation-quality comparison, in report order: the three of the
+/// paper, the two inverse learners and the oracle.
+pub const ALL_METHODS: [&str; 6] = [
+    "preference",
+    "no_preference",
+    "no_inherent_diversity",
+    "inverse",
+    "inverse_online",
+    "oracle",
+];
+
+/// What a learner cost on the demonstrations of repetition 0 at `n_max`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Cost {
+    /// Wall-clock seconds.
+    pub seconds: f64,
+    /// Allocations asked of the oracle (0 for the CV formulas).
+    pub oracle_calls: u64,
+}
+
+/// The gap between no preference and the oracle, and the share of it each method closes.
+#[derive(Debug, Clone, Serialize)]
+pub struct Gap {
+    /// Mean error (over tasks and test teams) of no_preference.
+    pub no_preference: f64,
+    /// Mean error of the oracle.
+    pub oracle: f64,
+    /// The gap as a share of no_preference's error.
+    pub relative: f64,
+    /// Per method: `(E_no_preference − E_method) / (E_no_preference − E_oracle)`, `None`
+    /// where the gap is zero.
+    pub closed: BTreeMap<String, Option<f64>>,
+}
+
+/// The inverse batch fit of repetition 0 at `n_max`.
+#[derive(Debug, Clone, Serialize)]
+pub struct FitSummary {
+    /// The loss at the start (uniform weights, no shift).
+    pub start_loss: f64,
+    /// The loss of the learned point (≥ 0).
+    pub loss: f64,
+    /// Its certified upper bound.
+    pub loss_bound: f64,
+    /// Passes made.
+    pub passes: usize,
+    /// Share of the last pass's solves proven optimal.
+    pub optimal_share: f64,
 }
 
 impl Default for Config {
@@ -137,6 +230,8 @@ impl Default for Config {
             step: 100,
             test_teams: 100,
             seed: 1,
+            inverse: InverseSettings::default(),
+            noise: Noise::None,
         }
     }
 }
@@ -165,6 +260,8 @@ pub struct TaskTests {
     pub kruskal_p: f64,
     /// The pairs of Table I, in [`PAIRS`] order.
     pub pairs: Vec<PairTest>,
+    /// preference vs inverse (alternative: inverse's errors are smaller).
+    pub inverse: PairTest,
 }
 
 /// Results of one scenario.
@@ -190,6 +287,24 @@ pub struct ScenarioResults {
     pub errors: BTreeMap<String, Vec<Vec<f64>>>,
     /// Per task: the tests as reported.
     pub p_values: Vec<TaskTests>,
+    /// (N, ordering accuracy) of the inverse weights, tie-insensitive rule.
+    pub accuracy_inverse: Vec<(usize, f64)>,
+    /// (N, ordering accuracy) of the inverse weights, argsort rule.
+    pub accuracy_inverse_argsort: Vec<(usize, f64)>,
+    /// The inverse model's weights (rep 0, N = n_max), each row normalised to sum to 1.
+    pub inverse_weights: Vec<Vec<f64>>,
+    /// The inverse model's target.
+    pub inverse_target: Vec<Vec<f64>>,
+    /// The inverse batch fit.
+    pub inverse_fit: FitSummary,
+    /// The no-preference-to-oracle gap and the share each method closes.
+    pub gap: Gap,
+    /// Mann-Whitney tests on the errors pooled over tasks: preference vs inverse and
+    /// no_preference vs inverse (alternative: inverse's errors are smaller).
+    pub pooled: Vec<PairTest>,
+    /// Cost of each learner: `formulas` (the CV statistics and weights), `inverse`,
+    /// `inverse_online`.
+    pub cost: BTreeMap<String, Cost>,
 }
 
 /// All results.

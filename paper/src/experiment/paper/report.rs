@@ -53,6 +53,12 @@ pub fn write(results: &Results, dir: &Path) -> Result<()> {
             format!("{} (argsort)", s.scenario),
             pct(&s.accuracy_argsort),
         ));
+        if !s.accuracy_inverse.is_empty() {
+            series.push((
+                format!("{} (inverse)", s.scenario),
+                pct(&s.accuracy_inverse),
+            ));
+        }
     }
     crate::plot::line_plot(
         &dir.join("accuracy.svg"),
@@ -88,6 +94,17 @@ pub fn write(results: &Results, dir: &Path) -> Result<()> {
             .collect::<Vec<_>>()
             .join(", ")
     ));
+    md.push_str(&format!(
+        "Expert noise: **{}**. Inverse learner: at most {} passes, {} per step; the online learner's scaling from the first {} demonstrations.\n\n",
+        c.noise,
+        c.inverse.max_passes,
+        if c.inverse.batch == 0 {
+            "all demonstrations".to_string()
+        } else {
+            format!("{} demonstrations", c.inverse.batch)
+        },
+        c.inverse.warmup
+    ));
     md.push_str("Tie-insensitive rule (a task counts when every strict order of W* holds) / the authors' elementwise argsort rule (share of positions where the argsorts agree).\n\n| N |");
     for s in &results.scenarios {
         md.push_str(&format!(" {} |", s.scenario));
@@ -111,15 +128,49 @@ pub fn write(results: &Results, dir: &Path) -> Result<()> {
             }
         }
     }
+    if results
+        .scenarios
+        .iter()
+        .any(|s| !s.accuracy_inverse.is_empty())
+    {
+        md.push_str(&format!(
+            "\nThe inverse weights (each N its own batch fit of at most {} passes, {} repetitions), same two rules:\n\n| N |",
+            c.inverse.accuracy_passes.min(c.inverse.max_passes),
+            c.inverse.repetitions.min(c.repetitions)
+        ));
+        for s in &results.scenarios {
+            md.push_str(&format!(" {} |", s.scenario));
+        }
+        md.push_str("\n|---|");
+        md.push_str(&"---|".repeat(results.scenarios.len()));
+        md.push('\n');
+        if let Some(first) = results.scenarios.first() {
+            for (i, &(n, _)) in first.accuracy_inverse.iter().enumerate() {
+                md.push_str(&format!("| {n} |"));
+                for s in &results.scenarios {
+                    md.push_str(&format!(
+                        " {:.1}% / {:.1}% |",
+                        100.0 * s.accuracy_inverse[i].1,
+                        100.0 * s.accuracy_inverse_argsort[i].1
+                    ));
+                }
+                md.push('\n');
+            }
+        }
+    }
+    md.push_str(&gap_section(results));
     md.push_str("\n## Allocation quality\n\nGround-truth-weighted mismatch ‖W*⊙(Y* − XQ)‖₂ / ‖W*⊙Y*‖₂ per task: median (mean) over test teams; Kruskal-Wallis p across methods; Mann-Whitney U p-values for the pairs of the paper's Table I, two-sided / one-sided (alternative: the second method has smaller errors), next to Table I's.\n\n");
     for s in &results.scenarios {
         md.push_str(&format!(
-            "### {}\n\nW* = {}; learned (rep 0, N = {}) = {}; no_inherent_diversity = {}\n\n| task |",
+            "### {}\n\nW* = {}; learned (rep 0, N = {}) = {}; no_inherent_diversity = {}; inverse (rows normalised) = {}, its target {}; Y* = {}\n\n| task |",
             s.scenario,
             fmt_rows(&s.true_weights),
             c.n_max,
             fmt_rows(&s.learned_weights),
             fmt_rows(&s.no_inherent_weights),
+            fmt_rows(&s.inverse_weights),
+            fmt_rows(&s.inverse_target),
+            fmt_rows(&s.true_target),
         ));
         for m in &results.methods {
             md.push_str(&format!(" {m} |"));
@@ -132,8 +183,9 @@ pub fn write(results: &Results, dir: &Path) -> Result<()> {
                 method_name(b)
             ));
         }
+        md.push_str(" preference vs inverse |");
         md.push_str("\n|---|");
-        md.push_str(&"---|".repeat(results.methods.len() + 1 + 2 * PAIRS.len()));
+        md.push_str(&"---|".repeat(results.methods.len() + 2 + 2 * PAIRS.len()));
         md.push('\n');
         for (m, t) in s.p_values.iter().enumerate() {
             md.push_str(&format!("| {m} |"));
@@ -153,6 +205,11 @@ pub fn write(results: &Results, dir: &Path) -> Result<()> {
                     fmt_p(p.one_sided)
                 ));
             }
+            md.push_str(&format!(
+                " {} / {} |",
+                fmt_p(t.inverse.two_sided),
+                fmt_p(t.inverse.one_sided)
+            ));
             md.push('\n');
         }
         let file = format!("errors_{}.svg", sanitize(&s.scenario));
@@ -196,6 +253,55 @@ pub fn write(results: &Results, dir: &Path) -> Result<()> {
     let path = dir.join("report.md");
     std::fs::write(&path, md).map_err(|e| Error::io(format!("writing {}", path.display()), e))?;
     Ok(())
+}
+
+/// The gap each method closes, the pooled tests and the learners' cost, one row per
+/// scenario.
+fn gap_section(results: &Results) -> String {
+    let pct = |v: Option<f64>| v.map_or("–".to_string(), |v| format!("{:.1}%", 100.0 * v));
+    let mut md = String::from(
+        "\n## Gap closed\n\nMean error over tasks and test teams of no_preference and of the oracle (the expert's own W*, Y* and objective); the gap as a share of no_preference's error; the share of the gap each method closes, `(E_no_preference − E_method)/(E_no_preference − E_oracle)`; Mann-Whitney U on the errors pooled over tasks, one-sided (alternative: inverse's errors are smaller).\n\n| scenario | no_preference | oracle | gap | preference | no_inherent_diversity | inverse | inverse_online | preference vs inverse p | no_preference vs inverse p |\n|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for s in &results.scenarios {
+        let g = &s.gap;
+        let closed = |m: &str| pct(g.closed.get(m).copied().flatten());
+        let p = |i: usize| s.pooled.get(i).map_or("–".into(), |t| fmt_p(t.one_sided));
+        md.push_str(&format!(
+            "| {} | {:.4} | {:.4} | {:.1}% | {} | {} | {} | {} | {} | {} |\n",
+            s.scenario,
+            g.no_preference,
+            g.oracle,
+            100.0 * g.relative,
+            closed("preference"),
+            closed("no_inherent_diversity"),
+            closed("inverse"),
+            closed("inverse_online"),
+            p(0),
+            p(1),
+        ));
+    }
+    md.push_str("\n### Cost of the learners\n\nOn the demonstrations of repetition 0 at the largest N: the CV formulas (statistics and weights), the batch inverse learner (its loss from the start point to the learned one, with the certified upper bound) and one online pass.\n\n| scenario | formulas | inverse | inverse oracle calls | inverse passes | inverse loss (start → learned ≤ bound) | proven optimal | online | online oracle calls |\n|---|---|---|---|---|---|---|---|---|\n");
+    for s in &results.scenarios {
+        let cost = |m: &str| s.cost.get(m);
+        let secs = |m: &str| cost(m).map_or("–".into(), |c| format!("{:.3} s", c.seconds));
+        let calls = |m: &str| cost(m).map_or("–".into(), |c| c.oracle_calls.to_string());
+        let f = &s.inverse_fit;
+        md.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {:.3e} → {:.3e} ≤ {:.3e} | {:.1}% | {} | {} |\n",
+            s.scenario,
+            secs("formulas"),
+            secs("inverse"),
+            calls("inverse"),
+            f.passes,
+            f.start_loss,
+            f.loss,
+            f.loss_bound,
+            100.0 * f.optimal_share,
+            secs("inverse_online"),
+            calls("inverse_online"),
+        ));
+    }
+    md
 }
 
 fn sanitize(s: &str) -> String {

@@ -1,13 +1,17 @@
 //! The study runner: per scenario, learn from the expert's demonstrations, measure the
 //! ordering accuracy, allocate the test teams with each method and test the errors.
 
-use super::{Config, Construction, PairTest, Results, ScenarioResults, TaskTests, PAIRS};
+use super::{
+    Config, Construction, Cost, FitSummary, Gap, PairTest, Results, ScenarioResults, TaskTests,
+    ALL_METHODS, PAIRS,
+};
 use crate::experiment::{method_name, METHODS};
 use crate::sim::{self, AuthorsStudy, Expert, Scenario};
 use crate::stats::{self, Alternative};
 use muster::allocate::{AllocationOptions, Objective, Team};
 use muster::demo::Demonstration;
 use muster::error::{Error, Result};
+use muster::infer::inverse::{self, BatchConfig, Online, OnlineConfig, Scaling, Theta};
 use muster::infer::{Accumulator, Method};
 use muster::matrix;
 use muster::model::Model;
@@ -15,6 +19,7 @@ use nalgebra::DMatrix;
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use std::collections::BTreeMap;
+use std::time::Instant;
 
 /// `‖W*⊙(Y* − XQ)‖₂ / ‖W*⊙Y*‖₂` for one task.
 pub fn weighted_mismatch(w: &[f64], y_star: &[f64], y: &[f64]) -> f64 {
@@ -45,6 +50,20 @@ pub fn objective_of(cfg: &Config, method: Method) -> Objective {
 
 /// The tests of one task from the per-method errors (in [`METHODS`] order). Where a test
 /// is undefined (every value identical) its p-value is reported as 1.
+/// Mann-Whitney U of `x` (method `a`) against `y` (method `b`), two-sided and one-sided
+/// (alternative: `b`'s errors are smaller); an undefined test reports p = 1.
+pub fn pair_test(a: &str, b: &str, x: &[f64], y: &[f64]) -> PairTest {
+    let two = stats::mann_whitney_u_alt(x, y, Alternative::TwoSided);
+    let one = stats::mann_whitney_u_alt(x, y, Alternative::Greater);
+    PairTest {
+        a: a.into(),
+        b: b.into(),
+        u: two.as_ref().map(|r| r.statistic).unwrap_or(f64::NAN),
+        two_sided: two.map(|r| r.pvalue).unwrap_or(1.0),
+        one_sided: one.map(|r| r.pvalue).unwrap_or(1.0),
+    }
+}
+
 pub fn task_tests(errors: &BTreeMap<String, Vec<Vec<f64>>>, task: usize) -> TaskTests {
     let sample = |m: Method| errors[method_name(m)][task].as_slice();
     let groups: Vec<&[f64]> = METHODS.iter().map(|&m| sample(m)).collect();
@@ -54,23 +73,22 @@ pub fn task_tests(errors: &BTreeMap<String, Vec<Vec<f64>>>, task: usize) -> Task
     };
     let pairs = PAIRS
         .iter()
-        .map(|&(a, b)| {
-            let (x, y) = (sample(a), sample(b));
-            let two = stats::mann_whitney_u_alt(x, y, Alternative::TwoSided);
-            let one = stats::mann_whitney_u_alt(x, y, Alternative::Greater);
-            PairTest {
-                a: method_name(a).into(),
-                b: method_name(b).into(),
-                u: two.as_ref().map(|r| r.statistic).unwrap_or(f64::NAN),
-                two_sided: two.map(|r| r.pvalue).unwrap_or(1.0),
-                one_sided: one.map(|r| r.pvalue).unwrap_or(1.0),
-            }
-        })
+        .map(|&(a, b)| pair_test(method_name(a), method_name(b), sample(a), sample(b)))
         .collect();
+    let inverse = match errors.get("inverse") {
+        Some(e) => pair_test(
+            "preference",
+            "inverse",
+            sample(Method::Preference),
+            &e[task],
+        ),
+        None => pair_test("preference", "inverse", &[], &[]),
+    };
     TaskTests {
         kruskal_h,
         kruskal_p,
         pairs,
+        inverse,
     }
 }
 
@@ -92,12 +110,90 @@ fn ordering(w: &[Vec<f64>], truth: &DMatrix<f64>) -> (usize, f64) {
     (ordered, agree)
 }
 
-fn learn(demos: impl Iterator<Item = Result<Demonstration>>) -> Result<Accumulator> {
+fn learn(demos: &[Demonstration]) -> Result<Accumulator> {
     let mut acc = Accumulator::new();
     for d in demos {
-        acc.add(&d?)?;
+        acc.add(d)?;
     }
     Ok(acc)
+}
+
+/// The batch learner's settings in the study.
+fn batch_config(cfg: &Config) -> BatchConfig {
+    BatchConfig {
+        max_passes: cfg.inverse.max_passes,
+        batch: cfg.inverse.batch,
+        ..BatchConfig::default()
+    }
+}
+
+/// Rows normalised to sum to 1 (for display and ordering).
+fn normalized(rows: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    rows.iter()
+        .map(|r| {
+            let s: f64 = r.iter().sum();
+            r.iter().map(|v| if s > 0.0 { v / s } else { *v }).collect()
+        })
+        .collect()
+}
+
+/// Ordering counts of the inverse weights learned from `demos`.
+fn inverse_ordering(
+    cfg: &Config,
+    demos: &[Demonstration],
+    truth: &DMatrix<f64>,
+) -> Result<(usize, f64)> {
+    let bc = BatchConfig {
+        max_passes: cfg.inverse.accuracy_passes.min(cfg.inverse.max_passes),
+        ..batch_config(cfg)
+    };
+    let fit = inverse::fit(demos, &bc)?;
+    let st = learn(demos)?.statistics().expect("demonstrations seen");
+    let model = fit.model(&st, cfg.params, 1);
+    Ok(ordering(&model.weights, truth))
+}
+
+/// (N, accuracy) points.
+type Curve = Vec<(usize, f64)>;
+
+/// Tallies of ordering accuracy at each N.
+struct Orderings {
+    ordered: Vec<usize>,
+    agree: Vec<f64>,
+}
+
+impl Orderings {
+    fn new(steps: usize) -> Orderings {
+        Orderings {
+            ordered: vec![0; steps],
+            agree: vec![0.0; steps],
+        }
+    }
+    fn add(&mut self, k: usize, (o, a): (usize, f64)) {
+        self.ordered[k] += o;
+        self.agree[k] += a;
+    }
+    fn rates(&self, steps: &[usize], per_n: f64) -> (Curve, Curve) {
+        (
+            steps
+                .iter()
+                .zip(&self.ordered)
+                .map(|(&n, &c)| (n, c as f64 / per_n))
+                .collect(),
+            steps
+                .iter()
+                .zip(&self.agree)
+                .map(|(&n, &a)| (n, a / per_n))
+                .collect(),
+        )
+    }
+}
+
+/// What repetition 0 at `n_max` leaves for the allocation comparison.
+struct Learned {
+    expert: Expert,
+    demos: Vec<Demonstration>,
+    teams: Vec<DMatrix<f64>>,
 }
 
 fn run_scenario(
@@ -108,99 +204,163 @@ fn run_scenario(
 ) -> Result<ScenarioResults> {
     let scenario: Scenario = name.parse()?;
     let steps: Vec<usize> = (1..=cfg.n_max / cfg.step).map(|k| k * cfg.step).collect();
-    let mut ordered = vec![0usize; steps.len()];
-    let mut agree = vec![0.0f64; steps.len()];
+    let mut cv = Orderings::new(steps.len());
+    let mut inv = Orderings::new(steps.len());
     let params = cfg.params;
-    // The expert and test teams of repetition 0 at n_max, and its model.
-    let (expert, model, test_teams): (Expert, Model, Vec<DMatrix<f64>>) = match cfg.construction {
+    let inverse_reps = cfg.inverse.repetitions.min(cfg.repetitions);
+    let learned: Learned = match cfg.construction {
         Construction::Paper => {
-            let expert = Expert::paper(&scenario)?;
-            let mut model0 = None;
+            let mut expert = Expert::paper(&scenario)?;
+            expert.noise = cfg.noise;
+            let mut demos0 = None;
             for rep in 0..cfg.repetitions {
                 let mut acc = Accumulator::new();
+                let mut kept = Vec::new();
                 let mut next = 0;
                 for (i, d) in expert
                     .demonstrations(cfg.n_max, rep_seed(cfg, index, rep))
                     .enumerate()
                 {
-                    acc.add(&d?)?;
+                    let d = d?;
+                    acc.add(&d)?;
+                    if rep == 0 || rep < inverse_reps {
+                        kept.push(d);
+                    }
                     if next < steps.len() && i + 1 == steps[next] {
                         let st = acc.statistics().expect("demonstrations seen");
-                        let (o, a) =
-                            ordering(&st.weights(Method::Preference, &params), &expert.weights);
-                        ordered[next] += o;
-                        agree[next] += a;
+                        cv.add(
+                            next,
+                            ordering(&st.weights(Method::Preference, &params), &expert.weights),
+                        );
+                        if rep < inverse_reps {
+                            inv.add(next, inverse_ordering(cfg, &kept, &expert.weights)?);
+                        }
                         next += 1;
                     }
                     tick();
                 }
                 if rep == 0 {
-                    let st = acc.statistics().expect("demonstrations seen");
-                    model0 = Some(Model::from_statistics(&st, params, 1));
+                    demos0 = Some(kept);
                 }
             }
-            let model = model0.ok_or_else(|| Error::Invalid("no repetitions".into()))?;
+            let demos = demos0.ok_or_else(|| Error::Invalid("no repetitions".into()))?;
             let mut rng = StdRng::seed_from_u64(cfg.seed ^ 0x7e57_0000 ^ index as u64);
             let teams = (0..cfg.test_teams)
                 .map(|_| expert.setup.draw_team(&mut rng))
                 .collect();
-            (expert, model, teams)
+            Learned {
+                expert,
+                demos,
+                teams,
+            }
         }
         Construction::Authors => {
             let mut last = None;
             for rep in 0..cfg.repetitions {
                 for (k, &n) in steps.iter().enumerate() {
-                    let study = AuthorsStudy::new(&scenario, n, rep_seed(cfg, index, rep))?;
-                    let acc = learn(study.demonstrations().inspect(|_| tick()))?;
-                    let st = acc.statistics().expect("demonstrations seen");
-                    let (o, a) = ordering(
-                        &st.weights(Method::Preference, &params),
-                        &study.expert.weights,
-                    );
-                    ordered[k] += o;
-                    agree[k] += a;
+                    let study = AuthorsStudy::new(&scenario, n, rep_seed(cfg, index, rep))?
+                        .with_noise(cfg.noise);
+                    let demos = study
+                        .demonstrations()
+                        .inspect(|_| tick())
+                        .collect::<Result<Vec<_>>>()?;
+                    let st = learn(&demos)?.statistics().expect("demonstrations seen");
+                    let truth = &study.expert.weights;
+                    cv.add(k, ordering(&st.weights(Method::Preference, &params), truth));
+                    if rep < inverse_reps {
+                        inv.add(k, inverse_ordering(cfg, &demos, truth)?);
+                    }
                     if rep == 0 && n == *steps.last().expect("steps") {
-                        last = Some((study, Model::from_statistics(&st, params, 1)));
+                        last = Some((study, demos));
                     }
                 }
             }
-            let (study, model) = last.ok_or_else(|| Error::Invalid("no repetitions".into()))?;
+            let (study, demos) = last.ok_or_else(|| Error::Invalid("no repetitions".into()))?;
             let teams = study.test_teams(cfg.test_teams);
-            (study.expert, model, teams)
+            Learned {
+                expert: study.expert,
+                demos,
+                teams,
+            }
         }
     };
+    let Learned {
+        expert,
+        demos,
+        teams: test_teams,
+    } = learned;
     let (m_n, u_n) = (expert.setup.tasks, expert.setup.traits());
     let per_n = (m_n * cfg.repetitions) as f64;
-    let accuracy = steps
-        .iter()
-        .zip(&ordered)
-        .map(|(&n, &c)| (n, c as f64 / per_n))
-        .collect();
-    let accuracy_argsort = steps
-        .iter()
-        .zip(&agree)
-        .map(|(&n, &a)| (n, a / per_n))
-        .collect();
+    let (accuracy, accuracy_argsort) = cv.rates(&steps, per_n);
+    let (accuracy_inverse, accuracy_inverse_argsort) = if inverse_reps > 0 {
+        inv.rates(&steps, (m_n * inverse_reps) as f64)
+    } else {
+        (Vec::new(), Vec::new())
+    };
+
+    // The learners on the demonstrations of repetition 0 at n_max, and what they cost.
+    let t = Instant::now();
+    let st = learn(&demos)?.statistics().expect("demonstrations seen");
+    let model = Model::from_statistics(&st, params, 1);
+    let formulas = Cost {
+        seconds: t.elapsed().as_secs_f64(),
+        oracle_calls: 0,
+    };
+    let fit = inverse::fit(&demos, &batch_config(cfg))?;
+    let inverse_model = fit.model(&st, params, 1);
+    let t = Instant::now();
+    let warm = &demos[..cfg.inverse.warmup.clamp(1, demos.len())];
+    let scaling = Scaling::from_statistics(&learn(warm)?.statistics().expect("seen"))?;
+    let mut online = Online::new(scaling, Theta::uniform(m_n, u_n), OnlineConfig::default())?;
+    for d in &demos {
+        online.learn(d)?;
+    }
+    let online_fit = online.fit();
+    let online_model = online_fit.model(&st, params, 1);
+    let mut cost = BTreeMap::new();
+    cost.insert("formulas".to_string(), formulas);
+    cost.insert(
+        "inverse".to_string(),
+        Cost {
+            seconds: fit.seconds,
+            oracle_calls: fit.oracle_calls,
+        },
+    );
+    cost.insert(
+        "inverse_online".to_string(),
+        Cost {
+            seconds: t.elapsed().as_secs_f64(),
+            oracle_calls: online_fit.oracle_calls,
+        },
+    );
 
     // Allocation quality on the test teams.
     let w_true = matrix::to_rows(&expert.weights);
     let y_true = matrix::to_rows(&expert.y_star);
-    let mut errors: BTreeMap<String, Vec<Vec<f64>>> = METHODS
+    let mut errors: BTreeMap<String, Vec<Vec<f64>>> = ALL_METHODS
         .iter()
-        .map(|&m| (method_name(m).to_string(), vec![Vec::new(); m_n]))
+        .map(|&m| (m.to_string(), vec![Vec::new(); m_n]))
         .collect();
+    let limit = std::time::Duration::from_secs(5);
     for q in &test_teams {
+        let team = Team::new(q.clone(), expert.setup.available.clone())?;
+        let mut teams: Vec<(&str, DMatrix<u32>)> = Vec::new();
         for &method in &METHODS {
             let opts = AllocationOptions::new()
                 .method(method)
                 .objective(objective_of(cfg, method))
-                .time_limit(std::time::Duration::from_secs(5));
-            let a = model.allocate(
-                &Team::new(q.clone(), expert.setup.available.clone())?,
-                &opts,
-            )?;
-            let y = a.x.map(|v| v as f64) * q;
-            let e = errors.get_mut(method_name(method)).expect("method");
+                .time_limit(limit);
+            teams.push((method_name(method), model.allocate(&team, &opts)?.x));
+        }
+        let squared = AllocationOptions::new()
+            .objective(Objective::Squared)
+            .time_limit(limit);
+        teams.push(("inverse", inverse_model.allocate(&team, &squared)?.x));
+        teams.push(("inverse_online", online_model.allocate(&team, &squared)?.x));
+        teams.push(("oracle", expert.allocate(q)?));
+        for (name, x) in teams {
+            let y = x.map(|v| v as f64) * q;
+            let e = errors.get_mut(name).expect("method");
             for m in 0..m_n {
                 let yrow: Vec<f64> = (0..u_n).map(|u| y[(m, u)]).collect();
                 e[m].push(weighted_mismatch(&w_true[m], &y_true[m], &yrow));
@@ -209,6 +369,28 @@ fn run_scenario(
         tick();
     }
     let p_values = (0..m_n).map(|m| task_tests(&errors, m)).collect();
+    let pooled_of = |name: &str| -> Vec<f64> { errors[name].iter().flatten().copied().collect() };
+    let gap = {
+        let mean_of = |name: &str| crate::experiment::mean(&pooled_of(name));
+        let (np, or) = (mean_of("no_preference"), mean_of("oracle"));
+        let closed = ALL_METHODS
+            .iter()
+            .map(|&m| {
+                let share = (np - or > 0.0).then(|| (np - mean_of(m)) / (np - or));
+                (m.to_string(), share)
+            })
+            .collect();
+        Gap {
+            no_preference: np,
+            oracle: or,
+            relative: if np > 0.0 { (np - or) / np } else { 0.0 },
+            closed,
+        }
+    };
+    let pooled = ["preference", "no_preference"]
+        .iter()
+        .map(|&a| pair_test(a, "inverse", &pooled_of(a), &pooled_of("inverse")))
+        .collect();
     Ok(ScenarioResults {
         scenario: name.to_string(),
         true_weights: w_true,
@@ -220,9 +402,29 @@ fn run_scenario(
         objectives: METHODS
             .iter()
             .map(|&m| (method_name(m).to_string(), objective_of(cfg, m)))
+            .chain(
+                ["inverse", "inverse_online"]
+                    .iter()
+                    .map(|&m| (m.to_string(), Objective::Squared)),
+            )
+            .chain(std::iter::once(("oracle".to_string(), expert.objective)))
             .collect(),
         errors,
         p_values,
+        accuracy_inverse,
+        accuracy_inverse_argsort,
+        inverse_weights: normalized(&inverse_model.weights),
+        inverse_target: inverse_model.y_star.clone(),
+        inverse_fit: FitSummary {
+            start_loss: fit.history.first().copied().unwrap_or(fit.loss),
+            loss: fit.loss,
+            loss_bound: fit.loss_bound,
+            passes: fit.passes,
+            optimal_share: fit.optimal_share,
+        },
+        gap,
+        pooled,
+        cost,
     })
 }
 
@@ -270,10 +472,7 @@ pub fn run(cfg: &Config, tick: &(dyn Fn() + Sync)) -> Result<Results> {
     });
     Ok(Results {
         config: cfg.clone(),
-        methods: METHODS
-            .iter()
-            .map(|&m| method_name(m).to_string())
-            .collect(),
+        methods: ALL_METHODS.iter().map(|m| m.to_string()).collect(),
         scenarios: results.into_iter().collect::<Result<_>>()?,
     })
 }

@@ -1,0 +1,325 @@
+//! The batch learner: projected subgradient passes over stored demonstrations.
+
+use super::oracle::{Answer, Constraints, OracleOptions, Prepared};
+use super::theta::{Scaling, Theta};
+use super::{Fit, Mode};
+use crate::demo::Demonstration;
+use crate::error::{Error, Result};
+use crate::infer::Accumulator;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// Settings of [`fit`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BatchConfig {
+    /// The feasible set the expert chose from.
+    pub constraints: Constraints,
+    /// Cap on full passes (default 150).
+    pub max_passes: usize,
+    /// Demonstrations per step (default 0: all of them, one step per pass, the
+    /// deterministic full subgradient). With `b > 0` each pass takes `⌈N/b⌉` steps on
+    /// consecutive blocks of `b` demonstrations.
+    pub batch: usize,
+    /// Stop once the loss is at most this (default 1e-9).
+    pub tolerance: f64,
+    /// Stop when the best loss has not fallen by a relative 1 % over this many passes
+    /// (default 25).
+    pub patience: usize,
+    /// Largest step length at pass 0; at step t it is `step_cap / sqrt(1 + t/20)`
+    /// (default 0.3).
+    pub step_cap: f64,
+    /// Use the fast mode of the allocator as the oracle (default false: exact).
+    pub fast: bool,
+    /// Time limit of one oracle solve, ms (default 1000).
+    pub oracle_time_limit_ms: u64,
+    /// Threads asking the oracle in parallel (default 0: the machine's parallelism).
+    pub threads: usize,
+}
+
+impl Default for BatchConfig {
+    fn default() -> Self {
+        BatchConfig {
+            constraints: Constraints::default(),
+            max_passes: 150,
+            batch: 0,
+            tolerance: 1e-9,
+            patience: 25,
+            step_cap: 0.3,
+            fast: false,
+            oracle_time_limit_ms: 1000,
+            threads: 0,
+        }
+    }
+}
+
+impl BatchConfig {
+    pub(crate) fn oracle(&self) -> OracleOptions {
+        OracleOptions {
+            exact: !self.fast,
+            time_limit: std::time::Duration::from_millis(self.oracle_time_limit_ms),
+        }
+    }
+
+    fn threads(&self) -> usize {
+        if self.threads > 0 {
+            self.threads
+        } else {
+            std::thread::available_parallelism().map_or(1, |n| n.get())
+        }
+    }
+}
+
+/// Sums over a set of oracle answers.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Sums {
+    pub loss: f64,
+    pub bound: f64,
+    pub grad_w: Vec<f64>,
+    pub grad_s: Vec<f64>,
+    pub optimal: u64,
+    pub calls: u64,
+}
+
+impl Sums {
+    fn new(cells: usize) -> Sums {
+        Sums {
+            grad_w: vec![0.0; cells],
+            grad_s: vec![0.0; cells],
+            ..Sums::default()
+        }
+    }
+
+    /// Add one answer: the loss term `f(X_i) − f(X̂_i)` and its subgradient
+    /// `φ(X_i) − φ(X̂_i)` with `φ = (z², 2z)`.
+    pub(crate) fn add(&mut self, z: &[f64], a: &Answer) {
+        self.loss += a.demo - a.best;
+        self.bound += a.demo - a.lower;
+        for (k, (zi, zb)) in z.iter().zip(&a.z_best).enumerate() {
+            self.grad_w[k] += zi * zi - zb * zb;
+            self.grad_s[k] += 2.0 * (zi - zb);
+        }
+        self.optimal += a.optimal as u64;
+        self.calls += 1;
+    }
+
+    fn merge(&mut self, o: Sums) {
+        self.loss += o.loss;
+        self.bound += o.bound;
+        for (a, b) in self.grad_w.iter_mut().zip(o.grad_w) {
+            *a += b;
+        }
+        for (a, b) in self.grad_s.iter_mut().zip(o.grad_s) {
+            *a += b;
+        }
+        self.optimal += o.optimal;
+        self.calls += o.calls;
+    }
+}
+
+/// Ask the oracle for every prepared demonstration at θ, on `threads` threads.
+pub(crate) fn evaluate(
+    demos: &mut [Prepared],
+    theta: &Theta,
+    scaling: &Scaling,
+    opts: &OracleOptions,
+    threads: usize,
+) -> Result<Sums> {
+    let cells = theta.weights.len() * theta.weights.first().map_or(0, Vec::len);
+    let terms = theta.allocation(scaling);
+    let chunk = demos.len().div_ceil(threads.max(1)).max(1);
+    let parts: Vec<Result<Sums>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = demos
+            .chunks_mut(chunk)
+            .map(|part| {
+                let terms = &terms;
+                scope.spawn(move || {
+                    let mut s = Sums::new(cells);
+                    for p in part.iter_mut() {
+                        let a = p.ask(theta, terms, scaling, opts)?;
+                        s.add(&p.z, &a);
+                    }
+                    Ok(s)
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("oracle thread panicked"))
+            .collect()
+    });
+    let mut total = Sums::new(cells);
+    for p in parts {
+        total.merge(p?);
+    }
+    Ok(total)
+}
+
+/// One projected subgradient step from θ with the mean loss `loss` and mean subgradient
+/// `(gw, gs)`: the Polyak step `η = loss/‖g‖²` (its target, the optimal loss, is 0),
+/// its length capped at `cap`; then the projection onto the feasible set.
+pub(crate) fn step(
+    theta: &mut Theta,
+    scaling: &Scaling,
+    loss: f64,
+    gw: &[f64],
+    gs: &[f64],
+    cap: f64,
+) {
+    let norm2: f64 = gw.iter().chain(gs).map(|g| g * g).sum();
+    if norm2 <= 0.0 || loss <= 0.0 {
+        return;
+    }
+    let mut eta = loss / norm2;
+    let length = eta * norm2.sqrt();
+    if length > cap {
+        eta *= cap / length;
+    }
+    let (mut w, mut s) = theta.flat();
+    for (x, g) in w.iter_mut().zip(gw) {
+        *x -= eta * g;
+    }
+    for (x, g) in s.iter_mut().zip(gs) {
+        *x -= eta * g;
+    }
+    let u_n = scaling.shape().1;
+    *theta = Theta::from_flat(&w, &s, u_n);
+    theta.project(scaling);
+}
+
+/// Learn θ from stored demonstrations by projected subgradient descent on the mean
+/// suboptimality loss `L(θ) = (1/N) Σ_i [f_θ(X_i) − min_X f_θ(X; Q_i)]`.
+///
+/// * Start: uniform weights, no shift ([`Theta::uniform`]); the scaling from the
+///   demonstrations' statistics ([`Scaling::from_statistics`]).
+/// * Each pass asks the oracle once per demonstration (warm-started: the demonstration
+///   itself and its previous minimiser are candidates besides the allocator's team), then
+///   steps ([`BatchConfig::batch`] sets how many steps a pass takes).
+/// * The best iterate (lowest full loss) is kept; the fit stops at the tolerance, on
+///   stalling ([`BatchConfig::patience`]) or at the pass cap.
+/// * The reported loss is that of the returned θ, measured by a full pass, with its
+///   certificate `loss_bound ≥ true loss ≥ loss ≥ 0` from the solvers' lower bounds.
+pub fn fit(demos: &[Demonstration], cfg: &BatchConfig) -> Result<Fit> {
+    let start = Instant::now();
+    let first = demos
+        .first()
+        .ok_or_else(|| Error::Invalid("the inverse learner needs demonstrations".into()))?;
+    let mut acc = Accumulator::new();
+    for (i, d) in demos.iter().enumerate() {
+        acc.add(d)
+            .map_err(|e| e.at(crate::error::Location::Index(i)))?;
+    }
+    let st = acc.statistics().expect("demonstrations seen");
+    let scaling = Scaling::from_statistics(&st)?;
+    let theta = Theta::uniform(first.tasks(), first.traits());
+    fit_from(demos, scaling, theta, cfg, start)
+}
+
+/// [`fit`] from a given scaling and starting point (the live learner refits this way,
+/// keeping the scaling its published models use).
+pub fn fit_from(
+    demos: &[Demonstration],
+    scaling: Scaling,
+    mut theta: Theta,
+    cfg: &BatchConfig,
+    start: Instant,
+) -> Result<Fit> {
+    if demos.is_empty() {
+        return Err(Error::Invalid(
+            "the inverse learner needs demonstrations".into(),
+        ));
+    }
+    let positive = |v: f64| v.is_finite() && v > 0.0;
+    if cfg.max_passes == 0
+        || !positive(cfg.step_cap)
+        || !(cfg.tolerance.is_finite() && cfg.tolerance >= 0.0)
+    {
+        return Err(Error::Invalid(
+            "inverse learner: need max_passes ≥ 1, step_cap > 0 and tolerance ≥ 0".into(),
+        ));
+    }
+    let (m_n, u_n) = scaling.shape();
+    for (i, d) in demos.iter().enumerate() {
+        if d.tasks() != m_n || d.traits() != u_n {
+            return Err(Error::Dimension(format!(
+                "demonstration {i} has {} tasks and {} traits, expected {m_n} and {u_n}",
+                d.tasks(),
+                d.traits()
+            )));
+        }
+    }
+    theta.validate(&scaling)?;
+    let mut prepared: Vec<Prepared> = demos
+        .iter()
+        .map(|d| Prepared::new(d, &scaling, &cfg.constraints))
+        .collect();
+    let oracle = cfg.oracle();
+    let threads = cfg.threads();
+    let n = prepared.len() as f64;
+    let block = if cfg.batch == 0 {
+        prepared.len()
+    } else {
+        cfg.batch
+    };
+    let mut best: Option<(f64, f64, Theta)> = None;
+    let mut history = Vec::new();
+    let mut calls = 0u64;
+    let mut steps = 0usize;
+    let mut since_gain = 0usize;
+    let mut passes = 0usize;
+    for pass in 0..cfg.max_passes {
+        passes = pass + 1;
+        // The loss of the pass: the full loss at θ when one step per pass, else the mean
+        // of the blocks' losses at the iterates they were taken at.
+        let mut pass_loss = 0.0;
+        let mut pass_bound = 0.0;
+        let at_start = theta.clone();
+        for part in prepared.chunks_mut(block) {
+            let sums = evaluate(part, &theta, &scaling, &oracle, threads)?;
+            calls += sums.calls;
+            pass_loss += sums.loss;
+            pass_bound += sums.bound;
+            let b = part.len() as f64;
+            let gw: Vec<f64> = sums.grad_w.iter().map(|g| g / b).collect();
+            let gs: Vec<f64> = sums.grad_s.iter().map(|g| g / b).collect();
+            let cap = cfg.step_cap / (1.0 + steps as f64 / 20.0).sqrt();
+            step(&mut theta, &scaling, sums.loss / b, &gw, &gs, cap);
+            steps += 1;
+        }
+        let (loss, bound) = (pass_loss / n, pass_bound / n);
+        history.push(loss);
+        let improved = match &best {
+            None => true,
+            Some((b, _, _)) => loss < *b * 0.99,
+        };
+        if best.as_ref().is_none_or(|(b, _, _)| loss < *b) {
+            let kept = if block == prepared.len() {
+                at_start
+            } else {
+                theta.clone()
+            };
+            best = Some((loss, bound, kept));
+        }
+        since_gain = if improved { 0 } else { since_gain + 1 };
+        if loss <= cfg.tolerance || since_gain >= cfg.patience {
+            break;
+        }
+    }
+    let (_, _, theta) = best.expect("at least one pass");
+    // The certified loss of the returned point: one full pass at it.
+    let sums = evaluate(&mut prepared, &theta, &scaling, &oracle, threads)?;
+    calls += sums.calls;
+    Ok(Fit {
+        mode: Mode::Batch,
+        theta,
+        scaling,
+        loss: sums.loss / n,
+        loss_bound: sums.bound / n,
+        optimal_share: sums.optimal as f64 / n,
+        demonstrations: demos.len() as u64,
+        passes,
+        oracle_calls: calls,
+        seconds: start.elapsed().as_secs_f64(),
+        history,
+    })
+}

@@ -1,0 +1,251 @@
+use super::*;
+use crate::allocate::{self, Options, Problem};
+use crate::demo::Demonstration;
+use crate::infer::Accumulator;
+use crate::model::ModelKind;
+use nalgebra::DMatrix;
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
+/// A small expert of the learner's own family: 2 tasks, 3 species (6 agents each),
+/// 3 traits, the squared objective with hidden W* and Y*.
+struct Expert {
+    w: DMatrix<f64>,
+    y: DMatrix<f64>,
+}
+
+const MU: [f64; 9] = [10.0, 5.0, 20.0, 5.0, 20.0, 10.0, 20.0, 10.0, 5.0];
+
+impl Expert {
+    fn new() -> Expert {
+        Expert {
+            w: DMatrix::from_row_slice(2, 3, &[0.1, 0.8, 0.1, 0.6, 0.3, 0.1]),
+            y: DMatrix::from_row_slice(2, 3, &[60.0, 80.0, 70.0, 80.0, 55.0, 65.0]),
+        }
+    }
+
+    fn team(rng: &mut StdRng) -> DMatrix<f64> {
+        DMatrix::from_fn(3, 3, |s, u| {
+            MU[s * 3 + u] * (1.0 + 0.3 * (2.0 * rng.random::<f64>() - 1.0))
+        })
+    }
+
+    fn solve(&self, q: &DMatrix<f64>, w: &DMatrix<f64>, y: &DMatrix<f64>) -> DMatrix<u32> {
+        let p = Problem::new(q, vec![6; 3], false, None, y, w).unwrap();
+        let s = allocate::solve(&p, &Options::default()).unwrap();
+        assert!(s.optimal);
+        s.x
+    }
+
+    /// f* of an allocation (the expert's own objective).
+    fn cost(&self, q: &DMatrix<f64>, x: &DMatrix<u32>) -> f64 {
+        let y = x.map(|v| v as f64) * q;
+        self.w.zip_map(&(&self.y - y), |w, d| w * d * d).sum()
+    }
+
+    fn demos(&self, n: usize, seed: u64) -> Vec<Demonstration> {
+        let mut rng = StdRng::seed_from_u64(seed);
+        (0..n)
+            .map(|_| {
+                let q = Expert::team(&mut rng);
+                let x = self.solve(&q, &self.w, &self.y);
+                Demonstration::new(q, x, Some(vec![6; 3])).unwrap()
+            })
+            .collect()
+    }
+}
+
+fn statistics(demos: &[Demonstration]) -> crate::infer::Statistics {
+    let mut acc = Accumulator::new();
+    acc.add_batch(demos).unwrap();
+    acc.statistics().unwrap()
+}
+
+/// Mean regret `f*(X) − f*(X_expert)` on fresh teams of allocations made with `w`, `y`.
+fn regret(e: &Expert, w: &DMatrix<f64>, y: &DMatrix<f64>, teams: usize) -> (f64, usize) {
+    let mut rng = StdRng::seed_from_u64(99);
+    let mut total = 0.0;
+    let mut same = 0;
+    for _ in 0..teams {
+        let q = Expert::team(&mut rng);
+        let best = e.cost(&q, &e.solve(&q, &e.w, &e.y));
+        let got = e.cost(&q, &e.solve(&q, w, y));
+        assert!(got >= best - 1e-9 * best.max(1.0));
+        total += got - best;
+        same += (got <= best + 1e-9 * best.max(1.0)) as usize;
+    }
+    (total / teams as f64, same)
+}
+
+#[test]
+fn two_demonstrations_loss_by_hand() {
+    // One task, one species, one trait, 5 agents. Demonstrations: Q = 2, X = 3 (Y = 6) and
+    // Q = 1, X = 2 (Y = 2). ŝ = 4, CV = 2/4 → c = 0.5; z₁ = (6/4 − 1)/0.5 = 1,
+    // z₂ = (2/4 − 1)/0.5 = −1. With one trait W = 1, so f = z² + 2Uz. At U = 0 the best
+    // teams reach z = 0 for both (X = 2 and X = 4): L = (1 + 1)/2 = 1, and the subgradient
+    // in U is (2·1 + 2·(−1))/2 = 0, so U = 0 is optimal and L = 1 is the minimum (no
+    // U makes both demonstrations optimal: demonstration 2 cannot reach z = −U = 1's
+    // mirror).
+    let d1 = Demonstration::new(
+        DMatrix::from_element(1, 1, 2.0),
+        DMatrix::from_element(1, 1, 3),
+        Some(vec![5]),
+    )
+    .unwrap();
+    let d2 = Demonstration::new(
+        DMatrix::from_element(1, 1, 1.0),
+        DMatrix::from_element(1, 1, 2),
+        Some(vec![5]),
+    )
+    .unwrap();
+    let demos = [d1, d2];
+    let sc = Scaling::from_statistics(&statistics(&demos)).unwrap();
+    assert!((sc.mean[0][0] - 4.0).abs() < 1e-12 && (sc.spread - 0.5).abs() < 1e-12);
+    let fit = fit(&demos, &BatchConfig::default()).unwrap();
+    assert!((fit.loss - 1.0).abs() < 1e-9, "loss {}", fit.loss);
+    assert!(
+        (fit.loss_bound - fit.loss).abs() < 1e-6,
+        "exact solves certify it"
+    );
+    assert!(fit.theta.shift[0][0].abs() < 1e-9);
+    assert_eq!(fit.theta.weights[0][0], 1.0);
+    assert_eq!(fit.history[0], 1.0);
+}
+
+#[test]
+fn batch_fit_learns_an_expert_of_its_family() {
+    let e = Expert::new();
+    let demos = e.demos(60, 1);
+    let cfg = BatchConfig {
+        max_passes: 80,
+        ..BatchConfig::default()
+    };
+    let fit = fit(&demos, &cfg).unwrap();
+    let start = fit.history[0];
+    assert!(start > 0.0);
+    // Certificate: 0 ≤ loss ≤ loss_bound, and the loss fell by at least 95 %.
+    assert!(fit.loss >= 0.0 && fit.loss <= fit.loss_bound + 1e-12);
+    assert!(
+        fit.loss_bound < 0.05 * start,
+        "loss {} (bound {}) from {start}",
+        fit.loss,
+        fit.loss_bound
+    );
+    assert!(fit.oracle_calls >= 60 * fit.passes as u64);
+    // The learned model allocates fresh teams nearly as the expert does, and better than
+    // uniform weights on the mean demonstrated aggregation (no preference).
+    let st = statistics(&demos);
+    let model = fit.model(&st, crate::infer::WeightParams::default(), 1);
+    model.validate().unwrap();
+    assert_eq!(model.kind(), ModelKind::Inverse);
+    let w = crate::matrix::from_rows("w", &model.weights).unwrap();
+    assert!((w.sum() - 2.0).abs() < 1e-9, "weights sum to M");
+    let y = crate::matrix::from_rows("y", &model.y_star).unwrap();
+    let (learned, same) = regret(&e, &w, &y, 40);
+    let (uniform, _) = regret(
+        &e,
+        &DMatrix::from_element(2, 3, 1.0),
+        &st.y_star_matrix(),
+        40,
+    );
+    assert!(
+        learned < 0.25 * uniform,
+        "regret {learned} vs {uniform} without preferences"
+    );
+    assert!(same >= 24, "the expert's own team on {same} of 40");
+    // The learned weights order the traits as W* does (task 0: trait 1 first; task 1:
+    // trait 0 first) once the scale of each trait is taken out.
+    assert!(w[(0, 1)] > w[(0, 0)] && w[(0, 1)] > w[(0, 2)], "{w}");
+    assert!(w[(1, 0)] > w[(1, 2)], "{w}");
+}
+
+#[test]
+fn online_learner_improves_on_its_start() {
+    let e = Expert::new();
+    let demos = e.demos(150, 2);
+    let sc = Scaling::from_statistics(&statistics(&demos[..30])).unwrap();
+    let mut online = Online::new(sc, Theta::uniform(2, 3), OnlineConfig::default()).unwrap();
+    let mut losses = Vec::new();
+    for d in &demos {
+        let s = online.learn(d).unwrap();
+        assert!(s.loss >= 0.0 && s.loss <= s.loss_bound + 1e-12);
+        losses.push(s.loss);
+    }
+    let early: f64 = losses[..30].iter().sum::<f64>() / 30.0;
+    let late: f64 = losses[120..].iter().sum::<f64>() / 30.0;
+    assert!(late < 0.5 * early, "late {late} vs early {early}");
+    let f = online.fit();
+    assert_eq!(f.mode, Mode::Online);
+    assert_eq!((f.demonstrations, f.oracle_calls), (150, 150));
+    let st = statistics(&demos);
+    let model = f.model(&st, crate::infer::WeightParams::default(), 1);
+    let w = crate::matrix::from_rows("w", &model.weights).unwrap();
+    let y = crate::matrix::from_rows("y", &model.y_star).unwrap();
+    let (learned, _) = regret(&e, &w, &y, 30);
+    let (uniform, _) = regret(
+        &e,
+        &DMatrix::from_element(2, 3, 1.0),
+        &st.y_star_matrix(),
+        30,
+    );
+    assert!(learned < uniform, "regret {learned} vs {uniform}");
+}
+
+#[test]
+fn bad_input_is_refused_with_clear_errors() {
+    assert!(matches!(
+        fit(&[], &BatchConfig::default()),
+        Err(crate::error::Error::Invalid(_))
+    ));
+    let e = Expert::new();
+    let mut demos = e.demos(3, 3);
+    demos.push(
+        Demonstration::new(
+            DMatrix::from_element(1, 2, 1.0),
+            DMatrix::from_element(2, 1, 1),
+            None,
+        )
+        .unwrap(),
+    );
+    let err = fit(&demos, &BatchConfig::default()).unwrap_err();
+    assert!(err.to_string().contains("3"), "{err}");
+    let bad = BatchConfig {
+        max_passes: 0,
+        ..BatchConfig::default()
+    };
+    assert!(fit(&demos[..3], &bad).is_err());
+    let sc = Scaling::from_statistics(&statistics(&demos[..3])).unwrap();
+    let mut online =
+        Online::new(sc.clone(), Theta::uniform(2, 3), OnlineConfig::default()).unwrap();
+    assert!(online.learn(&demos[3]).is_err());
+    assert_eq!(online.steps(), 0, "a refused demonstration changes nothing");
+    assert!(Online::new(sc, Theta::uniform(3, 3), OnlineConfig::default()).is_err());
+}
+
+#[test]
+fn model_document_round_trips_and_is_checked() {
+    let e = Expert::new();
+    let demos = e.demos(20, 4);
+    let cfg = BatchConfig {
+        max_passes: 5,
+        ..BatchConfig::default()
+    };
+    let fit = fit(&demos, &cfg).unwrap();
+    let model = fit.model(
+        &statistics(&demos),
+        crate::infer::WeightParams::default(),
+        3,
+    );
+    let text = model.to_json_pretty();
+    let back = crate::model::Model::from_json(&text).unwrap();
+    assert_eq!(back, model);
+    assert!(back.inverse.as_ref().unwrap().history.is_empty());
+    // A fit whose weights leave the simplex is refused.
+    let mut broken = model.clone();
+    broken.inverse.as_mut().unwrap().theta.weights[0][0] += 0.5;
+    assert!(broken.validate().is_err());
+    // A model/2 document cannot carry a fit.
+    let mut v2 = model;
+    v2.format = crate::model::MODEL_FORMAT_V2.into();
+    assert!(v2.validate().is_err());
+}
