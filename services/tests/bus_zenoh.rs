@@ -23,10 +23,17 @@ struct Fleet {
 }
 
 fn fleet(name: &str) -> Fleet {
+    fleet_with(name, &[])
+}
+
+/// A fleet whose learner gets `learner_args` besides its endpoint.
+fn fleet_with(name: &str, learner_args: &[&str]) -> Fleet {
     let learner_at = common::endpoint();
     let allocator_at = common::endpoint();
     let fleet = format!("{name}-{}", std::process::id());
-    let learner = Service::start("learner", &fleet, &["-l", &learner_at]);
+    let mut args = vec!["-l", learner_at.as_str()];
+    args.extend_from_slice(learner_args);
+    let learner = Service::start("learner", &fleet, &args);
     let allocator = Service::start(
         "allocator",
         &fleet,
@@ -128,6 +135,51 @@ fn demos_in_weights_out_allocations_versioned_and_live_retraining() {
         "versions not increasing: {seen:?}"
     );
     assert_eq!(*seen.last().unwrap(), m2.version);
+}
+
+/// The learner's inverse model kind across processes: the CV-formula model during the
+/// warm-up, then inverse models that say so, which the allocator serves like any other
+/// (its reply is the exact optimum under the published weights and target).
+#[test]
+fn inverse_models_over_the_bus() {
+    let f = fleet_with("inverse", &["--model-kind", "inverse"]);
+    let c = client(&f);
+    let expert = Expert::paper(&Scenario::Unique).unwrap();
+    let demos: Vec<_> = expert
+        .demonstrations(150, 4)
+        .collect::<Result<_, _>>()
+        .unwrap();
+    c.submit_demos(&demos[..50], Some("t"), Some(1), Duration::from_secs(10))
+        .unwrap();
+    let m = c.model(Duration::from_secs(5)).unwrap();
+    assert_eq!(m.kind(), muster::model::ModelKind::CvFormula, "warming up");
+    let ack = c
+        .submit_demos(&demos[50..], Some("t"), Some(2), Duration::from_secs(60))
+        .unwrap();
+    assert_eq!(ack.accepted, 100);
+    let m = c.model(Duration::from_secs(5)).unwrap();
+    assert_eq!(m.kind(), muster::model::ModelKind::Inverse);
+    m.validate().unwrap();
+    let fit = m.inverse.as_ref().unwrap();
+    assert!(
+        fit.loss >= 0.0 && fit.loss <= fit.loss_bound + 1e-12,
+        "{fit:?}"
+    );
+    let req = team_request(&expert, 5);
+    let r = allocate_at(&c, &req, m.version);
+    let q = muster::matrix::from_rows("q", &req.q).unwrap();
+    let team = muster::allocate::Team::new(q, req.available.clone()).unwrap();
+    let local = m
+        .allocate(&team, &muster::allocate::AllocationOptions::new())
+        .unwrap();
+    assert!(r.optimal && local.optimal);
+    let scale = local.objective.abs().max(1.0);
+    assert!(
+        (r.objective - local.objective).abs() <= 1e-9 * scale,
+        "served {} vs local {}",
+        r.objective,
+        local.objective
+    );
 }
 
 #[test]
