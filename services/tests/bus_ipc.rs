@@ -83,7 +83,7 @@ fn learner_and_allocator_over_shared_memory() {
     assert!(m.version >= 1);
     // Garbage frames are dropped; the learner keeps its state.
     c.publish_frame(b"garbage").unwrap();
-    c.publish_frame(b"MSTR\x02\x00\x01\xff").unwrap();
+    c.publish_frame(b"MSTR\x03\x00\x01\xff").unwrap();
     let req = request(&expert);
     let t0 = Instant::now();
     let reply = loop {

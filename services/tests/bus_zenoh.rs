@@ -198,7 +198,7 @@ fn malformed_payloads_get_errors_and_change_nothing() {
     let keys = c.keys().clone();
     let garbage: Vec<Vec<u8>> = vec![
         b"\x00\x01garbage".to_vec(),
-        b"MSTR\x02\x00\x01\xff\xff".to_vec(), // truncated bincode
+        b"MSTR\x03\x00\x01\xff\xff".to_vec(), // truncated bincode
         b"MSTR\x09\x00\x01".to_vec(),         // other protocol version
         br#"{"demos": "no"}"#.to_vec(),       // wrong type
         br#"{"demos": [{"q": [[NaN]], "x": [[1]]}]}"#.to_vec(),
@@ -244,9 +244,9 @@ fn malformed_payloads_get_errors_and_change_nothing() {
             muster::protocol::decode(muster::protocol::Kind::Error, &bytes, enc, 1 << 20).unwrap();
         assert!(!e.error.kind.is_empty());
     }
-    // A JSON request of a future protocol (3) is refused clearly.
+    // A JSON request of a future protocol is refused clearly.
     let mut req = team_request(&expert, 1);
-    req.protocol = Some(3);
+    req.protocol = Some(muster::protocol::PROTOCOL_VERSION + 1);
     let e = c.allocate(&req, Duration::from_secs(5)).unwrap_err();
     assert_eq!(e.kind(), "protocol_mismatch", "{e}");
     // Huge dimensions are refused by the limits.

@@ -106,7 +106,7 @@ proptest! {
         decode_all(&bytes);
         // Also behind a valid header of every kind.
         for k in 1u8..=6 {
-            let mut framed = b"MSTR\x02\x00".to_vec();
+            let mut framed = b"MSTR\x03\x00".to_vec();
             framed.push(k);
             framed.extend_from_slice(&bytes);
             decode_all(&framed);
@@ -164,11 +164,13 @@ fn valid_frames_round_trip() {
     }
 }
 
+/// (The frames below carry protocol 3 in their header: bytes `03 00`.)
+///
 /// Regression: a demonstration batch frame whose producer string claims an absurd length
 /// used to abort the process in the allocator (bincode allocated before reading).
 #[test]
 fn forged_lengths_are_errors_not_aborts() {
-    let mut frame = b"MSTR\x02\x00\x01".to_vec();
+    let mut frame = b"MSTR\x03\x00\x01".to_vec();
     frame.push(0); // protocol: None
     frame.push(1); // producer: Some(..)
     frame.push(253); // varint marker: u64 follows
@@ -177,7 +179,7 @@ fn forged_lengths_are_errors_not_aborts() {
     let e = decode_batch(&frame, Encoding::Bincode, 1 << 20, 10).unwrap_err();
     assert_eq!(e.kind(), "parse_error", "{e}");
     // The same with a forged count of demonstrations.
-    let mut frame = b"MSTR\x02\x00\x01".to_vec();
+    let mut frame = b"MSTR\x03\x00\x01".to_vec();
     frame.extend_from_slice(&[0, 0, 0, 253]);
     frame.extend_from_slice(&u64::MAX.to_le_bytes());
     assert!(decode_batch(&frame, Encoding::Bincode, 1 << 20, 10).is_err());
@@ -192,7 +194,7 @@ fn overflowing_aggregation_is_rejected() {
     // protocol None, producer None, seq None, 1 demo: q = [[f64 0x7fe0000004000401]],
     // x = [[4]], available None.
     let frame: &[u8] =
-        b"MSTR\x02\x00\x01\x00\x00\x00\x01\x01\x01\x01\x04\x00\x04\x00\x00\xe0\x7f\x01\x01\x04\x00";
+        b"MSTR\x03\x00\x01\x00\x00\x00\x01\x01\x01\x01\x04\x00\x04\x00\x00\xe0\x7f\x01\x01\x04\x00";
     let b = decode_batch(frame, Encoding::Bincode, 1 << 20, 10).unwrap();
     assert_eq!((b.demos.len(), b.rejected.len()), (0, 1));
     assert_eq!(b.rejected[0].1.kind(), "invalid_input");
