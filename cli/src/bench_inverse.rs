@@ -3,9 +3,7 @@
 //! online learner's sustained rate on the bus.
 
 use anyhow::{Context, Result};
-use muster::infer::inverse::{
-    self, BatchConfig, Constraints, Online, OnlineConfig, Scaling, Theta,
-};
+use muster::infer::inverse::{self, BatchConfig, Constraints, Online, OnlineConfig};
 use muster::infer::{Accumulator, Method, WeightParams};
 use muster::Demonstration;
 use muster_paper::sim::{Expert, Scenario};
@@ -44,20 +42,12 @@ fn report(
         ..BatchConfig::default()
     };
     let fit = inverse::fit(demos, &cfg)?;
-    let warm = &demos[..100.min(n)];
-    let mut acc = Accumulator::new();
-    acc.add_batch(warm)?;
-    let scaling = Scaling::from_statistics(&acc.statistics().context("no demonstrations")?)?;
-    let (m, u) = scaling.shape();
     let online_cfg = OnlineConfig {
         constraints: c.clone(),
         ..OnlineConfig::default()
     };
-    let mut online = Online::new(scaling, Theta::uniform(m, u), online_cfg)?;
     let t = Instant::now();
-    for d in demos {
-        online.learn(d)?;
-    }
+    Online::one_pass(demos, 100, online_cfg)?;
     let online_s = t.elapsed().as_secs_f64();
     println!(
         "{name:<28} N={n:<6} formulas {:>9.3} ms | batch {:>8.2} s, {:>8} oracle calls ({:.1} µs each), {:>3} passes, loss {:.2e} -> {:.2e} (bound {:.2e}) | online {:>7.3} s, {n} calls, {:>8.0} demos/s",

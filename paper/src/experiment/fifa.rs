@@ -32,9 +32,7 @@ use crate::fifa::{self, Dataset, LINEUP, LINEUP_SIZE, NUM_POSITIONS, NUM_TRAITS}
 use muster::allocate::{AllocationOptions, Objective, Team};
 use muster::demo::Demonstration;
 use muster::error::{Error, Result};
-use muster::infer::inverse::{
-    self, BatchConfig, Constraints, Online, OnlineConfig, Scaling, TaskSizes, Theta,
-};
+use muster::infer::inverse::{self, BatchConfig, Constraints, Online, OnlineConfig, TaskSizes};
 use muster::infer::{Accumulator, Method, WeightParams};
 use muster::model::Model;
 use nalgebra::DMatrix;
@@ -460,22 +458,12 @@ fn learn_inverse(
     c.loss_bound += fit.loss_bound;
     let batch_model = fit.model(st, cfg.params, 1);
     let t = Instant::now();
-    let warm = &demos[..inv.warmup.clamp(1, demos.len())];
-    let mut acc = Accumulator::new();
-    for d in warm {
-        acc.add(d)?;
-    }
-    let scaling = Scaling::from_statistics(&acc.statistics().expect("seen"))?;
-    let (m_n, u_n) = scaling.shape();
     let online_cfg = OnlineConfig {
         constraints: lineup_constraints(),
         oracle_time_limit_ms: cfg.time_limit_ms,
         ..OnlineConfig::default()
     };
-    let mut online = Online::new(scaling, Theta::uniform(m_n, u_n), online_cfg)?;
-    for d in demos {
-        online.learn(d)?;
-    }
+    let online = Online::one_pass(demos, inv.warmup, online_cfg)?;
     let of = online.fit();
     let c = cost.entry("inverse_online".into()).or_default();
     c.seconds += t.elapsed().as_secs_f64();

@@ -161,7 +161,7 @@ impl InverseLearner {
     fn warm_up(&mut self, stats: &Statistics) -> Result<()> {
         let scaling = Scaling::from_statistics(stats)?;
         let (m, u) = scaling.shape();
-        let demos: Vec<Demonstration> = self.buffer.iter().cloned().collect();
+        let demos = self.buffer.make_contiguous();
         let cfg = BatchConfig {
             constraints: self.cfg.constraints.clone(),
             max_passes: self.cfg.warmup_passes,
@@ -171,7 +171,7 @@ impl InverseLearner {
             ..BatchConfig::default()
         };
         let fit = fit_from(
-            &demos,
+            demos,
             scaling.clone(),
             Theta::uniform(m, u),
             &cfg,

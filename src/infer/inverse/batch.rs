@@ -54,11 +54,8 @@ impl Default for BatchConfig {
 }
 
 impl BatchConfig {
-    pub(crate) fn oracle(&self) -> OracleOptions {
-        OracleOptions {
-            exact: !self.fast,
-            time_limit: std::time::Duration::from_millis(self.oracle_time_limit_ms),
-        }
+    fn oracle(&self) -> OracleOptions {
+        OracleOptions::new(self.fast, self.oracle_time_limit_ms)
     }
 
     fn threads(&self) -> usize {
@@ -82,7 +79,7 @@ pub(crate) struct Sums {
 }
 
 impl Sums {
-    fn new(cells: usize) -> Sums {
+    pub(crate) fn new(cells: usize) -> Sums {
         Sums {
             grad_w: vec![0.0; cells],
             grad_s: vec![0.0; cells],
@@ -205,10 +202,7 @@ pub fn fit(demos: &[Demonstration], cfg: &BatchConfig) -> Result<Fit> {
         .first()
         .ok_or_else(|| Error::Invalid("the inverse learner needs demonstrations".into()))?;
     let mut acc = Accumulator::new();
-    for (i, d) in demos.iter().enumerate() {
-        acc.add(d)
-            .map_err(|e| e.at(crate::error::Location::Index(i)))?;
-    }
+    acc.add_batch(demos)?;
     let st = acc.statistics().expect("demonstrations seen");
     let scaling = Scaling::from_statistics(&st)?;
     let theta = Theta::uniform(first.tasks(), first.traits());

@@ -111,6 +111,25 @@ impl Online {
         Ok(o)
     }
 
+    /// One pass of a new learner over `demos`: its scaling from the statistics of the
+    /// first `warmup` of them (at least one), a start at [`Theta::uniform`], then one step
+    /// per demonstration, in order.
+    pub fn one_pass(demos: &[Demonstration], warmup: usize, cfg: OnlineConfig) -> Result<Online> {
+        let warm = &demos[..warmup.clamp(1, demos.len().max(1))];
+        let mut acc = crate::infer::Accumulator::new();
+        acc.add_batch(warm)?;
+        let st = acc.statistics().ok_or_else(|| {
+            Error::Invalid("the online inverse learner needs demonstrations".into())
+        })?;
+        let scaling = Scaling::from_statistics(&st)?;
+        let (m_n, u_n) = scaling.shape();
+        let mut online = Online::new(scaling, Theta::uniform(m_n, u_n), cfg)?;
+        for d in demos {
+            online.learn(d)?;
+        }
+        Ok(online)
+    }
+
     /// The scaling.
     pub fn scaling(&self) -> &Scaling {
         &self.scaling
@@ -143,18 +162,11 @@ impl Online {
             )));
         }
         let mut p = Prepared::new(d, &self.scaling, &self.cfg.constraints);
-        let opts = OracleOptions {
-            exact: !self.cfg.fast,
-            time_limit: std::time::Duration::from_millis(self.cfg.oracle_time_limit_ms),
-        };
+        let opts = OracleOptions::new(self.cfg.fast, self.cfg.oracle_time_limit_ms);
         let terms = self.theta.allocation(&self.scaling);
         let a = p.ask(&self.theta, &terms, &self.scaling, &opts)?;
         self.calls += 1;
-        let mut sums = Sums {
-            grad_w: vec![0.0; m_n * u_n],
-            grad_s: vec![0.0; m_n * u_n],
-            ..Sums::default()
-        };
+        let mut sums = Sums::new(m_n * u_n);
         sums.add(&p.z, &a);
         let before = self.theta.clone();
         // Passive-aggressive: the Polyak step on this one term, capped at C.

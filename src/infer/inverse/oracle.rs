@@ -46,6 +46,17 @@ pub struct OracleOptions {
     pub time_limit: Duration,
 }
 
+impl OracleOptions {
+    /// The exact oracle, or the fast mode when `fast`, with a time limit of `time_limit_ms`
+    /// per solve (how the learners' settings name it).
+    pub fn new(fast: bool, time_limit_ms: u64) -> OracleOptions {
+        OracleOptions {
+            exact: !fast,
+            time_limit: Duration::from_millis(time_limit_ms),
+        }
+    }
+}
+
 impl Default for OracleOptions {
     fn default() -> Self {
         OracleOptions {

@@ -11,7 +11,7 @@ use crate::stats::{self, Alternative};
 use muster::allocate::{AllocationOptions, Objective, Team};
 use muster::demo::Demonstration;
 use muster::error::{Error, Result};
-use muster::infer::inverse::{self, BatchConfig, Online, OnlineConfig, Scaling, Theta};
+use muster::infer::inverse::{self, BatchConfig, Online, OnlineConfig};
 use muster::infer::{Accumulator, Method};
 use muster::matrix;
 use muster::model::Model;
@@ -309,12 +309,7 @@ fn run_scenario(
     let fit = inverse::fit(&demos, &batch_config(cfg))?;
     let inverse_model = fit.model(&st, params, 1);
     let t = Instant::now();
-    let warm = &demos[..cfg.inverse.warmup.clamp(1, demos.len())];
-    let scaling = Scaling::from_statistics(&learn(warm)?.statistics().expect("seen"))?;
-    let mut online = Online::new(scaling, Theta::uniform(m_n, u_n), OnlineConfig::default())?;
-    for d in &demos {
-        online.learn(d)?;
-    }
+    let online = Online::one_pass(&demos, cfg.inverse.warmup, OnlineConfig::default())?;
     let online_fit = online.fit();
     let online_model = online_fit.model(&st, params, 1);
     let mut cost = BTreeMap::new();
