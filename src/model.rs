@@ -127,6 +127,15 @@ impl Model {
         }
     }
 
+    /// The objective this model's weights and target are for: the task-norm objective for
+    /// an inverse fit refined in that family ([`infer::inverse::Mode::TaskNorms`]), else
+    /// the squared objective (the CV formulas' weights serve both, as in the paper).
+    pub fn objective(&self) -> crate::allocate::Objective {
+        self.inverse
+            .as_ref()
+            .map_or(crate::allocate::Objective::Squared, |f| f.objective())
+    }
+
     /// Which method made the weights and target.
     pub fn kind(&self) -> ModelKind {
         if self.inverse.is_some() {

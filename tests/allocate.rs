@@ -49,16 +49,32 @@ proptest! {
                 prop_assert!(p.is_feasible(&sol.x));
                 prop_assert!(sol.optimal);
                 let tol = 1e-7 * (1.0 + f.abs());
-                prop_assert!((sol.objective - f).abs() <= tol, "bnb {} vs enumeration {}", sol.objective, f);
+                prop_assert!((sol.objective - f).abs() <= tol, "exact {} vs enumeration {}", sol.objective, f);
                 prop_assert!(sol.lower_bound <= f + tol);
                 let fast = solve(&p, &Options { exact: false, ..opts.clone() }).unwrap();
                 prop_assert!(p.is_feasible(&fast.x));
                 prop_assert!(fast.objective >= f - tol);
                 prop_assert!(fast.lower_bound <= f + tol, "fast lb {} above optimum {}", fast.lower_bound, f);
+                // A known team as the incumbent: the exact solve still proves the optimum,
+                // the fast mode started from the optimum keeps it, and a team of the wrong
+                // shape is ignored.
+                // The branch and bound, which small problems skip (tabulated costs).
+                let bnb_opts = Options { tabulate: false, ..opts.clone() };
+                let bnb = solve(&p, &bnb_opts).unwrap();
+                prop_assert!(bnb.optimal && p.is_feasible(&bnb.x));
+                prop_assert!((bnb.objective - f).abs() <= tol, "bnb {} vs {}", bnb.objective, f);
+                let warm = solve(&p, &Options { incumbent: Some(fast.x.clone()), ..bnb_opts.clone() }).unwrap();
+                prop_assert!(warm.optimal);
+                prop_assert!((warm.objective - f).abs() <= tol, "warm {} vs {}", warm.objective, f);
+                let kept = solve(&p, &Options { exact: false, incumbent: Some(sol.x.clone()), ..opts.clone() }).unwrap();
+                prop_assert!((kept.objective - f).abs() <= tol, "fast from the optimum {} vs {}", kept.objective, f);
+                let wrong = DMatrix::<u32>::zeros(p.tasks() + 1, p.species());
+                let ignored = solve(&p, &Options { incumbent: Some(wrong), ..bnb_opts.clone() }).unwrap();
+                prop_assert!(ignored.optimal && (ignored.objective - f).abs() <= tol);
                 // The other form of the Hessians (dense or low rank; the fast mode then
                 // also goes through the other relaxation, direct or lifted) agrees.
                 let other = p.clone().with_dense_hessians(!p.hessian(0).is_dense());
-                let sol2 = solve(&other, &opts).unwrap();
+                let sol2 = solve(&other, &bnb_opts).unwrap();
                 prop_assert!(sol2.optimal);
                 prop_assert!((sol2.objective - f).abs() <= tol, "other form {} vs {}", sol2.objective, f);
                 let fast2 = solve(&other, &Options { exact: false, ..opts.clone() }).unwrap();

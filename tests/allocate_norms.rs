@@ -88,6 +88,10 @@ proptest! {
                 check_against_truth(&p, &sol, f, true);
                 let fast = norms::solve(&p, &Options { exact: false, ..opts.clone() }).unwrap();
                 check_against_truth(&p, &fast, f, false);
+                // Started from a known team (the fast answer), the exact search still
+                // proves the optimum.
+                let warm = norms::solve(&p, &Options { incumbent: Some(fast.x.clone()), ..opts.clone() }).unwrap();
+                check_against_truth(&p, &warm, f, true);
             }
         }
     }

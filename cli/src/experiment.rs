@@ -75,6 +75,21 @@ pub enum Experiment {
         /// Demonstrations that fix the online inverse learner's scaling.
         #[arg(long, default_value_t = 100)]
         inverse_warmup: usize,
+        /// Steps of the inverse batch learner on its pools' model of the loss (no solve)
+        /// after each oracle step.
+        #[arg(long, default_value_t = 0)]
+        inverse_pool_steps: usize,
+        /// Absolute optimality tolerance of the inverse learners' oracle solves, in the
+        /// units of their objective (0: the allocator's own relative gap of 1e-9).
+        #[arg(long, default_value_t = 0.0)]
+        inverse_oracle_tolerance: f64,
+        /// Keep the inverse learner's squared surrogate where the expert minimises task
+        /// norms (the authors' construction) instead of refining it in the task-norm family.
+        #[arg(long)]
+        inverse_squared_only: bool,
+        /// Cap on the passes of the task-norm refinement.
+        #[arg(long, default_value_t = 60)]
+        inverse_norm_passes: usize,
     },
     /// The FIFA 20 study: learn from line-ups, place held-out players (report, results, plots).
     Fifa {
@@ -114,6 +129,14 @@ pub enum Experiment {
         /// Line-ups per step of the inverse batch learner (0: one full step per pass).
         #[arg(long, default_value_t = 100)]
         inverse_batch: usize,
+        /// Steps of the inverse batch learner on its pools' model of the loss (no solve)
+        /// after each oracle step.
+        #[arg(long, default_value_t = 0)]
+        inverse_pool_steps: usize,
+        /// Absolute optimality tolerance of the inverse learners' oracle solves, in the
+        /// units of their objective (0: the allocator's own relative gap of 1e-9).
+        #[arg(long, default_value_t = 0.0)]
+        inverse_oracle_tolerance: f64,
     },
 }
 
@@ -171,6 +194,10 @@ pub fn run(e: Experiment) -> Result<()> {
             inverse_repetitions,
             inverse_accuracy_passes,
             inverse_warmup,
+            inverse_pool_steps,
+            inverse_oracle_tolerance,
+            inverse_squared_only,
+            inverse_norm_passes,
         } => {
             use muster_paper::experiment::paper;
             let scenarios = scenarios
@@ -201,6 +228,10 @@ pub fn run(e: Experiment) -> Result<()> {
                     repetitions: inverse_repetitions,
                     accuracy_passes: inverse_accuracy_passes,
                     warmup: inverse_warmup,
+                    pool_steps: inverse_pool_steps,
+                    oracle_tolerance: inverse_oracle_tolerance,
+                    refine_norms: !inverse_squared_only,
+                    norm_passes: inverse_norm_passes,
                 },
                 noise,
             };
@@ -276,6 +307,8 @@ pub fn run(e: Experiment) -> Result<()> {
             no_inverse,
             inverse_passes,
             inverse_batch,
+            inverse_pool_steps,
+            inverse_oracle_tolerance,
         } => {
             let ds = muster_paper::fifa::Dataset::load(&data)
                 .with_context(|| format!("loading {}", data.display()))?;
@@ -290,6 +323,8 @@ pub fn run(e: Experiment) -> Result<()> {
                 inverse: (!no_inverse).then(|| fifa::InverseSettings {
                     max_passes: inverse_passes,
                     batch: inverse_batch,
+                    pool_steps: inverse_pool_steps,
+                    oracle_tolerance: inverse_oracle_tolerance,
                     ..fifa::InverseSettings::default()
                 }),
                 ..fifa::Config::default()

@@ -50,6 +50,20 @@ fn inverse_closes_most_of_the_gap() {
         "{f:?}"
     );
     assert!(s.cost["inverse"].oracle_calls >= 200);
+    // The authors' expert minimises task norms: the fit is refined in that family, its
+    // loss there falls and is certified, and inverse allocates with task norms.
+    let refined = s
+        .inverse_refined
+        .as_ref()
+        .expect("refined in the task-norm family");
+    assert!(
+        refined.loss <= refined.loss_bound + 1e-12 && refined.loss <= refined.start_loss,
+        "{refined:?}"
+    );
+    assert_eq!(
+        s.objectives["inverse"],
+        muster::allocate::Objective::TaskNorms
+    );
     // The inverse weights put the dominant trait of each task first.
     for (m, row) in s.inverse_weights.iter().enumerate() {
         let top = (0..3).max_by(|&a, &b| row[a].total_cmp(&row[b])).unwrap();
@@ -217,6 +231,7 @@ fn fifa_study_places_most_players() {
             max_passes: 3,
             batch: 50,
             warmup: 50,
+            ..fifa::InverseSettings::default()
         }),
         ..fifa::Config::default()
     };

@@ -25,6 +25,18 @@ pub struct Options {
     /// Set by the caller to stop the solve early (a client gone, a service shutting
     /// down): it then returns as at its deadline.
     pub cancel: Option<Cancel>,
+    /// A feasible team the caller already knows (for instance the answer to the same
+    /// team a moment ago), M×S. The squared objective's solver ([`super::solve`]) starts
+    /// from it instead of its greedy team, and the tabulated searches (both objectives)
+    /// from it when it beats their heuristic team, so that the search prunes against it
+    /// from the first node; one that is infeasible for the problem (or of the wrong
+    /// shape) is ignored, as it is by the task-norm objective's branch and bound on its
+    /// relaxation. Default none.
+    pub incumbent: Option<nalgebra::DMatrix<u32>>,
+    /// Solve exact problems whose task boxes are small enough to tabulate on tabulated
+    /// task costs ([`super::norms::solve_squared`]; the default). `false` sends them to
+    /// the branch and bound as larger ones are (for tests and benchmarks of that path).
+    pub tabulate: bool,
 }
 
 /// A flag that stops the solves holding it: cloned into their [`Options`], set once by
@@ -62,6 +74,8 @@ impl Default for Options {
             gap: 1e-9,
             started: None,
             cancel: None,
+            incumbent: None,
+            tabulate: true,
         }
     }
 }

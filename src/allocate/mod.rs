@@ -167,10 +167,15 @@ pub const CLARABEL_MAX_CELLS: usize = 600;
 /// ([`trait_dual`]), which costs O(M·S·U) a step where a node costs O(M·S·U) and more.
 pub const BRANCH_MAX_CELLS: usize = 2000;
 
-/// Solve a problem within `opts.time_limit` (counted from `opts.started`):
+/// Solve a problem within `opts.time_limit` (counted from `opts.started`). An exact solve
+/// whose task boxes are small enough to tabulate (at most 2^16 teams per task, 2^18 in
+/// all: the paper's setting, FIFA line-ups) is a depth-first search over tabulated task
+/// costs with Lagrangian bounds ([`norms::solve_squared`], unless `opts.tabulate` is
+/// off); otherwise:
 ///
-/// 1. a feasible team by [`round::construct`] (greedy, first, so that there is always one
-///    to return; its first pass runs whatever the time, later passes until 25 % of it);
+/// 1. a feasible team: [`Options::incumbent`] when given and feasible, else by
+///    [`round::construct`] (greedy, first, so that there is always one to return; its
+///    first pass runs whatever the time, later passes until 25 % of it);
 /// 2. when the task boxes are too large to enumerate, the relaxation, within 35 % of the
 ///    limit: by clarabel up to [`CLARABEL_MAX_CELLS`] cells, else by block coordinate
 ///    descent over the species ([`species_descent`]) from the greedy team;
@@ -181,9 +186,26 @@ pub const BRANCH_MAX_CELLS: usize = 2000;
 ///
 /// Errors: [`Error::Infeasible`] when no team satisfies the constraints.
 pub fn solve(p: &Problem, opts: &Options) -> Result<Solution> {
+    if opts.exact && opts.tabulate {
+        if let Some(sol) = norms::solve_squared(p, opts)? {
+            return Ok(sol);
+        }
+    }
     let end = opts.deadline();
     let (l, u) = round::root_bounds(p);
-    let greedy = round::construct(p, &end.share(GREEDY_SHARE))?;
+    // A feasible team given by the caller replaces the greedy one.
+    let known = opts
+        .incumbent
+        .as_ref()
+        .filter(|x| p.is_feasible(x))
+        .map(|x| x.transpose().as_slice().to_vec()); // row-major, as the solver's teams
+    if opts.incumbent.is_some() && known.is_none() {
+        tracing::debug!("the given incumbent is infeasible for this problem; ignored");
+    }
+    let greedy = match known {
+        Some(x) => x,
+        None => round::construct(p, &end.share(GREEDY_SHARE))?,
+    };
     let phase = |name: &str| {
         tracing::debug!(
             phase = name,

@@ -84,8 +84,12 @@ pub struct NormProblem {
     dq: Vec<Vec<f64>>,
     /// Per task, S×S: `Σ_k dq[s][k]·dq[t][k]`.
     gram: Vec<Vec<f64>>,
-    /// `Σ_m ‖W_m∘Ŷ*_m‖`, the objective of the empty team.
+    /// `Σ_m ‖W_m∘Ŷ*_m‖`, the objective of the empty team (its square per task in the
+    /// squared mode).
     scale: f64,
+    /// The squared mode ([`NormProblem::squared`]): each task costs the square of its
+    /// norm, so the problem is the squared objective's.
+    squared: bool,
 }
 
 impl NormProblem {
@@ -153,7 +157,39 @@ impl NormProblem {
             dq,
             gram,
             scale,
+            squared: false,
         })
+    }
+
+    /// The squared objective's problem `p` in this form: weights `√W` inside the norms and
+    /// each task costing the square of its norm, `‖√W_m∘(Ŷ*_m − y_m)‖² =
+    /// Σ_u W_mu (Ŷ*_mu − y_mu)²`, so that the tabulated search ([`table`]) solves it too.
+    /// Only the table path serves this mode ([`solve_squared`]).
+    pub(crate) fn squared(p: &Problem) -> Result<NormProblem> {
+        let (m_n, s_n, u_n) = (p.tasks(), p.species(), p.traits());
+        let q = DMatrix::from_row_slice(s_n, u_n, p.species_traits());
+        let y = DMatrix::from_fn(m_n, u_n, |m, u| p.target(m)[u]);
+        let w = DMatrix::from_fn(m_n, u_n, |m, u| p.task_weights(m)[u].sqrt());
+        let size = Some(p.task_size.clone());
+        let mut np = NormProblem::new(&q, p.available.clone(), p.assign_all, size, &y, &w)?;
+        np.squared = true;
+        np.scale = np
+            .dy
+            .iter()
+            .map(|d| d.iter().map(|v| v * v).sum::<f64>())
+            .sum();
+        Ok(np)
+    }
+
+    /// A task's cost from its squared norm `n2`: the norm, or `n2` itself in the squared
+    /// mode.
+    #[inline]
+    fn cost(&self, n2: f64) -> f64 {
+        if self.squared {
+            n2.max(0.0)
+        } else {
+            n2.max(0.0).sqrt()
+        }
     }
 
     /// Number of tasks M.
@@ -201,8 +237,8 @@ impl NormProblem {
                         r * r
                     })
                     .sum::<f64>()
-                    .sqrt()
             })
+            .map(|n2| self.cost(n2))
             .sum()
     }
 
@@ -258,6 +294,24 @@ fn to_matrix(p: &NormProblem, x: &[u32]) -> DMatrix<u32> {
 /// is proven; `opts.exact == false` stops after the relaxation (the Lagrangian dual on
 /// tabulated tasks, or clarabel's relaxation) with rounding and local search; at
 /// `opts.time_limit` the best team found is returned with `optimal = false`.
+/// The squared objective's problem solved exactly on tabulated task costs, when its task
+/// boxes are small enough to tabulate (`None` otherwise): the same search as the
+/// task-norm objective's table path, each task costing its weighted sum of squares. The
+/// objective reported is `p.objective` of the team.
+pub fn solve_squared(p: &Problem, opts: &Options) -> Result<Option<Solution>> {
+    if !table::fits(&p.available, &p.task_size) {
+        return Ok(None);
+    }
+    let np = NormProblem::squared(p)?;
+    let Some(tables) = table::Tables::build(&np) else {
+        return Ok(None);
+    };
+    let mut sol = table::solve(&np, &tables, opts, &opts.deadline())?;
+    sol.objective = p.objective(&sol.x);
+    sol.lower_bound = sol.lower_bound.min(sol.objective);
+    Ok(Some(sol))
+}
+
 pub fn solve(p: &NormProblem, opts: &Options) -> Result<Solution> {
     let deadline = &opts.deadline();
     if let Some(tables) = table::Tables::build(p) {

@@ -74,6 +74,13 @@ pub struct InverseSettings {
     pub batch: usize,
     /// Line-ups whose statistics fix the online learner's scaling (default 100).
     pub warmup: usize,
+    /// Steps on the pools' model of the loss after each oracle step of the batch learner
+    /// ([`muster::infer::inverse::BatchConfig::pool_steps`], default 0).
+    pub pool_steps: usize,
+    /// Absolute optimality tolerance of the inverse learners' oracle solves
+    /// ([`muster::infer::inverse::BatchConfig::oracle_tolerance`], default 0: the
+    /// allocator's own gap).
+    pub oracle_tolerance: f64,
 }
 
 impl Default for InverseSettings {
@@ -82,6 +89,8 @@ impl Default for InverseSettings {
             max_passes: 40,
             batch: 100,
             warmup: 100,
+            pool_steps: 0,
+            oracle_tolerance: 0.0,
         }
     }
 }
@@ -445,6 +454,8 @@ fn learn_inverse(
         constraints: lineup_constraints(),
         max_passes: inv.max_passes,
         batch: inv.batch,
+        pool_steps: inv.pool_steps,
+        oracle_tolerance: inv.oracle_tolerance,
         oracle_time_limit_ms: cfg.time_limit_ms,
         ..BatchConfig::default()
     };
@@ -461,6 +472,7 @@ fn learn_inverse(
     let online_cfg = OnlineConfig {
         constraints: lineup_constraints(),
         oracle_time_limit_ms: cfg.time_limit_ms,
+        oracle_tolerance: inv.oracle_tolerance,
         ..OnlineConfig::default()
     };
     let online = Online::one_pass(demos, inv.warmup, online_cfg)?;

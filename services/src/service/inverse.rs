@@ -41,6 +41,10 @@ pub struct InverseLearnerConfig {
     pub fast: bool,
     /// Time limit of one oracle solve, ms (default 1000).
     pub oracle_time_limit_ms: u64,
+    /// Absolute optimality tolerance of each oracle solve in the units of the learner's
+    /// objective (default 0: the allocator's own gap; see
+    /// [`muster::infer::inverse::BatchConfig::oracle_tolerance`]).
+    pub oracle_tolerance: f64,
 }
 
 impl Default for InverseLearnerConfig {
@@ -54,6 +58,7 @@ impl Default for InverseLearnerConfig {
             aggressiveness: 0.3,
             fast: false,
             oracle_time_limit_ms: 1000,
+            oracle_tolerance: 0.0,
         }
     }
 }
@@ -64,6 +69,11 @@ impl InverseLearnerConfig {
         if self.warmup == 0 || self.buffer < self.warmup || self.warmup_passes == 0 {
             return Err(muster::Error::Invalid(
                 "inverse learner: need warmup ≥ 1, buffer ≥ warmup and warmup_passes ≥ 1".into(),
+            ));
+        }
+        if !(self.oracle_tolerance >= 0.0 && self.oracle_tolerance.is_finite()) {
+            return Err(muster::Error::Invalid(
+                "inverse learner: oracle_tolerance must be finite and ≥ 0".into(),
             ));
         }
         if !(self.aggressiveness > 0.0 && self.aggressiveness.is_finite()) {
@@ -80,6 +90,7 @@ impl InverseLearnerConfig {
             aggressiveness: self.aggressiveness,
             fast: self.fast,
             oracle_time_limit_ms: self.oracle_time_limit_ms,
+            oracle_tolerance: self.oracle_tolerance,
             ..OnlineConfig::default()
         }
     }
@@ -168,6 +179,7 @@ impl InverseLearner {
             batch: self.cfg.warmup_batch,
             fast: self.cfg.fast,
             oracle_time_limit_ms: self.cfg.oracle_time_limit_ms,
+            oracle_tolerance: self.cfg.oracle_tolerance,
             ..BatchConfig::default()
         };
         let fit = fit_from(

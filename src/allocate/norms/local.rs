@@ -51,8 +51,8 @@ pub(super) fn local_search(
         if iter > 0 && deadline.passed() {
             break;
         }
-        let cur: Vec<f64> = n2.iter().map(|v: &f64| v.sqrt()).collect();
-        let nd = |m: usize, val: f64| val.max(0.0).sqrt() - cur[m];
+        let cur: Vec<f64> = n2.iter().map(|&v: &f64| p.cost(v)).collect();
+        let nd = |m: usize, val: f64| p.cost(val) - cur[m];
         // Change of task m's norm when species s leaves (−1) and t joins (+1); usize::MAX
         // for "none".
         let delta = |m: usize, s: usize, t: usize| -> f64 {
@@ -157,7 +157,7 @@ pub(super) fn local_search(
         };
         apply(x, &mut row, &mut col, 1);
         let fresh: Vec<(f64, Vec<f64>)> = touched.iter().map(|&m| state(x, m)).collect();
-        let after: f64 = fresh.iter().map(|f| f.0.sqrt()).sum();
+        let after: f64 = fresh.iter().map(|f| p.cost(f.0)).sum();
         if after >= before - 1e-15 * (1.0 + before) {
             apply(x, &mut row, &mut col, -1);
             break;

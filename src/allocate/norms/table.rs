@@ -144,6 +144,7 @@ struct Builder<'a> {
     codes: Vec<(u64, u64)>,
     layout: &'a Layout,
     dense_stride: Vec<u64>,
+    squared: bool,
     out: Table,
 }
 
@@ -156,7 +157,9 @@ impl Builder<'_> {
             for &v in r {
                 n2 += v * v;
             }
-            self.out.cost.push(n2.sqrt());
+            self.out
+                .cost
+                .push(if self.squared { n2 } else { n2.sqrt() });
             self.out.xs.extend_from_slice(&self.x);
             self.out.xf.extend(self.x.iter().map(|&v| v as f64));
             let (pk, dn) = self.codes[s_n];
@@ -187,26 +190,38 @@ impl Builder<'_> {
     }
 }
 
+/// Each task's caps `min(a_s, hi_m)`, when every task's box and all of them together are
+/// within the table path's limits (and the teams pack into a `u64`).
+fn caps_within_limits(available: &[u32], task_size: &[(u32, u32)]) -> Option<Vec<Vec<u32>>> {
+    Layout::new(available)?;
+    let mut total = 0u64;
+    let mut caps_all = Vec::with_capacity(task_size.len());
+    for &(lo, hi) in task_size {
+        let caps: Vec<u32> = available.iter().map(|&a| a.min(hi)).collect();
+        let n = box_count(&caps, lo, hi, TABLE_LIMIT);
+        if n > TABLE_LIMIT {
+            return None;
+        }
+        total += n;
+        if total > TOTAL_LIMIT {
+            return None;
+        }
+        caps_all.push(caps);
+    }
+    Some(caps_all)
+}
+
+/// Whether a problem of this availability and these task sizes fits the table path.
+pub fn fits(available: &[u32], task_size: &[(u32, u32)]) -> bool {
+    caps_within_limits(available, task_size).is_some()
+}
+
 impl Tables {
     /// Tabulate every task, or `None` when a box is too large for the table path.
     pub fn build(p: &NormProblem) -> Option<Tables> {
         let layout = Layout::new(p.available())?;
         let (m_n, s_n) = (p.tasks(), p.species());
-        let mut total = 0u64;
-        let mut caps_all = Vec::with_capacity(m_n);
-        for m in 0..m_n {
-            let (lo, hi) = p.task_size()[m];
-            let caps: Vec<u32> = p.available().iter().map(|&a| a.min(hi)).collect();
-            let n = box_count(&caps, lo, hi, TABLE_LIMIT);
-            if n > TABLE_LIMIT {
-                return None;
-            }
-            total += n;
-            if total > TOTAL_LIMIT {
-                return None;
-            }
-            caps_all.push(caps);
-        }
+        let caps_all = caps_within_limits(p.available(), p.task_size())?;
         let mut tables = Vec::with_capacity(m_n);
         for m in 0..m_n {
             let (lo, hi) = p.task_size()[m];
@@ -232,6 +247,7 @@ impl Tables {
                 codes: vec![(0, 0); s_n + 1],
                 layout: &layout,
                 dense_stride: layout.stride.clone().unwrap_or_else(|| vec![0; s_n]),
+                squared: p.squared,
                 out: Table {
                     xs: Vec::with_capacity(n_est * s_n),
                     xf: Vec::with_capacity(n_est * s_n),

@@ -33,8 +33,21 @@ pub struct BatchConfig {
     pub fast: bool,
     /// Time limit of one oracle solve, ms (default 1000).
     pub oracle_time_limit_ms: u64,
+    /// Absolute optimality tolerance of each oracle solve, in the units of `f_θ` (default
+    /// 0: the allocator's own relative gap of 1e-9). With τ > 0 a solve stops once its
+    /// team is proven within τ of the minimum, so each loss term is known to within τ
+    /// (the certificate `loss_bound` still bounds the true loss); flat objectives (weights
+    /// near the floor on most traits) otherwise grow large search trees for differences
+    /// far below what the loss resolves.
+    pub oracle_tolerance: f64,
     /// Threads asking the oracle in parallel (default 0: the machine's parallelism).
     pub threads: usize,
+    /// Cheap steps after each oracle step, on the loss modelled by the teams the oracle
+    /// found before (each demonstration's pool, up to 8 teams): a cutting-plane model that
+    /// is at most the true loss, costs no solve, and lets a pass move further per oracle
+    /// call (default 0: none). The loss reported and the best iterate kept are always
+    /// those of oracle passes.
+    pub pool_steps: usize,
 }
 
 impl Default for BatchConfig {
@@ -48,7 +61,9 @@ impl Default for BatchConfig {
             step_cap: 0.3,
             fast: false,
             oracle_time_limit_ms: 1000,
+            oracle_tolerance: 0.0,
             threads: 0,
+            pool_steps: 0,
         }
     }
 }
@@ -56,6 +71,7 @@ impl Default for BatchConfig {
 impl BatchConfig {
     fn oracle(&self) -> OracleOptions {
         OracleOptions::new(self.fast, self.oracle_time_limit_ms)
+            .with_tolerance(self.oracle_tolerance)
     }
 
     fn threads(&self) -> usize {
@@ -152,6 +168,18 @@ pub(crate) fn evaluate(
     Ok(total)
 }
 
+/// The pool's answers for every prepared demonstration at θ (no solve; see
+/// [`Prepared::ask_pool`]).
+fn evaluate_pool(demos: &[Prepared], theta: &Theta) -> Sums {
+    let cells = theta.weights.len() * theta.weights.first().map_or(0, Vec::len);
+    let mut s = Sums::new(cells);
+    for p in demos {
+        s.add(&p.z, &p.ask_pool(theta));
+    }
+    s.calls = 0;
+    s
+}
+
 /// One projected subgradient step from θ with the mean loss `loss` and mean subgradient
 /// `(gw, gs)`: the Polyak step `η = loss/‖g‖²` (its target, the optimal loss, is 0),
 /// its length capped at `cap`; then the projection onto the feasible set.
@@ -191,7 +219,8 @@ pub(crate) fn step(
 ///   demonstrations' statistics ([`Scaling::from_statistics`]).
 /// * Each pass asks the oracle once per demonstration (warm-started: the demonstration
 ///   itself and its previous minimiser are candidates besides the allocator's team), then
-///   steps ([`BatchConfig::batch`] sets how many steps a pass takes).
+///   steps ([`BatchConfig::batch`] sets how many steps a pass takes), each oracle step
+///   followed by [`BatchConfig::pool_steps`] steps on the pools' model of the loss.
 /// * The best iterate (lowest full loss) is kept; the fit stops at the tolerance, on
 ///   stalling ([`BatchConfig::patience`]) or at the pass cap.
 /// * The reported loss is that of the returned θ, measured by a full pass, with its
@@ -224,12 +253,14 @@ pub fn fit_from(
         ));
     }
     let positive = |v: f64| v.is_finite() && v > 0.0;
-    if cfg.max_passes == 0
-        || !positive(cfg.step_cap)
-        || !(cfg.tolerance.is_finite() && cfg.tolerance >= 0.0)
-    {
+    let non_negative = |v: f64| v.is_finite() && v >= 0.0;
+    let valid = cfg.max_passes > 0
+        && positive(cfg.step_cap)
+        && non_negative(cfg.tolerance)
+        && non_negative(cfg.oracle_tolerance);
+    if !valid {
         return Err(Error::Invalid(
-            "inverse learner: need max_passes ≥ 1, step_cap > 0 and tolerance ≥ 0".into(),
+            "inverse learner: need max_passes ≥ 1, step_cap > 0, tolerance ≥ 0 and oracle_tolerance ≥ 0".into(),
         ));
     }
     let (m_n, u_n) = scaling.shape();
@@ -279,6 +310,15 @@ pub fn fit_from(
             let cap = cfg.step_cap / (1.0 + steps as f64 / 20.0).sqrt();
             step(&mut theta, &scaling, sums.loss / b, &gw, &gs, cap);
             steps += 1;
+            for _ in 0..cfg.pool_steps {
+                let model = evaluate_pool(part, &theta);
+                if model.loss <= 0.0 {
+                    break;
+                }
+                let gw: Vec<f64> = model.grad_w.iter().map(|g| g / b).collect();
+                let gs: Vec<f64> = model.grad_s.iter().map(|g| g / b).collect();
+                step(&mut theta, &scaling, model.loss / b, &gw, &gs, cap);
+            }
         }
         let (loss, bound) = (pass_loss / n, pass_bound / n);
         history.push(loss);

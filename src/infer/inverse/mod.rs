@@ -35,11 +35,13 @@ mod batch;
 mod online;
 mod oracle;
 pub mod project;
+mod task_norms;
 mod theta;
 
 pub use batch::{fit, fit_from, BatchConfig};
 pub use online::{Online, OnlineConfig, OnlineStep};
 pub use oracle::{Constraints, OracleOptions, TaskSizes};
+pub use task_norms::{refine_task_norms, NormConfig, NormFit};
 pub use theta::{AllocationTerms, Scaling, Theta};
 
 use crate::infer::{Statistics, WeightParams};
@@ -54,6 +56,10 @@ pub enum Mode {
     Batch,
     /// One step per incoming demonstration ([`Online`]).
     Online,
+    /// A batch fit refined in the task-norm family ([`refine_task_norms`]): the model's
+    /// weights and target are those of `Σ_m ‖W_m∘(Ŷ*_m − y_m)‖` (allocate with the
+    /// `task_norms` objective); `theta` and `scaling` are the squared fit it started from.
+    TaskNorms,
 }
 
 /// The result of an inverse fit.
@@ -88,6 +94,15 @@ pub struct Fit {
 }
 
 impl Fit {
+    /// The objective the weights and target of this fit's model are for: the task-norm
+    /// objective after [`refine_task_norms`], else the squared objective.
+    pub fn objective(&self) -> crate::allocate::Objective {
+        match self.mode {
+            Mode::TaskNorms => crate::allocate::Objective::TaskNorms,
+            Mode::Batch | Mode::Online => crate::allocate::Objective::Squared,
+        }
+    }
+
     /// The model this fit stands for: the squared objective's weights and target of θ
     /// ([`Theta::allocation`]), with the CV statistics kept (so the baselines and the
     /// formulas can still be computed from it) and the fit recorded in

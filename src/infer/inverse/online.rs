@@ -26,6 +26,13 @@ pub struct OnlineConfig {
     pub fast: bool,
     /// Time limit of one oracle solve, ms (default 1000).
     pub oracle_time_limit_ms: u64,
+    /// Absolute optimality tolerance of each oracle solve, in the units of `f_θ` (default
+    /// 0: the allocator's own relative gap of 1e-9). With τ > 0 a solve stops once its
+    /// team is proven within τ of the minimum, so each loss term is known to within τ
+    /// (the certificate `loss_bound` still bounds the true loss); flat objectives (weights
+    /// near the floor on most traits) otherwise grow large search trees for differences
+    /// far below what the loss resolves.
+    pub oracle_tolerance: f64,
 }
 
 impl Default for OnlineConfig {
@@ -36,6 +43,7 @@ impl Default for OnlineConfig {
             window: 200,
             fast: false,
             oracle_time_limit_ms: 1000,
+            oracle_tolerance: 0.0,
         }
     }
 }
@@ -162,7 +170,8 @@ impl Online {
             )));
         }
         let mut p = Prepared::new(d, &self.scaling, &self.cfg.constraints);
-        let opts = OracleOptions::new(self.cfg.fast, self.cfg.oracle_time_limit_ms);
+        let opts = OracleOptions::new(self.cfg.fast, self.cfg.oracle_time_limit_ms)
+            .with_tolerance(self.cfg.oracle_tolerance);
         let terms = self.theta.allocation(&self.scaling);
         let a = p.ask(&self.theta, &terms, &self.scaling, &opts)?;
         self.calls += 1;

@@ -44,6 +44,13 @@ pub struct OracleOptions {
     pub exact: bool,
     /// Time limit of one solve (default 1 s).
     pub time_limit: Duration,
+    /// Absolute optimality tolerance of each solve, in the units of `f_θ` (default
+    /// 0: the allocator's own relative gap of 1e-9). With τ > 0 a solve stops once its
+    /// team is proven within τ of the minimum, so each loss term is known to within τ
+    /// (the certificate `loss_bound` still bounds the true loss); flat objectives (weights
+    /// near the floor on most traits) otherwise grow large search trees for differences
+    /// far below what the loss resolves.
+    pub tolerance: f64,
 }
 
 impl OracleOptions {
@@ -53,7 +60,14 @@ impl OracleOptions {
         OracleOptions {
             exact: !fast,
             time_limit: Duration::from_millis(time_limit_ms),
+            tolerance: 0.0,
         }
+    }
+
+    /// The same with an absolute tolerance τ (see [`OracleOptions::tolerance`]).
+    pub fn with_tolerance(mut self, tolerance: f64) -> OracleOptions {
+        self.tolerance = tolerance;
+        self
     }
 }
 
@@ -62,21 +76,40 @@ impl Default for OracleOptions {
         OracleOptions {
             exact: true,
             time_limit: Duration::from_secs(1),
+            tolerance: 0.0,
         }
     }
 }
 
-/// A demonstration made ready for the oracle: its team, feasible set and features.
+/// Most teams a demonstration keeps from earlier oracle answers ([`Prepared`]'s pool).
+pub(crate) const POOL_SIZE: usize = 8;
+
+/// A team found by the oracle for one demonstration, with its features.
+#[derive(Debug, Clone)]
+struct Candidate {
+    x: DMatrix<u32>,
+    z: Vec<f64>,
+}
+
+/// A demonstration made ready for the oracle: its team, feasible set and features, and a
+/// pool of the teams earlier oracle answers found for it.
+///
+/// The pool (at most [`POOL_SIZE`] teams; when full, the one worst under the θ of the
+/// latest answer leaves) serves twice: the best of it and the demonstration under the new
+/// θ is handed to the allocator as its incumbent (a warm start: the branch and bound
+/// prunes against it from the first node) and is itself a candidate of the minimum; and
+/// [`Prepared::ask_pool`] answers from it alone, without solving.
 #[derive(Debug, Clone)]
 pub(crate) struct Prepared {
     q: DMatrix<f64>,
     available: Vec<u32>,
     assign_all: bool,
     task_size: Option<Vec<(u32, u32)>>,
+    /// The demonstrated team.
+    x: DMatrix<u32>,
     /// z of the demonstration.
     pub z: Vec<f64>,
-    /// z of the last minimiser found (warm start: a candidate at the next θ).
-    last: Option<Vec<f64>>,
+    pool: Vec<Candidate>,
 }
 
 /// One oracle answer at θ.
@@ -86,11 +119,12 @@ pub(crate) struct Answer {
     pub demo: f64,
     /// `f_θ` of the best team found (≤ `demo`: the demonstration itself is a candidate).
     pub best: f64,
-    /// A proven lower bound on `min_X f_θ(X)` (≤ `best`).
+    /// A proven lower bound on `min_X f_θ(X)` (≤ `best`); `best` itself for an answer
+    /// from the pool, which proves nothing.
     pub lower: f64,
     /// z of the best team found.
     pub z_best: Vec<f64>,
-    /// Whether the solve proved its team optimal.
+    /// Whether the solve proved its team optimal (false for an answer from the pool).
     pub optimal: bool,
 }
 
@@ -121,12 +155,40 @@ impl Prepared {
             available,
             assign_all: c.assign_all,
             task_size,
+            x: d.x().clone(),
             z,
-            last: None,
+            pool: Vec::new(),
         }
     }
 
-    /// Ask the oracle at θ (whose allocation terms are `terms`).
+    /// The best of the demonstration and the pool under θ: its value, features and team.
+    fn best_known(&self, theta: &Theta) -> (f64, &[f64], &DMatrix<u32>) {
+        let mut best = (theta.value(&self.z), self.z.as_slice(), &self.x);
+        for c in &self.pool {
+            let v = theta.value(&c.z);
+            if v < best.0 {
+                best = (v, &c.z, &c.x);
+            }
+        }
+        best
+    }
+
+    /// Answer from the pool alone at θ (no solve): the best of the demonstration and the
+    /// teams found before. Its `best` is at least the true minimum, so the loss it gives
+    /// is at most the true loss (a cutting-plane model of it).
+    pub fn ask_pool(&self, theta: &Theta) -> Answer {
+        let (best, z, _) = self.best_known(theta);
+        Answer {
+            demo: theta.value(&self.z),
+            best,
+            lower: best,
+            z_best: z.to_vec(),
+            optimal: false,
+        }
+    }
+
+    /// Ask the oracle at θ (whose allocation terms are `terms`), warm-started from the
+    /// best known team; the allocator's team joins the pool.
     pub fn ask(
         &mut self,
         theta: &Theta,
@@ -142,35 +204,57 @@ impl Prepared {
             &terms.target,
             &terms.weights,
         )?;
+        let (known, _, known_x) = self.best_known(theta);
+        // The allocator's objective is `scale·(f_θ + offset)` and its gap relative to the
+        // incumbent: a relative gap of τ/(f_θ(known) + offset) is at most τ in f_θ.
+        let default_gap = Options::default().gap;
+        let gap = match known + terms.offset {
+            d if opts.tolerance > 0.0 && d > 0.0 => (opts.tolerance / d).max(default_gap),
+            _ => default_gap,
+        };
         let sol = allocate::solve(
             &p,
             &Options {
                 exact: opts.exact,
                 time_limit: opts.time_limit,
+                gap,
+                incumbent: Some(known_x.clone()),
                 ..Options::default()
             },
         )?;
         let y = sol.x.map(|v| v as f64) * &self.q;
         let mut z = Vec::with_capacity(self.z.len());
         scaling.features(&y, &mut z);
+        let found = theta.value(&z);
         let demo = theta.value(&self.z);
-        let mut best = (theta.value(&z), z);
-        if let Some(last) = &self.last {
-            let v = theta.value(last);
-            if v < best.0 {
-                best = (v, last.clone());
+        if !self.pool.iter().any(|c| c.x == sol.x) && sol.x != self.x {
+            if self.pool.len() >= POOL_SIZE {
+                let worst = (0..self.pool.len())
+                    .max_by(|&a, &b| {
+                        theta
+                            .value(&self.pool[a].z)
+                            .total_cmp(&theta.value(&self.pool[b].z))
+                    })
+                    .expect("the pool is full");
+                self.pool.swap_remove(worst);
             }
+            self.pool.push(Candidate {
+                x: sol.x.clone(),
+                z: z.clone(),
+            });
         }
-        if demo <= best.0 {
-            best = (demo, self.z.clone());
-        }
-        let lower = (sol.lower_bound / terms.scale - terms.offset).min(best.0);
-        self.last = Some(best.1.clone());
+        let (best, z_best) = if found < known {
+            (found, z)
+        } else {
+            let (v, zk, _) = self.best_known(theta);
+            (v, zk.to_vec())
+        };
+        let lower = (sol.lower_bound / terms.scale - terms.offset).min(best);
         Ok(Answer {
             demo,
-            best: best.0,
+            best,
             lower,
-            z_best: best.1,
+            z_best,
             optimal: sol.optimal,
         })
     }

@@ -249,3 +249,106 @@ fn model_document_round_trips_and_is_checked() {
     v2.format = crate::model::MODEL_FORMAT_V2.into();
     assert!(v2.validate().is_err());
 }
+
+#[test]
+fn pool_steps_keep_the_certified_loss_and_need_fewer_passes() {
+    // The same expert as above: steps on the pools' model of the loss between oracle
+    // passes reach the same 95 % fall of the loss, and the loss reported is still that of
+    // an oracle pass (certified, not the model's).
+    let e = Expert::new();
+    let demos = e.demos(60, 1);
+    let plain = fit(
+        &demos,
+        &BatchConfig {
+            max_passes: 80,
+            ..BatchConfig::default()
+        },
+    )
+    .unwrap();
+    let pooled = fit(
+        &demos,
+        &BatchConfig {
+            max_passes: 80,
+            pool_steps: 4,
+            ..BatchConfig::default()
+        },
+    )
+    .unwrap();
+    let start = pooled.history[0];
+    assert_eq!(start, plain.history[0], "same start");
+    assert!(pooled.loss >= 0.0 && pooled.loss <= pooled.loss_bound + 1e-12);
+    assert!(
+        pooled.loss_bound < 0.05 * start,
+        "loss {} (bound {}) from {start}",
+        pooled.loss,
+        pooled.loss_bound
+    );
+    // Passes needed to reach 10 % of the start: never more than without pool steps.
+    let reach = |h: &[f64]| h.iter().position(|&l| l <= 0.1 * start).unwrap_or(h.len());
+    assert!(
+        reach(&pooled.history) <= reach(&plain.history),
+        "pool steps reach 10 % at pass {} vs {}",
+        reach(&pooled.history),
+        reach(&plain.history)
+    );
+}
+
+#[test]
+fn task_norm_refinement_fits_a_task_norm_expert_better() {
+    // An expert who minimises task norms with one dominant trait per task: the squared
+    // fit is a surrogate; its refinement in the task-norm family lowers the task-norm
+    // loss, certifies it, and the model says to allocate with task norms.
+    use crate::allocate::Objective;
+    let w_star = DMatrix::from_row_slice(2, 3, &[0.05, 0.9, 0.05, 0.8, 0.1, 0.1]);
+    let e = Expert::new();
+    let mut rng = StdRng::seed_from_u64(3);
+    let demos: Vec<Demonstration> = (0..60)
+        .map(|_| {
+            let q = Expert::team(&mut rng);
+            let sol = crate::allocate::solve_with(
+                Objective::TaskNorms,
+                &q,
+                vec![6; 3],
+                false,
+                None,
+                &e.y,
+                &w_star,
+                &crate::allocate::Options::default(),
+            )
+            .unwrap();
+            Demonstration::new(q, sol.x, Some(vec![6; 3])).unwrap()
+        })
+        .collect();
+    let squared = fit(
+        &demos,
+        &BatchConfig {
+            max_passes: 40,
+            ..BatchConfig::default()
+        },
+    )
+    .unwrap();
+    let r = refine_task_norms(&demos, &squared, &NormConfig::default()).unwrap();
+    assert!(r.loss >= 0.0 && r.loss <= r.loss_bound + 1e-12, "{r:?}");
+    assert!(r.start_loss > 0.0);
+    assert!(
+        r.loss < 0.5 * r.start_loss,
+        "{} from {}",
+        r.loss,
+        r.start_loss
+    );
+    let st = statistics(&demos);
+    let model = r.model(&squared, &st, crate::infer::WeightParams::default(), 1);
+    model.validate().unwrap();
+    assert_eq!(model.objective(), Objective::TaskNorms);
+    assert_eq!(model.kind(), ModelKind::Inverse);
+    let fit_doc = model.inverse.as_ref().unwrap();
+    assert_eq!(fit_doc.mode, super::Mode::TaskNorms);
+    assert_eq!(fit_doc.oracle_calls, squared.oracle_calls + r.oracle_calls);
+    // Its weights order each task's traits as W* does.
+    for m in 0..2 {
+        let top = (0..3)
+            .max_by(|&a, &b| model.weights[m][a].total_cmp(&model.weights[m][b]))
+            .unwrap();
+        assert_eq!(top, [1, 0][m], "task {m}: {:?}", model.weights[m]);
+    }
+}

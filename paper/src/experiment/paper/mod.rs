@@ -155,6 +155,20 @@ pub struct InverseSettings {
     pub accuracy_passes: usize,
     /// Demonstrations whose statistics fix the online learner's scaling (default 100).
     pub warmup: usize,
+    /// Steps on the pools' model of the loss after each oracle step of the batch learner
+    /// ([`muster::infer::inverse::BatchConfig::pool_steps`], default 0).
+    pub pool_steps: usize,
+    /// Absolute optimality tolerance of the inverse learners' oracle solves
+    /// ([`muster::infer::inverse::BatchConfig::oracle_tolerance`], default 0: the
+    /// allocator's own gap).
+    pub oracle_tolerance: f64,
+    /// Where the expert minimises task norms (the authors' construction), refine the batch
+    /// fit in that family ([`muster::infer::inverse::refine_task_norms`]) and allocate
+    /// `inverse` with the task-norm objective (default true; false keeps the squared
+    /// surrogate).
+    pub refine_norms: bool,
+    /// Cap on the passes of that refinement (default 60).
+    pub norm_passes: usize,
 }
 
 impl Default for InverseSettings {
@@ -165,6 +179,10 @@ impl Default for InverseSettings {
             repetitions: 1,
             accuracy_passes: 30,
             warmup: 100,
+            pool_steps: 0,
+            oracle_tolerance: 0.0,
+            refine_norms: true,
+            norm_passes: 60,
         }
     }
 }
@@ -297,6 +315,9 @@ pub struct ScenarioResults {
     pub inverse_target: Vec<Vec<f64>>,
     /// The inverse batch fit.
     pub inverse_fit: FitSummary,
+    /// The refinement of that fit in the task-norm family (its loss under the task-norm
+    /// objective), when one was made ([`InverseSettings::refine_norms`]).
+    pub inverse_refined: Option<FitSummary>,
     /// The no-preference-to-oracle gap and the share each method closes.
     pub gap: Gap,
     /// Mann-Whitney tests on the errors pooled over tasks: preference vs inverse and

@@ -301,6 +301,19 @@ fn gap_section(results: &Results) -> String {
             calls("inverse_online"),
         ));
     }
+    for s in &results.scenarios {
+        if let Some(r) = &s.inverse_refined {
+            md.push_str(&format!(
+                "\n{}: the batch fit (squared family) refined in the task-norm family, the expert's own: loss under task norms {:.3e} → {:.3e} ≤ {:.3e} in {} passes ({:.1}% proven optimal); `inverse` allocates with `task_norms` (its cost above includes the refinement).\n",
+                s.scenario,
+                r.start_loss,
+                r.loss,
+                r.loss_bound,
+                r.passes,
+                100.0 * r.optimal_share
+            ));
+        }
+    }
     md
 }
 

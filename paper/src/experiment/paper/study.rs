@@ -11,7 +11,7 @@ use crate::stats::{self, Alternative};
 use muster::allocate::{AllocationOptions, Objective, Team};
 use muster::demo::Demonstration;
 use muster::error::{Error, Result};
-use muster::infer::inverse::{self, BatchConfig, Online, OnlineConfig};
+use muster::infer::inverse::{self, BatchConfig, NormConfig, Online, OnlineConfig};
 use muster::infer::{Accumulator, Method};
 use muster::matrix;
 use muster::model::Model;
@@ -123,6 +123,8 @@ fn batch_config(cfg: &Config) -> BatchConfig {
     BatchConfig {
         max_passes: cfg.inverse.max_passes,
         batch: cfg.inverse.batch,
+        pool_steps: cfg.inverse.pool_steps,
+        oracle_tolerance: cfg.inverse.oracle_tolerance,
         ..BatchConfig::default()
     }
 }
@@ -307,9 +309,29 @@ fn run_scenario(
         oracle_calls: 0,
     };
     let fit = inverse::fit(&demos, &batch_config(cfg))?;
-    let inverse_model = fit.model(&st, params, 1);
+    let refined = if cfg.inverse.refine_norms && expert.objective == Objective::TaskNorms {
+        let nc = NormConfig {
+            max_passes: cfg.inverse.norm_passes,
+            ..NormConfig::default()
+        };
+        Some(inverse::refine_task_norms(&demos, &fit, &nc)?)
+    } else {
+        None
+    };
+    let inverse_model = match &refined {
+        Some(r) => r.model(&fit, &st, params, 1),
+        None => fit.model(&st, params, 1),
+    };
+    let inverse_objective = inverse_model.objective();
     let t = Instant::now();
-    let online = Online::one_pass(&demos, cfg.inverse.warmup, OnlineConfig::default())?;
+    let online = Online::one_pass(
+        &demos,
+        cfg.inverse.warmup,
+        OnlineConfig {
+            oracle_tolerance: cfg.inverse.oracle_tolerance,
+            ..OnlineConfig::default()
+        },
+    )?;
     let online_fit = online.fit();
     let online_model = online_fit.model(&st, params, 1);
     let mut cost = BTreeMap::new();
@@ -317,8 +339,8 @@ fn run_scenario(
     cost.insert(
         "inverse".to_string(),
         Cost {
-            seconds: fit.seconds,
-            oracle_calls: fit.oracle_calls,
+            seconds: fit.seconds + refined.as_ref().map_or(0.0, |r| r.seconds),
+            oracle_calls: fit.oracle_calls + refined.as_ref().map_or(0, |r| r.oracle_calls),
         },
     );
     cost.insert(
@@ -350,7 +372,10 @@ fn run_scenario(
         let squared = AllocationOptions::new()
             .objective(Objective::Squared)
             .time_limit(limit);
-        teams.push(("inverse", inverse_model.allocate(&team, &squared)?.x));
+        let inverse_opts = AllocationOptions::new()
+            .objective(inverse_objective)
+            .time_limit(limit);
+        teams.push(("inverse", inverse_model.allocate(&team, &inverse_opts)?.x));
         teams.push(("inverse_online", online_model.allocate(&team, &squared)?.x));
         teams.push(("oracle", expert.allocate(q)?));
         for (name, x) in teams {
@@ -397,11 +422,10 @@ fn run_scenario(
         objectives: METHODS
             .iter()
             .map(|&m| (method_name(m).to_string(), objective_of(cfg, m)))
-            .chain(
-                ["inverse", "inverse_online"]
-                    .iter()
-                    .map(|&m| (m.to_string(), Objective::Squared)),
-            )
+            .chain([
+                ("inverse".to_string(), inverse_objective),
+                ("inverse_online".to_string(), Objective::Squared),
+            ])
             .chain(std::iter::once(("oracle".to_string(), expert.objective)))
             .collect(),
         errors,
@@ -417,6 +441,13 @@ fn run_scenario(
             passes: fit.passes,
             optimal_share: fit.optimal_share,
         },
+        inverse_refined: refined.as_ref().map(|r| FitSummary {
+            start_loss: r.start_loss,
+            loss: r.loss,
+            loss_bound: r.loss_bound,
+            passes: r.passes,
+            optimal_share: r.optimal_share,
+        }),
         gap,
         pooled,
         cost,

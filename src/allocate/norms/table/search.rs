@@ -148,6 +148,15 @@ pub fn solve(p: &NormProblem, t: &Tables, opts: &Options, deadline: &Deadline) -
         }
         let _ = mins;
     }
+    // A feasible team the caller knows (`Options::incumbent`), when it beats the heuristic's.
+    if let Some(inc) = opts.incumbent.as_ref().filter(|x| p.is_feasible(x)) {
+        let flat: Vec<u32> = inc.transpose().as_slice().to_vec(); // row-major
+        let f = p.objective_flat(&flat);
+        if f < best_f {
+            best_f = f;
+            best_x = flat;
+        }
+    }
     if !opts.exact || best_f - root <= tol(best_f) {
         return Ok(finish(p, &best_x, root, 0, opts));
     }
