@@ -50,7 +50,9 @@ const MAX_OPEN: usize = 200_000;
 /// Run the search from `incumbent` (a feasible team), the root's subproblems warm-started
 /// from `start` (the relaxed point) when given; `floor` is a lower bound proven elsewhere
 /// (0 when none), which the reported bound is never below. In the fast mode (`!opts.exact`) only the
-/// root bound is computed.
+/// root bound is computed. The search stops (unproven, as at the deadline) after
+/// `max_nodes` nodes.
+#[allow(clippy::too_many_arguments)]
 pub fn search(
     p: &Problem,
     prices: &[f64],
@@ -59,6 +61,7 @@ pub fn search(
     floor: f64,
     opts: &Options,
     deadline: &Deadline,
+    max_nodes: u64,
 ) -> Result<Solution> {
     let (m_n, s_n) = (p.tasks(), p.species());
     let mut prices = prices.to_vec();
@@ -194,7 +197,7 @@ pub fn search(
             heap.clear();
             break;
         }
-        if deadline.passed() || heap.len() >= MAX_OPEN {
+        if deadline.passed() || heap.len() >= MAX_OPEN || nodes >= max_nodes {
             heap.push(LowestBoundFirst(node));
             break;
         }

@@ -167,11 +167,18 @@ pub const CLARABEL_MAX_CELLS: usize = 600;
 /// ([`trait_dual`]), which costs O(M·S·U) a step where a node costs O(M·S·U) and more.
 pub const BRANCH_MAX_CELLS: usize = 2000;
 
-/// Solve a problem within `opts.time_limit` (counted from `opts.started`). An exact solve
-/// whose task boxes are small enough to tabulate (at most 2^16 teams per task, 2^18 in
-/// all: the paper's setting, FIFA line-ups) is a depth-first search over tabulated task
-/// costs with Lagrangian bounds ([`norms::solve_squared`], unless `opts.tabulate` is
-/// off); otherwise:
+/// Nodes the branch and bound may take on a problem small enough to tabulate before the
+/// table search takes over ([`norms::solve_squared`]).
+pub const NODES_BEFORE_TABLES: u64 = 500;
+
+/// Problems whose tables hold at most this many entries (teams over all tasks' boxes) go
+/// to the table search at once. Measured on the 2-core dev machine (`bench allocate`,
+/// medians): FIFA-like line-ups (726 entries) 0.27 ms on the tables against 0.92 ms by
+/// branch and bound first; the paper's setting (3 × 4096 entries) 0.55 ms on the tables
+/// against 0.047 ms by branch and bound, which proves most of its problems at the root.
+pub const TABLES_FIRST_ENTRIES: u64 = 4096;
+
+/// Solve a problem within `opts.time_limit` (counted from `opts.started`):
 ///
 /// 1. a feasible team: [`Options::incumbent`] when given and feasible, else by
 ///    [`round::construct`] (greedy, first, so that there is always one to return; its
@@ -182,15 +189,29 @@ pub const BRANCH_MAX_CELLS: usize = 2000;
 /// 3. rounding of the relaxed point, the better of it and the greedy team improved by
 ///    local search until 70 % of the limit;
 /// 4. branch and bound (or, in the fast mode, the root bound only) until the gap closes
-///    or the limit passes.
+///    or the limit passes;
+/// 5. when the task boxes are small enough to tabulate (at most 2^16 teams per task,
+///    2^18 in all: the paper's setting, FIFA line-ups) and the branch and bound has not
+///    proven its team within [`NODES_BEFORE_TABLES`] nodes, the depth-first search over
+///    tabulated task costs with Lagrangian bounds ([`norms::solve_squared`]) from that
+///    team (unless `opts.tabulate` is off). Tables of at most [`TABLES_FIRST_ENTRIES`]
+///    entries are searched at once, before step 1.
 ///
 /// Errors: [`Error::Infeasible`] when no team satisfies the constraints.
 pub fn solve(p: &Problem, opts: &Options) -> Result<Solution> {
-    if opts.exact && opts.tabulate {
+    // Small task boxes: straight to the table search when the tables are tiny (FIFA's
+    // line-ups: 726 entries); otherwise the branch and bound first, within a node budget
+    // (it proves most such problems in microseconds), then the table search from its team
+    // when that did not suffice (flat objectives, with most weights near 0, grow its
+    // trees to seconds).
+    let entries =
+        norms::table::entries(&p.available, &p.task_size).filter(|_| opts.exact && opts.tabulate);
+    if entries.is_some_and(|n| n <= TABLES_FIRST_ENTRIES) {
         if let Some(sol) = norms::solve_squared(p, opts)? {
             return Ok(sol);
         }
     }
+    let tabulable = entries.is_some();
     let end = opts.deadline();
     let (l, u) = round::root_bounds(p);
     // A feasible team given by the caller replaces the greedy one.
@@ -294,7 +315,30 @@ pub fn solve(p: &Problem, opts: &Options) -> Result<Solution> {
         return Ok(bnb::finish_at(p, &x, incumbent, floor, 0, opts.gap));
     }
     let start = relaxed.as_ref().map(|r| r.x.as_slice());
-    let sol = bnb::search(p, &prices, team, start, floor, opts, &end);
+    let max_nodes = if tabulable {
+        NODES_BEFORE_TABLES
+    } else {
+        u64::MAX
+    };
+    let sol = bnb::search(p, &prices, team, start, floor, opts, &end, max_nodes)?;
     phase("branch and bound");
-    sol
+    if tabulable && !sol.optimal && !end.passed() {
+        let warm = Options {
+            incumbent: Some(sol.x.clone()),
+            ..opts.clone()
+        };
+        if let Some(t) = norms::solve_squared(p, &warm)? {
+            phase("tables");
+            let nodes = sol.nodes + t.nodes;
+            let mut best = if t.objective <= sol.objective {
+                t
+            } else {
+                sol.clone()
+            };
+            best.lower_bound = best.lower_bound.max(sol.lower_bound.min(best.objective));
+            best.nodes = nodes;
+            return Ok(best);
+        }
+    }
+    Ok(sol)
 }

@@ -299,7 +299,7 @@ fn to_matrix(p: &NormProblem, x: &[u32]) -> DMatrix<u32> {
 /// task-norm objective's table path, each task costing its weighted sum of squares. The
 /// objective reported is `p.objective` of the team.
 pub fn solve_squared(p: &Problem, opts: &Options) -> Result<Option<Solution>> {
-    if !table::fits(&p.available, &p.task_size) {
+    if table::entries(&p.available, &p.task_size).is_none() {
         return Ok(None);
     }
     let np = NormProblem::squared(p)?;

@@ -190,9 +190,10 @@ impl Builder<'_> {
     }
 }
 
-/// Each task's caps `min(a_s, hi_m)`, when every task's box and all of them together are
-/// within the table path's limits (and the teams pack into a `u64`).
-fn caps_within_limits(available: &[u32], task_size: &[(u32, u32)]) -> Option<Vec<Vec<u32>>> {
+/// Each task's caps `min(a_s, hi_m)` and the number of table entries of all tasks, when
+/// every task's box and all of them together are within the table path's limits (and the
+/// teams pack into a `u64`).
+fn caps_within_limits(available: &[u32], task_size: &[(u32, u32)]) -> Option<(Vec<Vec<u32>>, u64)> {
     Layout::new(available)?;
     let mut total = 0u64;
     let mut caps_all = Vec::with_capacity(task_size.len());
@@ -208,12 +209,13 @@ fn caps_within_limits(available: &[u32], task_size: &[(u32, u32)]) -> Option<Vec
         }
         caps_all.push(caps);
     }
-    Some(caps_all)
+    Some((caps_all, total))
 }
 
-/// Whether a problem of this availability and these task sizes fits the table path.
-pub fn fits(available: &[u32], task_size: &[(u32, u32)]) -> bool {
-    caps_within_limits(available, task_size).is_some()
+/// The number of table entries (teams of all tasks' boxes) of a problem of this
+/// availability and these task sizes, or `None` when it does not fit the table path.
+pub fn entries(available: &[u32], task_size: &[(u32, u32)]) -> Option<u64> {
+    caps_within_limits(available, task_size).map(|(_, n)| n)
 }
 
 impl Tables {
@@ -221,7 +223,7 @@ impl Tables {
     pub fn build(p: &NormProblem) -> Option<Tables> {
         let layout = Layout::new(p.available())?;
         let (m_n, s_n) = (p.tasks(), p.species());
-        let caps_all = caps_within_limits(p.available(), p.task_size())?;
+        let (caps_all, _) = caps_within_limits(p.available(), p.task_size())?;
         let mut tables = Vec::with_capacity(m_n);
         for m in 0..m_n {
             let (lo, hi) = p.task_size()[m];
