@@ -18,6 +18,7 @@
 //! * [`wire`] — allocation requests and replies (the messages only);
 //! * [`serve`] — answering a request with a model, within its time limit;
 //! * [`protocol`] — the bus messages and their JSON and bincode encodings;
+//! * [`layout`] — fixed layouts of the shared-memory path, read in place;
 //! * [`matrix`], [`error`] — shared helpers and the typed error.
 //!
 //! The deployment (services, transports, client) is the crate `muster-services`, the
@@ -27,6 +28,7 @@ pub mod allocate;
 pub mod demo;
 pub mod error;
 pub mod infer;
+pub mod layout;
 pub mod matrix;
 pub mod model;
 pub mod protocol;

@@ -215,6 +215,36 @@ fn infer(n: usize, file_n: usize, repeats: usize) -> Result<()> {
         "infer/flat        {n} demos in flat batches of 1000 via add_flat(): median {:.2} M demos/s",
         median(flat_rates) / 1e6
     );
+    // The same batches as fixed-layout frames (muster::layout), 8-byte aligned as in a
+    // shared-memory sample: checked whole and read in place, then accumulated.
+    let frames: Vec<Vec<u64>> = batches
+        .iter()
+        .map(|b| {
+            let bytes = muster::layout::encode_demo_batch(muster::layout::Origin::default(), b);
+            let mut words = vec![0u64; bytes.len().div_ceil(8)];
+            bytemuck::cast_slice_mut::<u64, u8>(&mut words)[..bytes.len()].copy_from_slice(&bytes);
+            words
+        })
+        .collect();
+    let lens: Vec<usize> = batches.iter().map(muster::layout::demo_batch_len).collect();
+    let mut view_rates = Vec::new();
+    for _ in 0..repeats {
+        let mut acc = Accumulator::new();
+        let t = Instant::now();
+        for (f, &len) in frames.iter().zip(&lens) {
+            let bytes: &[u8] = &bytemuck::cast_slice::<u64, u8>(f)[..len];
+            let view = muster::layout::BatchView::parse(bytes)?;
+            debug_assert!(view.in_place());
+            acc.add_view(&view)?;
+        }
+        let secs = t.elapsed().as_secs_f64();
+        std::hint::black_box(acc.statistics());
+        view_rates.push(n as f64 / secs);
+    }
+    println!(
+        "infer/layout      {n} demos in fixed-layout frames of 1000, checked and read in place (add_view): median {:.2} M demos/s",
+        median(view_rates) / 1e6
+    );
     let hot = &demos[..demos.len().min(4096)];
     let mut hot_rates = Vec::new();
     for _ in 0..repeats {

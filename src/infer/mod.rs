@@ -347,12 +347,32 @@ impl Accumulator {
     /// Add a flat [`Batch`] (the fastest path), folding it in blocks like
     /// [`Accumulator::add_batch`]. Not available with forgetting (use [`Accumulator::add`]).
     pub fn add_flat(&mut self, batch: &Batch) -> Result<()> {
+        let (species, q, x) = batch.parts();
+        self.add_parts(batch.tasks(), batch.traits(), species, q, x)
+    }
+
+    /// Add a demonstration batch read in place from its fixed-layout frame
+    /// ([`crate::layout::BatchView`], already checked whole), as [`Accumulator::add_flat`].
+    pub fn add_view(&mut self, view: &crate::layout::BatchView<'_>) -> Result<()> {
+        let (species, q, x) = view.parts();
+        self.add_parts(view.tasks(), view.traits(), species, q, x)
+    }
+
+    /// The flat path: `species` S_i per demonstration, `q` the Q_i rows and `x` the X_i
+    /// rows concatenated (validated by the caller).
+    fn add_parts(
+        &mut self,
+        m_n: usize,
+        u_n: usize,
+        species: &[u32],
+        q: &[f64],
+        x: &[u32],
+    ) -> Result<()> {
         if self.decay != 1.0 {
             return Err(Error::Invalid(
                 "add_flat does not support forgetting; add demonstrations one at a time".into(),
             ));
         }
-        let (m_n, u_n) = (batch.tasks(), batch.traits());
         if let Some((m, u)) = self.shape {
             if (m, u) != (m_n, u_n) {
                 return Err(Error::Dimension(format!(
@@ -360,13 +380,12 @@ impl Accumulator {
                 )));
             }
         }
-        if batch.is_empty() {
+        if species.is_empty() {
             return Ok(());
         }
         if self.shape.is_none() {
             self.init(m_n, u_n);
         }
-        let (species, q, x) = batch.parts();
         let cells = m_n * u_n;
         let (mut qo, mut xo) = (0, 0);
         let mut shift = vec![0.0; cells];
