@@ -128,26 +128,36 @@ pub(crate) struct Answer {
     pub optimal: bool,
 }
 
+/// The feasible set of a demonstration under `c`: the agents available (the
+/// demonstration's `available`, else the agents it used) and the task sizes.
+pub(crate) fn feasible_set(
+    d: &Demonstration,
+    c: &Constraints,
+) -> (Vec<u32>, Option<Vec<(u32, u32)>>) {
+    let available = match d.available() {
+        Some(a) => a.to_vec(),
+        None => (0..d.species())
+            .map(|s| d.x().column(s).iter().sum())
+            .collect(),
+    };
+    let task_size = match &c.task_sizes {
+        TaskSizes::Free => None,
+        TaskSizes::AsDemonstrated => Some(
+            (0..d.tasks())
+                .map(|m| {
+                    let n: u32 = d.x().row(m).iter().sum();
+                    (n, n)
+                })
+                .collect(),
+        ),
+        TaskSizes::Fixed(v) => Some(v.clone()),
+    };
+    (available, task_size)
+}
+
 impl Prepared {
     pub fn new(d: &Demonstration, scaling: &Scaling, c: &Constraints) -> Prepared {
-        let available = match d.available() {
-            Some(a) => a.to_vec(),
-            None => (0..d.species())
-                .map(|s| d.x().column(s).iter().sum())
-                .collect(),
-        };
-        let task_size = match &c.task_sizes {
-            TaskSizes::Free => None,
-            TaskSizes::AsDemonstrated => Some(
-                (0..d.tasks())
-                    .map(|m| {
-                        let n: u32 = d.x().row(m).iter().sum();
-                        (n, n)
-                    })
-                    .collect(),
-            ),
-            TaskSizes::Fixed(v) => Some(v.clone()),
-        };
+        let (available, task_size) = feasible_set(d, c);
         let mut z = Vec::new();
         scaling.features(&d.aggregation(), &mut z);
         Prepared {

@@ -19,7 +19,7 @@
 //!   (0 where a task's norm is 0); Polyak steps with the length capped at
 //!   `step_cap/√(1 + t/20)`, the projection, the best iterate (lowest full loss) kept.
 
-use super::oracle::{Constraints, TaskSizes};
+use super::oracle::{feasible_set, Constraints};
 use super::project::{project_simplex, WEIGHT_FLOOR};
 use super::{Fit, Mode};
 use crate::allocate::{self, Objective, Options};
@@ -151,6 +151,20 @@ struct Demo {
     pool: Vec<(DMatrix<u32>, Vec<f64>)>,
 }
 
+/// `ỹ = Y/ŝ` row-major (0 where ŝ = 0).
+fn relative(agg: &DMatrix<f64>, mean: &[f64], u_n: usize) -> Vec<f64> {
+    (0..mean.len())
+        .map(|k| {
+            let s = mean[k];
+            if s > 0.0 {
+                agg[(k / u_n, k % u_n)] / s
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
 /// Per-task norms `‖V_m∘(t_m − ỹ_m)‖`.
 fn norms(p: &Point, y: &[f64], u_n: usize) -> Vec<f64> {
     p.v.chunks(u_n)
@@ -235,17 +249,7 @@ impl Demo {
             &terms.1,
             opts,
         )?;
-        let agg = sol.x.map(|v| v as f64) * &self.q;
-        let found: Vec<f64> = (0..mean.len())
-            .map(|k| {
-                let s = mean[k];
-                if s > 0.0 {
-                    agg[(k / u_n, k % u_n)] / s
-                } else {
-                    0.0
-                }
-            })
-            .collect();
+        let found = relative(&(sol.x.map(|v| v as f64) * &self.q), mean, u_n);
         let demo = value(p, &self.y, u_n);
         let mut best = (demo, self.y.clone());
         for cand in self
@@ -403,35 +407,8 @@ pub fn refine_task_norms(
                 d.traits()
             )));
         }
-        let available = match d.available() {
-            Some(a) => a.to_vec(),
-            None => (0..d.species())
-                .map(|s| d.x().column(s).iter().sum())
-                .collect(),
-        };
-        let task_size = match &cfg.constraints.task_sizes {
-            TaskSizes::Free => None,
-            TaskSizes::AsDemonstrated => Some(
-                (0..d.tasks())
-                    .map(|m| {
-                        let n: u32 = d.x().row(m).iter().sum();
-                        (n, n)
-                    })
-                    .collect(),
-            ),
-            TaskSizes::Fixed(v) => Some(v.clone()),
-        };
-        let agg = d.aggregation();
-        let y = (0..m_n * u_n)
-            .map(|k| {
-                let s = mean[k];
-                if s > 0.0 {
-                    agg[(k / u_n, k % u_n)] / s
-                } else {
-                    0.0
-                }
-            })
-            .collect();
+        let (available, task_size) = feasible_set(d, &cfg.constraints);
+        let y = relative(&d.aggregation(), &mean, u_n);
         prepared.push(Demo {
             q: d.q().clone(),
             available,
