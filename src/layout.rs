@@ -237,7 +237,17 @@ impl<'a> BatchView<'a> {
             let s_n = s as usize;
             let q = &self.q[qo..qo + s_n * u_n];
             let x = &self.x[xo..xo + m_n * s_n];
-            if let Some(k) = q.iter().position(|v| !(v.is_finite() && *v >= 0.0)) {
+            // One pass: the first value that is not finite or negative, and the largest.
+            let mut q_max = 0.0f64;
+            let mut invalid = None;
+            for (k, &v) in q.iter().enumerate() {
+                if !(v.is_finite() && v >= 0.0) {
+                    invalid = Some(k);
+                    break;
+                }
+                q_max = q_max.max(v);
+            }
+            if let Some(k) = invalid {
                 return Err(Error::Invalid(format!(
                     "demonstration {i}: q[{}][{}] = {} is not a finite value ≥ 0",
                     k / u_n,
@@ -245,7 +255,11 @@ impl<'a> BatchView<'a> {
                     q[k]
                 )));
             }
-            if let Some(k) = q.iter().position(|&v| v > MAX_VALUE) {
+            if q_max > MAX_VALUE {
+                let k = q
+                    .iter()
+                    .position(|&v| v > MAX_VALUE)
+                    .expect("the largest is over");
                 return Err(Error::Invalid(format!(
                     "demonstration {i}: q[{}][{}] = {} is over the largest trait value {MAX_VALUE:e}",
                     k / u_n,
@@ -255,7 +269,6 @@ impl<'a> BatchView<'a> {
             }
             // `Y_mu ≤ (Σ_s X_ms)·max Q`: when that bound (with a margin for rounding) is
             // within MAX_VALUE, no product is needed.
-            let q_max = q.iter().fold(0.0f64, |a, &v| a.max(v));
             let row_max = x
                 .chunks_exact(s_n)
                 .map(|r| r.iter().map(|&v| v as f64).sum::<f64>())

@@ -116,6 +116,13 @@ impl Sums {
         self.calls += 1;
     }
 
+    /// One projected step ([`step`]) from the mean of these sums over `b` demonstrations.
+    fn step_mean(&self, theta: &mut Theta, scaling: &Scaling, b: f64, cap: f64) {
+        let gw: Vec<f64> = self.grad_w.iter().map(|g| g / b).collect();
+        let gs: Vec<f64> = self.grad_s.iter().map(|g| g / b).collect();
+        step(theta, scaling, self.loss / b, &gw, &gs, cap);
+    }
+
     fn merge(&mut self, o: Sums) {
         self.loss += o.loss;
         self.bound += o.bound;
@@ -305,19 +312,15 @@ pub fn fit_from(
             pass_loss += sums.loss;
             pass_bound += sums.bound;
             let b = part.len() as f64;
-            let gw: Vec<f64> = sums.grad_w.iter().map(|g| g / b).collect();
-            let gs: Vec<f64> = sums.grad_s.iter().map(|g| g / b).collect();
             let cap = cfg.step_cap / (1.0 + steps as f64 / 20.0).sqrt();
-            step(&mut theta, &scaling, sums.loss / b, &gw, &gs, cap);
+            sums.step_mean(&mut theta, &scaling, b, cap);
             steps += 1;
             for _ in 0..cfg.pool_steps {
                 let model = evaluate_pool(part, &theta);
                 if model.loss <= 0.0 {
                     break;
                 }
-                let gw: Vec<f64> = model.grad_w.iter().map(|g| g / b).collect();
-                let gs: Vec<f64> = model.grad_s.iter().map(|g| g / b).collect();
-                step(&mut theta, &scaling, model.loss / b, &gw, &gs, cap);
+                model.step_mean(&mut theta, &scaling, b, cap);
             }
         }
         let (loss, bound) = (pass_loss / n, pass_bound / n);

@@ -214,7 +214,8 @@ impl Prepared {
             &terms.target,
             &terms.weights,
         )?;
-        let (known, _, known_x) = self.best_known(theta);
+        let (known, known_z, known_x) = self.best_known(theta);
+        let (known_z, known_x) = (known_z.to_vec(), known_x.clone());
         // The allocator's objective is `scale·(f_θ + offset)` and its gap relative to the
         // incumbent: a relative gap of τ/(f_θ(known) + offset) is at most τ in f_θ.
         let default_gap = Options::default().gap;
@@ -228,7 +229,7 @@ impl Prepared {
                 exact: opts.exact,
                 time_limit: opts.time_limit,
                 gap,
-                incumbent: Some(known_x.clone()),
+                incumbent: Some(known_x),
                 ..Options::default()
             },
         )?;
@@ -256,8 +257,7 @@ impl Prepared {
         let (best, z_best) = if found < known {
             (found, z)
         } else {
-            let (v, zk, _) = self.best_known(theta);
-            (v, zk.to_vec())
+            (known, known_z)
         };
         let lower = (sol.lower_bound / terms.scale - terms.offset).min(best);
         Ok(Answer {

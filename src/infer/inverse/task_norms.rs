@@ -220,25 +220,23 @@ impl Demo {
         opts: &Options,
         out: &mut Sums,
     ) -> Result<()> {
-        // The best known team under θ warm-starts the search.
-        let known = self
-            .pool
-            .iter()
-            .map(|(x, y)| (value(p, y, u_n), x))
-            .fold((value(p, &self.y, u_n), &self.x), |a, b| {
-                if b.0 < a.0 {
-                    b
-                } else {
-                    a
-                }
-            })
-            .1
-            .clone();
-        let opts = Options {
-            incumbent: Some(known),
+        // The best known team under θ (the demonstration's, or an earlier minimiser's)
+        // warm-starts the search and is a candidate of the minimum.
+        let demo = value(p, &self.y, u_n);
+        let (known, known_y, known_x) =
+            self.pool
+                .iter()
+                .fold((demo, &self.y, &self.x), |best, (x, y)| {
+                    match value(p, y, u_n) {
+                        v if v < best.0 => (v, y, x),
+                        _ => best,
+                    }
+                });
+        let (known_y, known_x) = (known_y.clone(), known_x.clone());
+        let warm = Options {
+            incumbent: Some(known_x),
             ..opts.clone()
         };
-        let opts = &opts;
         let sol = allocate::solve_with(
             Objective::TaskNorms,
             &self.q,
@@ -247,22 +245,15 @@ impl Demo {
             self.task_size.clone(),
             &terms.0,
             &terms.1,
-            opts,
+            &warm,
         )?;
         let found = relative(&(sol.x.map(|v| v as f64) * &self.q), mean, u_n);
-        let demo = value(p, &self.y, u_n);
-        let mut best = (demo, self.y.clone());
-        for cand in self
-            .pool
-            .iter()
-            .map(|c| &c.1)
-            .chain(std::iter::once(&found))
-        {
-            let v = value(p, cand, u_n);
-            if v < best.0 {
-                best = (v, cand.clone());
-            }
-        }
+        let found_value = value(p, &found, u_n);
+        let best = if found_value < known {
+            (found_value, found.clone())
+        } else {
+            (known, known_y)
+        };
         if !self.pool.iter().any(|c| c.0 == sol.x) && sol.x != self.x {
             if self.pool.len() >= POOL_SIZE {
                 self.pool.remove(0);
