@@ -39,7 +39,7 @@ services:
     image: ${MUSTER_IMAGE:-muster:local}
     restart: unless-stopped
     networks: [bus]
-    command: ["/bin/zenohd", "-c", "/configs/zenoh/router.json5"]
+    command: ["/bin/muster", "serve", "router", "-c", "/configs/zenoh/router.json5"]
     ports:
       - "${MUSTER_ROUTER_PUBLISH:-127.0.0.1:7447}:7447"
     healthcheck:

@@ -53,7 +53,7 @@ services:
 
   router:
     <<: *service
-    command: ["/bin/zenohd", "-c", "/configs/zenoh/secure/router/router.json5"]
+    command: ["/bin/muster", "serve", "router", "-c", "/configs/zenoh/secure/router/router.json5"]
     ports:
       - "${MUSTER_ROUTER_PUBLISH:-127.0.0.1:7447}:7447"
     depends_on:

@@ -1,14 +1,17 @@
-# The muster image: static binaries in an empty root file system (no base image, so it
+# The muster image: muster's binaries in an empty root file system (no base image, so it
 # builds with no container registry). Built by scripts/build-images.sh, which prepares
-# the build context (bin/, configs/, tmp/, var/lib/muster/, certs/).
+# the build context (bin/, configs/, tmp/, var/lib/muster/, certs/, and the shared
+# libraries of dynamic binaries when it is given them).
 #
-# /bin/zenohd            zenoh's router (cargo install zenohd, same version as the crate)
-# /bin/muster            the CLI: feed, health, allocate, ... (also `serve learner|allocator`)
+# /bin/muster            the CLI: feed, health, allocate, ... (also `serve learner|allocator`,
+#                        and `serve router`: zenoh's router runtime, as zenohd runs it)
 # /bin/muster-learner    the learner service
 # /bin/muster-allocator  the allocator service
 # /configs               configs/ of the repository (settings and zenoh JSON5)
 FROM scratch
 COPY bin/ /bin/
+# Shared libraries and the loader of dynamic binaries (empty for static ones).
+COPY root/ /
 COPY configs/ /configs/
 # Writable places for an unprivileged user (65534, "nobody"): temporary files and the
 # learner's durable state (mount a volume on /var/lib/muster).

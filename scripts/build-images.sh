@@ -1,46 +1,55 @@
 #!/usr/bin/env bash
-# Build the muster container image without any registry: static release binaries
-# (glibc, -C target-feature=+crt-static) copied into an image FROM scratch.
+# Build the muster container image without any registry: muster's binaries copied into an
+# image FROM scratch.
 #
-#   scripts/build-images.sh            # builds muster:local
+#   scripts/build-images.sh            # builds muster:local from static release binaries
+#   MUSTER_BINARIES_DIR=target/debug scripts/build-images.sh
+#                                      # ... from binaries already built (CI: the test
+#                                      # build's), with the shared libraries they link
 #
-# Binaries land in target/docker/x86_64-unknown-linux-gnu/release/ (muster,
-# muster-learner, muster-allocator) and target/docker/zenohd/bin/zenohd (zenoh's own
-# router, `cargo install zenohd` at the version of the zenoh crate in Cargo.lock).
+# Static binaries (the default, for deployment) are glibc with -C target-feature=+crt-static
+# and land in target/docker/x86_64-unknown-linux-gnu/release/ (muster, muster-learner,
+# muster-allocator). The image's zenoh router is `muster serve router` (zenoh's router
+# runtime, as zenohd runs it), so zenohd is not built.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 TRIPLE=x86_64-unknown-linux-gnu
 TARGET_DIR=${MUSTER_DOCKER_TARGET_DIR:-target/docker}
 IMAGE=${MUSTER_IMAGE:-muster:local}
-export RUSTFLAGS='-C target-feature=+crt-static'
-# The release profile of Cargo.toml (debug = 1), so that zenohd shares built
-# dependencies with muster where their versions and features agree.
-export CARGO_PROFILE_RELEASE_DEBUG=1
+BINS="muster muster-learner muster-allocator"
 
-zenoh_version=$(awk '/^name = "zenoh"$/ {getline; gsub(/version = |"/, ""); print; exit}' Cargo.lock)
-echo "== muster static binaries ($TRIPLE, target dir $TARGET_DIR)"
-cargo build --release --locked --target "$TRIPLE" --target-dir "$TARGET_DIR" --workspace --bins
+ctx=$(mktemp -d)
+trap 'rm -rf "$ctx"' EXIT
+mkdir -p "$ctx/bin" "$ctx/tmp" "$ctx/var/lib/muster" "$ctx/certs" "$ctx/root"
 
-echo "== zenohd $zenoh_version"
-if ! "$TARGET_DIR/zenohd/bin/zenohd" --version 2>/dev/null | grep -q "v$zenoh_version"; then
-  cargo install zenohd --version "=$zenoh_version" --locked --target "$TRIPLE" \
-    --target-dir "$TARGET_DIR" --root "$TARGET_DIR/zenohd"
+if [ -n "${MUSTER_BINARIES_DIR:-}" ]; then
+  echo "== muster binaries from $MUSTER_BINARIES_DIR (dynamic, with their shared libraries)"
+  for b in $BINS; do
+    [ -x "$MUSTER_BINARIES_DIR/$b" ] || { echo "no $MUSTER_BINARIES_DIR/$b: build it first" >&2; exit 1; }
+    strip --strip-debug -o "$ctx/bin/$b" "$MUSTER_BINARIES_DIR/$b"
+    # The libraries and the loader, at the paths the binary names (ldd: "lib => /path"
+    # or "/path" for the loader).
+    ldd "$MUSTER_BINARIES_DIR/$b" | awk '/=> \// {print $3} /^[ \t]*\// {print $1}' | while read -r lib; do
+      mkdir -p "$ctx/root$(dirname "$lib")"
+      cp -L "$lib" "$ctx/root$lib"
+    done
+  done
+else
+  export RUSTFLAGS='-C target-feature=+crt-static'
+  echo "== muster static binaries ($TRIPLE, target dir $TARGET_DIR)"
+  cargo build --release --locked --target "$TRIPLE" --target-dir "$TARGET_DIR" --workspace --bins
+  for b in $BINS; do
+    # Without debug info: the image is about 30 MB per binary instead of 170.
+    strip --strip-debug -o "$ctx/bin/$b" "$TARGET_DIR/$TRIPLE/release/$b"
+  done
 fi
 
 echo "== image $IMAGE"
-ctx=$(mktemp -d)
-trap 'rm -rf "$ctx"' EXIT
-mkdir -p "$ctx/bin" "$ctx/tmp" "$ctx/var/lib/muster" "$ctx/certs"
-for b in muster muster-learner muster-allocator; do
-  # Without debug info: the image is about 30 MB per binary instead of 170.
-  strip --strip-debug -o "$ctx/bin/$b" "$TARGET_DIR/$TRIPLE/release/$b"
-done
-strip --strip-debug -o "$ctx/bin/zenohd" "$TARGET_DIR/zenohd/bin/zenohd"
 cp -r configs "$ctx/configs"
 cp docker/Dockerfile "$ctx/Dockerfile"
 docker build --quiet -t "$IMAGE" "$ctx"
 docker image ls "$IMAGE"
-# Smoke test: the static binaries start in the empty image.
-docker run --rm "$IMAGE" /bin/zenohd --version
+# Smoke test: the binaries start in the empty image.
 docker run --rm "$IMAGE" /bin/muster --version
+docker run --rm "$IMAGE" /bin/muster serve router --help >/dev/null

@@ -10,8 +10,8 @@
 //! | 0 | u32 | magic `0x4253_4D44` ([`DEMO_BATCH_MAGIC`]) |
 //! | 4 | u16 | layout version ([`DEMO_BATCH_VERSION`]) |
 //! | 6 | u16 | flags (0; other values are refused) |
-//! | 8 | u64 | producer id |
-//! | 16 | u64 | sequence number |
+//! | 8 | u64 | producer id (0: anonymous, never taken for a retry) |
+//! | 16 | u64 | sequence number (per producer, growing) |
 //! | 24 | u32 | M (tasks) |
 //! | 28 | u32 | U (traits) |
 //! | 32 | u32 | count (demonstrations) |
@@ -27,7 +27,7 @@
 //! whole. Its arrays are borrowed from the frame when the frame is 8-byte aligned (an
 //! iceoryx2 sample of alignment 8 is), and copied once otherwise.
 
-use crate::demo::{Batch, MAX_VALUE};
+use crate::demo::{Batch, Demonstration, MAX_VALUE};
 use crate::error::{Error, Result};
 use std::borrow::Cow;
 
@@ -38,8 +38,16 @@ pub const DEMO_BATCH_VERSION: u16 = 1;
 /// Bytes of the header (before the arrays).
 pub const DEMO_BATCH_HEADER: usize = 40;
 
+/// Whether `bytes` start like a demonstration batch frame (its magic), so that a reader
+/// that also takes other frames knows which it has; [`BatchView::parse`] checks the rest.
+pub fn is_demo_batch(bytes: &[u8]) -> bool {
+    bytes.len() >= 4 && read_u32(bytes, 0) == DEMO_BATCH_MAGIC
+}
+
 /// Who sent a batch: the producer id and its sequence number (the acknowledged path's
-/// exactly-once key).
+/// exactly-once key). Producer 0 is anonymous: its batches are applied every time they
+/// arrive. A learner keeps the last sequence number applied of each other producer and
+/// acknowledges a batch whose number is not above it as a duplicate, without applying it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Origin {
     /// Producer id.
@@ -75,38 +83,209 @@ pub fn demo_batch_len(batch: &Batch) -> usize {
 /// Errors: [`Error::Invalid`] when `out` is too short or a dimension does not fit a u32.
 pub fn write_demo_batch(origin: Origin, batch: &Batch, out: &mut [u8]) -> Result<usize> {
     let (species, q, x) = batch.parts();
-    let rows: usize = species.iter().map(|&s| s as usize).sum();
-    let [s_off, q_off, x_off, end] =
-        offsets(batch.tasks(), batch.traits(), batch.len(), rows).expect("a batch in memory fits");
-    if out.len() < end {
-        return Err(Error::Invalid(format!(
-            "the frame needs {end} bytes, the buffer has {}",
-            out.len()
-        )));
+    let mut w = BatchWriter::new(out, origin, batch.tasks(), batch.traits(), species)?;
+    let (u_n, m_n) = (batch.traits(), batch.tasks());
+    let (mut qo, mut xo) = (0, 0);
+    for &s in species {
+        let s_n = s as usize;
+        w.push_rows(&q[qo..qo + s_n * u_n], &x[xo..xo + m_n * s_n])?;
+        qo += s_n * u_n;
+        xo += m_n * s_n;
     }
-    let u32_of = |v: usize, what: &str| {
-        u32::try_from(v).map_err(|_| Error::Invalid(format!("{what} {v} does not fit a u32")))
-    };
-    let out = &mut out[..end];
-    out.fill(0);
-    out[0..4].copy_from_slice(&DEMO_BATCH_MAGIC.to_ne_bytes());
-    out[4..6].copy_from_slice(&DEMO_BATCH_VERSION.to_ne_bytes());
-    out[8..16].copy_from_slice(&origin.producer.to_ne_bytes());
-    out[16..24].copy_from_slice(&origin.seq.to_ne_bytes());
-    out[24..28].copy_from_slice(&u32_of(batch.tasks(), "tasks")?.to_ne_bytes());
-    out[28..32].copy_from_slice(&u32_of(batch.traits(), "traits")?.to_ne_bytes());
-    out[32..36].copy_from_slice(&u32_of(batch.len(), "count")?.to_ne_bytes());
-    out[36..40].copy_from_slice(&u32_of(rows, "rows")?.to_ne_bytes());
-    for (i, &s) in species.iter().enumerate() {
-        out[s_off + 4 * i..s_off + 4 * i + 4].copy_from_slice(&s.to_ne_bytes());
+    w.finish()
+}
+
+/// Writes a demonstration batch frame in place, one demonstration after another, into a
+/// buffer the caller owns (for instance a loaned shared-memory sample of
+/// [`BatchWriter::frame_len`] bytes): no intermediate copy of the batch. The values are
+/// not checked here; the reader ([`BatchView::parse`]) checks them all.
+///
+/// ```
+/// use muster::layout::{BatchView, BatchWriter, Origin};
+/// // One demonstration: 2 tasks, 1 species, 2 traits.
+/// let species = [1u32];
+/// let mut buf = vec![0u8; BatchWriter::frame_len(2, 2, &species).unwrap()];
+/// let mut w = BatchWriter::new(&mut buf, Origin::default(), 2, 2, &species).unwrap();
+/// w.push_rows(&[1.0, 2.0], &[3, 1]).unwrap(); // Q is 1×2, X is 2×1 (row-major)
+/// let len = w.finish().unwrap();
+/// let view = BatchView::parse(&buf[..len]).unwrap();
+/// assert_eq!((view.len(), view.tasks(), view.traits()), (1, 2, 2));
+/// ```
+#[derive(Debug)]
+pub struct BatchWriter<'a> {
+    out: &'a mut [u8],
+    tasks: usize,
+    traits: usize,
+    /// Offset of the S_i array.
+    species_at: usize,
+    /// Next byte of the Q and X arrays.
+    q_at: usize,
+    x_at: usize,
+    count: usize,
+    next: usize,
+    end: usize,
+}
+
+impl<'a> BatchWriter<'a> {
+    /// The length of the frame of `species.len()` demonstrations of `tasks` tasks and
+    /// `traits` traits with S_i = `species[i]`.
+    ///
+    /// Errors: [`Error::Invalid`] when the dimensions overflow.
+    pub fn frame_len(tasks: usize, traits: usize, species: &[u32]) -> Result<usize> {
+        let rows: usize = species.iter().map(|&s| s as usize).sum();
+        offsets(tasks, traits, species.len(), rows)
+            .map(|o| o[3])
+            .ok_or_else(|| Error::Invalid("demonstration batch dimensions overflow".into()))
     }
-    for (i, &v) in q.iter().enumerate() {
-        out[q_off + 8 * i..q_off + 8 * i + 8].copy_from_slice(&v.to_ne_bytes());
+
+    /// Start a frame in `out` (at least [`BatchWriter::frame_len`] bytes): the header, the
+    /// S_i and the padding are written now, each demonstration by a push.
+    ///
+    /// Errors: [`Error::Invalid`] when `out` is too short, M or U is 0, an S_i is 0 or a
+    /// dimension does not fit a u32.
+    pub fn new(
+        out: &'a mut [u8],
+        origin: Origin,
+        tasks: usize,
+        traits: usize,
+        species: &[u32],
+    ) -> Result<BatchWriter<'a>> {
+        if tasks == 0 || traits == 0 {
+            return Err(Error::Invalid(
+                "a demonstration batch needs at least one task and one trait".into(),
+            ));
+        }
+        if let Some(i) = species.iter().position(|&s| s == 0) {
+            return Err(Error::Invalid(format!("demonstration {i} has no species")));
+        }
+        let rows: usize = species.iter().map(|&s| s as usize).sum();
+        let [s_off, q_off, x_off, end] = offsets(tasks, traits, species.len(), rows)
+            .ok_or_else(|| Error::Invalid("demonstration batch dimensions overflow".into()))?;
+        if out.len() < end {
+            return Err(Error::Invalid(format!(
+                "the frame needs {end} bytes, the buffer has {}",
+                out.len()
+            )));
+        }
+        let u32_of = |v: usize, what: &str| {
+            u32::try_from(v).map_err(|_| Error::Invalid(format!("{what} {v} does not fit a u32")))
+        };
+        let header = [
+            u32_of(tasks, "tasks")?,
+            u32_of(traits, "traits")?,
+            u32_of(species.len(), "count")?,
+            u32_of(rows, "rows")?,
+        ];
+        out[0..4].copy_from_slice(&DEMO_BATCH_MAGIC.to_ne_bytes());
+        out[4..6].copy_from_slice(&DEMO_BATCH_VERSION.to_ne_bytes());
+        out[6..8].fill(0);
+        out[8..16].copy_from_slice(&origin.producer.to_ne_bytes());
+        out[16..24].copy_from_slice(&origin.seq.to_ne_bytes());
+        for (i, v) in header.iter().enumerate() {
+            out[24 + 4 * i..28 + 4 * i].copy_from_slice(&v.to_ne_bytes());
+        }
+        for (i, &s) in species.iter().enumerate() {
+            out[s_off + 4 * i..s_off + 4 * i + 4].copy_from_slice(&s.to_ne_bytes());
+        }
+        out[s_off + 4 * species.len()..q_off].fill(0);
+        out[x_off + 4 * tasks * rows..end].fill(0);
+        Ok(BatchWriter {
+            out,
+            tasks,
+            traits,
+            species_at: s_off,
+            q_at: q_off,
+            x_at: x_off,
+            count: species.len(),
+            next: 0,
+            end,
+        })
     }
-    for (i, &v) in x.iter().enumerate() {
-        out[x_off + 4 * i..x_off + 4 * i + 4].copy_from_slice(&v.to_ne_bytes());
+
+    /// S_i of the next demonstration (`None` when all are written).
+    fn next_species(&self) -> Option<usize> {
+        (self.next < self.count)
+            .then(|| read_u32(self.out, self.species_at + 4 * self.next) as usize)
     }
-    Ok(end)
+
+    /// The checked S_i of the next demonstration for `q` and `x` of the given lengths.
+    fn expect(&self, q_len: usize, x_len: usize) -> Result<usize> {
+        let s_n = self.next_species().ok_or_else(|| {
+            Error::Invalid(format!(
+                "the frame holds {} demonstrations, all written",
+                self.count
+            ))
+        })?;
+        if q_len != s_n * self.traits || x_len != self.tasks * s_n {
+            return Err(Error::Dimension(format!(
+                "demonstration {}: expected Q of {s_n}×{} and X of {}×{s_n} values, got {q_len} and {x_len}",
+                self.next, self.traits, self.tasks
+            )));
+        }
+        Ok(s_n)
+    }
+
+    /// Write the next demonstration from row-major Q (S_i×U) and X (M×S_i).
+    ///
+    /// Errors: [`Error::Dimension`] when the lengths are not those of S_i of the header,
+    /// [`Error::Invalid`] when every demonstration is already written.
+    pub fn push_rows(&mut self, q: &[f64], x: &[u32]) -> Result<()> {
+        self.expect(q.len(), x.len())?;
+        let qb = &mut self.out[self.q_at..self.q_at + 8 * q.len()];
+        for (c, v) in qb.chunks_exact_mut(8).zip(q) {
+            c.copy_from_slice(&v.to_ne_bytes());
+        }
+        let xb = &mut self.out[self.x_at..self.x_at + 4 * x.len()];
+        for (c, v) in xb.chunks_exact_mut(4).zip(x) {
+            c.copy_from_slice(&v.to_ne_bytes());
+        }
+        self.q_at += 8 * q.len();
+        self.x_at += 4 * x.len();
+        self.next += 1;
+        Ok(())
+    }
+
+    /// Write the next demonstration (its species count must be the header's S_i).
+    pub fn push(&mut self, d: &Demonstration) -> Result<()> {
+        if (d.tasks(), d.traits()) != (self.tasks, self.traits) {
+            return Err(Error::Dimension(format!(
+                "demonstration has {} tasks and {} traits, the frame {} and {}",
+                d.tasks(),
+                d.traits(),
+                self.tasks,
+                self.traits
+            )));
+        }
+        let (s_n, m_n, u_n) = (d.species(), self.tasks, self.traits);
+        self.expect(s_n * u_n, m_n * s_n)?;
+        // nalgebra is column-major; the frame is row-major.
+        let (q, x) = (d.q().as_slice(), d.x().as_slice());
+        let qb = &mut self.out[self.q_at..self.q_at + 8 * s_n * u_n];
+        for (k, c) in qb.chunks_exact_mut(8).enumerate() {
+            c.copy_from_slice(&q[k / u_n + (k % u_n) * s_n].to_ne_bytes());
+        }
+        let xb = &mut self.out[self.x_at..self.x_at + 4 * m_n * s_n];
+        for (k, c) in xb.chunks_exact_mut(4).enumerate() {
+            c.copy_from_slice(&x[k / s_n + (k % s_n) * m_n].to_ne_bytes());
+        }
+        self.q_at += 8 * s_n * u_n;
+        self.x_at += 4 * m_n * s_n;
+        self.next += 1;
+        Ok(())
+    }
+
+    /// The frame's length, once every demonstration is written.
+    ///
+    /// Errors: [`Error::Invalid`] when some are missing.
+    pub fn finish(self) -> Result<usize> {
+        if self.next != self.count {
+            return Err(Error::Invalid(format!(
+                "the frame holds {} demonstrations, {} written",
+                self.count, self.next
+            )));
+        }
+        Ok(self.end)
+    }
 }
 
 /// The frame of `batch` in a new buffer.
@@ -322,6 +501,23 @@ impl<'a> BatchView<'a> {
     /// The flat parts, as [`Batch::parts`]: species counts, Q rows, X rows.
     pub fn parts(&self) -> (&[u32], &[f64], &[u32]) {
         (&self.species, &self.q, &self.x)
+    }
+
+    /// The demonstrations as owned values (for the paths that keep them: forgetting, the
+    /// inverse learner), without availability (the frame carries none).
+    pub fn demonstrations(&self) -> Result<Vec<Demonstration>> {
+        let (m_n, u_n) = (self.tasks, self.traits);
+        let (mut qo, mut xo) = (0, 0);
+        let mut out = Vec::with_capacity(self.len());
+        for &s in self.species.iter() {
+            let s_n = s as usize;
+            let q = nalgebra::DMatrix::from_row_slice(s_n, u_n, &self.q[qo..qo + s_n * u_n]);
+            let x = nalgebra::DMatrix::from_row_slice(m_n, s_n, &self.x[xo..xo + m_n * s_n]);
+            out.push(Demonstration::new(q, x, None)?);
+            qo += s_n * u_n;
+            xo += m_n * s_n;
+        }
+        Ok(out)
     }
 }
 

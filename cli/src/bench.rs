@@ -70,6 +70,10 @@ pub enum Bench {
         /// Run the services (and the echo server) in busy-poll mode.
         #[arg(long)]
         busy_poll: bool,
+        /// Print one JSON object of the figures on stdout (the readable lines go to
+        /// stderr).
+        #[arg(long)]
+        json: bool,
     },
     /// A bounded soak on loopback: concurrent zenoh clients request allocations for a
     /// fixed time while demonstrations stream in; requests, errors, latency, memory.
@@ -144,7 +148,8 @@ pub fn run(b: Bench) -> Result<()> {
             iters,
             ingest_batches,
             busy_poll,
-        } => crate::bench_bus::run(iters, ingest_batches, busy_poll),
+            json,
+        } => crate::bench_bus::run(iters, ingest_batches, busy_poll, json),
         Bench::Inverse {
             sizes,
             passes,

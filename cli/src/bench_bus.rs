@@ -33,10 +33,7 @@ impl Drop for Proc {
 }
 
 fn port() -> Result<String> {
-    let p = std::net::TcpListener::bind("127.0.0.1:0")?
-        .local_addr()?
-        .port();
-    Ok(format!("tcp/127.0.0.1:{p}"))
+    Ok(muster_services::transport::zenoh_link::free_endpoint()?)
 }
 
 /// A free loopback TCP endpoint for a service to listen on.
@@ -75,10 +72,105 @@ fn stats(mut v: Vec<f64>) -> (f64, f64) {
     (p(0.5), p(0.99))
 }
 
-fn print(name: &str, v: Vec<f64>) -> (f64, f64) {
-    let (m, p) = stats(v);
-    println!("{name:<58} median {m:>8.1} µs   p99 {p:>8.1} µs");
-    (m, p)
+/// Where the human-readable lines go: stdout, or stderr when stdout carries the JSON.
+#[derive(Clone, Copy)]
+struct Say {
+    json: bool,
+}
+
+impl Say {
+    fn line(&self, s: impl std::fmt::Display) {
+        if self.json {
+            eprintln!("{s}");
+        } else {
+            println!("{s}");
+        }
+    }
+
+    fn latency(&self, name: &str, v: Vec<f64>) -> (f64, f64) {
+        let (m, p) = stats(v);
+        self.line(format_args!(
+            "{name:<58} median {m:>8.1} µs   p99 {p:>8.1} µs"
+        ));
+        (m, p)
+    }
+}
+
+/// CPU seconds (user + system) a process has used, from /proc/<pid>/stat.
+fn cpu_seconds(pid: u32) -> Option<f64> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // Fields after the command name (which may hold spaces) close with ')'.
+    let rest = s.rsplit_once(')')?.1;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    // SAFETY: sysconf has no preconditions.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
+    (hz > 0.0).then(|| ticks / hz)
+}
+
+/// What one ingest run measured.
+struct Ingest {
+    demos: u64,
+    secs: f64,
+    /// The learner's CPU seconds per wall second during the run.
+    cpu_share: Option<f64>,
+}
+
+impl Ingest {
+    fn rate(&self) -> f64 {
+        self.demos as f64 / self.secs
+    }
+}
+
+/// Send `batches` batches of 1,000 demonstrations with `send`, at most 16 in flight (the
+/// subscriber buffer holds 32), the learner's progress read from its weight updates over
+/// shared memory; stops at 60 s.
+fn ingest(
+    local: &IpcClient,
+    client: &Client,
+    learner_pid: u32,
+    batches: usize,
+    mut send: impl FnMut() -> muster::Result<()>,
+) -> Result<Ingest> {
+    let _ = local.latest_model()?;
+    let start_n = client.model(Duration::from_secs(2))?.demonstrations;
+    let target = start_n + (batches * 1000) as u64;
+    let mut n = start_n;
+    let mut sent = 0usize;
+    let cpu0 = cpu_seconds(learner_pid);
+    let t = Instant::now();
+    while n < target && t.elapsed() < Duration::from_secs(60) {
+        if sent < batches && (sent as u64 * 1000) < n - start_n + 16_000 {
+            send()?;
+            sent += 1;
+            continue;
+        }
+        if let Some(m) = local.latest_model()? {
+            n = m.demonstrations;
+        } else {
+            std::hint::spin_loop();
+        }
+    }
+    let secs = t.elapsed().as_secs_f64();
+    let cpu_share = cpu0
+        .zip(cpu_seconds(learner_pid))
+        .map(|(a, b)| (b - a) / secs);
+    Ok(Ingest {
+        demos: n - start_n,
+        secs,
+        cpu_share,
+    })
+}
+
+/// Median demonstrations per second of `add` over `rounds` runs of one batch of `n`.
+fn in_memory_rate(n: usize, rounds: usize, mut add: impl FnMut() -> Result<()>) -> Result<f64> {
+    let mut rates = Vec::with_capacity(rounds);
+    for _ in 0..rounds {
+        let t = Instant::now();
+        add()?;
+        rates.push(n as f64 / t.elapsed().as_secs_f64());
+    }
+    Ok(stats(rates).0)
 }
 
 /// The echo server: answers `muster/<fleet>/allocate` on zenoh and iceoryx2 with the
@@ -125,7 +217,8 @@ pub fn echo_server(fleet: &str, listen: &str, busy: bool) -> Result<()> {
     Ok(())
 }
 
-pub fn run(iters: usize, ingest_batches: usize, busy: bool) -> Result<()> {
+pub fn run(iters: usize, ingest_batches: usize, busy: bool, json: bool) -> Result<()> {
+    let say = Say { json };
     let fleet = format!("bench-{}", std::process::id());
     let echo_fleet = format!("{fleet}-echo");
     let (l_at, a_at, e_at) = (port()?, port()?, port()?);
@@ -183,11 +276,11 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool) -> Result<()> {
         std::thread::sleep(Duration::from_millis(20));
     }
     let frame = protocol::encode(Kind::AllocateRequest, &req, Encoding::Bincode);
-    println!(
+    say.line(format_args!(
         "request frame {} bytes (bincode), {} round trips each; same host, 2 cores",
         frame.len(),
         iters
-    );
+    ));
 
     // zenoh: allocation (minus solve time) vs bare get of the same payload.
     let (mut z_alloc, mut z_bare, mut i_alloc, mut i_bare) = (vec![], vec![], vec![], vec![]);
@@ -221,23 +314,23 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool) -> Result<()> {
             i_bare.push(ibare);
         }
     }
-    let (za, _) = print("zenoh allocate round trip minus solve time", z_alloc);
-    let (zb, _) = print("zenoh bare get, same payload (echo server)", z_bare);
-    let (ia, _) = print("iceoryx2 allocate round trip minus solve time", i_alloc);
-    let (ib, _) = print(
+    let (za, _) = say.latency("zenoh allocate round trip minus solve time", z_alloc);
+    let (zb, _) = say.latency("zenoh bare get, same payload (echo server)", z_bare);
+    let (ia, _) = say.latency("iceoryx2 allocate round trip minus solve time", i_alloc);
+    let (ib, _) = say.latency(
         "iceoryx2 bare request-response, same payload (echo)",
         i_bare,
     );
-    println!(
-        "overhead ratio vs bare: zenoh {:.2}x, iceoryx2 {:.2}x ({})",
+    let waiting = if busy {
+        "services busy-polling"
+    } else {
+        "event wake-ups"
+    };
+    say.line(format_args!(
+        "overhead ratio vs bare: zenoh {:.2}x, iceoryx2 {:.2}x ({waiting})",
         za / zb,
         ia / ib,
-        if busy {
-            "services busy-polling"
-        } else {
-            "event wake-ups"
-        }
-    );
+    ));
 
     // Demonstration to weights, over shared memory: one batch, then the update arrives.
     let one: Vec<_> = expert
@@ -262,59 +355,94 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool) -> Result<()> {
         }
         lat.push(t.elapsed().as_secs_f64() * 1e6);
     }
-    print(
+    let (demos_to_weights, _) = say.latency(
         "iceoryx2 demonstrations published -> weight update received",
         lat,
     );
 
-    // Learner ingest from iceoryx2: batches of 1,000 paper-size demonstrations.
+    // Learner ingest from iceoryx2: batches of 1,000 paper-size demonstrations, as
+    // fixed-layout frames written in place (the default) and as bincode frames, next to
+    // the accumulator taking the same batch in one process.
     let batch: Vec<_> = Expert::paper(&Scenario::Unique)?
         .demonstrations(1000, 9)
         .collect::<muster::Result<_>>()?;
-    let frame = protocol::encode(
+    let mut flat = muster::demo::Batch::new(batch[0].tasks(), batch[0].traits());
+    for d in &batch {
+        flat.push(d)?;
+    }
+    let layout_frame = muster::layout::encode_demo_batch(Default::default(), &flat);
+    let rounds = 200;
+    let mut acc = muster::infer::Accumulator::new();
+    let inmem = in_memory_rate(1000, rounds, || Ok(acc.add_flat(&flat)?))?;
+    let mut acc = muster::infer::Accumulator::new();
+    let inmem_view = in_memory_rate(1000, rounds, || {
+        Ok(acc.add_view(&muster::layout::BatchView::parse(&layout_frame)?)?)
+    })?;
+    let bincode_frame = protocol::encode(
         Kind::Demos,
-        &protocol::DemoBatch {
-            protocol: None,
-            producer: None,
-            seq: None,
-            demos: batch.iter().cloned().map(Into::into).collect(),
-        },
+        &protocol::DemoBatch::new(&batch, None, None),
         Encoding::Bincode,
     );
-    // Flow control: at most 16 batches in flight (the subscriber buffer holds 32), the
-    // learner's progress read from its weight updates over shared memory.
-    let _ = local.latest_model()?;
-    let start_n = client.model(Duration::from_secs(2))?.demonstrations;
-    let target = start_n + (ingest_batches * 1000) as u64;
-    let mut n = start_n;
-    let mut sent = 0usize;
-    let t = Instant::now();
-    while n < target && t.elapsed() < Duration::from_secs(60) {
-        if sent < ingest_batches && (sent as u64 * 1000) < n - start_n + 16_000 {
-            local.publish_frame(&frame)?;
-            sent += 1;
-            continue;
-        }
-        if let Some(m) = local.latest_model()? {
-            n = m.demonstrations;
-        } else {
-            std::hint::spin_loop();
-        }
+    let pid = learner.0.id();
+    let layout = ingest(&local, &client, pid, ingest_batches, || {
+        local.publish_demos(&batch)
+    })?;
+    let bincode = ingest(&local, &client, pid, ingest_batches, || {
+        local.publish_frame(&bincode_frame)
+    })?;
+    let share = |i: &Ingest| {
+        i.cpu_share
+            .map_or("?".to_string(), |c| format!("{:.0} %", c * 100.0))
+    };
+    say.line(format_args!(
+        "in one process, add_flat: {:.2} M demos/s; frame checked and read in place: {:.2} M demos/s (median of {rounds} batches of 1,000)",
+        inmem / 1e6,
+        inmem_view / 1e6
+    ));
+    for (name, i, bytes) in [
+        (
+            "fixed layout, written in place",
+            &layout,
+            layout_frame.len(),
+        ),
+        ("bincode frames", &bincode, bincode_frame.len()),
+    ] {
+        say.line(format_args!(
+            "learner ingest from iceoryx2, {name}: {} of {} demonstrations in {:.3} s = {:.2} M demos/s ({:.0} % of add_flat), learner CPU {} (frame {} KB)",
+            i.demos,
+            ingest_batches * 1000,
+            i.secs,
+            i.rate() / 1e6,
+            100.0 * i.rate() / inmem,
+            share(i),
+            bytes / 1024
+        ));
     }
-    let secs = t.elapsed().as_secs_f64();
-    let got = n - start_n;
-    println!(
-        "learner ingest from iceoryx2: {got} of {} demonstrations in {:.3} s = {:.2} M demos/s (batch frame {} KB)",
-        ingest_batches * 1000,
-        secs,
-        got as f64 / secs / 1e6,
-        frame.len() / 1024
-    );
     let rss_end = (peak_rss_kb(learner.0.id()), peak_rss_kb(allocator.0.id()));
-    println!(
+    say.line(format_args!(
         "peak RSS (VmHWM): learner {:?} -> {:?} KB, allocator {:?} -> {:?} KB",
         rss_start.0, rss_end.0, rss_start.1, rss_end.1
-    );
+    ));
+    if json {
+        let doc = serde_json::json!({
+            "waiting": waiting,
+            "iters": iters,
+            "ingest_batches": ingest_batches,
+            "ipc_ingest_demos_per_s": layout.rate(),
+            "ipc_ingest_learner_cpu_share": layout.cpu_share,
+            "ipc_ingest_bincode_demos_per_s": bincode.rate(),
+            "inmem_ingest_demos_per_s": inmem,
+            "inmem_layout_ingest_demos_per_s": inmem_view,
+            "ipc_allocate_rtt_us_median": ia,
+            "ipc_bare_rtt_us_median": ib,
+            "zenoh_allocate_rtt_us_median": za,
+            "zenoh_bare_rtt_us_median": zb,
+            "ipc_demos_to_weights_us_median": demos_to_weights,
+            "learner_peak_rss_kb": rss_end.0,
+            "allocator_peak_rss_kb": rss_end.1,
+        });
+        println!("{doc}");
+    }
     Ok(())
 }
 

@@ -32,9 +32,7 @@ impl Drop for Proc {
 }
 
 fn free_port() -> Result<u16> {
-    Ok(std::net::TcpListener::bind("127.0.0.1:0")?
-        .local_addr()?
-        .port())
+    Ok(muster_services::transport::zenoh_link::free_port()?)
 }
 
 fn request() -> AllocateRequest {

@@ -61,6 +61,9 @@ enum Serve {
     Learner(muster_services::service::cli::LearnerArgs),
     /// The allocator service.
     Allocator(muster_services::service::cli::AllocatorArgs),
+    /// A zenoh router (zenoh's router runtime, as zenohd runs it, without plugins) with a
+    /// configuration of configs/zenoh/, e.g. `-c configs/zenoh/router.json5`.
+    Router(muster_services::service::cli::RouterArgs),
 }
 
 fn main() -> ExitCode {
@@ -85,6 +88,9 @@ fn main() -> ExitCode {
         }
         Command::Serve(Serve::Allocator(a)) => {
             muster_services::service::cli::allocator_main(&a).map_err(Into::into)
+        }
+        Command::Serve(Serve::Router(a)) => {
+            muster_services::service::cli::router_main(&a).map_err(Into::into)
         }
         Command::Bench(b) => bench::run(b),
         Command::Feed(a) => feed::run(a),

@@ -65,9 +65,7 @@ fn fmt_rows(rows: &[Vec<f64>]) -> String {
 }
 
 fn free_port() -> Result<u16> {
-    Ok(std::net::TcpListener::bind("127.0.0.1:0")?
-        .local_addr()?
-        .port())
+    Ok(muster_services::transport::zenoh_link::free_port()?)
 }
 
 /// Children stopped with SIGTERM (so they clean up) when dropped.

@@ -24,6 +24,27 @@ fn decoded<T: serde::de::DeserializeOwned>(kind: muster::protocol::Kind, answer:
     muster::protocol::decode(kind, answer, muster::protocol::Encoding::Bincode, 1 << 20).unwrap()
 }
 
+/// Fixed-layout frames of `demos` (paper-size, S = 4) that the learner must refuse whole:
+/// truncated by 8 bytes, layout version 9, and a NaN in the last demonstration's Q.
+fn bad_layout_frames(demos: &[muster::Demonstration]) -> Vec<Vec<u8>> {
+    use muster::layout::{encode_demo_batch, Origin};
+    let mut batch = muster::demo::Batch::new(demos[0].tasks(), demos[0].traits());
+    for d in demos {
+        batch.push(d).unwrap();
+    }
+    let good = encode_demo_batch(Origin::default(), &batch);
+    let truncated = good[..good.len() - 8].to_vec();
+    let mut version = good.clone();
+    version[4..6].copy_from_slice(&9u16.to_ne_bytes());
+    // Q of the last demonstration ends where X starts: X is M × rows u32 values.
+    let (m_n, rows) = (demos[0].tasks(), 4 * demos.len());
+    let x_at = good.len() - (4 * m_n * rows).div_ceil(8) * 8;
+    let mut nan = good.clone();
+    nan[x_at - 8..x_at].copy_from_slice(&f64::NAN.to_ne_bytes());
+    assert!(muster::layout::BatchView::parse(&nan).is_err());
+    vec![truncated, version, nan]
+}
+
 /// Publish batches until the learner's weight updates show `total` demonstrations.
 fn feed(c: &IpcClient, demos: &[muster::Demonstration], total: u64) -> muster::Model {
     let t0 = Instant::now();
@@ -84,6 +105,13 @@ fn learner_and_allocator_over_shared_memory() {
     // Garbage frames are dropped; the learner keeps its state.
     c.publish_frame(b"garbage").unwrap();
     c.publish_frame(b"MSTR\x03\x00\x01\xff").unwrap();
+    // So are bad fixed-layout frames, whole: truncated, of another layout version, with a
+    // NaN in the last demonstration; then a good batch counts exactly its own.
+    for f in bad_layout_frames(&demos[..10]) {
+        c.publish_frame(&f).unwrap();
+    }
+    let m = feed(&c, &demos[..10], 210);
+    assert_eq!(m.demonstrations, 210, "nothing of the bad frames applied");
     let req = request(&expert);
     let t0 = Instant::now();
     let reply = loop {
@@ -171,14 +199,28 @@ fn acknowledged_submission_and_allocator_restart_over_shared_memory() {
         .unwrap();
     // Acknowledged once applied; a retry of the same (producer, seq) is not applied twice.
     let t = Duration::from_secs(10);
-    let ack = c.submit_demos(&demos[..20], Some("p"), Some(1), t).unwrap();
+    let p1 = |seq| muster::layout::Origin { producer: 1, seq };
+    let ack = c.submit_demos(&demos[..20], p1(1), t).unwrap();
     assert_eq!(
         (ack.accepted, ack.demonstrations, ack.duplicate),
         (20, 20, false)
     );
-    let dup = c.submit_demos(&demos[..20], Some("p"), Some(1), t).unwrap();
+    let dup = c.submit_demos(&demos[..20], p1(1), t).unwrap();
     assert!(dup.duplicate && dup.accepted == 0 && dup.demonstrations == 20);
-    // A bad demonstration is rejected in the acknowledgement, the rest kept.
+    // Bad fixed-layout frames are refused whole, with the learner's error.
+    let why = [
+        "its header says",
+        "version 9 is not supported",
+        "not a finite value",
+    ];
+    for (f, why) in bad_layout_frames(&demos[20..]).into_iter().zip(why) {
+        let answer = c.submit_frame(&f, t).unwrap();
+        let e: muster::wire::ErrorReply = decoded(muster::protocol::Kind::Error, &answer);
+        assert_eq!(e.error.kind, "invalid_input", "{}", e.error.message);
+        assert!(e.error.message.contains(why), "{}", e.error.message);
+    }
+    // On the bincode path, a bad demonstration is rejected in the acknowledgement, the
+    // rest kept.
     let mut bad = muster::protocol::DemoBatch::new(&demos[20..], Some("p"), Some(2));
     bad.demos[0].q[0][0] = -1.0;
     let frame = muster::protocol::encode(

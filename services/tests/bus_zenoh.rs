@@ -61,7 +61,12 @@ fn team_request(expert: &Expert, seed: u64) -> AllocateRequest {
 
 /// Allocate until the reply uses at least `version` (the allocator applies updates
 /// asynchronously); returns the reply.
-fn allocate_at(c: &Client, req: &AllocateRequest, version: u64) -> muster::wire::AllocateReply {
+fn allocate_at(
+    f: &mut Fleet,
+    c: &Client,
+    req: &AllocateRequest,
+    version: u64,
+) -> muster::wire::AllocateReply {
     let t0 = Instant::now();
     loop {
         match c.allocate(req, Duration::from_secs(5)) {
@@ -69,14 +74,18 @@ fn allocate_at(c: &Client, req: &AllocateRequest, version: u64) -> muster::wire:
             Ok(_) | Err(_) if t0.elapsed() < Duration::from_secs(20) => {
                 std::thread::sleep(Duration::from_millis(50))
             }
-            other => panic!("allocator never served version {version}: {other:?}"),
+            other => panic!(
+                "allocator never served version {version}: {other:?} (learner exited: {:?}, allocator exited: {:?})",
+                f._learner.0.try_wait(),
+                f._allocator.0.try_wait()
+            ),
         }
     }
 }
 
 #[test]
 fn demos_in_weights_out_allocations_versioned_and_live_retraining() {
-    let f = fleet("live");
+    let mut f = fleet("live");
     let c = client(&f);
     let versions = Arc::new(Mutex::new(Vec::new()));
     let _w = {
@@ -102,7 +111,7 @@ fn demos_in_weights_out_allocations_versioned_and_live_retraining() {
     assert_eq!(m1.demonstrations, 300);
     assert_eq!(m1.version, last);
     let req = team_request(&unique, 9);
-    let r1 = allocate_at(&c, &req, m1.version);
+    let r1 = allocate_at(&mut f, &c, &req, m1.version);
     assert_eq!(r1.model_version, Some(m1.version));
 
     // A changed expert: only trait 1 matters now. The served weights and target move.
@@ -125,7 +134,7 @@ fn demos_in_weights_out_allocations_versioned_and_live_retraining() {
     assert_eq!(m2.demonstrations, 900);
     assert!(m2.version > m1.version);
     assert_ne!(m2.weights, m1.weights);
-    let r2 = allocate_at(&c, &req, m2.version);
+    let r2 = allocate_at(&mut f, &c, &req, m2.version);
     assert_eq!(r2.model_version, Some(m2.version));
     std::thread::sleep(Duration::from_millis(200));
     let seen = versions.lock().unwrap().clone();
@@ -142,7 +151,7 @@ fn demos_in_weights_out_allocations_versioned_and_live_retraining() {
 /// (its reply is the exact optimum under the published weights and target).
 #[test]
 fn inverse_models_over_the_bus() {
-    let f = fleet_with("inverse", &["--model-kind", "inverse"]);
+    let mut f = fleet_with("inverse", &["--model-kind", "inverse"]);
     let c = client(&f);
     let expert = Expert::paper(&Scenario::Unique).unwrap();
     let demos: Vec<_> = expert
@@ -166,7 +175,7 @@ fn inverse_models_over_the_bus() {
         "{fit:?}"
     );
     let req = team_request(&expert, 5);
-    let r = allocate_at(&c, &req, m.version);
+    let r = allocate_at(&mut f, &c, &req, m.version);
     let q = muster::matrix::from_rows("q", &req.q).unwrap();
     let team = muster::allocate::Team::new(q, req.available.clone()).unwrap();
     let local = m
@@ -184,7 +193,7 @@ fn inverse_models_over_the_bus() {
 
 #[test]
 fn malformed_payloads_get_errors_and_change_nothing() {
-    let f = fleet("bad");
+    let mut f = fleet("bad");
     let c = client(&f);
     let expert = Expert::paper(&Scenario::Equal).unwrap();
     let demos: Vec<_> = expert
@@ -265,7 +274,7 @@ fn malformed_payloads_get_errors_and_change_nothing() {
     assert_eq!(after.version, before.version);
     assert_eq!(after.weights, before.weights);
     // Still serving, with the same model.
-    let r = allocate_at(&c, &team_request(&expert, 2), before.version);
+    let r = allocate_at(&mut f, &c, &team_request(&expert, 2), before.version);
     assert_eq!(r.model_version, Some(before.version));
     // JSON client path through the Rust client too.
     let cj = Client::connect(&ZenohArgs::loopback(vec![], f.endpoints.clone()), &f.fleet)

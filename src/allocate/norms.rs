@@ -289,11 +289,6 @@ fn to_matrix(p: &NormProblem, x: &[u32]) -> DMatrix<u32> {
     DMatrix::from_fn(p.m_n, s_n, |m, s| x[m * s_n + s])
 }
 
-/// Solve a task-norm problem. Same contract as [`super::solve`]: a feasible integer team,
-/// its objective `g(X)`, a proven lower bound, `optimal` when the relative gap `opts.gap`
-/// is proven; `opts.exact == false` stops after the relaxation (the Lagrangian dual on
-/// tabulated tasks, or clarabel's relaxation) with rounding and local search; at
-/// `opts.time_limit` the best team found is returned with `optimal = false`.
 /// The squared objective's problem solved exactly on tabulated task costs, when its task
 /// boxes are small enough to tabulate (`None` otherwise): the same search as the
 /// task-norm objective's table path, each task costing its weighted sum of squares. The
@@ -312,6 +307,11 @@ pub fn solve_squared(p: &Problem, opts: &Options) -> Result<Option<Solution>> {
     Ok(Some(sol))
 }
 
+/// Solve a task-norm problem. Same contract as [`super::solve`]: a feasible integer team,
+/// its objective `g(X)`, a proven lower bound, `optimal` when the relative gap `opts.gap`
+/// is proven; `opts.exact == false` stops after the relaxation (the Lagrangian dual on
+/// tabulated tasks, or clarabel's relaxation) with rounding and local search; at
+/// `opts.time_limit` the best team found is returned with `optimal = false`.
 pub fn solve(p: &NormProblem, opts: &Options) -> Result<Solution> {
     let deadline = &opts.deadline();
     if let Some(tables) = table::Tables::build(p) {

@@ -175,3 +175,70 @@ fn the_buffer_must_hold_the_frame() {
     let e = write_demo_batch(ORIGIN, &batch(), &mut small).unwrap_err();
     assert!(e.to_string().contains("needs 120 bytes"), "{e}");
 }
+
+/// The writer pushing demonstrations one by one (from nalgebra's column-major matrices)
+/// writes the same bytes as the frame of the flat batch, and the view gives them back.
+#[test]
+fn the_writer_pushes_demonstrations_in_place() {
+    let b = batch();
+    let expected = encode_demo_batch(ORIGIN, &b);
+    let demos = [
+        Demonstration::new(
+            DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 3.0, 4.0]),
+            DMatrix::from_row_slice(2, 2, &[1, 0, 2, 1]),
+            None,
+        )
+        .unwrap(),
+        Demonstration::new(
+            DMatrix::from_row_slice(1, 2, &[0.5, 8.0]),
+            DMatrix::from_row_slice(2, 1, &[3, 1]),
+            None,
+        )
+        .unwrap(),
+    ];
+    let species = [2u32, 1];
+    let len = BatchWriter::frame_len(2, 2, &species).unwrap();
+    assert_eq!(len, 120);
+    // A dirty buffer, longer than the frame: padding is still written as 0.
+    let mut buf = vec![0xAAu8; len + 16];
+    let mut w = BatchWriter::new(&mut buf, ORIGIN, 2, 2, &species).unwrap();
+    for d in &demos {
+        w.push(d).unwrap();
+    }
+    assert_eq!(w.finish().unwrap(), len);
+    assert_eq!(&buf[..len], &expected[..]);
+    let words = aligned(&buf[..len]);
+    let view = BatchView::parse(&bytemuck::cast_slice::<u64, u8>(&words)[..len]).unwrap();
+    assert!(view.in_place());
+    let back = view.demonstrations().unwrap();
+    assert_eq!(back.len(), 2);
+    for (a, d) in back.iter().zip(&demos) {
+        assert_eq!((a.q(), a.x()), (d.q(), d.x()));
+    }
+}
+
+#[test]
+fn the_writer_refuses_what_does_not_fit_its_header() {
+    let species = [2u32];
+    let mut buf = vec![0u8; BatchWriter::frame_len(2, 2, &species).unwrap()];
+    let short = BatchWriter::new(&mut buf[..40], ORIGIN, 2, 2, &species).unwrap_err();
+    assert!(short.to_string().contains("needs"), "{short}");
+    assert!(BatchWriter::new(&mut buf, ORIGIN, 2, 2, &[0]).is_err());
+    assert!(BatchWriter::new(&mut buf, ORIGIN, 0, 2, &species).is_err());
+    let mut w = BatchWriter::new(&mut buf, ORIGIN, 2, 2, &species).unwrap();
+    // S_i = 2: Q needs 4 values and X 4.
+    let e = w.push_rows(&[1.0, 2.0], &[1, 1, 1, 1]).unwrap_err();
+    assert!(matches!(e, Error::Dimension(_)), "{e}");
+    let one = Demonstration::new(
+        DMatrix::from_row_slice(1, 2, &[0.5, 8.0]),
+        DMatrix::from_row_slice(2, 1, &[3, 1]),
+        None,
+    )
+    .unwrap();
+    assert!(matches!(w.push(&one), Err(Error::Dimension(_))));
+    w.push_rows(&[1.0, 2.0, 3.0, 4.0], &[1, 0, 2, 1]).unwrap();
+    assert!(w.push_rows(&[1.0, 2.0, 3.0, 4.0], &[1, 0, 2, 1]).is_err());
+    let w = BatchWriter::new(&mut buf, ORIGIN, 2, 2, &species).unwrap();
+    let e = w.finish().unwrap_err();
+    assert!(e.to_string().contains("0 written"), "{e}");
+}

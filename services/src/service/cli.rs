@@ -77,6 +77,39 @@ pub struct AllocatorArgs {
     pub no_ipc: bool,
 }
 
+/// Run a zenoh router: zenoh's own router runtime (a session in router mode, which is what
+/// zenohd runs, without zenohd's plugin loader) with the given configuration, for images
+/// and hosts without zenohd. The configurations of configs/zenoh/ serve both.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RouterArgs {
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+}
+
+/// Run the router until SIGINT/SIGTERM.
+///
+/// Errors: [`Error::Invalid`] for a `--mode` other than `router`; the configuration's or
+/// the session's errors (a port in use, a certificate that cannot be read).
+pub fn router_main(args: &RouterArgs) -> Result<()> {
+    let mut z = args.zenoh.clone();
+    if let Some(m) = z.mode.as_deref().filter(|m| *m != "router") {
+        return Err(Error::Invalid(format!(
+            "a router runs in router mode, not {m:?}"
+        )));
+    }
+    z.mode = Some("router".into());
+    let stop = stop_flag()?;
+    let session = z.open()?;
+    tracing::info!(zid = %session.zid(), "zenoh router running");
+    while !stop.load(Ordering::Relaxed) {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    zenoh::Wait::wait(session.close())
+        .map_err(|e| Error::Transport(format!("zenoh close: {e}")))?;
+    tracing::info!("zenoh router stopped");
+    Ok(())
+}
+
 fn read_settings<T: serde::de::DeserializeOwned + Default>(path: Option<&Path>) -> Result<T> {
     match path {
         None => Ok(T::default()),

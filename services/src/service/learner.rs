@@ -118,6 +118,10 @@ impl LearnerAnswer {
     }
 }
 
+/// What a batch that could not be made durable is undone to: the accumulator, the
+/// version and the applied sequence numbers.
+type Undo = (Accumulator, u64, std::collections::BTreeMap<String, u64>);
+
 /// The learner's state.
 #[derive(Debug)]
 pub struct Learner {
@@ -196,8 +200,30 @@ impl Learner {
 
     /// Serve one request on raw bytes: the one place both front ends go through.
     pub fn handle(&mut self, req: LearnerRequest, bytes: &[u8], enc: Encoding) -> LearnerAnswer {
+        self.answer(req, bytes, enc, Self::ingest)
+    }
+
+    /// Serve one request of the shared-memory front end: a fixed-layout demonstration
+    /// batch frame (told by its magic, [`muster::layout::is_demo_batch`]) is read in place
+    /// ([`Learner::ingest_layout`]); anything else is a bincode frame, as [`Learner::handle`].
+    /// Answers are bincode.
+    pub fn handle_local(&mut self, req: LearnerRequest, bytes: &[u8]) -> LearnerAnswer {
+        if req != LearnerRequest::Model && muster::layout::is_demo_batch(bytes) {
+            self.answer(req, bytes, Encoding::Bincode, |l, b, _| l.ingest_layout(b))
+        } else {
+            self.handle(req, bytes, Encoding::Bincode)
+        }
+    }
+
+    fn answer(
+        &mut self,
+        req: LearnerRequest,
+        bytes: &[u8],
+        enc: Encoding,
+        ingest: impl FnOnce(&mut Self, &[u8], Encoding) -> Result<DemoAck>,
+    ) -> LearnerAnswer {
         match req {
-            LearnerRequest::Publish | LearnerRequest::Submit => match self.ingest(bytes, enc) {
+            LearnerRequest::Publish | LearnerRequest::Submit => match ingest(self, bytes, enc) {
                 Ok(ack) => {
                     if let Some(first) = ack.rejected.first() {
                         tracing::warn!(rejected = ack.rejected.len(), first = %first, "demonstrations rejected");
@@ -238,23 +264,11 @@ impl Learner {
         // A retried batch (same producer, sequence number not above the last applied) is
         // acknowledged again without being applied twice.
         if let (Some(p), Some(seq)) = (&batch.producer, batch.seq) {
-            if self.applied.get(p).is_some_and(|&last| seq <= last) {
-                return Ok(DemoAck {
-                    accepted: 0,
-                    rejected: vec![],
-                    version: self.version,
-                    demonstrations: self.acc.demonstrations(),
-                    duplicate: true,
-                });
+            if let Some(ack) = self.duplicate(p, seq) {
+                return Ok(ack);
             }
         }
-        // With durable state, what to go back to if the state cannot be written: then
-        // the batch is not acknowledged, and its retry must be applied, not taken for a
-        // duplicate.
-        let before = self
-            .store
-            .as_ref()
-            .map(|_| (self.acc.clone(), self.version, self.applied.clone()));
+        let before = self.undo_point();
         let mut rejected: Vec<String> = batch.rejected.iter().map(|(_, e)| e.to_string()).collect();
         let mut accepted = 0u64;
         // Demonstrations that fit go into one flat batch (the accumulator's fast path);
@@ -278,7 +292,7 @@ impl Learner {
                 Ok(()) => {
                     accepted += 1;
                     if self.inverse.is_some() {
-                        learned.push(i);
+                        learned.push(batch.demos[i].clone());
                     }
                 }
                 Err(e) => rejected.push(format!("valid item {i}: {e}")),
@@ -287,10 +301,125 @@ impl Learner {
         if let Some(b) = flat.filter(|b| !b.is_empty()) {
             self.acc.add_flat(&b)?;
         }
+        let origin = batch.producer.zip(batch.seq);
+        self.commit(before, accepted, origin, &learned, rejected)
+    }
+
+    /// Ingest one fixed-layout demonstration batch frame ([`muster::layout`], the
+    /// shared-memory path), read in place. The frame is checked whole before anything is
+    /// applied, and the batch is accepted whole or refused whole (an error, counted).
+    /// Producer id `n` (not 0) is the producer `local:n` for exactly-once submission.
+    pub fn ingest_layout(&mut self, bytes: &[u8]) -> Result<DemoAck> {
+        let view = self.check_layout(bytes).inspect_err(|_| {
+            self.counters.bad_messages.fetch_add(1, Ordering::Relaxed);
+        })?;
+        let n = view.len() as u64;
+        let origin = (view.origin.producer != 0)
+            .then(|| (format!("local:{}", view.origin.producer), view.origin.seq));
+        if let Some(ack) = origin.as_ref().and_then(|(p, seq)| self.duplicate(p, *seq)) {
+            return Ok(ack);
+        }
+        if view.is_empty() {
+            return Ok(self.ack(0, vec![], false));
+        }
+        let before = self.undo_point();
+        // Forgetting weighs demonstrations one at a time, and the inverse learner keeps
+        // them: those paths take owned demonstrations; the plain one reads in place.
+        let owned = if self.acc.half_life().is_some() || self.inverse.is_some() {
+            view.demonstrations()?
+        } else {
+            vec![]
+        };
+        if self.acc.half_life().is_some() {
+            for d in &owned {
+                self.acc.add(d)?; // shapes checked with the frame: cannot fail part-way
+            }
+        } else {
+            self.acc.add_view(&view)?;
+        }
+        let learned = if self.inverse.is_some() {
+            owned
+        } else {
+            vec![]
+        };
+        self.commit(before, n, origin, &learned, vec![])
+    }
+
+    /// A layout frame checked against the limits and the learner's shape.
+    fn check_layout<'a>(&self, bytes: &'a [u8]) -> Result<muster::layout::BatchView<'a>> {
+        if bytes.len() > self.limits.max_payload_bytes {
+            return Err(Error::Limit(format!(
+                "payload of {} bytes is over the limit of {}",
+                bytes.len(),
+                self.limits.max_payload_bytes
+            )));
+        }
+        let view = muster::layout::BatchView::parse(bytes)?;
+        if view.len() > self.limits.max_batch {
+            return Err(Error::Limit(format!(
+                "batch of {} demonstrations is over the limit of {}",
+                view.len(),
+                self.limits.max_batch
+            )));
+        }
+        let widest = view.parts().0.iter().copied().max().unwrap_or(1) as usize;
+        self.limits
+            .check_shape(view.tasks(), widest, view.traits())?;
+        if let Some((m, u)) = self.acc.shape() {
+            if (m, u) != (view.tasks(), view.traits()) {
+                return Err(Error::Dimension(format!(
+                    "batch has {} tasks and {} traits, the learner's demonstrations {m} tasks and {u} traits",
+                    view.tasks(),
+                    view.traits()
+                )));
+            }
+        }
+        Ok(view)
+    }
+
+    /// The acknowledgement of a retried batch (same producer, sequence number not above
+    /// the last applied), if this is one.
+    fn duplicate(&self, producer: &str, seq: u64) -> Option<DemoAck> {
+        self.applied
+            .get(producer)
+            .is_some_and(|&last| seq <= last)
+            .then(|| self.ack(0, vec![], true))
+    }
+
+    fn ack(&self, accepted: u64, rejected: Vec<String>, duplicate: bool) -> DemoAck {
+        DemoAck {
+            accepted,
+            rejected,
+            version: self.version,
+            demonstrations: self.acc.demonstrations(),
+            duplicate,
+        }
+    }
+
+    /// With durable state, what to go back to if the state cannot be written: then the
+    /// batch is not acknowledged, and its retry must be applied, not taken for a
+    /// duplicate.
+    fn undo_point(&self) -> Option<Undo> {
+        self.store
+            .as_ref()
+            .map(|_| (self.acc.clone(), self.version, self.applied.clone()))
+    }
+
+    /// Finish a batch whose `accepted` demonstrations are in the accumulator: the new
+    /// version, the producer's sequence number, the durable state (undone, and the error
+    /// returned, when it cannot be written), the inverse learner, the counters.
+    fn commit(
+        &mut self,
+        before: Option<Undo>,
+        accepted: u64,
+        origin: Option<(String, u64)>,
+        learned: &[muster::Demonstration],
+        rejected: Vec<String>,
+    ) -> Result<DemoAck> {
         if accepted > 0 {
             self.version += 1;
         }
-        if let (Some(p), Some(seq)) = (batch.producer, batch.seq) {
+        if let Some((p, seq)) = origin {
             self.applied.insert(p, seq);
         }
         // Durable before the acknowledgement leaves; if it cannot be made durable, the
@@ -314,10 +443,9 @@ impl Learner {
         // The inverse learner learns once the batch is durable (its point is saved with
         // the next batch).
         if let (Some(inv), false) = (self.inverse.as_mut(), learned.is_empty()) {
-            let demos: Vec<_> = learned.iter().map(|&i| batch.demos[i].clone()).collect();
             let st = self.acc.statistics().expect("demonstrations accepted");
             let before = inv.oracle_errors;
-            inv.learn(&demos, &st);
+            inv.learn(learned, &st);
             self.counters
                 .inverse_errors
                 .fetch_add(inv.oracle_errors - before, Ordering::Relaxed);
@@ -331,13 +459,7 @@ impl Learner {
                 .accepted
                 .fetch_add(accepted, Ordering::Relaxed);
         }
-        Ok(DemoAck {
-            accepted,
-            rejected,
-            version: self.version,
-            demonstrations: self.acc.demonstrations(),
-            duplicate: false,
-        })
+        Ok(self.ack(accepted, rejected, false))
     }
 
     /// The current model, once a demonstration has been accepted: by inverse
@@ -393,5 +515,128 @@ mod handler_tests {
         assert!(!model.is_error);
         let m = Model::from_json(std::str::from_utf8(&model.body.unwrap()).unwrap()).unwrap();
         assert_eq!(m.demonstrations, 1);
+    }
+}
+
+#[cfg(test)]
+mod layout_tests {
+    use super::*;
+    use muster::layout::{encode_demo_batch, Origin};
+    use muster::Demonstration;
+    use nalgebra::DMatrix;
+
+    /// `n` demonstrations of 1 task, 1 species and 2 traits: q = [1, k+1], x = [k+1].
+    fn demos(n: usize) -> Vec<Demonstration> {
+        (0..n)
+            .map(|k| {
+                let q = DMatrix::from_row_slice(1, 2, &[1.0, k as f64 + 1.0]);
+                let x = DMatrix::from_element(1, 1, k as u32 + 1);
+                Demonstration::new(q, x, None).unwrap()
+            })
+            .collect()
+    }
+
+    fn frame(origin: Origin, demos: &[Demonstration]) -> Vec<u8> {
+        let mut b = muster::demo::Batch::new(demos[0].tasks(), demos[0].traits());
+        for d in demos {
+            b.push(d).unwrap();
+        }
+        encode_demo_batch(origin, &b)
+    }
+
+    /// A layout frame gives the same statistics as the same demonstrations in bincode.
+    #[test]
+    fn layout_and_bincode_batches_learn_the_same() {
+        let d = demos(5);
+        let mut a = Learner::new(&LearnerConfig::default()).unwrap();
+        let ack = a.ingest_layout(&frame(Origin::default(), &d)).unwrap();
+        assert_eq!((ack.accepted, ack.version, ack.demonstrations), (5, 1, 5));
+        let mut b = Learner::new(&LearnerConfig::default()).unwrap();
+        let bytes = protocol::encode(
+            Kind::Demos,
+            &protocol::DemoBatch::new(&d, None, None),
+            Encoding::Bincode,
+        );
+        b.ingest(&bytes, Encoding::Bincode).unwrap();
+        let (ma, mb) = (a.model().unwrap(), b.model().unwrap());
+        assert_eq!(ma.y_star, mb.y_star);
+        assert_eq!(ma.weights, mb.weights);
+        // handle_local tells the two forms apart by their magic.
+        let mut c = Learner::new(&LearnerConfig::default()).unwrap();
+        assert!(c.handle_local(LearnerRequest::Publish, &bytes).accepted);
+        assert!(
+            c.handle_local(LearnerRequest::Publish, &frame(Origin::default(), &d))
+                .accepted
+        );
+        assert_eq!(c.demonstrations(), 10);
+    }
+
+    /// Refused whole and counted: a bad frame, another shape, a limit; a retry of a
+    /// producer's sequence number is a duplicate; producer 0 is never one.
+    #[test]
+    fn layout_batches_are_refused_whole_and_applied_once() {
+        let cfg = LearnerConfig {
+            limits: LearnerLimits {
+                max_batch: 8,
+                ..LearnerLimits::default()
+            },
+            ..LearnerConfig::default()
+        };
+        let mut l = Learner::new(&cfg).unwrap();
+        let p = |seq| Origin { producer: 3, seq };
+        assert_eq!(
+            l.ingest_layout(&frame(p(1), &demos(4))).unwrap().accepted,
+            4
+        );
+        let dup = l.ingest_layout(&frame(p(1), &demos(4))).unwrap();
+        assert!(dup.duplicate && dup.accepted == 0);
+        assert_eq!(l.applied.get("local:3"), Some(&1));
+        for _ in 0..2 {
+            let a = l
+                .ingest_layout(&frame(Origin::default(), &demos(1)))
+                .unwrap();
+            assert!(!a.duplicate);
+        }
+        assert_eq!(l.demonstrations(), 6);
+        let mut truncated = frame(p(2), &demos(2));
+        truncated.pop();
+        let e = l.ingest_layout(&truncated).unwrap_err();
+        assert_eq!(e.kind(), "invalid_input", "{e}");
+        let wide = {
+            let q = DMatrix::from_row_slice(1, 3, &[1.0, 2.0, 3.0]);
+            let x = DMatrix::from_element(1, 1, 1);
+            vec![Demonstration::new(q, x, None).unwrap()]
+        };
+        let e = l.ingest_layout(&frame(p(2), &wide)).unwrap_err();
+        assert_eq!(e.kind(), "dimension_mismatch", "{e}");
+        let e = l.ingest_layout(&frame(p(2), &demos(9))).unwrap_err();
+        assert_eq!(e.kind(), "limit_exceeded", "{e}");
+        assert_eq!(l.counters.bad_messages.load(Ordering::Relaxed), 3);
+        assert_eq!((l.demonstrations(), l.version()), (6, 3));
+        // A refused sequence number is not taken: its corrected retry is applied.
+        assert_eq!(
+            l.ingest_layout(&frame(p(2), &demos(2))).unwrap().accepted,
+            2
+        );
+    }
+
+    /// With forgetting the batch goes in one demonstration at a time, as the bincode path.
+    #[test]
+    fn layout_batches_with_forgetting() {
+        let cfg = LearnerConfig {
+            half_life: Some(3.0),
+            ..LearnerConfig::default()
+        };
+        let d = demos(6);
+        let mut a = Learner::new(&cfg).unwrap();
+        a.ingest_layout(&frame(Origin::default(), &d)).unwrap();
+        let mut b = Learner::new(&cfg).unwrap();
+        let bytes = protocol::encode(
+            Kind::Demos,
+            &protocol::DemoBatch::new(&d, None, None),
+            Encoding::Bincode,
+        );
+        b.ingest(&bytes, Encoding::Bincode).unwrap();
+        assert_eq!(a.model().unwrap().y_star, b.model().unwrap().y_star);
     }
 }

@@ -57,6 +57,15 @@ fn handle(
     }
 }
 
+/// Serve one request of the shared-memory front end ([`Learner::handle_local`]: a
+/// fixed-layout batch frame or a bincode frame), as [`handle`].
+fn handle_local(learner: &Mutex<Learner>, req: LearnerRequest, bytes: &[u8]) -> LearnerAnswer {
+    match lock(learner, "learner") {
+        Ok(mut l) => l.handle_local(req, bytes),
+        Err(e) => LearnerAnswer::error(req, &e, Encoding::Bincode),
+    }
+}
+
 /// Answer a zenoh query with `body`: an error reply when `is_error`, else a reply naming
 /// the replica that served it when given.
 fn reply(q: &Query, body: Vec<u8>, is_error: bool, enc: Encoding, served_by: Option<&str>) {
@@ -302,22 +311,12 @@ fn ipc_learner(
                     break;
                 }
             };
-            let a = handle(
-                learner,
-                LearnerRequest::Publish,
-                sample.payload(),
-                Encoding::Bincode,
-            );
+            let a = handle_local(learner, LearnerRequest::Publish, sample.payload());
             accepted |= a.accepted;
         }
         // Acknowledged batches: the answer leaves after the batch is applied (and durable).
         while let Ok(Some(active)) = submit.receive() {
-            let a = handle(
-                learner,
-                LearnerRequest::Submit,
-                active.payload(),
-                Encoding::Bincode,
-            );
+            let a = handle_local(learner, LearnerRequest::Submit, active.payload());
             accepted |= a.accepted;
             let body = a.body.unwrap_or_default();
             respond(&active, &body);

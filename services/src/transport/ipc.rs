@@ -2,14 +2,17 @@
 //!
 //! Services (names as the zenoh keys of the fleet):
 //!
-//! * `muster/<fleet>/demos` — publish-subscribe of `[u8]` bincode frames (demonstration
-//!   batches), plus an event service of the same name that producers notify to wake the
+//! * `muster/<fleet>/demos` — publish-subscribe of `[u8]` frames of demonstration
+//!   batches, payload alignment 8: the fixed layout of [`muster::layout`] (written in
+//!   place by [`IpcClient::publish_demos`], read in place by the learner) or a bincode
+//!   frame, told apart by their magic. An event service of the same name wakes the
 //!   learner. Best effort: a subscriber buffer of 32 batches, oldest dropped on overflow.
 //! * `muster/<fleet>/weights` — publish-subscribe of model frames with a history of 1,
 //!   so an allocator that starts late gets the latest model at once.
-//! * `muster/<fleet>/demos/submit` — request-response of `[u8]` frames: a batch in, the
-//!   learner's acknowledgement (or error) out once the batch is applied and durable; the
-//!   acknowledged, exactly-once path (batches with producer id and sequence number).
+//! * `muster/<fleet>/demos/submit` — request-response of `[u8]` frames (requests of
+//!   alignment 8, in either form as above): a batch in, the learner's acknowledgement (or
+//!   error) out, bincode, once the batch is applied and durable; the acknowledged,
+//!   exactly-once path (batches with producer id and sequence number).
 //! * `muster/<fleet>/allocate` — request-response of `[u8]` frames.
 //! * `muster/<fleet>/allocator` — an event the allocator waits on; the learner notifies it
 //!   after a weight update and clients after sending a request.
@@ -23,7 +26,9 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use iceoryx2::service::port_factory::request_response::PortFactory as RrFactory;
 use muster::error::{Error, Result};
+use muster::layout::{BatchWriter, Origin};
 use muster::protocol::Keys;
+use muster::Demonstration;
 use std::time::{Duration, Instant};
 
 /// Initial sample size of demonstration batches (grows on demand; a 1,000-demonstration
@@ -69,10 +74,17 @@ pub fn node(name: &str) -> Result<IpcNode> {
     Ok(node)
 }
 
+/// The payload alignment of services that carry fixed-layout frames: 8, so that their
+/// f64 and u32 arrays are read in place.
+fn frame_alignment() -> Alignment {
+    Alignment::new(8).expect("8 is a power of two")
+}
+
 /// The `[u8]` publish-subscribe service of demonstration batches.
 pub fn demos_service(node: &IpcNode, keys: &Keys) -> Result<PubSubFactory<ipc::Service, [u8], ()>> {
     node.service_builder(&service_name(&keys.demos)?)
         .publish_subscribe::<[u8]>()
+        .payload_alignment(frame_alignment())
         .subscriber_max_buffer_size(32)
         .history_size(0)
         .enable_safe_overflow(true)
@@ -108,6 +120,7 @@ pub fn allocate_service(node: &IpcNode, keys: &Keys) -> Result<AllocateFactory> 
 pub fn submit_service(node: &IpcNode, keys: &Keys) -> Result<AllocateFactory> {
     node.service_builder(&service_name(&format!("{}/submit", keys.demos))?)
         .request_response::<[u8], [u8]>()
+        .request_payload_alignment(frame_alignment())
         .max_active_requests_per_client(4)
         .max_response_buffer_size(4)
         .open_or_create()
@@ -167,6 +180,22 @@ pub fn send(
     Ok(())
 }
 
+/// Publish a frame of `len` bytes that `write` writes straight into the loaned sample
+/// (zeroed first); nothing is sent when `write` fails.
+fn send_with(
+    publisher: &iceoryx2::port::publisher::Publisher<ipc::Service, [u8], ()>,
+    len: usize,
+    write: impl FnOnce(&mut [u8]) -> Result<()>,
+) -> Result<()> {
+    let sample = publisher
+        .loan_slice_uninit(len)
+        .map_err(|e| ierr("loan", e))?;
+    let mut sample = sample.write_from_fn(|_| 0u8);
+    write(sample.payload_mut())?;
+    sample.send().map_err(|e| ierr("send", e))?;
+    Ok(())
+}
+
 /// Send one request, wake the server, and wait for its answer (spinning briefly, then
 /// sleeping 50 µs between checks).
 fn round_trip(
@@ -176,13 +205,33 @@ fn round_trip(
     timeout: Duration,
     who: &str,
 ) -> Result<Vec<u8>> {
-    let req = client
-        .loan_slice_uninit(frame.len())
-        .map_err(|e| ierr("loan", e))?;
-    let pending = req
-        .write_from_slice(frame)
-        .send()
-        .map_err(|e| ierr("send", e))?;
+    round_trip_with(
+        client,
+        wake,
+        frame.len(),
+        |b| {
+            b.copy_from_slice(frame);
+            Ok(())
+        },
+        timeout,
+        who,
+    )
+}
+
+/// [`round_trip`] of a request of `len` bytes that `write` writes straight into the
+/// loaned request (zeroed first); nothing is sent when `write` fails.
+fn round_trip_with(
+    client: &RrClient,
+    wake: &Notifier<ipc::Service>,
+    len: usize,
+    write: impl FnOnce(&mut [u8]) -> Result<()>,
+    timeout: Duration,
+    who: &str,
+) -> Result<Vec<u8>> {
+    let req = client.loan_slice_uninit(len).map_err(|e| ierr("loan", e))?;
+    let mut req = req.write_from_fn(|_| 0u8);
+    write(req.payload_mut())?;
+    let pending = req.send().map_err(|e| ierr("send", e))?;
     wake.notify().map_err(|e| ierr("notify", e))?;
     let start = Instant::now();
     let mut spins = 0u32;
@@ -261,7 +310,8 @@ impl IpcClient {
         })
     }
 
-    /// Publish an encoded demonstration batch (a bincode frame) and wake the learner.
+    /// Publish an encoded demonstration batch (a bincode or fixed-layout frame, copied
+    /// into the sample) and wake the learner.
     pub fn publish_frame(&self, frame: &[u8]) -> Result<()> {
         send(&self.demos, frame)?;
         self.wake_learner.notify().map_err(|e| ierr("notify", e))?;
@@ -289,8 +339,8 @@ impl IpcClient {
         )
     }
 
-    /// Submit an encoded demonstration batch (bincode frame) and wait for the learner's
-    /// encoded acknowledgement or error.
+    /// Submit an encoded demonstration batch (a bincode or fixed-layout frame) and wait
+    /// for the learner's encoded (bincode) acknowledgement or error.
     pub fn submit_frame(&self, frame: &[u8], timeout: Duration) -> Result<Vec<u8>> {
         round_trip(&self.submit, &self.wake_learner, frame, timeout, "learner")
     }
@@ -310,30 +360,73 @@ impl IpcClient {
     }
 }
 
+/// The species counts of `demos` and the frame length of their batch: every
+/// demonstration must have the first one's tasks and traits.
+fn layout_of(demos: &[Demonstration]) -> Result<(Vec<u32>, usize)> {
+    let first = demos
+        .first()
+        .ok_or_else(|| Error::Invalid("a batch needs at least one demonstration".into()))?;
+    let species: Vec<u32> = demos.iter().map(|d| d.species() as u32).collect();
+    let len = BatchWriter::frame_len(first.tasks(), first.traits(), &species)?;
+    Ok((species, len))
+}
+
+/// Write the fixed-layout frame of `demos` into `out`.
+fn write_demos(
+    out: &mut [u8],
+    origin: Origin,
+    demos: &[Demonstration],
+    species: &[u32],
+) -> Result<()> {
+    let first = &demos[0];
+    let mut w = BatchWriter::new(out, origin, first.tasks(), first.traits(), species)?;
+    for (i, d) in demos.iter().enumerate() {
+        w.push(d)
+            .map_err(|e| Error::Dimension(format!("demonstration {i} of the batch: {e}")))?;
+    }
+    w.finish().map(|_| ())
+}
+
 impl IpcClient {
-    /// Publish demonstrations (best effort) and wake the learner.
-    pub fn publish_demos(&self, demos: &[muster::Demonstration]) -> Result<()> {
-        let frame = muster::protocol::encode(
-            muster::protocol::Kind::Demos,
-            &muster::protocol::DemoBatch::new(demos, None, None),
-            muster::protocol::Encoding::Bincode,
-        );
-        self.publish_frame(&frame)
+    /// Publish demonstrations (best effort) and wake the learner: their fixed-layout frame
+    /// ([`muster::layout`]) is written straight into a loaned shared-memory sample, which
+    /// the learner reads in place. All must have the same tasks and traits (else
+    /// [`Error::Dimension`], and nothing is sent); an empty slice sends nothing. The
+    /// learner takes the batch whole or refuses it whole (counting it).
+    pub fn publish_demos(&self, demos: &[Demonstration]) -> Result<()> {
+        if demos.is_empty() {
+            return Ok(());
+        }
+        let (species, len) = layout_of(demos)?;
+        send_with(&self.demos, len, |out| {
+            write_demos(out, Origin::default(), demos, &species)
+        })?;
+        self.wake_learner.notify().map_err(|e| ierr("notify", e))?;
+        Ok(())
     }
 
     /// Submit demonstrations on the acknowledged path and wait for the learner's
     /// acknowledgement (the batch is applied, and durable with a state directory, when
-    /// this returns). With `producer` and `seq`, a retried batch is applied once.
+    /// this returns), the frame written in place as by [`IpcClient::publish_demos`]. The
+    /// batch is applied whole, or refused whole with the learner's error (a value that
+    /// is not finite or negative, a shape unlike the learner's, a limit). With a producer
+    /// id (not 0) and a sequence number in `origin`, a retried batch is applied once.
     pub fn submit_demos(
         &self,
-        demos: &[muster::Demonstration],
-        producer: Option<&str>,
-        seq: Option<u64>,
+        demos: &[Demonstration],
+        origin: Origin,
         timeout: Duration,
     ) -> Result<muster::protocol::DemoAck> {
-        use muster::protocol::{encode, DemoBatch, Encoding, Kind};
-        let batch = DemoBatch::new(demos, producer, seq);
-        let answer = self.submit_frame(&encode(Kind::Demos, &batch, Encoding::Bincode), timeout)?;
+        use muster::protocol::Kind;
+        let (species, len) = layout_of(demos)?;
+        let answer = round_trip_with(
+            &self.submit,
+            &self.wake_learner,
+            len,
+            |out| write_demos(out, origin, demos, &species),
+            timeout,
+            "learner",
+        )?;
         decode_answer(Kind::DemoAck, &answer)
     }
 
@@ -373,5 +466,60 @@ fn decode_answer<T: serde::de::DeserializeOwned>(
                 decode(Kind::Error, answer, Encoding::Bincode, 64 << 20)?;
             Err(e.into_error())
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use muster::layout::BatchView;
+    use nalgebra::DMatrix;
+
+    /// A batch published by the client arrives as a fixed-layout frame in an 8-aligned
+    /// sample, which the reader borrows in place (no copy), with the demonstrations sent.
+    #[test]
+    fn published_batches_are_read_in_place() {
+        let fleet = format!("ipc-layout-{}", std::process::id());
+        let keys = Keys::new(&fleet).unwrap();
+        let node = node("muster-test").unwrap();
+        let sub = demos_service(&node, &keys)
+            .unwrap()
+            .subscriber_builder()
+            .create()
+            .unwrap();
+        let client = IpcClient::connect(&fleet).unwrap();
+        let demos: Vec<Demonstration> = (1..=3)
+            .map(|k| {
+                let q = DMatrix::from_row_slice(k, 2, &vec![k as f64; 2 * k]);
+                let x = DMatrix::from_element(2, k, 1u32);
+                Demonstration::new(q, x, None).unwrap()
+            })
+            .collect();
+        let t0 = Instant::now();
+        let sample = loop {
+            client.publish_demos(&demos).unwrap();
+            if let Some(s) = sub.receive().unwrap() {
+                break s;
+            }
+            assert!(t0.elapsed() < Duration::from_secs(5), "nothing received");
+            std::thread::sleep(Duration::from_millis(10));
+        };
+        assert_eq!(sample.payload().as_ptr() as usize % 8, 0);
+        let view = BatchView::parse(sample.payload()).unwrap();
+        assert!(view.in_place());
+        let back = view.demonstrations().unwrap();
+        assert_eq!(back.len(), 3);
+        for (a, d) in back.iter().zip(&demos) {
+            assert_eq!((a.q(), a.x()), (d.q(), d.x()));
+        }
+        // Demonstrations of different shapes are refused before anything is sent.
+        let odd = Demonstration::new(
+            DMatrix::from_element(1, 3, 1.0),
+            DMatrix::from_element(2, 1, 1u32),
+            None,
+        )
+        .unwrap();
+        let e = client.publish_demos(&[demos[0].clone(), odd]).unwrap_err();
+        assert!(matches!(e, Error::Dimension(_)), "{e}");
     }
 }

@@ -91,6 +91,49 @@ impl ZenohArgs {
     }
 }
 
+/// First port of the kernel's ephemeral range (`/proc/sys/net/ipv4/ip_local_port_range`,
+/// 32768 when it cannot be read).
+fn ephemeral_low() -> u16 {
+    std::fs::read_to_string("/proc/sys/net/ipv4/ip_local_port_range")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse().ok())
+        .unwrap_or(32768)
+}
+
+/// A free loopback TCP port for a service of this host to listen on.
+///
+/// The port is found below the kernel's ephemeral range, from 10000 up: the kernel never
+/// gives those ports to outgoing connections, so a port found free stays free until the
+/// service binds it unless someone binds it on purpose. (A port found by binding port 0
+/// lies in the ephemeral range, where any process's next outgoing connection, a zenoh
+/// session's for instance, can take it before the service starts listening.) The search
+/// starts at a point drawn from the process id and moves on with a counter, so that
+/// concurrent callers spread out.
+///
+/// Errors: [`Error::Transport`] when no port is free there.
+pub fn free_port() -> Result<u16> {
+    use std::sync::atomic::{AtomicU32, Ordering};
+    static NEXT: AtomicU32 = AtomicU32::new(0);
+    const FIRST: u32 = 10_000;
+    let span = (ephemeral_low() as u32).saturating_sub(FIRST).max(1);
+    let base = std::process::id().wrapping_mul(7919) % span;
+    for _ in 0..span.min(4096) {
+        let k = NEXT.fetch_add(1, Ordering::Relaxed);
+        let port = (FIRST + (base + k) % span) as u16;
+        if std::net::TcpListener::bind(("127.0.0.1", port)).is_ok() {
+            return Ok(port);
+        }
+    }
+    Err(Error::Transport(
+        "no free loopback port below the ephemeral range".into(),
+    ))
+}
+
+/// [`free_port`] as a zenoh endpoint, `tcp/127.0.0.1:<port>`.
+pub fn free_endpoint() -> Result<String> {
+    Ok(format!("tcp/127.0.0.1:{}", free_port()?))
+}
+
 /// The muster encoding of a zenoh payload: from its zenoh encoding when known, else sniffed.
 pub fn encoding_of(enc: Option<&ZEncoding>, bytes: &[u8]) -> Encoding {
     enc.and_then(|e| Encoding::from_mime(&e.to_string()))

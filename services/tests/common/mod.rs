@@ -57,14 +57,11 @@ impl Drop for Service {
     }
 }
 
-/// A loopback TCP endpoint on a free port.
+/// A loopback TCP endpoint on a free port, below the ephemeral range so that no outgoing
+/// connection of a concurrent test takes it before the service listens
+/// (`zenoh_link::free_endpoint`).
 pub fn endpoint() -> String {
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
-    format!("tcp/127.0.0.1:{port}")
+    muster_services::transport::zenoh_link::free_endpoint().unwrap()
 }
 
 /// The Python interpreter (`$PYTHON`, else `python3`) when it has the eclipse-zenoh
