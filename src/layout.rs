@@ -261,12 +261,20 @@ impl<'a> BatchWriter<'a> {
         // nalgebra is column-major; the frame is row-major.
         let (q, x) = (d.q().as_slice(), d.x().as_slice());
         let qb = &mut self.out[self.q_at..self.q_at + 8 * s_n * u_n];
-        for (k, c) in qb.chunks_exact_mut(8).enumerate() {
-            c.copy_from_slice(&q[k / u_n + (k % u_n) * s_n].to_ne_bytes());
+        let mut cells = qb.chunks_exact_mut(8);
+        for sp in 0..s_n {
+            for u in 0..u_n {
+                let c = cells.next().expect("S_i × U cells");
+                c.copy_from_slice(&q[sp + u * s_n].to_ne_bytes());
+            }
         }
         let xb = &mut self.out[self.x_at..self.x_at + 4 * m_n * s_n];
-        for (k, c) in xb.chunks_exact_mut(4).enumerate() {
-            c.copy_from_slice(&x[k / s_n + (k % s_n) * m_n].to_ne_bytes());
+        let mut cells = xb.chunks_exact_mut(4);
+        for m in 0..m_n {
+            for sp in 0..s_n {
+                let c = cells.next().expect("M × S_i cells");
+                c.copy_from_slice(&x[m + sp * m_n].to_ne_bytes());
+            }
         }
         self.q_at += 8 * s_n * u_n;
         self.x_at += 4 * m_n * s_n;
@@ -408,8 +416,31 @@ impl<'a> BatchView<'a> {
         Ok(view)
     }
 
-    /// Q finite, ≥ 0, ≤ MAX_VALUE; each aggregation within MAX_VALUE.
+    /// Q finite, ≥ 0, ≤ MAX_VALUE; each aggregation within MAX_VALUE. The common case
+    /// costs two passes over the batch's flat arrays: every Q value at once, and a bound
+    /// on every aggregation, `Y_mu ≤ max S_i · max X · max Q`; only when one of them fails
+    /// is the batch checked demonstration by demonstration (which names the culprit).
     fn check_values(&self) -> Result<()> {
+        let mut q_ok = true;
+        let mut q_max = 0.0f64;
+        for &v in self.q.iter() {
+            // NaN is in no range: it fails as a negative value does.
+            q_ok &= (0.0..=MAX_VALUE).contains(&v);
+            q_max = q_max.max(v);
+        }
+        if q_ok {
+            let x_max = self.x.iter().copied().max().unwrap_or(0) as f64;
+            let s_max = self.species.iter().copied().max().unwrap_or(0) as f64;
+            if s_max * x_max * q_max * (1.0 + 1e-9) <= MAX_VALUE {
+                return Ok(());
+            }
+        }
+        self.check_each()
+    }
+
+    /// [`BatchView::check_values`] one demonstration at a time: the first error, with the
+    /// demonstration's index.
+    fn check_each(&self) -> Result<()> {
         let (m_n, u_n) = (self.tasks, self.traits);
         let (mut qo, mut xo) = (0, 0);
         for (i, &s) in self.species.iter().enumerate() {

@@ -378,6 +378,19 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool, json: bool) -> Resul
     let inmem_view = in_memory_rate(1000, rounds, || {
         Ok(acc.add_view(&muster::layout::BatchView::parse(&layout_frame)?)?)
     })?;
+    // What the producer does per batch: the frame written from the demonstrations.
+    let mut out = vec![0u8; layout_frame.len()];
+    let species: Vec<u32> = batch.iter().map(|d| d.species() as u32).collect();
+    let produce = in_memory_rate(1000, rounds, || {
+        let (m_n, u_n) = (batch[0].tasks(), batch[0].traits());
+        let mut w =
+            muster::layout::BatchWriter::new(&mut out, Default::default(), m_n, u_n, &species)?;
+        for d in &batch {
+            w.push(d)?;
+        }
+        w.finish()?;
+        Ok(())
+    })?;
     let bincode_frame = protocol::encode(
         Kind::Demos,
         &protocol::DemoBatch::new(&batch, None, None),
@@ -395,9 +408,10 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool, json: bool) -> Resul
             .map_or("?".to_string(), |c| format!("{:.0} %", c * 100.0))
     };
     say.line(format_args!(
-        "in one process, add_flat: {:.2} M demos/s; frame checked and read in place: {:.2} M demos/s (median of {rounds} batches of 1,000)",
+        "in one process, add_flat: {:.2} M demos/s; frame checked and read in place: {:.2} M demos/s; frame written from the demonstrations (the producer's part): {:.2} M demos/s (medians of {rounds} batches of 1,000)",
         inmem / 1e6,
-        inmem_view / 1e6
+        inmem_view / 1e6,
+        produce / 1e6
     ));
     for (name, i, bytes) in [
         (
@@ -433,6 +447,7 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool, json: bool) -> Resul
             "ipc_ingest_bincode_demos_per_s": bincode.rate(),
             "inmem_ingest_demos_per_s": inmem,
             "inmem_layout_ingest_demos_per_s": inmem_view,
+            "inmem_layout_write_demos_per_s": produce,
             "ipc_allocate_rtt_us_median": ia,
             "ipc_bare_rtt_us_median": ib,
             "zenoh_allocate_rtt_us_median": za,

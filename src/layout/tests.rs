@@ -242,3 +242,28 @@ fn the_writer_refuses_what_does_not_fit_its_header() {
     let e = w.finish().unwrap_err();
     assert!(e.to_string().contains("0 written"), "{e}");
 }
+
+/// The batch-wide bound may fail where every demonstration is fine (a large Q in one, a
+/// large X in another): then each is checked alone and the batch is accepted.
+#[test]
+fn a_failed_batch_bound_falls_back_to_each_demonstration() {
+    let big_q = Demonstration::new(
+        DMatrix::from_row_slice(1, 1, &[1e141]),
+        DMatrix::from_row_slice(1, 1, &[1]),
+        None,
+    )
+    .unwrap();
+    let big_x = Demonstration::new(
+        DMatrix::from_row_slice(2, 1, &[1.0, 1.0]),
+        DMatrix::from_row_slice(1, 2, &[4_000_000_000, 1]),
+        None,
+    )
+    .unwrap();
+    let mut b = Batch::new(1, 1);
+    b.push(&big_q).unwrap();
+    b.push(&big_x).unwrap();
+    // The bound: max S 2 · max X 4e9 · max Q 1e141 = 8e150 > MAX_VALUE.
+    let f = encode_demo_batch(ORIGIN, &b);
+    let view = BatchView::parse(&f).unwrap();
+    assert_eq!(view.len(), 2);
+}

@@ -29,6 +29,7 @@ use muster::error::{Error, Result};
 use muster::layout::{BatchWriter, Origin};
 use muster::protocol::Keys;
 use muster::Demonstration;
+use std::mem::MaybeUninit;
 use std::time::{Duration, Instant};
 
 /// Initial sample size of demonstration batches (grows on demand; a 1,000-demonstration
@@ -181,16 +182,18 @@ pub fn send(
 }
 
 /// Publish a frame of `len` bytes that `write` writes straight into the loaned sample
-/// (zeroed first); nothing is sent when `write` fails.
+/// (zeroed first, by one memset); nothing is sent when `write` fails.
 fn send_with(
     publisher: &iceoryx2::port::publisher::Publisher<ipc::Service, [u8], ()>,
     len: usize,
     write: impl FnOnce(&mut [u8]) -> Result<()>,
 ) -> Result<()> {
-    let sample = publisher
+    let mut sample = publisher
         .loan_slice_uninit(len)
         .map_err(|e| ierr("loan", e))?;
-    let mut sample = sample.write_from_fn(|_| 0u8);
+    sample.payload_mut().fill(MaybeUninit::new(0));
+    // SAFETY: every byte of the payload was initialised just above.
+    let mut sample = unsafe { sample.assume_init() };
     write(sample.payload_mut())?;
     sample.send().map_err(|e| ierr("send", e))?;
     Ok(())
@@ -228,8 +231,10 @@ fn round_trip_with(
     timeout: Duration,
     who: &str,
 ) -> Result<Vec<u8>> {
-    let req = client.loan_slice_uninit(len).map_err(|e| ierr("loan", e))?;
-    let mut req = req.write_from_fn(|_| 0u8);
+    let mut req = client.loan_slice_uninit(len).map_err(|e| ierr("loan", e))?;
+    req.payload_mut().fill(MaybeUninit::new(0));
+    // SAFETY: every byte of the payload was initialised just above.
+    let mut req = unsafe { req.assume_init() };
     write(req.payload_mut())?;
     let pending = req.send().map_err(|e| ierr("send", e))?;
     wake.notify().map_err(|e| ierr("notify", e))?;
