@@ -1,5 +1,6 @@
 //! Fixed layouts of the local (shared-memory) path: messages that a process on the same
-//! host writes as plain numbers and another reads in place, without decoding.
+//! host writes as plain numbers and another reads in place, without decoding. This module
+//! defines the demonstration batch; [`weights`] the weight update.
 //!
 //! **Demonstration batch, layout version 1** (native byte order: both ends are on one
 //! host; a reader of the other byte order sees a wrong magic). All offsets in bytes; every
@@ -551,6 +552,8 @@ impl<'a> BatchView<'a> {
         Ok(out)
     }
 }
+
+pub mod weights;
 
 #[cfg(test)]
 mod tests;

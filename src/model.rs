@@ -240,30 +240,25 @@ impl Model {
                 }
             }
         }
-        // CVs are σ/mean of non-negative data: finite and ≥ 0 where defined.
-        let cvs = self
+        // CVs are σ/mean of non-negative data: finite and ≥ 0 where defined (the name of
+        // a bad one is made only when there is one).
+        let bad = |v: &Option<f64>| v.is_some_and(|v| !v.is_finite() || v < 0.0);
+        let bad_cv = self
             .cv_obs
             .iter()
             .enumerate()
-            .flat_map(|(i, row)| {
-                row.iter()
-                    .enumerate()
-                    .map(move |(j, v)| (format!("cv_obs[{i}][{j}]"), v))
+            .find_map(|(i, row)| {
+                let j = row.iter().position(bad)?;
+                Some((format!("cv_obs[{i}][{j}]"), row[j]))
             })
-            .chain(
-                self.cv_div
-                    .iter()
-                    .enumerate()
-                    .map(|(j, v)| (format!("cv_div[{j}]"), v)),
-            );
-        for (name, v) in cvs {
-            if let Some(v) = *v {
-                if !v.is_finite() || v < 0.0 {
-                    return Err(Error::Invalid(format!(
-                        "model {name} = {v} is not a finite non-negative number"
-                    )));
-                }
-            }
+            .or_else(|| {
+                let j = self.cv_div.iter().position(bad)?;
+                Some((format!("cv_div[{j}]"), self.cv_div[j]))
+            });
+        if let Some((name, Some(v))) = bad_cv {
+            return Err(Error::Invalid(format!(
+                "model {name} = {v} is not a finite non-negative number"
+            )));
         }
         if let Some(h) = self.half_life {
             if !h.is_finite() || h <= 0.0 {

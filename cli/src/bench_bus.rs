@@ -360,6 +360,56 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool, json: bool) -> Resul
         lat,
     );
 
+    // Learner publish -> allocator apply over shared memory: a replica in this process
+    // runs the allocator's own loop (waiting on the allocator's event, then
+    // `Allocator::apply_local` on each fixed-layout update); the latency is the update's
+    // publication stamp against this host's CLOCK_MONOTONIC once it is applied.
+    let publish_to_apply = {
+        let stop = std::sync::atomic::AtomicBool::new(false);
+        let keys = muster_services::service::Keys::new(&fleet)?;
+        let lat = std::thread::scope(|scope| -> Result<Vec<f64>> {
+            let replica = scope.spawn(|| -> Result<Vec<f64>> {
+                let node = ipc::node("muster-bench-replica")?;
+                let sub = ipc::weights_service(&node, &keys)?
+                    .subscriber_builder()
+                    .create()
+                    .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+                let (wake, _) = ipc::event(&node, &ipc::allocator_event(&keys))?;
+                let alloc = muster_services::service::allocator::Allocator::default();
+                let mut lat = vec![];
+                while !stop.load(Ordering::Relaxed) {
+                    let _ = wake.timed_wait(|_| {}, Duration::from_millis(20));
+                    while let Ok(Some(s)) = sub.receive() {
+                        if alloc.apply_local(s.payload()).unwrap_or(false) {
+                            let ns = alloc.counters.last_apply_latency_ns.load(Ordering::Relaxed);
+                            lat.push(ns as f64 / 1e3);
+                        }
+                    }
+                }
+                Ok(lat)
+            });
+            std::thread::sleep(Duration::from_millis(300)); // the replica connects
+            for _ in 0..200 {
+                local.publish_demos(&one)?;
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            std::thread::sleep(Duration::from_millis(100));
+            stop.store(true, Ordering::Relaxed);
+            replica
+                .join()
+                .map_err(|_| anyhow::anyhow!("the replica thread panicked"))?
+        })?;
+        if lat.len() < 100 {
+            bail!("the replica applied only {} weight updates", lat.len());
+        }
+        // The first may be the history's (published before the replica connected).
+        say.latency(
+            "iceoryx2 learner publish -> allocator apply (fixed layout)",
+            lat[1..].to_vec(),
+        )
+        .0
+    };
+
     // Learner ingest from iceoryx2: batches of 1,000 paper-size demonstrations, as
     // fixed-layout frames written in place (the default) and as bincode frames, next to
     // the accumulator taking the same batch in one process.
@@ -453,6 +503,7 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool, json: bool) -> Resul
             "zenoh_allocate_rtt_us_median": za,
             "zenoh_bare_rtt_us_median": zb,
             "ipc_demos_to_weights_us_median": demos_to_weights,
+            "weights_publish_to_apply_us_median": publish_to_apply,
             "learner_peak_rss_kb": rss_end.0,
             "allocator_peak_rss_kb": rss_end.1,
         });

@@ -45,6 +45,45 @@ fn bad_layout_frames(demos: &[muster::Demonstration]) -> Vec<Vec<u8>> {
     vec![truncated, version, nan]
 }
 
+/// Publish bad weight updates of `m` (with a higher version, so that only their badness
+/// keeps them out) on the fleet's weights service and wake the allocator.
+fn bad_weight_updates(fleet: &str, m: &muster::Model) {
+    use muster_services::transport::ipc;
+    let keys = muster::protocol::Keys::new(fleet).unwrap();
+    let node = ipc::node("muster-test-forger").unwrap();
+    let publisher = ipc::weights_service(&node, &keys)
+        .unwrap()
+        .publisher_builder()
+        .initial_max_slice_len(1 << 12)
+        .allocation_strategy(iceoryx2::prelude::AllocationStrategy::PowerOfTwo)
+        .create()
+        .unwrap();
+    let wake = ipc::notifier(&node, &ipc::allocator_event(&keys)).unwrap();
+    let newer = muster::Model {
+        version: m.version + 100,
+        ..m.clone()
+    };
+    let good = muster::layout::weights::encode_weights(&newer, 1).unwrap();
+    assert!(muster::layout::weights::WeightsView::parse(&good)
+        .and_then(|v| v.to_model())
+        .is_ok());
+    let mut version = good.clone();
+    version[4..6].copy_from_slice(&9u16.to_ne_bytes());
+    let mut nan = good.clone();
+    let w_at = muster::layout::weights::WEIGHTS_HEADER + 8 * m.tasks * m.traits; // the first weight
+    nan[w_at..w_at + 8].copy_from_slice(&f64::NAN.to_ne_bytes());
+    for f in [
+        b"garbage".to_vec(),
+        good[..good.len() - 8].to_vec(),
+        version,
+        nan,
+    ] {
+        ipc::send(&publisher, &f).unwrap();
+        wake.notify().unwrap();
+    }
+    std::thread::sleep(Duration::from_millis(200));
+}
+
 /// Publish batches until the learner's weight updates show `total` demonstrations.
 fn feed(c: &IpcClient, demos: &[muster::Demonstration], total: u64) -> muster::Model {
     let t0 = Instant::now();
@@ -124,6 +163,12 @@ fn learner_and_allocator_over_shared_memory() {
         }
     };
     assert!(reply.optimal);
+    // Bad weight updates on the weights service (garbage, truncated, another layout
+    // version, a NaN weight) are refused: the allocator keeps serving its model.
+    bad_weight_updates(&fleet, &m);
+    let again = c.allocate(&req, Duration::from_secs(5)).unwrap();
+    assert_eq!(again.model_version, reply.model_version);
+    assert_eq!(again.x, reply.x);
     // Malformed request frames get an error reply over shared memory too.
     let answer = c
         .request_frame(b"not a frame", Duration::from_secs(5))

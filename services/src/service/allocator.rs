@@ -59,6 +59,9 @@ pub struct AllocatorCounters {
     pub updates_applied: AtomicU64,
     /// Weight updates ignored (not newer, or unreadable).
     pub updates_ignored: AtomicU64,
+    /// Nanoseconds from the publication of the last weight update applied over shared
+    /// memory to its application (0 before any).
+    pub last_apply_latency_ns: AtomicU64,
 }
 
 /// The allocator's state, shared by its transports and workers.
@@ -129,6 +132,34 @@ impl Allocator {
     pub fn apply_bytes(&self, bytes: &[u8], enc: Encoding) -> Result<bool> {
         let r = protocol::decode::<Model>(Kind::Model, bytes, enc, self.limits.max_payload_bytes)
             .and_then(|m| self.apply(m));
+        if r.is_err() {
+            self.counters
+                .updates_ignored
+                .fetch_add(1, Ordering::Relaxed);
+        }
+        r
+    }
+
+    /// Apply a weight update of the shared-memory front end: the fixed layout
+    /// ([`muster::layout::weights`], read in place) or a bincode model frame. Unreadable
+    /// ones are counted and refused; the time from the update's publication to here (its
+    /// stamp against this host's `CLOCK_MONOTONIC`) is kept in
+    /// [`AllocatorCounters::last_apply_latency_ns`].
+    pub fn apply_local(&self, bytes: &[u8]) -> Result<bool> {
+        use muster::layout::weights::{is_weights, WeightsView};
+        if !is_weights(bytes) {
+            return self.apply_bytes(bytes, Encoding::Bincode);
+        }
+        let r = WeightsView::parse(bytes).and_then(|v| {
+            let applied = self.apply(v.to_model()?)?;
+            if applied && v.published_ns > 0 {
+                let now = crate::transport::ipc::monotonic_ns();
+                self.counters
+                    .last_apply_latency_ns
+                    .store(now.saturating_sub(v.published_ns), Ordering::Relaxed);
+            }
+            Ok(applied)
+        });
         if r.is_err() {
             self.counters
                 .updates_ignored

@@ -324,18 +324,18 @@ fn ipc_learner(
         if accepted {
             publish_zenoh(false);
         }
-        let frame = {
+        let model = {
             let l = lock(learner, "learner")?;
             if l.version() > published {
                 published = l.version();
                 l.model()
-                    .map(|m| protocol::encode(Kind::Model, &m, Encoding::Bincode))
             } else {
                 None
             }
         };
-        if let Some(f) = frame {
-            ipc::send(&weights, &f)?;
+        if let Some(m) = model {
+            // The fixed layout, written into the loaned sample and stamped now.
+            ipc::publish_weights(&weights, &m)?;
             let _ = wake_allocator.notify();
         } else if connections_checked.elapsed() >= Duration::from_millis(20) {
             // Hand the latest model (history 1) to allocators that connected since the
@@ -375,7 +375,7 @@ fn ipc_allocator(
     while !stop.load(Ordering::Relaxed) {
         wait(&wake, busy_poll);
         while let Ok(Some(s)) = weights.receive() {
-            if let Err(e) = alloc.apply_bytes(s.payload(), Encoding::Bincode) {
+            if let Err(e) = alloc.apply_local(s.payload()) {
                 tracing::warn!(error = %e, "weight update refused");
             }
         }

@@ -7,8 +7,11 @@
 //!   place by [`IpcClient::publish_demos`], read in place by the learner) or a bincode
 //!   frame, told apart by their magic. An event service of the same name wakes the
 //!   learner. Best effort: a subscriber buffer of 32 batches, oldest dropped on overflow.
-//! * `muster/<fleet>/weights` — publish-subscribe of model frames with a history of 1,
-//!   so an allocator that starts late gets the latest model at once.
+//! * `muster/<fleet>/weights` — publish-subscribe of weight updates with a history of 1,
+//!   so an allocator that starts late gets the latest model at once: the fixed layout of
+//!   [`muster::layout::weights`] (payload alignment 8), written in place by the learner
+//!   and stamped with its publication time ([`monotonic_ns`]); bincode model frames are
+//!   still taken.
 //! * `muster/<fleet>/demos/submit` — request-response of `[u8]` frames (requests of
 //!   alignment 8, in either form as above): a batch in, the learner's acknowledgement (or
 //!   error) out, bincode, once the batch is applied and durable; the acknowledged,
@@ -100,6 +103,7 @@ pub fn weights_service(
 ) -> Result<PubSubFactory<ipc::Service, [u8], ()>> {
     node.service_builder(&service_name(&keys.weights)?)
         .publish_subscribe::<[u8]>()
+        .payload_alignment(frame_alignment())
         .subscriber_max_buffer_size(4)
         .history_size(1)
         .enable_safe_overflow(true)
@@ -179,6 +183,43 @@ pub fn send(
         .send()
         .map_err(|e| ierr("send", e))?;
     Ok(())
+}
+
+/// Nanoseconds of `CLOCK_MONOTONIC`: one clock for every process of the host, so a time
+/// stamped by one (a weight update's publication) can be compared with another's.
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes the timespec we own; CLOCK_MONOTONIC always exists.
+    unsafe {
+        libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts);
+    }
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// Publish a model as a fixed-layout weight update written in place, stamped now.
+pub fn publish_weights(
+    publisher: &iceoryx2::port::publisher::Publisher<ipc::Service, [u8], ()>,
+    m: &muster::Model,
+) -> Result<()> {
+    let len = muster::layout::weights::model_frame_len(m)
+        .ok_or_else(|| Error::Invalid("model dimensions overflow".into()))?;
+    send_with(publisher, len, |out| {
+        muster::layout::weights::write_weights(m, monotonic_ns(), out).map(|_| ())
+    })
+}
+
+/// A weight update of either form (fixed layout, else a bincode model frame) as a model.
+pub fn decode_weights(bytes: &[u8]) -> Result<muster::Model> {
+    use muster::layout::weights::{is_weights, WeightsView};
+    if is_weights(bytes) {
+        WeightsView::parse(bytes)?.to_model()
+    } else {
+        use muster::protocol::{decode, Encoding, Kind};
+        decode(Kind::Model, bytes, Encoding::Bincode, 64 << 20)
+    }
 }
 
 /// Publish a frame of `len` bytes that `write` writes straight into the loaned sample
@@ -447,13 +488,12 @@ impl IpcClient {
         decode_answer(Kind::AllocateReply, &answer)
     }
 
-    /// The newest model received since the last call, if any.
+    /// The newest model received since the last call, if any (from a weight update of
+    /// either form, [`decode_weights`]).
     pub fn latest_model(&self) -> Result<Option<muster::Model>> {
-        use muster::protocol::{decode, Encoding, Kind};
-        match self.latest_weights_frame()? {
-            Some(f) => Ok(Some(decode(Kind::Model, &f, Encoding::Bincode, 64 << 20)?)),
-            None => Ok(None),
-        }
+        self.latest_weights_frame()?
+            .map(|f| decode_weights(&f))
+            .transpose()
     }
 }
 
