@@ -332,6 +332,32 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool, json: bool) -> Resul
         ia / ib,
     ));
 
+    // What the allocator does per request besides solving, in one process: decode the
+    // bincode request, serve it (checks, set-up, the solve), encode the reply; the solve's
+    // own time subtracted.
+    let served_overhead = {
+        let alloc = muster_services::service::allocator::Allocator::default();
+        alloc.apply(client.model(Duration::from_secs(2))?)?;
+        let serving = muster::serve::Serving::default();
+        let mut v = Vec::with_capacity(iters);
+        for _ in 0..iters {
+            let t = Instant::now();
+            let (body, is_err) = alloc.serve_bytes(&frame, Encoding::Bincode, &serving);
+            let total = t.elapsed().as_secs_f64() * 1e6;
+            if is_err {
+                bail!("the in-process allocator refused the request");
+            }
+            let r: muster::wire::AllocateReply =
+                protocol::decode(Kind::AllocateReply, &body, Encoding::Bincode, 1 << 20)?;
+            v.push(total - r.solve_micros as f64);
+        }
+        say.latency(
+            "allocator work per request outside the solve (one process)",
+            v,
+        )
+        .0
+    };
+
     // Demonstration to weights, over shared memory: one batch, then the update arrives.
     let one: Vec<_> = expert
         .demonstrations(10, 7)
@@ -500,6 +526,7 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool, json: bool) -> Resul
             "inmem_layout_write_demos_per_s": produce,
             "ipc_allocate_rtt_us_median": ia,
             "ipc_bare_rtt_us_median": ib,
+            "serve_outside_solve_us_median": served_overhead,
             "zenoh_allocate_rtt_us_median": za,
             "zenoh_bare_rtt_us_median": zb,
             "ipc_demos_to_weights_us_median": demos_to_weights,
