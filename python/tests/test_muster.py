@@ -1,0 +1,169 @@
+"""The Python package against hand-computed values, the Rust CLI on the same requests,
+the wire's error kinds, and the GIL released while solving."""
+
+import json
+import os
+import pathlib
+import subprocess
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import muster
+
+REPO = pathlib.Path(__file__).resolve().parents[2]
+
+# Two demonstrations of 1 task, 1 species, 2 traits: Y1 = 2 * [1, 2] = [2, 4] and
+# Y2 = 1 * [3, 2] = [3, 2].
+DEMOS = [{"q": [[1.0, 2.0]], "x": [[2]]}, {"q": [[3.0, 2.0]], "x": [[1]]}]
+
+
+def test_learn_against_hand_computed_values():
+    m = muster.learn(DEMOS)
+    assert (m.n, m.version, m.formula, m.kind) == (2, 1, "scaled", "cv_formula")
+    np.testing.assert_allclose(m.y_star, [[2.5, 3.0]])
+    # Population sigma over the mean: trait 0 of Y is 2, 3 (0.5 / 2.5), trait 1 is 4, 2
+    # (1 / 3); Q rows stacked: trait 0 is 1, 3 (1 / 2), trait 1 is 2, 2 (0).
+    np.testing.assert_allclose(m.cv_obs, [[0.2, 1 / 3]])
+    np.testing.assert_allclose(m.cv_div, [0.5, 0.0])
+    # Scaled formula: CVs over their maximum, [0.6, 1] and [1, 0]; W = d/2 cos(2 o) + 0.5,
+    # rows normalised.
+    w = np.array([0.5 * np.cos(1.2) + 0.5, 0.5])
+    np.testing.assert_allclose(m.weights, [w / w.sum()])
+    # The paper's formula: raw CVs clipped to [0, 1], beta = 0.5, no normalisation.
+    p = muster.learn(DEMOS, formula="paper")
+    np.testing.assert_allclose(
+        p.weights, [[0.5 / 2 * np.cos(2 * 0.2 + 0.5) + 0.5, 0.5]]
+    )
+
+
+def test_every_input_form_learns_the_same(tmp_path):
+    path = tmp_path / "demos.jsonl"
+    path.write_text("".join(json.dumps(d) + "\n" for d in DEMOS))
+    by_path = muster.learn(path)
+    by_pairs = muster.learn([(np.array(d["q"]), np.array(d["x"])) for d in DEMOS])
+    by_arrays = muster.learn((np.array([d["q"] for d in DEMOS]), np.array([d["x"] for d in DEMOS])))
+    acc_a, acc_b = muster.Accumulator(), muster.Accumulator()
+    acc_a.add(DEMOS[0]["q"], DEMOS[0]["x"])
+    acc_b.add(DEMOS[1]["q"], DEMOS[1]["x"])
+    acc_a.merge(acc_b)
+    merged = acc_a.model()
+    ref = muster.learn(DEMOS)
+    for m in (by_path, by_pairs, by_arrays, merged):
+        assert m.n == 2
+        np.testing.assert_allclose(m.weights, ref.weights, rtol=1e-12)
+        np.testing.assert_allclose(m.y_star, ref.y_star, rtol=1e-12)
+    back = muster.Model.from_json(ref.to_json())
+    np.testing.assert_array_equal(back.weights, ref.weights)
+    (tmp_path / "model.json").write_text(ref.to_json())
+    assert muster.load_model(tmp_path / "model.json").n == 2
+
+
+def muster_binary():
+    """The Rust CLI: $MUSTER_BIN (CI sets it), else the workspace's debug build."""
+    b = os.environ.get("MUSTER_BIN")
+    if b:
+        assert pathlib.Path(b).is_file(), f"MUSTER_BIN={b} does not exist"
+        return b
+    for cand in (REPO / "target" / "debug" / "muster", REPO / "target" / "release" / "muster"):
+        if cand.is_file():
+            return str(cand)
+    pytest.skip("no muster binary: build the workspace or set MUSTER_BIN")
+
+
+def test_allocate_agrees_with_the_rust_cli(tmp_path):
+    rng = np.random.default_rng(3)
+    demos = []
+    for _ in range(40):
+        q = rng.uniform(0, 10, size=(3, 3))
+        x = rng.integers(0, 4, size=(2, 3))
+        demos.append({"q": q.tolist(), "x": x.tolist()})
+    model = muster.learn(demos)
+    (tmp_path / "model.json").write_text(model.to_json())
+    binary = muster_binary()
+    for seed in range(5):
+        q = np.random.default_rng(100 + seed).uniform(0, 10, size=(3, 3))
+        available = [3, 4, 2]
+        for objective in ("squared", "task_norms"):
+            ours = model.allocate(q, available, objective=objective)
+            req = {"q": q.tolist(), "available": available, "objective": objective}
+            (tmp_path / "req.json").write_text(json.dumps(req))
+            out = subprocess.run(
+                [binary, "allocate", "--model", str(tmp_path / "model.json"), str(tmp_path / "req.json")],
+                capture_output=True, text=True, check=True,
+            )
+            theirs = json.loads(out.stdout)
+            assert ours.optimal and theirs["optimal"]
+            assert ours.model_version == theirs["model_version"] == 1
+            assert ours.objective == pytest.approx(theirs["objective"], rel=1e-9, abs=1e-12)
+            np.testing.assert_array_equal(ours.x, np.array(theirs["x"]))
+            assert ours.x.shape == (2, 3) and ours.x.dtype == np.int64
+
+
+def test_errors_carry_the_wire_kinds():
+    m = muster.learn(DEMOS)
+    with pytest.raises(muster.InvalidInputError) as e:
+        muster.learn([{"q": [[-1.0, 2.0]], "x": [[1]]}])
+    assert e.value.kind == "invalid_input" and "negative" in str(e.value)
+    with pytest.raises(muster.DimensionMismatchError) as e:
+        m.allocate([[1.0, 2.0, 3.0]], [2])
+    assert e.value.kind == "dimension_mismatch"
+    with pytest.raises(muster.InfeasibleError) as e:
+        m.allocate([[1.0, 2.0]], [1], task_size=[[2, 3]])
+    assert e.value.kind == "infeasible"
+    with pytest.raises(muster.NoModelError) as e:
+        muster.allocate([[1.0, 2.0]], [2])
+    assert e.value.kind == "no_model"
+    with pytest.raises(muster.InvalidInputError):
+        m.allocate([[1.0, 2.0]], [2], method="best")
+    assert issubclass(muster.NoModelError, muster.MusterError)
+
+
+def test_the_gil_is_released_while_solving():
+    # A large problem that runs to its time limit; while it solves in one thread, Python
+    # code runs in the other (it could not while the solver held the GIL).
+    rng = np.random.default_rng(7)
+    m_n, s_n, u_n = 20, 200, 30
+    q = rng.uniform(0, 10, size=(s_n, u_n))
+    y = rng.uniform(50, 100, size=(m_n, u_n))
+    w = rng.uniform(0.1, 1, size=(m_n, u_n))
+    span = {}
+
+    def solve():
+        span["start"] = time.monotonic()
+        span["result"] = muster.allocate(q, [3] * s_n, y_star=y, weights=w, time_limit_ms=600)
+        span["end"] = time.monotonic()
+
+    t = threading.Thread(target=solve)
+    ticks = []
+    t.start()
+    while t.is_alive():
+        ticks.append(time.monotonic())
+        time.sleep(0.001)
+    t.join()
+    assert span["end"] - span["start"] > 0.3, "the solve ended too early to tell"
+    inside = [x for x in ticks if span["start"] + 0.1 < x < span["end"] - 0.1]
+    assert len(inside) > 10, f"only {len(inside)} ticks while solving: the GIL was held"
+    assert span["result"].x.shape == (m_n, s_n)
+
+
+def test_two_threads_solve_at_once_with_the_same_answers():
+    m = muster.learn(DEMOS)
+    q = [[1.0, 2.0], [2.0, 1.0]]
+    alone = m.allocate(q, [4, 4])
+    results = [None, None]
+
+    def run(i):
+        results[i] = [m.allocate(q, [4, 4]) for _ in range(50)]
+
+    threads = [threading.Thread(target=run, args=(i,)) for i in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for rs in results:
+        for r in rs:
+            np.testing.assert_array_equal(r.x, alone.x)
+            assert r.objective == alone.objective
