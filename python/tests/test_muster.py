@@ -167,3 +167,12 @@ def test_two_threads_solve_at_once_with_the_same_answers():
         for r in rs:
             np.testing.assert_array_equal(r.x, alone.x)
             assert r.objective == alone.objective
+
+
+def test_the_benchmark_runs(capsys):
+    from muster import bench
+
+    bench.main(["-n", "12"])
+    out = capsys.readouterr().out.splitlines()
+    assert len(out) == 4
+    assert all("calls/s" in line and "Python overhead median" in line for line in out)
