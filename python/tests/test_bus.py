@@ -1,0 +1,125 @@
+"""muster.bus against real learner and allocator processes (`muster serve`) over zenoh
+on loopback: submit (acknowledged, exactly once), model, allocate (agreeing with the
+in-process allocation under the same model), watch, alive, and the services' errors."""
+
+import os
+import random
+import socket
+import subprocess
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import muster
+
+if os.environ.get("CI"):
+    import zenoh  # noqa: F401  (CI installs it: the test must not skip there)
+else:
+    pytest.importorskip("zenoh")
+
+from muster.bus import Client  # noqa: E402
+
+from test_muster import muster_binary  # noqa: E402
+
+
+def free_endpoint():
+    """A free loopback port below the ephemeral range (as zenoh_link::free_port)."""
+    for _ in range(1000):
+        port = random.randint(10000, 32000)
+        with socket.socket() as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+        return f"tcp/127.0.0.1:{port}"
+    raise RuntimeError("no free port")
+
+
+@pytest.fixture
+def fleet():
+    binary = muster_binary()
+    name = f"py-{os.getpid()}"
+    learner_at, allocator_at = free_endpoint(), free_endpoint()
+    env = dict(os.environ, MUSTER_LOG="warn")
+    common = ["--fleet", name, "--no-multicast-scouting", "--no-ipc"]
+    procs = [
+        subprocess.Popen([binary, "serve", "learner", *common, "-l", learner_at], env=env),
+        subprocess.Popen([binary, "serve", "allocator", *common, "-e", learner_at, "-l", allocator_at], env=env),
+    ]
+    try:
+        with Client(connect=[learner_at, allocator_at], fleet=name) as c:
+            c.wait_for("learner")
+            c.wait_for("allocator")
+            yield c
+    finally:
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            p.wait(timeout=10)
+
+
+TEAM = np.array([[10.0, 5.0, 20.0], [5.0, 20.0, 10.0], [20.0, 10.0, 5.0]])
+
+
+def demos(n, seed):
+    rng = np.random.default_rng(seed)
+    return [{"q": TEAM * rng.uniform(0.8, 1.2, size=(3, 3)), "x": rng.integers(0, 6, size=(3, 3)),
+             "available": [15, 15, 15]} for _ in range(n)]
+
+
+def test_submit_model_allocate_watch_alive(fleet):
+    seen = []
+    stop = fleet.watch(lambda m: seen.append(m.version))
+    with pytest.raises(muster.NoModelError):
+        fleet.model()
+    ack = fleet.submit(demos(30, 1), producer="py", seq=1)
+    assert (ack["accepted"], ack["demonstrations"], ack["duplicate"]) == (30, 30, False)
+    again = fleet.submit(demos(30, 1), producer="py", seq=1)
+    assert again["duplicate"] and again["accepted"] == 0
+    bad = fleet.submit([{"q": [[-1.0, 0.0, 0.0]], "x": [[1], [1], [1]]}] + demos(2, 2), producer="py", seq=2)
+    assert bad["accepted"] == 2 and len(bad["rejected"]) == 1
+    model = fleet.model()
+    assert (model.n, model.version) == (32, ack["version"] + 1)
+    # The allocator serves that model: the same team as the in-process allocation with it.
+    deadline = time.monotonic() + 20
+    while True:
+        served = fleet.allocate(TEAM, [15, 15, 15])
+        if served.model_version == model.version or time.monotonic() > deadline:
+            break
+        time.sleep(0.05)
+    assert served.model_version == model.version
+    assert served.served_by and served.served_by.startswith("allocator")
+    local = model.allocate(TEAM, [15, 15, 15])
+    np.testing.assert_array_equal(served.x, local.x)
+    assert served.objective == pytest.approx(local.objective, rel=1e-9)
+    assert served.optimal
+    # Errors of the services arrive as the exception of their kind.
+    with pytest.raises(muster.DimensionMismatchError):
+        fleet.allocate([[1.0, 2.0]], [3])
+    with pytest.raises(muster.InfeasibleError):
+        fleet.allocate(TEAM, [1, 1, 1], task_size=[[2, 2]] * 3)
+    # Watching saw the versions in order; the services are alive.
+    time.sleep(0.3)
+    stop()
+    assert seen and seen == sorted(seen) and seen[-1] == model.version
+    assert fleet.alive("allocator") and fleet.alive("learner")
+    assert any(a.startswith("learner/") for a in fleet.alive())
+
+
+def test_two_threads_share_a_client(fleet):
+    fleet.submit(demos(20, 3))
+    results = []
+
+    def run():
+        results.append([fleet.allocate(TEAM, [15, 15, 15], y_star=np.full((3, 3), 100.0),
+                                       weights=np.ones((3, 3))).x.tolist() for _ in range(20)])
+
+    threads = [threading.Thread(target=run) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(results) == 2 and all(r == results[0] for r in results)
+    assert all(x == results[0][0] for x in results[0])
