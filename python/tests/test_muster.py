@@ -176,3 +176,23 @@ def test_the_benchmark_runs(capsys):
     out = capsys.readouterr().out.splitlines()
     assert len(out) == 4
     assert all("calls/s" in line and "Python overhead median" in line for line in out)
+
+
+def test_the_fifa_example_places_most_players(monkeypatch, capsys):
+    # examples/python/fifa.py on the shared FIFA 20 file, small: it reproduces the study's
+    # order of magnitude (about 7.5 of 11 players at their real position; placing them at
+    # random would put 37/121 = 31 % there).
+    players = REPO.parent / "shared" / "data" / "fifa20" / "players_20.csv"
+    if not players.is_file():
+        if os.environ.get("CI"):
+            raise AssertionError(f"{players} is missing")
+        pytest.skip("no FIFA 20 file")
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("fifa", REPO / "examples" / "python" / "fifa.py")
+    fifa = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fifa)
+    monkeypatch.setattr("sys.argv", ["fifa.py", "--players", str(players), "--train", "200", "--test", "20"])
+    scores = fifa.main()
+    assert "4104 players" in capsys.readouterr().out
+    assert scores["preference"] > 0.5 and scores["no_preference"] > 0.5, scores
