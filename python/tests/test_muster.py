@@ -182,11 +182,13 @@ def test_the_fifa_example_places_most_players(monkeypatch, capsys):
     # examples/python/fifa.py on the shared FIFA 20 file, small: it reproduces the study's
     # order of magnitude (about 7.5 of 11 players at their real position; placing them at
     # random would put 37/121 = 31 % there).
-    players = REPO.parent / "shared" / "data" / "fifa20" / "players_20.csv"
+    # The shared data set beside the repository, as the Rust FIFA tests find it (and skip
+    # without it, like them), or $MUSTER_FIFA_PLAYERS.
+    players = pathlib.Path(
+        os.environ.get("MUSTER_FIFA_PLAYERS", REPO.parent / "shared" / "data" / "fifa20" / "players_20.csv")
+    )
     if not players.is_file():
-        if os.environ.get("CI"):
-            raise AssertionError(f"{players} is missing")
-        pytest.skip("no FIFA 20 file")
+        pytest.skip(f"{players} not found")
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("fifa", REPO / "examples" / "python" / "fifa.py")
