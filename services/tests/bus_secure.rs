@@ -759,7 +759,7 @@ fn router_topology_admits_authorised_identities_and_refuses_the_rest() {
     );
 
     // The stock Python client (eclipse-zenoh, JSON) with the client identity over TLS.
-    let Some(python) = common::python_with_zenoh() else {
+    let Some(python) = common::python_with_bus() else {
         return;
     };
     let out = Command::new(&python)

@@ -288,7 +288,7 @@ fn malformed_payloads_get_errors_and_change_nothing() {
 
 #[test]
 fn python_client_against_the_services() {
-    let Some(python) = common::python_with_zenoh() else {
+    let Some(python) = common::python_with_bus() else {
         return;
     };
     let f = fleet("py");

@@ -376,7 +376,7 @@ fn compose_stack_survives_node_loss_and_partitions() {
     println!("security: plain TCP and certificate-less sessions refused, forged update dropped");
 
     // The Python client (eclipse-zenoh only, JSON) as a remote client of the router.
-    if let Some(python) = common::python_with_zenoh() {
+    if let Some(python) = common::python_with_bus() {
         let out = Command::new(&python)
             .arg(concat!(
                 env!("CARGO_MANIFEST_DIR"),

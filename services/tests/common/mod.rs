@@ -64,22 +64,26 @@ pub fn endpoint() -> String {
     muster_services::transport::zenoh_link::free_endpoint().unwrap()
 }
 
-/// The Python interpreter (`$PYTHON`, else `python3`) when it has the eclipse-zenoh
-/// package; `None`, after saying so, when it has not, which CI does not allow (`.ci/run`
-/// installs it).
-pub fn python_with_zenoh() -> Option<String> {
+/// The Python interpreter (`$PYTHON`, else `python3`) when it has the muster package with
+/// its bus client (`pip install "./python[bus]"`: muster and eclipse-zenoh), which
+/// examples/python/client.py uses; `None`, after saying so, when it has not, which CI does
+/// not allow (`.ci/run` installs it in a virtual environment and sets `PYTHON`).
+pub fn python_with_bus() -> Option<String> {
     let python = std::env::var("PYTHON").unwrap_or_else(|_| "python3".into());
-    let has_zenoh = Command::new(&python)
-        .args(["-c", "import zenoh"])
+    let has_bus = Command::new(&python)
+        .args(["-c", "import muster.bus"])
+        .stderr(Stdio::null())
         .status()
         .is_ok_and(|s| s.success());
-    if has_zenoh {
+    if has_bus {
         return Some(python);
     }
     assert!(
         std::env::var_os("CI").is_none(),
-        "CI must install eclipse-zenoh (see .ci/run)"
+        "CI must install the Python package with its bus extra (see .ci/run)"
     );
-    eprintln!("skipping the Python client: the eclipse-zenoh package is not installed");
+    eprintln!(
+        "skipping the Python client: {python} has no muster.bus (pip install \"./python[bus]\")"
+    );
     None
 }
