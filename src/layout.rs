@@ -71,11 +71,59 @@ fn offsets(tasks: usize, traits: usize, count: usize, rows: usize) -> Option<[us
     Some([species, q, x, end])
 }
 
+/// The checks every fixed-layout frame starts with, the same for each kind (`what`): at
+/// least `header` bytes, its magic, its layout version, flags 0.
+fn check_header(bytes: &[u8], what: &str, magic: u32, version: u16, header: usize) -> Result<()> {
+    if bytes.len() < header {
+        return Err(Error::Invalid(format!(
+            "{what} frame of {} bytes is shorter than its {header}-byte header",
+            bytes.len()
+        )));
+    }
+    let found = read_u32(bytes, 0);
+    if found != magic {
+        return Err(Error::Invalid(format!(
+            "not a {what} frame (magic {found:#010x}, expected {magic:#010x})"
+        )));
+    }
+    let found = u16::from_ne_bytes([bytes[4], bytes[5]]);
+    if found != version {
+        return Err(Error::Invalid(format!(
+            "{what} layout version {found} is not supported (this build reads {version})"
+        )));
+    }
+    let flags = u16::from_ne_bytes([bytes[6], bytes[7]]);
+    if flags != 0 {
+        return Err(Error::Invalid(format!(
+            "{what} flags {flags:#06x} are not supported"
+        )));
+    }
+    Ok(())
+}
+
+/// The demonstrations of flat parts (S_i, then the Q_i rows and the X_i rows one after
+/// another, as [`Batch::parts`]) one at a time: S_i, Q_i (S_i×U) and X_i (M×S_i).
+fn each_demo<'a>(
+    tasks: usize,
+    traits: usize,
+    species: &'a [u32],
+    q: &'a [f64],
+    x: &'a [u32],
+) -> impl Iterator<Item = (usize, &'a [f64], &'a [u32])> + 'a {
+    let (mut qo, mut xo) = (0, 0);
+    species.iter().map(move |&s| {
+        let s_n = s as usize;
+        let demo = (s_n, &q[qo..qo + s_n * traits], &x[xo..xo + tasks * s_n]);
+        qo += s_n * traits;
+        xo += tasks * s_n;
+        demo
+    })
+}
+
 /// The length in bytes of the frame of `batch`.
 pub fn demo_batch_len(batch: &Batch) -> usize {
-    let (species, _, _) = batch.parts();
-    let rows: usize = species.iter().map(|&s| s as usize).sum();
-    offsets(batch.tasks(), batch.traits(), batch.len(), rows).expect("a batch in memory fits")[3]
+    BatchWriter::frame_len(batch.tasks(), batch.traits(), batch.parts().0)
+        .expect("a batch in memory fits")
 }
 
 /// Write the frame of `batch` into `out` (at least [`demo_batch_len`] bytes, for instance
@@ -84,14 +132,10 @@ pub fn demo_batch_len(batch: &Batch) -> usize {
 /// Errors: [`Error::Invalid`] when `out` is too short or a dimension does not fit a u32.
 pub fn write_demo_batch(origin: Origin, batch: &Batch, out: &mut [u8]) -> Result<usize> {
     let (species, q, x) = batch.parts();
-    let mut w = BatchWriter::new(out, origin, batch.tasks(), batch.traits(), species)?;
-    let (u_n, m_n) = (batch.traits(), batch.tasks());
-    let (mut qo, mut xo) = (0, 0);
-    for &s in species {
-        let s_n = s as usize;
-        w.push_rows(&q[qo..qo + s_n * u_n], &x[xo..xo + m_n * s_n])?;
-        qo += s_n * u_n;
-        xo += m_n * s_n;
+    let (m_n, u_n) = (batch.tasks(), batch.traits());
+    let mut w = BatchWriter::new(out, origin, m_n, u_n, species)?;
+    for (_, q, x) in each_demo(m_n, u_n, species, q, x) {
+        w.push_rows(q, x)?;
     }
     w.finish()
 }
@@ -232,17 +276,7 @@ impl<'a> BatchWriter<'a> {
     /// [`Error::Invalid`] when every demonstration is already written.
     pub fn push_rows(&mut self, q: &[f64], x: &[u32]) -> Result<()> {
         self.expect(q.len(), x.len())?;
-        let qb = &mut self.out[self.q_at..self.q_at + 8 * q.len()];
-        for (c, v) in qb.chunks_exact_mut(8).zip(q) {
-            c.copy_from_slice(&v.to_ne_bytes());
-        }
-        let xb = &mut self.out[self.x_at..self.x_at + 4 * x.len()];
-        for (c, v) in xb.chunks_exact_mut(4).zip(x) {
-            c.copy_from_slice(&v.to_ne_bytes());
-        }
-        self.q_at += 8 * q.len();
-        self.x_at += 4 * x.len();
-        self.next += 1;
+        self.put(q.len(), q.iter().copied(), x.len(), x.iter().copied());
         Ok(())
     }
 
@@ -261,26 +295,32 @@ impl<'a> BatchWriter<'a> {
         self.expect(s_n * u_n, m_n * s_n)?;
         // nalgebra is column-major; the frame is row-major.
         let (q, x) = (d.q().as_slice(), d.x().as_slice());
-        let qb = &mut self.out[self.q_at..self.q_at + 8 * s_n * u_n];
-        let mut cells = qb.chunks_exact_mut(8);
-        for sp in 0..s_n {
-            for u in 0..u_n {
-                let c = cells.next().expect("S_i × U cells");
-                c.copy_from_slice(&q[sp + u * s_n].to_ne_bytes());
-            }
-        }
-        let xb = &mut self.out[self.x_at..self.x_at + 4 * m_n * s_n];
-        let mut cells = xb.chunks_exact_mut(4);
-        for m in 0..m_n {
-            for sp in 0..s_n {
-                let c = cells.next().expect("M × S_i cells");
-                c.copy_from_slice(&x[m + sp * m_n].to_ne_bytes());
-            }
-        }
-        self.q_at += 8 * s_n * u_n;
-        self.x_at += 4 * m_n * s_n;
-        self.next += 1;
+        let q_rows = (0..s_n).flat_map(|sp| (0..u_n).map(move |u| q[sp + u * s_n]));
+        let x_rows = (0..m_n).flat_map(|m| (0..s_n).map(move |sp| x[m + sp * m_n]));
+        self.put(s_n * u_n, q_rows, m_n * s_n, x_rows);
         Ok(())
+    }
+
+    /// Write the next demonstration's `nq` Q values and `nx` X values (row-major, lengths
+    /// already checked) and move on.
+    fn put(
+        &mut self,
+        nq: usize,
+        q: impl Iterator<Item = f64>,
+        nx: usize,
+        x: impl Iterator<Item = u32>,
+    ) {
+        let qb = &mut self.out[self.q_at..self.q_at + 8 * nq];
+        for (c, v) in qb.chunks_exact_mut(8).zip(q) {
+            c.copy_from_slice(&v.to_ne_bytes());
+        }
+        let xb = &mut self.out[self.x_at..self.x_at + 4 * nx];
+        for (c, v) in xb.chunks_exact_mut(4).zip(x) {
+            c.copy_from_slice(&v.to_ne_bytes());
+        }
+        self.q_at += 8 * nq;
+        self.x_at += 4 * nx;
+        self.next += 1;
     }
 
     /// The frame's length, once every demonstration is written.
@@ -346,30 +386,13 @@ impl<'a> BatchView<'a> {
     /// ([`Error::Dimension`]); a Q value that is not finite, negative or over
     /// [`MAX_VALUE`], or an aggregation over it (with the demonstration's index).
     pub fn parse(bytes: &'a [u8]) -> Result<BatchView<'a>> {
-        if bytes.len() < DEMO_BATCH_HEADER {
-            return Err(Error::Invalid(format!(
-                "demonstration batch frame of {} bytes is shorter than its {DEMO_BATCH_HEADER}-byte header",
-                bytes.len()
-            )));
-        }
-        let magic = read_u32(bytes, 0);
-        if magic != DEMO_BATCH_MAGIC {
-            return Err(Error::Invalid(format!(
-                "not a demonstration batch frame (magic {magic:#010x}, expected {DEMO_BATCH_MAGIC:#010x})"
-            )));
-        }
-        let version = u16::from_ne_bytes([bytes[4], bytes[5]]);
-        if version != DEMO_BATCH_VERSION {
-            return Err(Error::Invalid(format!(
-                "demonstration batch layout version {version} is not supported (this build reads {DEMO_BATCH_VERSION})"
-            )));
-        }
-        let flags = u16::from_ne_bytes([bytes[6], bytes[7]]);
-        if flags != 0 {
-            return Err(Error::Invalid(format!(
-                "demonstration batch flags {flags:#06x} are not supported"
-            )));
-        }
+        check_header(
+            bytes,
+            "demonstration batch",
+            DEMO_BATCH_MAGIC,
+            DEMO_BATCH_VERSION,
+            DEMO_BATCH_HEADER,
+        )?;
         let origin = Origin {
             producer: read_u64(bytes, 8),
             seq: read_u64(bytes, 16),
@@ -443,11 +466,8 @@ impl<'a> BatchView<'a> {
     /// demonstration's index.
     fn check_each(&self) -> Result<()> {
         let (m_n, u_n) = (self.tasks, self.traits);
-        let (mut qo, mut xo) = (0, 0);
-        for (i, &s) in self.species.iter().enumerate() {
-            let s_n = s as usize;
-            let q = &self.q[qo..qo + s_n * u_n];
-            let x = &self.x[xo..xo + m_n * s_n];
+        let (species, q, x) = self.parts();
+        for (i, (s_n, q, x)) in each_demo(m_n, u_n, species, q, x).enumerate() {
             // One pass: the first value that is not finite or negative, and the largest.
             let mut q_max = 0.0f64;
             let mut invalid = None;
@@ -485,8 +505,6 @@ impl<'a> BatchView<'a> {
                 .map(|r| r.iter().map(|&v| v as f64).sum::<f64>())
                 .fold(0.0f64, f64::max);
             if row_max * q_max * (1.0 + 1e-9) <= MAX_VALUE {
-                qo += s_n * u_n;
-                xo += m_n * s_n;
                 continue;
             }
             for m in 0..m_n {
@@ -500,8 +518,6 @@ impl<'a> BatchView<'a> {
                     }
                 }
             }
-            qo += s_n * u_n;
-            xo += m_n * s_n;
         }
         Ok(())
     }
@@ -539,17 +555,14 @@ impl<'a> BatchView<'a> {
     /// inverse learner), without availability (the frame carries none).
     pub fn demonstrations(&self) -> Result<Vec<Demonstration>> {
         let (m_n, u_n) = (self.tasks, self.traits);
-        let (mut qo, mut xo) = (0, 0);
-        let mut out = Vec::with_capacity(self.len());
-        for &s in self.species.iter() {
-            let s_n = s as usize;
-            let q = nalgebra::DMatrix::from_row_slice(s_n, u_n, &self.q[qo..qo + s_n * u_n]);
-            let x = nalgebra::DMatrix::from_row_slice(m_n, s_n, &self.x[xo..xo + m_n * s_n]);
-            out.push(Demonstration::new(q, x, None)?);
-            qo += s_n * u_n;
-            xo += m_n * s_n;
-        }
-        Ok(out)
+        let (species, q, x) = self.parts();
+        each_demo(m_n, u_n, species, q, x)
+            .map(|(s_n, q, x)| {
+                let q = nalgebra::DMatrix::from_row_slice(s_n, u_n, q);
+                let x = nalgebra::DMatrix::from_row_slice(m_n, s_n, x);
+                Demonstration::new(q, x, None)
+            })
+            .collect()
     }
 }
 

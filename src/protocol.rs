@@ -146,12 +146,7 @@ pub fn decode<T: DeserializeOwned>(
     enc: Encoding,
     limit: usize,
 ) -> Result<T> {
-    if bytes.len() > limit {
-        return Err(Error::Limit(format!(
-            "payload of {} bytes is over the limit of {limit} bytes",
-            bytes.len()
-        )));
-    }
+    check_payload_len(bytes, limit)?;
     match enc {
         Encoding::Json => serde_json::from_slice(bytes).map_err(crate::demo::json_error),
         Encoding::Bincode => {
@@ -319,15 +314,10 @@ pub fn decode_batch(
     let (protocol, producer, seq, items): (Option<u16>, _, _, Vec<Result<Demonstration>>) =
         match enc {
             Encoding::Json => {
-                if bytes.len() > limit {
-                    return Err(Error::Limit(format!(
-                        "payload of {} bytes is over the limit of {limit} bytes",
-                        bytes.len()
-                    )));
-                }
+                check_payload_len(bytes, limit)?;
                 let b: LooseBatch =
                     serde_json::from_slice(bytes).map_err(crate::demo::json_error)?;
-                check_len(b.demos.len(), max_batch)?;
+                check_batch_len(b.demos.len(), max_batch)?;
                 let items = b
                     .demos
                     .into_iter()
@@ -337,7 +327,7 @@ pub fn decode_batch(
             }
             Encoding::Bincode => {
                 let b: DemoBatch = decode(Kind::Demos, bytes, enc, limit)?;
-                check_len(b.demos.len(), max_batch)?;
+                check_batch_len(b.demos.len(), max_batch)?;
                 let items = b.demos.into_iter().map(Demonstration::try_from).collect();
                 (Some(PROTOCOL_VERSION), b.producer, b.seq, items)
             }
@@ -359,7 +349,19 @@ pub fn decode_batch(
     })
 }
 
-fn check_len(n: usize, max_batch: usize) -> Result<()> {
+/// A payload of at most `limit` bytes, else [`Error::Limit`] (before anything is parsed).
+pub fn check_payload_len(bytes: &[u8], limit: usize) -> Result<()> {
+    if bytes.len() > limit {
+        return Err(Error::Limit(format!(
+            "payload of {} bytes is over the limit of {limit} bytes",
+            bytes.len()
+        )));
+    }
+    Ok(())
+}
+
+/// A batch of at most `max_batch` demonstrations, else [`Error::Limit`].
+pub fn check_batch_len(n: usize, max_batch: usize) -> Result<()> {
     if n > max_batch {
         return Err(Error::Limit(format!(
             "batch of {n} demonstrations is over the limit of {max_batch}"

@@ -8,7 +8,7 @@ use muster::wire::AllocateRequest;
 use muster_paper::sim::{Expert, Scenario};
 use muster_services::client::Client;
 use muster_services::transport::ipc::{self, IpcClient};
-use muster_services::transport::zenoh_link::{zenoh_encoding, ZenohArgs};
+use muster_services::transport::zenoh_link::{free_endpoint, zenoh_encoding, ZenohArgs};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
@@ -30,15 +30,6 @@ impl Drop for Proc {
         let _ = self.0.kill();
         let _ = self.0.wait();
     }
-}
-
-fn port() -> Result<String> {
-    Ok(muster_services::transport::zenoh_link::free_endpoint()?)
-}
-
-/// A free loopback TCP endpoint for a service to listen on.
-pub fn free_endpoint() -> Result<String> {
-    port()
 }
 
 /// A service process of this binary, stopped (SIGTERM) when the handle drops.
@@ -221,7 +212,7 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool, json: bool) -> Resul
     let say = Say { json };
     let fleet = format!("bench-{}", std::process::id());
     let echo_fleet = format!("{fleet}-echo");
-    let (l_at, a_at, e_at) = (port()?, port()?, port()?);
+    let (l_at, a_at, e_at) = (free_endpoint()?, free_endpoint()?, free_endpoint()?);
     let busy_flag: &[&str] = if busy { &["--busy-poll"] } else { &[] };
     let with = |mut v: Vec<&'static str>, rest: &[&str]| -> Vec<String> {
         v.extend_from_slice(busy_flag);
@@ -544,7 +535,7 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool, json: bool) -> Resul
 /// latency and the services' memory at start and end.
 pub fn soak(seconds: u64, clients: usize) -> Result<()> {
     let fleet = format!("soak-{}", std::process::id());
-    let (l_at, a_at) = (port()?, port()?);
+    let (l_at, a_at) = (free_endpoint()?, free_endpoint()?);
     let learner = spawn(&[
         "serve",
         "learner",

@@ -90,7 +90,7 @@ fn bus(demos: usize, batch: usize) -> Result<()> {
     use muster_services::client::Client;
     use muster_services::transport::zenoh_link::ZenohArgs;
     let fleet = format!("bench-inverse-{}", std::process::id());
-    let at = crate::bench_bus::free_endpoint()?;
+    let at = muster_services::transport::zenoh_link::free_endpoint()?;
     let _learner = crate::bench_bus::spawn_service(&[
         "serve",
         "learner",

@@ -31,10 +31,6 @@ impl Drop for Proc {
     }
 }
 
-fn free_port() -> Result<u16> {
-    Ok(muster_services::transport::zenoh_link::free_port()?)
-}
-
 fn request() -> AllocateRequest {
     let q = DMatrix::from_row_slice(3, 3, &[10.0, 5.0, 20.0, 5.0, 20.0, 10.0, 20.0, 10.0, 5.0]);
     AllocateRequest {
@@ -58,7 +54,10 @@ fn measure(
     workdir: &Path,
 ) -> Result<(f64, f64)> {
     let (router_cfg, allocator_cfg, client_cfg) = profiles;
-    let endpoint = format!("{scheme}/127.0.0.1:{}", free_port()?);
+    let endpoint = format!(
+        "{scheme}/127.0.0.1:{}",
+        muster_services::transport::zenoh_link::free_port()?
+    );
     let mut rc = zenoh::Config::from_file(workdir.join(router_cfg))
         .map_err(|e| anyhow::anyhow!("{router_cfg}: {e}"))?;
     rc.insert_json5("listen/endpoints", &format!("[{endpoint:?}]"))

@@ -64,10 +64,6 @@ fn fmt_rows(rows: &[Vec<f64>]) -> String {
     format!("[{}]", v.join(", "))
 }
 
-fn free_port() -> Result<u16> {
-    Ok(muster_services::transport::zenoh_link::free_port()?)
-}
-
 /// Children stopped with SIGTERM (so they clean up) when dropped.
 struct Children(Vec<(String, Child)>);
 
@@ -122,10 +118,17 @@ pub fn run(a: Args) -> Result<()> {
         .fleet
         .clone()
         .unwrap_or_else(|| format!("up-{}", std::process::id()));
-    let port = if a.port == 0 { free_port()? } else { a.port };
+    let port = if a.port == 0 {
+        muster_services::transport::zenoh_link::free_port()?
+    } else {
+        a.port
+    };
     let endpoint = format!("tcp/127.0.0.1:{port}");
     // The allocator listens on its own loopback port too, so clients reach it directly.
-    let alloc_endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
+    let alloc_endpoint = format!(
+        "tcp/127.0.0.1:{}",
+        muster_services::transport::zenoh_link::free_port()?
+    );
     let common = |role: &str| -> Vec<String> {
         vec![
             "serve".into(),

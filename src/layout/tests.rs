@@ -4,22 +4,29 @@ use crate::infer::Accumulator;
 use nalgebra::DMatrix;
 
 /// Two demonstrations of 2 tasks and 2 traits: S = 2 and S = 1.
+fn demos() -> [Demonstration; 2] {
+    [
+        Demonstration::new(
+            DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 3.0, 4.0]),
+            DMatrix::from_row_slice(2, 2, &[1, 0, 2, 1]),
+            None,
+        )
+        .unwrap(),
+        Demonstration::new(
+            DMatrix::from_row_slice(1, 2, &[0.5, 8.0]),
+            DMatrix::from_row_slice(2, 1, &[3, 1]),
+            None,
+        )
+        .unwrap(),
+    ]
+}
+
+/// [`demos`] as a flat batch.
 fn batch() -> Batch {
-    let d1 = Demonstration::new(
-        DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 3.0, 4.0]),
-        DMatrix::from_row_slice(2, 2, &[1, 0, 2, 1]),
-        None,
-    )
-    .unwrap();
-    let d2 = Demonstration::new(
-        DMatrix::from_row_slice(1, 2, &[0.5, 8.0]),
-        DMatrix::from_row_slice(2, 1, &[3, 1]),
-        None,
-    )
-    .unwrap();
     let mut b = Batch::new(2, 2);
-    b.push(&d1).unwrap();
-    b.push(&d2).unwrap();
+    for d in &demos() {
+        b.push(d).unwrap();
+    }
     b
 }
 
@@ -182,20 +189,7 @@ fn the_buffer_must_hold_the_frame() {
 fn the_writer_pushes_demonstrations_in_place() {
     let b = batch();
     let expected = encode_demo_batch(ORIGIN, &b);
-    let demos = [
-        Demonstration::new(
-            DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 3.0, 4.0]),
-            DMatrix::from_row_slice(2, 2, &[1, 0, 2, 1]),
-            None,
-        )
-        .unwrap(),
-        Demonstration::new(
-            DMatrix::from_row_slice(1, 2, &[0.5, 8.0]),
-            DMatrix::from_row_slice(2, 1, &[3, 1]),
-            None,
-        )
-        .unwrap(),
-    ];
+    let demos = demos();
     let species = [2u32, 1];
     let len = BatchWriter::frame_len(2, 2, &species).unwrap();
     assert_eq!(len, 120);

@@ -202,30 +202,13 @@ impl<'a> WeightsView<'a> {
     /// header says. Values are checked by [`WeightsView::to_model`].
     pub fn parse(bytes: &'a [u8]) -> Result<WeightsView<'a>> {
         use super::{read_u32, read_u64};
-        if bytes.len() < WEIGHTS_HEADER {
-            return Err(Error::Invalid(format!(
-                "weight update frame of {} bytes is shorter than its {WEIGHTS_HEADER}-byte header",
-                bytes.len()
-            )));
-        }
-        let magic = read_u32(bytes, 0);
-        if magic != WEIGHTS_MAGIC {
-            return Err(Error::Invalid(format!(
-                "not a weight update frame (magic {magic:#010x}, expected {WEIGHTS_MAGIC:#010x})"
-            )));
-        }
-        let version = u16::from_ne_bytes([bytes[4], bytes[5]]);
-        if version != WEIGHTS_VERSION {
-            return Err(Error::Invalid(format!(
-                "weight update layout version {version} is not supported (this build reads {WEIGHTS_VERSION})"
-            )));
-        }
-        let flags = u16::from_ne_bytes([bytes[6], bytes[7]]);
-        if flags != 0 {
-            return Err(Error::Invalid(format!(
-                "weight update flags {flags:#06x} are not supported"
-            )));
-        }
+        super::check_header(
+            bytes,
+            "weight update",
+            WEIGHTS_MAGIC,
+            WEIGHTS_VERSION,
+            WEIGHTS_HEADER,
+        )?;
         let (tasks, traits) = (read_u32(bytes, 32) as usize, read_u32(bytes, 36) as usize);
         if tasks == 0 || traits == 0 {
             return Err(Error::Invalid(

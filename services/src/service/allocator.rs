@@ -132,6 +132,11 @@ impl Allocator {
     pub fn apply_bytes(&self, bytes: &[u8], enc: Encoding) -> Result<bool> {
         let r = protocol::decode::<Model>(Kind::Model, bytes, enc, self.limits.max_payload_bytes)
             .and_then(|m| self.apply(m));
+        self.count_refused(r)
+    }
+
+    /// Count an update that could not be applied (unreadable or invalid) as ignored.
+    fn count_refused(&self, r: Result<bool>) -> Result<bool> {
         if r.is_err() {
             self.counters
                 .updates_ignored
@@ -150,22 +155,19 @@ impl Allocator {
         if !is_weights(bytes) {
             return self.apply_bytes(bytes, Encoding::Bincode);
         }
-        let r = WeightsView::parse(bytes).and_then(|v| {
-            let applied = self.apply(v.to_model()?)?;
-            if applied && v.published_ns > 0 {
-                let now = crate::transport::ipc::monotonic_ns();
-                self.counters
-                    .last_apply_latency_ns
-                    .store(now.saturating_sub(v.published_ns), Ordering::Relaxed);
-            }
-            Ok(applied)
-        });
-        if r.is_err() {
-            self.counters
-                .updates_ignored
-                .fetch_add(1, Ordering::Relaxed);
-        }
-        r
+        let r = protocol::check_payload_len(bytes, self.limits.max_payload_bytes)
+            .and_then(|_| WeightsView::parse(bytes))
+            .and_then(|v| {
+                let applied = self.apply(v.to_model()?)?;
+                if applied && v.published_ns > 0 {
+                    let now = crate::transport::ipc::monotonic_ns();
+                    self.counters
+                        .last_apply_latency_ns
+                        .store(now.saturating_sub(v.published_ns), Ordering::Relaxed);
+                }
+                Ok(applied)
+            });
+        self.count_refused(r)
     }
 
     /// Serve one request: its time limit (capped by the service's) is counted from

@@ -347,21 +347,9 @@ impl Learner {
 
     /// A layout frame checked against the limits and the learner's shape.
     fn check_layout<'a>(&self, bytes: &'a [u8]) -> Result<muster::layout::BatchView<'a>> {
-        if bytes.len() > self.limits.max_payload_bytes {
-            return Err(Error::Limit(format!(
-                "payload of {} bytes is over the limit of {}",
-                bytes.len(),
-                self.limits.max_payload_bytes
-            )));
-        }
+        protocol::check_payload_len(bytes, self.limits.max_payload_bytes)?;
         let view = muster::layout::BatchView::parse(bytes)?;
-        if view.len() > self.limits.max_batch {
-            return Err(Error::Limit(format!(
-                "batch of {} demonstrations is over the limit of {}",
-                view.len(),
-                self.limits.max_batch
-            )));
-        }
+        protocol::check_batch_len(view.len(), self.limits.max_batch)?;
         let widest = view.parts().0.iter().copied().max().unwrap_or(1) as usize;
         self.limits
             .check_shape(view.tasks(), widest, view.traits())?;

@@ -240,8 +240,7 @@ fn send_with(
     Ok(())
 }
 
-/// Send one request, wake the server, and wait for its answer (spinning briefly, then
-/// sleeping 50 µs between checks).
+/// Send one request, wake the server, and wait for its answer ([`answer`]).
 fn round_trip(
     client: &RrClient,
     wake: &Notifier<ipc::Service>,
@@ -249,17 +248,14 @@ fn round_trip(
     timeout: Duration,
     who: &str,
 ) -> Result<Vec<u8>> {
-    round_trip_with(
-        client,
-        wake,
-        frame.len(),
-        |b| {
-            b.copy_from_slice(frame);
-            Ok(())
-        },
-        timeout,
-        who,
-    )
+    let req = client
+        .loan_slice_uninit(frame.len())
+        .map_err(|e| ierr("loan", e))?;
+    let pending = req
+        .write_from_slice(frame)
+        .send()
+        .map_err(|e| ierr("send", e))?;
+    answer(&pending, wake, timeout, who)
 }
 
 /// [`round_trip`] of a request of `len` bytes that `write` writes straight into the
@@ -278,6 +274,17 @@ fn round_trip_with(
     let mut req = unsafe { req.assume_init() };
     write(req.payload_mut())?;
     let pending = req.send().map_err(|e| ierr("send", e))?;
+    answer(&pending, wake, timeout, who)
+}
+
+/// Wake the server of a sent request and wait for its answer (spinning briefly, then
+/// sleeping 50 µs between checks).
+fn answer(
+    pending: &iceoryx2::pending_response::PendingResponse<ipc::Service, [u8], (), [u8], ()>,
+    wake: &Notifier<ipc::Service>,
+    timeout: Duration,
+    who: &str,
+) -> Result<Vec<u8>> {
     wake.notify().map_err(|e| ierr("notify", e))?;
     let start = Instant::now();
     let mut spins = 0u32;
