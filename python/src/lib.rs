@@ -75,8 +75,12 @@ create_exception!(
 
 /// A muster error as the Python exception of its kind, with `kind` set.
 fn py_err(e: muster::Error) -> PyErr {
-    let msg = e.to_string();
-    let kind = e.kind();
+    of_kind(e.kind(), e.to_string())
+}
+
+/// The Python exception of the wire's error `kind` (`MusterError` itself for a kind
+/// without a class of its own), with `kind` set.
+fn of_kind(kind: &str, msg: String) -> PyErr {
     let err = match kind {
         "invalid_input" => InvalidInputError::new_err(msg),
         "parse_error" => ParseError::new_err(msg),
@@ -93,6 +97,17 @@ fn py_err(e: muster::Error) -> PyErr {
         let _ = err.value(py).setattr("kind", kind);
     });
     err
+}
+
+/// The exception for an error reply of the wire (`kind`, `message`), as the package's
+/// own errors are: used by `muster.bus` for the services' replies.
+#[pyfunction]
+fn error_of_kind(
+    py: Python<'_>,
+    kind: &str,
+    message: String,
+) -> Py<pyo3::exceptions::PyBaseException> {
+    of_kind(kind, message).into_value(py)
 }
 
 fn invalid(msg: String) -> PyErr {
@@ -367,6 +382,7 @@ fn _muster(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
     m.add_function(wrap_pyfunction!(weight_params, m)?)?;
     m.add_function(wrap_pyfunction!(allocate, m)?)?;
+    m.add_function(wrap_pyfunction!(error_of_kind, m)?)?;
     m.add_class::<WeightParamsPy>()?;
     m.add_class::<AccumulatorPy>()?;
     m.add_class::<ModelPy>()?;

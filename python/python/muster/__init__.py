@@ -236,12 +236,18 @@ def allocate(q: Any, available: Sequence[int], *, y_star: Any = None, weights: A
         time_limit_ms=int(time_limit_ms),
         formula=formula,
     )
-    return Allocation(
+    return _allocation(r, Allocation)
+
+
+def _allocation(r: Mapping[str, Any], cls: type, **extra: Any) -> Any:
+    """An allocation reply (the wire's fields, as a dict) as ``cls``."""
+    return cls(
         x=np.asarray(r["x"], dtype=np.int64),
         objective=r["objective"],
         lower_bound=r["lower_bound"],
         optimal=r["optimal"],
         traits_used=list(r["traits_used"]),
         solve_micros=r["solve_micros"],
-        model_version=r["model_version"],
+        model_version=r.get("model_version"),
+        **extra,
     )

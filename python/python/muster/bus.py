@@ -25,7 +25,7 @@ from typing import Any, Callable, Iterable, List, Optional, Sequence
 import numpy as np
 
 from . import Allocation, Model, MusterError, _muster
-from . import _rows, _opt_rows
+from . import _allocation, _opt_rows, _rows
 
 try:
     import zenoh
@@ -34,32 +34,14 @@ except ImportError as e:  # pragma: no cover - the message is the point
         "muster.bus needs the eclipse-zenoh package: pip install eclipse-zenoh==1.10.2"
     ) from e
 
-_ERRORS = {
-    "invalid_input": _muster.InvalidInputError,
-    "parse_error": _muster.ParseError,
-    "dimension_mismatch": _muster.DimensionMismatchError,
-    "infeasible": _muster.InfeasibleError,
-    "no_model": _muster.NoModelError,
-    "solver_error": _muster.SolverError,
-    "timeout": _muster.TimeoutError,
-    "limit_exceeded": _muster.LimitExceededError,
-    "io_error": _muster.IoError,
-}
-
-
 def _error(body: dict) -> MusterError:
     """An error reply ``{"error": {"kind", "message"}}`` as the exception of its kind."""
     err = body.get("error", {}) if isinstance(body, dict) else {}
-    kind = err.get("kind", "internal_error")
-    e = _ERRORS.get(kind, MusterError)(err.get("message", str(body)))
-    e.kind = kind
-    return e
+    return _muster.error_of_kind(err.get("kind", "internal_error"), err.get("message", str(body)))
 
 
 def _timeout(what: str) -> MusterError:
-    e = _muster.TimeoutError(what)
-    e.kind = "timeout"
-    return e
+    return _muster.error_of_kind("timeout", what)
 
 
 @dataclass(frozen=True)
@@ -197,16 +179,7 @@ class Client:
         if task_size is not None:
             req["task_size"] = [[int(lo), int(hi)] for lo, hi in task_size]
         r, by = self._query(f"{self._base}/allocate", req, timeout)
-        return ServedAllocation(
-            x=np.asarray(r["x"], dtype=np.int64),
-            objective=r["objective"],
-            lower_bound=r["lower_bound"],
-            optimal=r["optimal"],
-            traits_used=list(r["traits_used"]),
-            solve_micros=r["solve_micros"],
-            model_version=r.get("model_version"),
-            served_by=by,
-        )
+        return _allocation(r, ServedAllocation, served_by=by)
 
     def watch(self, callback: Callable[[Model], None]) -> Callable[[], None]:
         """Call ``callback(model)`` on every weight update the learner publishes (on
