@@ -33,6 +33,7 @@ pub mod matrix;
 pub mod model;
 pub mod protocol;
 pub mod serve;
+pub mod status;
 pub mod wire;
 
 pub use demo::Demonstration;

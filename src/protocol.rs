@@ -213,6 +213,9 @@ pub struct Keys {
     /// `muster/<fleet>/alive`: prefix of the services' zenoh liveliness tokens,
     /// `muster/<fleet>/alive/<role>/<id>` (see [`Keys::alive`]).
     pub alive: String,
+    /// `muster/<fleet>/status`: prefix of the services' periodic status reports,
+    /// `muster/<fleet>/status/<role>/<id>` (see [`Keys::status`] and [`crate::status`]).
+    pub status: String,
 }
 
 impl Keys {
@@ -234,6 +237,7 @@ impl Keys {
             model: k("model"),
             allocate: k("allocate"),
             alive: k("alive"),
+            status: k("status"),
         })
     }
 
@@ -241,6 +245,12 @@ impl Keys {
     /// `id` may be `*` to match every instance.
     pub fn alive(&self, role: &str, id: &str) -> String {
         format!("{}/{role}/{id}", self.alive)
+    }
+
+    /// The key of the status reports of the service `role` with `id`; `id` (and `role`)
+    /// may be `*` to match every instance.
+    pub fn status(&self, role: &str, id: &str) -> String {
+        format!("{}/{role}/{id}", self.status)
     }
 }
 

@@ -261,3 +261,97 @@ fn protocol_1_json_still_reads() {
     assert_eq!(m.format, muster::model::MODEL_FORMAT_V1);
     assert_eq!(m.params, WeightParams::paper());
 }
+
+/// A status report (JSON only, `muster::status`): the committed samples decode to these
+/// values and re-encode byte for byte.
+fn check_status(name: &str, value: &muster::status::Status) {
+    let path = dir().join(format!("{name}.json"));
+    if std::env::var_os("MUSTER_BLESS").is_some() {
+        std::fs::write(&path, value.to_json()).unwrap();
+    }
+    let golden = std::fs::read(&path)
+        .unwrap_or_else(|e| panic!("{}: {e} (regenerate with MUSTER_BLESS=1)", path.display()));
+    let decoded = muster::status::Status::from_json(&golden).unwrap();
+    assert_eq!(
+        &decoded,
+        value,
+        "{}: decodes to another value",
+        path.display()
+    );
+    assert_eq!(
+        decoded.to_json(),
+        golden,
+        "{}: the layout changed",
+        path.display()
+    );
+}
+
+#[test]
+fn status_reports_are_golden() {
+    use muster::status::*;
+    let base = Status {
+        format: STATUS_FORMAT.into(),
+        role: "allocator".into(),
+        id: "allocator-a".into(),
+        seq: 12,
+        uptime_ms: 12_004,
+        interval_ms: 1000,
+        published_ms: 1_797_000_000_000,
+        model_version: Some(7),
+        learner: None,
+        allocator: None,
+    };
+    let allocator = Status {
+        allocator: Some(AllocatorReport {
+            served: 40,
+            errors: 2,
+            errors_by_kind: [
+                ("invalid_input".to_string(), 1),
+                ("no_model".to_string(), 1),
+            ]
+            .into(),
+            updates_applied: 7,
+            updates_ignored: 1,
+            window: Window {
+                ms: 1001,
+                served: 4,
+                errors: 1,
+                solve_us: Some(Percentiles {
+                    p50: 40,
+                    p90: 95,
+                    p99: 95,
+                    max: 95,
+                }),
+                service_us: Some(Percentiles {
+                    p50: 52,
+                    p90: 110,
+                    p99: 130,
+                    max: 130,
+                }),
+            },
+            recent: vec![RecentAllocation::of(
+                &reply(),
+                muster::allocate::Objective::TaskNorms,
+                muster::Method::Preference,
+                1_796_999_999_500,
+            )],
+        }),
+        ..base.clone()
+    };
+    check_status("status_allocator", &allocator);
+    let learner = Status {
+        role: "learner".into(),
+        id: "learner-1".into(),
+        learner: Some(LearnerReport {
+            demonstrations: 1200,
+            batches: 12,
+            accepted: 1200,
+            rejected: 3,
+            bad_messages: 1,
+            state_errors: 0,
+            inverse_errors: 0,
+        }),
+        ..base
+    };
+    check_status("status_learner", &learner);
+}

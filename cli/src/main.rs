@@ -40,6 +40,9 @@ enum Command {
     Serve(Serve),
     /// Stream simulated demonstrations to a fleet's learner, acknowledged and retried.
     Feed(feed::Args),
+    /// A live web page of a fleet (weights, their history, services, traffic), served on
+    /// 127.0.0.1; read-only.
+    Dashboard(muster_dashboard::DashboardArgs),
     /// Check that a zenoh router, learner or allocator is up (exit status 0 if so).
     Health(health::Args),
     /// Make the fleet's certificates (a CA, a key and certificate per identity) for the
@@ -94,6 +97,9 @@ fn main() -> ExitCode {
         }
         Command::Bench(b) => bench::run(b),
         Command::Feed(a) => feed::run(a),
+        Command::Dashboard(a) => muster_services::service::cli::stop_flag()
+            .and_then(|stop| muster_dashboard::run(&a, stop))
+            .map_err(Into::into),
         Command::Health(a) => health::run(a),
         Command::Certs(a) => certs::run(a),
     };

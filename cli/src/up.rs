@@ -52,6 +52,13 @@ pub struct Args {
     /// Seed of the simulated teams.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Also serve the live dashboard (`muster dashboard`) on 127.0.0.1, and keep the
+    /// fleet running after the teams are allocated, until Ctrl-C.
+    #[arg(long)]
+    pub dashboard: bool,
+    /// Port of the dashboard (0: any free port).
+    #[arg(long, default_value_t = 7070)]
+    pub dashboard_port: u16,
 }
 
 fn fmt_row(r: &[f64]) -> String {
@@ -97,10 +104,16 @@ impl Drop for Children {
 
 fn spawn(name: &str, args: &[String]) -> Result<(String, Child)> {
     let exe = std::env::current_exe()?;
+    // The dashboard prints its URL; the services' output is their logs on stderr.
+    let stdout = if name == "dashboard" {
+        Stdio::inherit()
+    } else {
+        Stdio::null()
+    };
     let child = Command::new(exe)
         .args(args)
         .stdin(Stdio::null())
-        .stdout(Stdio::null())
+        .stdout(stdout)
         .stderr(Stdio::inherit())
         .env(
             "MUSTER_LOG",
@@ -147,10 +160,25 @@ pub fn run(a: Args) -> Result<()> {
         "-l".into(),
         alloc_endpoint.clone(),
     ]);
-    let children = Children(vec![
+    let mut children = Children(vec![
         spawn("learner", &learner)?,
         spawn("allocator", &allocator)?,
     ]);
+    if a.dashboard {
+        let dashboard: Vec<String> = vec![
+            "dashboard".into(),
+            "--fleet".into(),
+            fleet.clone(),
+            "--no-multicast-scouting".into(),
+            "-e".into(),
+            endpoint.clone(),
+            "-e".into(),
+            alloc_endpoint.clone(),
+            "--port".into(),
+            a.dashboard_port.to_string(),
+        ];
+        children.0.push(spawn("dashboard", &dashboard)?);
+    }
     println!("muster up: fleet {fleet:?}; learner on {endpoint}, allocator on {alloc_endpoint} (remote clients: -e {endpoint} -e {alloc_endpoint})");
 
     let client = Client::connect(
@@ -316,6 +344,12 @@ pub fn run(a: Args) -> Result<()> {
             "team {t}: ground-truth error with preferences {:.4}, without {:.4}",
             errors[0], errors[1]
         );
+    }
+    if a.dashboard {
+        println!("muster up: the fleet and its dashboard keep running; Ctrl-C stops them");
+        while !stop.load(Ordering::Relaxed) {
+            std::thread::sleep(Duration::from_millis(100));
+        }
     }
     drop(children);
     println!("muster up: stopped the learner and the allocator");

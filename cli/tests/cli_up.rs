@@ -46,3 +46,73 @@ fn up_runs_the_whole_system_and_stops() {
     assert!(!stderr.contains("WARN"), "{stderr}");
     assert!(stdout.contains("stopped the learner and the allocator"));
 }
+
+/// `muster up --dashboard`: the dashboard comes up beside the fleet, shows the model the
+/// run learned (its JSON snapshot, read over HTTP), and the whole stack stays up after
+/// the run until SIGTERM, then stops cleanly.
+#[test]
+fn up_with_the_dashboard_keeps_the_fleet_running_until_stopped() {
+    use std::io::{BufRead, BufReader, Read, Write};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_muster"))
+        .args([
+            "up",
+            "--demos",
+            "200",
+            "--batch",
+            "50",
+            "--rate",
+            "0",
+            "--teams",
+            "1",
+            "--dashboard",
+            "--dashboard-port",
+            "0",
+        ])
+        .env_remove("MUSTER_LOG")
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let mut url = None;
+    for line in lines.by_ref() {
+        let line = line.unwrap();
+        if let Some(u) = line.split_whitespace().find(|w| w.starts_with("http://")) {
+            url = Some(u.trim_end_matches('/').to_string());
+        }
+        if line.contains("keep running") {
+            break;
+        }
+    }
+    let url = url.expect("the dashboard's URL");
+    let addr = url.trim_start_matches("http://").to_string();
+    let snapshot = || -> serde_json::Value {
+        let mut s = std::net::TcpStream::connect(&addr).unwrap();
+        write!(
+            s,
+            "GET /api/snapshot HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"
+        )
+        .unwrap();
+        let mut body = String::new();
+        s.read_to_string(&mut body).unwrap();
+        serde_json::from_str(&body[body.find("\r\n\r\n").unwrap() + 4..]).unwrap()
+    };
+    let t0 = std::time::Instant::now();
+    loop {
+        let s = snapshot();
+        if s["model"]["demonstrations"] == 200 && s["services"].as_array().unwrap().len() == 2 {
+            break;
+        }
+        assert!(t0.elapsed().as_secs() < 30, "{s}");
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    // SAFETY: kill(2) on our own child.
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGTERM);
+    }
+    let rest: Vec<String> = lines.map(Result::unwrap).collect();
+    assert!(child.wait().unwrap().success());
+    assert!(
+        rest.iter().any(|l| l.contains("stopped the learner")),
+        "{rest:?}"
+    );
+}

@@ -23,7 +23,14 @@ use std::path::{Path, PathBuf};
 use time::{Duration, OffsetDateTime};
 
 /// The identities of a fleet when none are named.
-pub const DEFAULT_IDENTITIES: [&str; 5] = ["learner", "allocator", "producer", "client", "router"];
+pub const DEFAULT_IDENTITIES: [&str; 6] = [
+    "learner",
+    "allocator",
+    "producer",
+    "client",
+    "dashboard",
+    "router",
+];
 
 /// What to issue.
 #[derive(Debug, Clone)]

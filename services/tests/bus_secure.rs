@@ -11,6 +11,7 @@
 //! nothing else changed), and the endpoints are given on the command line.
 
 use muster::demo::{Demonstration, DemonstrationDoc};
+use muster::model::Model;
 use muster::protocol::{self, DemoBatch, Encoding, Kind};
 use muster::wire::{AllocateReply, AllocateRequest};
 use muster_paper::sim::{Expert, Scenario};
@@ -60,8 +61,15 @@ impl Pki {
             .unwrap();
         gen_certs(&dir.path().join("other-ca"));
         let peer = ["learner", "allocator", "producer", "client"].map(|r| (r.to_string(), r));
-        let routed = ["router", "learner", "allocator", "producer", "client"]
-            .map(|r| (format!("router-{r}"), r));
+        let routed = [
+            "router",
+            "learner",
+            "allocator",
+            "producer",
+            "client",
+            "dashboard",
+        ]
+        .map(|r| (format!("router-{r}"), r));
         for (role, file) in peer.iter().chain(&routed) {
             let dir_of = if role.starts_with("router-") {
                 "router/"
@@ -731,6 +739,45 @@ fn router_topology_admits_authorised_identities_and_refuses_the_rest() {
             "a session with {what} connected to the router"
         );
     }
+    // The dashboard's identity reads: the status reports of both services, the model,
+    // the liveliness tokens; and it may not write (checked with the others below).
+    let dash = zenoh::open(pki.config("router-dashboard", via, &[]))
+        .wait()
+        .unwrap();
+    let reports = dash
+        .declare_subscriber(format!("muster/{fleet}/status/*/*"))
+        .wait()
+        .unwrap();
+    let mut roles = std::collections::BTreeSet::new();
+    let t0 = Instant::now();
+    while roles.len() < 2 {
+        assert!(t0.elapsed() < PATIENCE, "status reports seen: {roles:?}");
+        if let Ok(Some(s)) = reports.recv_timeout(Duration::from_millis(200)) {
+            let st = muster::status::Status::from_json(&s.payload().to_bytes()).unwrap();
+            roles.insert(st.role);
+        }
+    }
+    let replies = dash
+        .get(format!("muster/{fleet}/model"))
+        .timeout(Duration::from_secs(5))
+        .wait()
+        .unwrap();
+    let got = replies.recv().unwrap().into_result().unwrap();
+    let seen: Model = serde_json::from_slice(&got.payload().to_bytes()).unwrap();
+    assert_eq!(seen.version, model.version);
+    let tokens = dash
+        .liveliness()
+        .get(format!("muster/{fleet}/alive/*/*"))
+        .timeout(Duration::from_secs(5))
+        .wait()
+        .unwrap();
+    assert_eq!(std::iter::from_fn(|| tokens.recv().ok()).count(), 2);
+    assert!(
+        !attempt_everything(&dash, &fleet, &forged, &rogue_demos),
+        "the dashboard's demonstrations were acknowledged"
+    );
+    dash.close().wait().unwrap();
+
     // Authenticated identities that may not: the client and the producer publish the
     // forged update, the client publishes and submits demonstrations. The router drops
     // all of it: no model version, no demonstration count changes.

@@ -203,6 +203,9 @@ fn malformed_payloads_get_errors_and_change_nothing() {
     c.submit_demos(&demos, None, None, Duration::from_secs(10))
         .unwrap();
     let before = c.model(Duration::from_secs(5)).unwrap();
+    // The allocator is reachable (and serves the model) before it is sent garbage: a query
+    // sent before the client knows of its queryable gets no reply at all.
+    allocate_at(&mut f, &c, &team_request(&expert, 1), before.version);
     let s = c.session();
     let keys = c.keys().clone();
     let garbage: Vec<Vec<u8>> = vec![

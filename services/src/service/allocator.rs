@@ -2,15 +2,22 @@
 //! serves allocation requests with it.
 
 use super::AllocatorLimits;
+use muster::allocate::Objective;
 use muster::error::{Error, Result};
+use muster::infer::Method;
 use muster::model::Model;
 use muster::protocol::{self, Encoding, Kind};
 use muster::serve::Serving;
-use muster::wire::{self, AllocateRequest, ErrorReply};
+use muster::status::{
+    unix_ms, AllocatorReport, Percentiles, RecentAllocation, Window, RECENT_ALLOCATIONS,
+};
+use muster::wire::{self, AllocateReply, AllocateRequest, ErrorReply};
 use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, VecDeque};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Arc, RwLock};
+use std::sync::{Arc, Mutex, RwLock};
+use std::time::Instant;
 
 /// Allocator settings (configs/allocator.toml).
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -30,6 +37,9 @@ pub struct AllocatorConfig {
     /// Busy-poll iceoryx2 instead of waiting on its events: lowest latency, one core
     /// spinning (default false).
     pub busy_poll: bool,
+    /// Publish a status report (counters, traffic, last allocations) on
+    /// `muster/<fleet>/status/allocator/<id>` every this many milliseconds; 0: never.
+    pub status_interval_ms: u64,
     /// Input limits.
     pub limits: AllocatorLimits,
 }
@@ -43,6 +53,7 @@ impl Default for AllocatorConfig {
             workers: 2,
             ipc: true,
             busy_poll: false,
+            status_interval_ms: 1000,
             limits: AllocatorLimits::default(),
         }
     }
@@ -64,11 +75,30 @@ pub struct AllocatorCounters {
     pub last_apply_latency_ns: AtomicU64,
 }
 
+/// Most latencies kept per reporting window; requests past it are counted but not in the
+/// window's percentiles (a window that is never reported stays bounded).
+const WINDOW_SAMPLES: usize = 100_000;
+
+/// What the status reports need beyond the counters: the current window's latencies, the
+/// error replies by kind, the last allocations.
+#[derive(Debug, Default)]
+struct Traffic {
+    started: Option<Instant>,
+    solve_us: Vec<u64>,
+    service_us: Vec<u64>,
+    served: u64,
+    errors: u64,
+    errors_by_kind: BTreeMap<String, u64>,
+    /// Newest last; the replies are moved here after encoding, not copied.
+    recent: VecDeque<(AllocateReply, Objective, Method, u64)>,
+}
+
 /// The allocator's state, shared by its transports and workers.
 #[derive(Debug, Default)]
 pub struct Allocator {
     model: RwLock<Option<Arc<Model>>>,
     limits: AllocatorLimits,
+    traffic: Mutex<Traffic>,
     /// Counters.
     pub counters: AllocatorCounters,
 }
@@ -83,6 +113,7 @@ impl Allocator {
         Ok(Allocator {
             model: RwLock::new(model),
             limits: cfg.limits.clone(),
+            traffic: Mutex::default(),
             counters: AllocatorCounters::default(),
         })
     }
@@ -208,19 +239,102 @@ impl Allocator {
             enc,
             self.limits.max_payload_bytes,
         )
-        .and_then(|req| self.serve(&req, serving));
+        .and_then(|req| {
+            let kinds = (
+                req.objective.unwrap_or_default(),
+                req.method.unwrap_or_default(),
+            );
+            Ok((self.serve(&req, serving)?, kinds))
+        });
         match r {
-            Ok(reply) => {
+            Ok((reply, (objective, method))) => {
                 self.counters.served.fetch_add(1, Ordering::Relaxed);
-                (protocol::encode(Kind::AllocateReply, &reply, enc), false)
+                let body = protocol::encode(Kind::AllocateReply, &reply, enc);
+                self.record(serving, Ok((reply, objective, method)));
+                (body, false)
             }
             Err(e) => {
                 self.counters.errors.fetch_add(1, Ordering::Relaxed);
-                (
-                    protocol::encode(Kind::Error, &ErrorReply::from(&e), enc),
-                    true,
-                )
+                let body = protocol::encode(Kind::Error, &ErrorReply::from(&e), enc);
+                self.record(serving, Err(e.kind()));
+                (body, true)
             }
+        }
+    }
+
+    /// Count a request refused before it reached [`Allocator::serve_bytes`] (a full
+    /// queue, a query without payload), as an error reply of `e`'s kind.
+    pub fn refused(&self, e: &Error) {
+        self.counters.errors.fetch_add(1, Ordering::Relaxed);
+        self.record(&Serving::default(), Err(e.kind()));
+    }
+
+    /// Note an answered request for the status reports: its latencies and the reply (moved
+    /// into the last allocations), or the kind of its error.
+    fn record(
+        &self,
+        serving: &Serving,
+        r: std::result::Result<(AllocateReply, Objective, Method), &str>,
+    ) {
+        let service_us = serving.arrived.map(|t| t.elapsed().as_micros() as u64);
+        let mut t = self.traffic.lock().unwrap_or_else(|p| p.into_inner());
+        match r {
+            Ok((reply, objective, method)) => {
+                t.served += 1;
+                if t.solve_us.len() < WINDOW_SAMPLES {
+                    t.solve_us.push(reply.solve_micros);
+                    t.service_us.extend(service_us);
+                }
+                if t.recent.len() == RECENT_ALLOCATIONS {
+                    t.recent.pop_front();
+                }
+                t.recent.push_back((reply, objective, method, unix_ms()));
+            }
+            Err(kind) => {
+                t.errors += 1;
+                *t.errors_by_kind.entry(kind.to_string()).or_default() += 1;
+                if t.service_us.len() < WINDOW_SAMPLES {
+                    t.service_us.extend(service_us);
+                }
+            }
+        }
+    }
+
+    /// The allocator's part of a status report: the counters, and the window of requests
+    /// since the last call (which starts a new one).
+    pub fn report(&self) -> AllocatorReport {
+        let now = Instant::now();
+        let (mut solve, mut service, served, errors, by_kind, recent, started) = {
+            let mut t = self.traffic.lock().unwrap_or_else(|p| p.into_inner());
+            let started = t.started.replace(now);
+            (
+                std::mem::take(&mut t.solve_us),
+                std::mem::take(&mut t.service_us),
+                std::mem::take(&mut t.served),
+                std::mem::take(&mut t.errors),
+                t.errors_by_kind.clone(),
+                t.recent
+                    .iter()
+                    .map(|(r, o, m, at)| RecentAllocation::of(r, *o, *m, *at))
+                    .collect(),
+                started,
+            )
+        };
+        let c = &self.counters;
+        AllocatorReport {
+            served: c.served.load(Ordering::Relaxed),
+            errors: c.errors.load(Ordering::Relaxed),
+            errors_by_kind: by_kind,
+            updates_applied: c.updates_applied.load(Ordering::Relaxed),
+            updates_ignored: c.updates_ignored.load(Ordering::Relaxed),
+            window: Window {
+                ms: started.map_or(0, |s| now.duration_since(s).as_millis() as u64),
+                served,
+                errors,
+                solve_us: Percentiles::of(&mut solve),
+                service_us: Percentiles::of(&mut service),
+            },
+            recent,
         }
     }
 }

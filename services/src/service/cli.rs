@@ -29,6 +29,10 @@ pub struct LearnerArgs {
     /// Publish at most one weight update per this many milliseconds.
     #[arg(long, env = "MUSTER_PUBLISH_INTERVAL_MS")]
     pub publish_interval_ms: Option<u64>,
+    /// Publish a status report on `muster/<fleet>/status/learner/<id>` every this many
+    /// milliseconds (0: never; default 1000).
+    #[arg(long, env = "MUSTER_STATUS_INTERVAL_MS")]
+    pub status_interval_ms: Option<u64>,
     /// Busy-poll iceoryx2 (lowest latency, one core spinning) instead of waiting on events.
     #[arg(long, env = "MUSTER_BUSY_POLL")]
     pub busy_poll: bool,
@@ -69,6 +73,10 @@ pub struct AllocatorArgs {
     /// Worker threads solving requests.
     #[arg(long, env = "MUSTER_WORKERS")]
     pub workers: Option<usize>,
+    /// Publish a status report on `muster/<fleet>/status/allocator/<id>` every this many
+    /// milliseconds (0: never; default 1000).
+    #[arg(long, env = "MUSTER_STATUS_INTERVAL_MS")]
+    pub status_interval_ms: Option<u64>,
     /// Busy-poll iceoryx2 (lowest latency, one core spinning) instead of waiting on events.
     #[arg(long, env = "MUSTER_BUSY_POLL")]
     pub busy_poll: bool,
@@ -135,6 +143,9 @@ impl LearnerArgs {
         if let Some(ms) = self.publish_interval_ms {
             c.publish_interval_ms = ms;
         }
+        if let Some(ms) = self.status_interval_ms {
+            c.status_interval_ms = ms;
+        }
         c.busy_poll |= self.busy_poll;
         c.ipc &= !self.no_ipc;
         if let Some(d) = &self.state_dir {
@@ -169,6 +180,9 @@ impl AllocatorArgs {
         }
         if let Some(w) = self.workers {
             c.workers = w;
+        }
+        if let Some(ms) = self.status_interval_ms {
+            c.status_interval_ms = ms;
         }
         c.busy_poll |= self.busy_poll;
         c.ipc &= !self.no_ipc;

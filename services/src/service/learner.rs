@@ -21,6 +21,9 @@ pub struct LearnerConfig {
     pub id: Option<String>,
     /// Publish at most one weight update per this many milliseconds (0: after every batch).
     pub publish_interval_ms: u64,
+    /// Publish a status report (counters, version, N) on
+    /// `muster/<fleet>/status/learner/<id>` every this many milliseconds; 0: never.
+    pub status_interval_ms: u64,
     /// Weight-function parameters.
     pub params: WeightParams,
     /// Forgetting half-life in demonstrations (off when absent).
@@ -49,6 +52,7 @@ impl Default for LearnerConfig {
             fleet: "default".into(),
             id: None,
             publish_interval_ms: 0,
+            status_interval_ms: 1000,
             params: WeightParams::default(),
             half_life: None,
             state_dir: None,
@@ -196,6 +200,21 @@ impl Learner {
     /// Demonstrations accepted so far.
     pub fn demonstrations(&self) -> u64 {
         self.acc.demonstrations()
+    }
+
+    /// The learner's part of a status report: N and the counters.
+    pub fn report(&self) -> muster::status::LearnerReport {
+        let c = &self.counters;
+        let get = |a: &AtomicU64| a.load(Ordering::Relaxed);
+        muster::status::LearnerReport {
+            demonstrations: self.demonstrations(),
+            batches: get(&c.batches),
+            accepted: get(&c.accepted),
+            rejected: get(&c.rejected),
+            bad_messages: get(&c.bad_messages),
+            state_errors: get(&c.state_errors),
+            inverse_errors: get(&c.inverse_errors),
+        }
     }
 
     /// Serve one request on raw bytes: the one place both front ends go through.

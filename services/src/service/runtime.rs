@@ -18,6 +18,7 @@ use muster::allocate::Cancel;
 use muster::error::{lock, Error, Result};
 use muster::protocol::{self, Encoding, Kind};
 use muster::serve::Serving;
+use muster::status::Status;
 use muster::wire::ErrorReply;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -161,7 +162,10 @@ pub fn run_learner(cfg: &LearnerConfig, z: &ZenohArgs, stop: &AtomicBool) -> Res
             if let Some(m) = l.model() {
                 let body = protocol::encode(Kind::Model, &m, Encoding::Json);
                 drop(l);
-                match publisher.put(body).wait() {
+                // The publication time rides as the attachment (see docs/bus.md), so that
+                // watchers can tell how long an update took to reach them.
+                let stamp = publication_stamp();
+                match publisher.put(body).attachment(stamp).wait() {
                     Ok(()) => {
                         p.published_version = m.version;
                         p.last = Some(Instant::now());
@@ -239,6 +243,28 @@ pub fn run_learner(cfg: &LearnerConfig, z: &ZenohArgs, stop: &AtomicBool) -> Res
         } else {
             None
         };
+        scope.spawn({
+            let (session, keys, learner, id) = (&session, &keys, learner.clone(), id.as_str());
+            move || {
+                report_status(
+                    session,
+                    keys,
+                    ("learner", id),
+                    cfg.status_interval_ms,
+                    stop,
+                    || match lock(&learner, "learner") {
+                        Ok(l) => (
+                            (l.version() > 0).then_some(l.version()),
+                            Status {
+                                learner: Some(l.report()),
+                                ..Status::empty()
+                            },
+                        ),
+                        Err(_) => (None, Status::empty()),
+                    },
+                )
+            }
+        });
         while !stop.load(Ordering::Relaxed) {
             std::thread::sleep(Duration::from_millis(20));
             publish(false); // flush what the rate limit held back
@@ -266,6 +292,66 @@ fn join(h: std::thread::ScopedJoinHandle<'_, Result<()>>) -> Result<()> {
     // service's; a panic there is an error, not a second panic here.
     h.join()
         .unwrap_or_else(|_| Err(Error::Internal("the iceoryx2 thread panicked".into())))
+}
+
+/// The attachment of a weight update on zenoh: its publication time as decimal
+/// microseconds since the Unix epoch (UTF-8).
+fn publication_stamp() -> Vec<u8> {
+    let us = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_micros());
+    us.to_string().into_bytes()
+}
+
+/// Publish a status report (JSON, [`muster::status`]) on `muster/<fleet>/status/<role>/<id>`
+/// every `interval_ms` until `stop` is set, the first one at once; `parts` gives the
+/// model version and the role's report each time. Nothing when `interval_ms` is 0.
+fn report_status(
+    session: &zenoh::Session,
+    keys: &Keys,
+    (role, id): (&str, &str),
+    interval_ms: u64,
+    stop: &AtomicBool,
+    parts: impl Fn() -> (Option<u64>, Status),
+) {
+    if interval_ms == 0 {
+        return;
+    }
+    let key = keys.status(role, id);
+    let publisher = match session
+        .declare_publisher(key.clone())
+        .encoding(zenoh_encoding(Encoding::Json))
+        .wait()
+    {
+        Ok(p) => p,
+        Err(e) => {
+            tracing::warn!(error = %e, key, "no status reports: could not declare the publisher");
+            return;
+        }
+    };
+    let started = Instant::now();
+    let interval = Duration::from_millis(interval_ms);
+    let mut seq = 0u64;
+    let mut next = started;
+    while !stop.load(Ordering::Relaxed) {
+        if Instant::now() >= next {
+            seq += 1;
+            let (model_version, mut status) = parts();
+            status.format = muster::status::STATUS_FORMAT.into();
+            status.role = role.into();
+            status.id = id.into();
+            status.seq = seq;
+            status.uptime_ms = started.elapsed().as_millis() as u64;
+            status.interval_ms = interval_ms;
+            status.published_ms = muster::status::unix_ms();
+            status.model_version = model_version;
+            if let Err(e) = publisher.put(status.to_json()).wait() {
+                tracing::debug!(error = %e, "could not publish a status report");
+            }
+            next += interval;
+        }
+        std::thread::sleep(Duration::from_millis(20).min(interval));
+    }
 }
 
 /// The learner's iceoryx2 side: demonstration batches in, weight updates out (and the
@@ -469,19 +555,18 @@ pub fn run_allocator(cfg: &AllocatorConfig, z: &ZenohArgs, stop: &AtomicBool) ->
     // request waits counts against its time limit.
     let (queue_tx, queue_rx) = std::sync::mpsc::sync_channel::<(Instant, Query)>(QUERY_QUEUE);
     let queue_rx = Mutex::new(queue_rx);
+    let alloc_refused = alloc.clone();
     let _queryable = session
         .declare_queryable(keys.allocate.clone())
         .callback(move |q| {
             if let Err(std::sync::mpsc::TrySendError::Full((_, q))) =
                 queue_tx.try_send((Instant::now(), q))
             {
-                reply_error(
-                    &q,
-                    &Error::Limit(format!(
-                        "the allocator has {QUERY_QUEUE} requests waiting; try again later"
-                    )),
-                    query_encoding(&q),
-                );
+                let e = Error::Limit(format!(
+                    "the allocator has {QUERY_QUEUE} requests waiting; try again later"
+                ));
+                alloc_refused.refused(&e);
+                reply_error(&q, &e, query_encoding(&q));
             }
         })
         .wait()
@@ -524,6 +609,27 @@ pub fn run_allocator(cfg: &AllocatorConfig, z: &ZenohArgs, stop: &AtomicBool) ->
                 }
             }
         });
+        scope.spawn({
+            let (session, keys, alloc, id) = (&session, &keys, alloc.clone(), id.as_str());
+            move || {
+                report_status(
+                    session,
+                    keys,
+                    ("allocator", id),
+                    cfg.status_interval_ms,
+                    stop,
+                    || {
+                        (
+                            alloc.version(),
+                            Status {
+                                allocator: Some(alloc.report()),
+                                ..Status::empty()
+                            },
+                        )
+                    },
+                )
+            }
+        });
         let ipc = if cfg.ipc {
             let (alloc, keys, cancel) = (alloc.clone(), keys.clone(), cancel.clone());
             let busy = cfg.busy_poll;
@@ -544,11 +650,9 @@ pub fn run_allocator(cfg: &AllocatorConfig, z: &ZenohArgs, stop: &AtomicBool) ->
                     };
                     let enc = query_encoding(&q);
                     let Some(payload) = q.payload() else {
-                        reply_error(
-                            &q,
-                            &Error::Invalid("allocate needs a request as payload".into()),
-                            enc,
-                        );
+                        let e = Error::Invalid("allocate needs a request as payload".into());
+                        alloc.refused(&e);
+                        reply_error(&q, &e, enc);
                         continue;
                     };
                     let serving = Serving {

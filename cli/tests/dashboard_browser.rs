@@ -1,0 +1,385 @@
+//! `muster dashboard` in a real browser: a learner and two allocator replicas as separate
+//! processes, the dashboard as a third, and Debian's headless Chromium driven over
+//! WebDriver (chromedriver). From the rendered page it checks that the heat map holds the
+//! learner's current weights, that a new model version appears without reloading after
+//! more demonstrations, that a killed replica is shown gone, and that a restarted learner
+//! (starting over at version 1) replaces the old model. It prints the median time from the
+//! learner's publication of a version to the page showing it (a figure, not a check).
+//!
+//! Needs `chromium` and `chromedriver` (Debian's `chromium` and `chromium-driver`, which
+//! .ci/run installs): without them the test says so and passes, except under CI (`CI`
+//! set), where it fails. `MUSTER_DASHBOARD_SCREENSHOT=path.png` keeps a screenshot.
+
+use fantoccini::{Client, ClientBuilder};
+use muster::Demonstration;
+use muster_paper::sim::{Expert, Scenario};
+use muster_services::client::Client as Bus;
+use muster_services::transport::zenoh_link::{free_endpoint, free_port, ZenohArgs};
+use serde_json::{json, Value};
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// Children killed when dropped.
+struct Proc(Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn muster(args: &[&str]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_muster"));
+    c.args(args)
+        .stdin(Stdio::null())
+        .env("MUSTER_LOG", "warn,zenoh=error");
+    c
+}
+
+fn which(cmd: &str) -> bool {
+    Command::new("sh")
+        .args(["-c", &format!("command -v {cmd}")])
+        .output()
+        .is_ok_and(|o| o.status.success())
+}
+
+fn learner(fleet: &str, at: &str) -> Proc {
+    Proc(
+        muster(&[
+            "serve",
+            "learner",
+            "--fleet",
+            fleet,
+            "--no-multicast-scouting",
+            "--no-ipc",
+            "--status-interval-ms",
+            "200",
+            "-l",
+            at,
+        ])
+        .spawn()
+        .unwrap(),
+    )
+}
+
+fn allocator(fleet: &str, id: &str, learner: &str, at: &str) -> Proc {
+    Proc(
+        muster(&[
+            "serve",
+            "allocator",
+            "--fleet",
+            fleet,
+            "--id",
+            id,
+            "--no-multicast-scouting",
+            "--no-ipc",
+            "--status-interval-ms",
+            "200",
+            "-e",
+            learner,
+            "-l",
+            at,
+        ])
+        .spawn()
+        .unwrap(),
+    )
+}
+
+/// Run `script` (a function body) in the page until it returns a value `ok` accepts.
+async fn wait_for(page: &Client, what: &str, script: &str, ok: impl Fn(&Value) -> bool) -> Value {
+    let t0 = Instant::now();
+    loop {
+        let v = page.execute(script, vec![]).await.unwrap();
+        if ok(&v) {
+            return v;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "the page never showed {what}; last seen {v}"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+const VERSION: &str = "return document.getElementById('model-version').textContent";
+const HEATMAP: &str = "return Array.from(document.querySelectorAll('#weights-svg rect')).map(r => \
+     [Number(r.dataset.task), Number(r.dataset.trait), Number(r.dataset.value)])";
+
+/// The heat map shows exactly `weights`.
+async fn heatmap_shows(page: &Client, weights: &[Vec<f64>]) {
+    let cells = page.execute(HEATMAP, vec![]).await.unwrap();
+    let cells = cells.as_array().unwrap();
+    assert_eq!(cells.len(), weights.len() * weights[0].len(), "{cells:?}");
+    for c in cells {
+        let (m, u, v) = (
+            c[0].as_u64().unwrap() as usize,
+            c[1].as_u64().unwrap() as usize,
+            c[2].as_f64().unwrap(),
+        );
+        assert!(
+            (v - weights[m][u]).abs() <= 1e-12 * weights[m][u].abs().max(1.0),
+            "cell ({m}, {u}) shows {v}, the learner's weight is {}",
+            weights[m][u]
+        );
+    }
+}
+
+fn state_of(id: &str) -> String {
+    format!(
+        "const r = document.querySelector('#services tr[data-id=\"{id}\"]'); \
+         return r ? r.dataset.state : null"
+    )
+}
+
+fn demos(expert: &Expert, n: usize, seed: u64) -> Vec<Demonstration> {
+    expert
+        .demonstrations(n, seed)
+        .collect::<muster::Result<_>>()
+        .unwrap()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_page_shows_the_fleet_live() {
+    if !(which("chromium") && which("chromedriver")) {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "chromium and chromedriver are needed in CI (apt-get install chromium chromium-driver)"
+        );
+        eprintln!("skipped: chromium or chromedriver not installed");
+        return;
+    }
+    let fleet = format!("dash-{}", std::process::id());
+    let (l_at, a_at, b_at) = (
+        free_endpoint().unwrap(),
+        free_endpoint().unwrap(),
+        free_endpoint().unwrap(),
+    );
+    let mut the_learner = learner(&fleet, &l_at);
+    let _a = allocator(&fleet, "alloc-a", &l_at, &a_at);
+    let mut b = allocator(&fleet, "alloc-b", &l_at, &b_at);
+    let mut dash = Proc(
+        muster(&[
+            "dashboard",
+            "--fleet",
+            &fleet,
+            "--no-multicast-scouting",
+            "-e",
+            &l_at,
+            "-e",
+            &a_at,
+            "-e",
+            &b_at,
+            "--port",
+            "0",
+        ])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap(),
+    );
+    let mut line = String::new();
+    BufReader::new(dash.0.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let url = line
+        .split_whitespace()
+        .find(|w| w.starts_with("http://"))
+        .unwrap_or_else(|| panic!("no URL in {line:?}"))
+        .to_string();
+
+    let bus = Bus::connect(
+        &ZenohArgs::loopback(vec![], vec![l_at.clone(), a_at.clone(), b_at.clone()]),
+        &fleet,
+    )
+    .unwrap();
+    bus.wait_for_learner(Duration::from_secs(20)).unwrap();
+    let expert = Expert::authors(&Scenario::EqualPerm, 0).unwrap();
+    bus.submit_demos(&demos(&expert, 200, 1), None, None, Duration::from_secs(10))
+        .unwrap();
+    let first = bus.model(Duration::from_secs(5)).unwrap();
+
+    let driver_port = free_port().unwrap();
+    let _driver = Proc(
+        Command::new("chromedriver")
+            .arg(format!("--port={driver_port}"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let caps = json!({
+        "goog:chromeOptions": {
+            "args": ["--headless=new", "--no-sandbox", "--disable-gpu",
+                     "--disable-dev-shm-usage", "--window-size=1500,1300"],
+        }
+    });
+    let caps = caps.as_object().unwrap().clone();
+    let t0 = Instant::now();
+    let page = loop {
+        let c = ClientBuilder::new(hyper_util_connector())
+            .capabilities(caps.clone())
+            .connect(&format!("http://127.0.0.1:{driver_port}"))
+            .await;
+        match c {
+            Ok(c) => break c,
+            Err(e) if t0.elapsed() < Duration::from_secs(30) => {
+                let _ = e;
+                tokio::time::sleep(Duration::from_millis(200)).await;
+            }
+            Err(e) => panic!("chromedriver did not start a browser: {e}"),
+        }
+    };
+    page.goto(&url).await.unwrap();
+
+    // 1. The heat map holds the learner's current weights.
+    let v = first.version.to_string();
+    wait_for(&page, "the first model", VERSION, |x| {
+        x.as_str() == Some(&v)
+    })
+    .await;
+    heatmap_shows(&page, &first.weights).await;
+    for id in ["alloc-a", "alloc-b"] {
+        wait_for(&page, "both replicas alive", &state_of(id), |x| {
+            x.as_str() == Some("alive")
+        })
+        .await;
+    }
+
+    // 2. More demonstrations: each new version appears without a reload; the page notes
+    // how long after the learner's publication.
+    let mut latest = first.clone();
+    for seed in 2..12 {
+        bus.submit_demos(
+            &demos(&expert, 50, seed),
+            None,
+            None,
+            Duration::from_secs(10),
+        )
+        .unwrap();
+        latest = bus.model(Duration::from_secs(5)).unwrap();
+        let v = latest.version.to_string();
+        wait_for(&page, "a new model version", VERSION, |x| {
+            x.as_str() == Some(&v)
+        })
+        .await;
+    }
+    assert!(latest.version > first.version);
+    heatmap_shows(&page, &latest.weights).await;
+    let n = latest.demonstrations.to_string();
+    let shown = page
+        .execute(
+            "return document.getElementById('model-n').textContent",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert_eq!(shown.as_str(), Some(n.as_str()));
+    let lags = page
+        .execute("return window.musterLag.map(x => x.ms)", vec![])
+        .await
+        .unwrap();
+    let mut lags: Vec<f64> = lags
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(Value::as_f64)
+        .collect();
+    assert!(lags.len() >= 10, "lags {lags:?}");
+    lags.sort_by(f64::total_cmp);
+    println!(
+        "publication to page: median {:.1} ms, max {:.1} ms over {} versions",
+        lags[lags.len() / 2],
+        lags[lags.len() - 1],
+        lags.len()
+    );
+
+    // Traffic: a few allocations show in the last allocations and the replicas' rows.
+    let q = expert
+        .setup
+        .draw_team(&mut <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(3));
+    let req = muster::wire::AllocateRequest::for_team(&q, expert.setup.available.clone());
+    for _ in 0..4 {
+        bus.allocate(&req, Duration::from_secs(10)).unwrap();
+    }
+    // An error reply is counted by its kind.
+    let mut bad = req.clone();
+    bad.available.pop();
+    let e = bus.allocate(&bad, Duration::from_secs(10)).unwrap_err();
+    wait_for(
+        &page,
+        "the error's kind",
+        "return document.getElementById('traffic').textContent",
+        |x| {
+            x.as_str()
+                .is_some_and(|t| t.contains(&format!("errors by kind: {}", e.kind())))
+        },
+    )
+    .await;
+    wait_for(
+        &page,
+        "the last allocations",
+        "return document.querySelectorAll('#recent tr').length",
+        |x| x.as_u64().is_some_and(|n| n > 4),
+    )
+    .await;
+
+    // 3. A killed replica is shown gone; the other stays alive.
+    b.0.kill().unwrap();
+    b.0.wait().unwrap();
+    wait_for(&page, "alloc-b gone", &state_of("alloc-b"), |x| {
+        x.as_str() == Some("gone")
+    })
+    .await;
+    let a_state = page.execute(&state_of("alloc-a"), vec![]).await.unwrap();
+    assert_eq!(a_state.as_str(), Some("alive"));
+    if let Some(path) = std::env::var_os("MUSTER_DASHBOARD_SCREENSHOT") {
+        std::fs::write(&path, page.screenshot().await.unwrap()).unwrap();
+    }
+
+    // 4. The learner restarts without its state: its versions start over, and the page
+    // follows the new learner instead of keeping the old model.
+    the_learner.0.kill().unwrap();
+    the_learner.0.wait().unwrap();
+    drop(the_learner);
+    let _new_learner = learner(&fleet, &l_at);
+    bus.wait_for_learner(Duration::from_secs(20)).unwrap();
+    let t0 = Instant::now();
+    let restarted = loop {
+        let r = bus.submit_demos(&demos(&expert, 20, 99), None, None, Duration::from_secs(5));
+        if r.is_ok() {
+            break bus.model(Duration::from_secs(5)).unwrap();
+        }
+        assert!(t0.elapsed() < Duration::from_secs(20), "{r:?}");
+    };
+    assert!(restarted.version < latest.version);
+    let v = restarted.version.to_string();
+    wait_for(&page, "the restarted learner's model", VERSION, |x| {
+        x.as_str() == Some(&v)
+    })
+    .await;
+    heatmap_shows(&page, &restarted.weights).await;
+    // The surviving replica keeps the old learner's model (allocators apply only newer
+    // versions): it no longer runs the learner's latest, and the page says so.
+    wait_for(&page, "alloc-a stale", &state_of("alloc-a"), |x| {
+        x.as_str() == Some("stale")
+    })
+    .await;
+    let note = page
+        .execute(
+            "return document.getElementById('history').textContent",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert!(
+        note.as_str().is_some_and(|t| t.contains("started over")),
+        "{note}"
+    );
+    page.close().await.unwrap();
+    drop(dash);
+}
+
+fn hyper_util_connector() -> hyper_util::client::legacy::connect::HttpConnector {
+    hyper_util::client::legacy::connect::HttpConnector::new()
+}
