@@ -157,7 +157,7 @@ async fn the_page_shows_the_fleet_live() {
         free_endpoint().unwrap(),
     );
     let mut the_learner = learner(&fleet, &l_at);
-    let _a = allocator(&fleet, "alloc-a", &l_at, &a_at);
+    let mut a = allocator(&fleet, "alloc-a", &l_at, &a_at);
     let mut b = allocator(&fleet, "alloc-b", &l_at, &b_at);
     let mut dash = Proc(
         muster(&[
@@ -342,7 +342,7 @@ async fn the_page_shows_the_fleet_live() {
     the_learner.0.kill().unwrap();
     the_learner.0.wait().unwrap();
     drop(the_learner);
-    let _new_learner = learner(&fleet, &l_at);
+    let mut new_learner = learner(&fleet, &l_at);
     bus.wait_for_learner(Duration::from_secs(20)).unwrap();
     let t0 = Instant::now();
     let restarted = loop {
@@ -376,8 +376,74 @@ async fn the_page_shows_the_fleet_live() {
         note.as_str().is_some_and(|t| t.contains("started over")),
         "{note}"
     );
-    page.close().await.unwrap();
+
+    // 5. The dashboard loses the fleet (every process it was connected to is gone, this
+    // test's own session included): the page says so, shows the services gone, and
+    // recovers when a learner is back.
+    drop(bus);
+    for p in [&mut new_learner, &mut a] {
+        p.0.kill().unwrap();
+        p.0.wait().unwrap();
+    }
+    const BUS: &str = "return document.getElementById('bus').textContent";
+    wait_for(&page, "the fleet unreachable", BUS, |x| {
+        x.as_str()
+            .is_some_and(|t| t.starts_with("fleet unreachable"))
+    })
+    .await;
+    wait_for(&page, "alloc-a gone", &state_of("alloc-a"), |x| {
+        x.as_str() == Some("gone")
+    })
+    .await;
+    let _back = learner(&fleet, &l_at);
+    wait_for(&page, "the fleet reachable again", BUS, |x| {
+        x.as_str() == Some("fleet reachable")
+    })
+    .await;
+
+    // 6. The dashboard itself restarts on the same port: the page says it lost it,
+    // reconnects by itself and shows the fleet again from the new dashboard's snapshot.
     drop(dash);
+    const LINK: &str = "return document.getElementById('link').textContent";
+    wait_for(&page, "the dashboard lost", LINK, |x| {
+        x.as_str() == Some("reconnecting")
+    })
+    .await;
+    let port = url
+        .trim_end_matches('/')
+        .rsplit(':')
+        .next()
+        .unwrap()
+        .to_string();
+    let _dash = Proc(
+        muster(&[
+            "dashboard",
+            "--fleet",
+            &fleet,
+            "--no-multicast-scouting",
+            "-e",
+            &l_at,
+            "--port",
+            &port,
+        ])
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap(),
+    );
+    wait_for(&page, "the page live again", LINK, |x| {
+        x.as_str() == Some("live")
+    })
+    .await;
+    let banner = page
+        .execute("return document.getElementById('banner').className", vec![])
+        .await
+        .unwrap();
+    assert_eq!(
+        banner.as_str(),
+        Some(""),
+        "the lost-connection banner stays"
+    );
+    page.close().await.unwrap();
 }
 
 fn hyper_util_connector() -> hyper_util::client::legacy::connect::HttpConnector {
