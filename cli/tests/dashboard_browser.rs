@@ -19,6 +19,7 @@ use serde_json::{json, Value};
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
+use zenoh::Wait;
 
 /// Children killed when dropped.
 struct Proc(Child);
@@ -131,6 +132,20 @@ fn state_of(id: &str) -> String {
         "const r = document.querySelector('#services tr[data-id=\"{id}\"]'); \
          return r ? r.dataset.state : null"
     )
+}
+
+/// The dashboard's state as JSON (`/api/snapshot`).
+fn snapshot(host: &str) -> Value {
+    use std::io::{Read, Write};
+    let mut s = std::net::TcpStream::connect(host).unwrap();
+    write!(
+        s,
+        "GET /api/snapshot HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"
+    )
+    .unwrap();
+    let mut body = String::new();
+    s.read_to_string(&mut body).unwrap();
+    serde_json::from_str(&body[body.find("\r\n\r\n").unwrap() + 4..]).unwrap()
 }
 
 fn demos(expert: &Expert, n: usize, seed: u64) -> Vec<Demonstration> {
@@ -293,6 +308,35 @@ async fn the_page_shows_the_fleet_live() {
         lags[lags.len() - 1],
         lags.len()
     );
+
+    // Garbage on the keys the dashboard reads is counted and skipped; the page stays.
+    let raw = bus.session();
+    for key in ["weights", "status/allocator/rogue"] {
+        raw.put(format!("muster/{fleet}/{key}"), "garbage")
+            .wait()
+            .unwrap();
+    }
+    let host = url.trim_start_matches("http://").trim_end_matches('/');
+    let t0 = Instant::now();
+    while snapshot(host)["unreadable"].as_u64() < Some(2) {
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "garbage not counted"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    wait_for(
+        &page,
+        "the unreadable messages",
+        "return document.getElementById('services').textContent",
+        |x| {
+            x.as_str()
+                .is_some_and(|t| t.contains("could not read (skipped): 2"))
+        },
+    )
+    .await;
+    let shown = page.execute(VERSION, vec![]).await.unwrap();
+    assert_eq!(shown, json!(latest.version.to_string()));
 
     // Traffic: a few allocations show in the last allocations and the replicas' rows.
     let q = expert

@@ -71,7 +71,8 @@ pub enum Observation {
 /// A change, as an event for the pages: its name and its data.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Update {
-    /// `model`, `service`, `traffic`, `link` or `snapshot`.
+    /// `model`, `service`, `traffic`, `link` or `snapshot` (and `unreadable`, from
+    /// [`crate::hub::Hub::unreadable`]).
     pub event: &'static str,
     /// The event's data.
     pub data: Value,

@@ -46,9 +46,13 @@ impl Hub {
         }
     }
 
-    /// Count a message that could not be read.
+    /// Count a message that could not be read, and tell the pages the new count.
     pub fn unreadable(&self) {
-        self.unreadable.fetch_add(1, Ordering::Relaxed);
+        let n = self.unreadable.fetch_add(1, Ordering::Relaxed) + 1;
+        let _ = self.tx.send(Update {
+            event: "unreadable",
+            data: serde_json::json!({ "count": n }),
+        });
     }
 
     /// The version of the model shown.

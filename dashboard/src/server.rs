@@ -1,5 +1,6 @@
 //! The web side: one page (`/`), its event stream (`/events`, server-sent events: a
-//! `snapshot` first, then `model`, `service`, `traffic`, `link` updates as they happen),
+//! `snapshot` first, then `model`, `service`, `traffic`, `link` and `unreadable` updates as
+//! they happen),
 //! the state as JSON (`/api/snapshot`) and `/healthz`. Only GET is served; the page loads
 //! nothing from elsewhere (its Content-Security-Policy says so).
 
