@@ -72,8 +72,14 @@ fn offsets(tasks: usize, traits: usize, count: usize, rows: usize) -> Option<[us
 }
 
 /// The checks every fixed-layout frame starts with, the same for each kind (`what`): at
-/// least `header` bytes, its magic, its layout version, flags 0.
-fn check_header(bytes: &[u8], what: &str, magic: u32, version: u16, header: usize) -> Result<()> {
+/// least `header` bytes, its magic, its layout version, no flags outside `flags` (0 for
+/// the kinds that have none).
+fn check_header(
+    bytes: &[u8],
+    what: &str,
+    (magic, version, flags_known): (u32, u16, u16),
+    header: usize,
+) -> Result<()> {
     if bytes.len() < header {
         return Err(Error::Invalid(format!(
             "{what} frame of {} bytes is shorter than its {header}-byte header",
@@ -93,7 +99,7 @@ fn check_header(bytes: &[u8], what: &str, magic: u32, version: u16, header: usiz
         )));
     }
     let flags = u16::from_ne_bytes([bytes[6], bytes[7]]);
-    if flags != 0 {
+    if flags & !flags_known != 0 {
         return Err(Error::Invalid(format!(
             "{what} flags {flags:#06x} are not supported"
         )));
@@ -389,8 +395,7 @@ impl<'a> BatchView<'a> {
         check_header(
             bytes,
             "demonstration batch",
-            DEMO_BATCH_MAGIC,
-            DEMO_BATCH_VERSION,
+            (DEMO_BATCH_MAGIC, DEMO_BATCH_VERSION, 0),
             DEMO_BATCH_HEADER,
         )?;
         let origin = Origin {
@@ -566,6 +571,7 @@ impl<'a> BatchView<'a> {
     }
 }
 
+pub mod allocate;
 pub mod weights;
 
 #[cfg(test)]

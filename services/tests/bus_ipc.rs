@@ -175,6 +175,36 @@ fn learner_and_allocator_over_shared_memory() {
         .unwrap();
     let e: muster::wire::ErrorReply = decoded(muster::protocol::Kind::Error, &answer);
     assert_eq!(e.error.kind, "parse_error");
+    // The allocate round trip above went in the fixed layout (muster::layout::allocate);
+    // bad frames of it (truncated, another layout version, a code out of range) get an
+    // `invalid_input` error reply naming the problem, a bincode request is still served
+    // in bincode, and a good layout request after them is answered as before.
+    use muster::layout::allocate::{encode_request, parse_reply};
+    let good = encode_request(&req).unwrap();
+    let mut version = good.clone();
+    version[4] = 9;
+    let mut method = good.clone();
+    method[20] = 7;
+    for (bad, says) in [
+        (good[..good.len() - 4].to_vec(), "its header says"),
+        (version, "layout version 9"),
+        (method, "method code 7"),
+    ] {
+        let answer = c.request_frame(&bad, Duration::from_secs(5)).unwrap();
+        let e: muster::wire::ErrorReply = decoded(muster::protocol::Kind::Error, &answer);
+        assert_eq!(e.error.kind, "invalid_input", "{e:?}");
+        assert!(e.error.message.contains(says), "{e:?}");
+    }
+    let bincode = muster::protocol::encode(
+        muster::protocol::Kind::AllocateRequest,
+        &req,
+        muster::protocol::Encoding::Bincode,
+    );
+    let answer = c.request_frame(&bincode, Duration::from_secs(5)).unwrap();
+    let r: muster::wire::AllocateReply = decoded(muster::protocol::Kind::AllocateReply, &answer);
+    assert_eq!(r.x, reply.x);
+    let answer = c.request_frame(&good, Duration::from_secs(5)).unwrap();
+    assert_eq!(parse_reply(&answer).unwrap().x, reply.x);
 
     // SIGKILL the learner: its resources stay behind until the next start cleans them.
     learner.sigkill();

@@ -205,8 +205,7 @@ impl<'a> WeightsView<'a> {
         super::check_header(
             bytes,
             "weight update",
-            WEIGHTS_MAGIC,
-            WEIGHTS_VERSION,
+            (WEIGHTS_MAGIC, WEIGHTS_VERSION, 0),
             WEIGHTS_HEADER,
         )?;
         let (tasks, traits) = (read_u32(bytes, 32) as usize, read_u32(bytes, 36) as usize);

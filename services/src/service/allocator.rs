@@ -239,25 +239,84 @@ impl Allocator {
             enc,
             self.limits.max_payload_bytes,
         )
-        .and_then(|req| {
-            let kinds = (
-                req.objective.unwrap_or_default(),
-                req.method.unwrap_or_default(),
-            );
-            Ok((self.serve(&req, serving)?, kinds))
-        });
+        .and_then(|req| self.serve_counted(&req, serving));
+        self.answered(
+            r,
+            serving,
+            |reply| (protocol::encode(Kind::AllocateReply, reply, enc), false),
+            |e| {
+                (
+                    protocol::encode(Kind::Error, &ErrorReply::from(e), enc),
+                    true,
+                )
+            },
+        )
+    }
+
+    /// Serve one request of the shared-memory front end. A fixed-layout request
+    /// ([`muster::layout::allocate`], read without a serde decoder) is answered with the
+    /// fixed-layout reply, which `reply` gets to write in place; a bincode frame as
+    /// [`Allocator::serve_bytes`]. Error replies (of either) are bincode frames, handed to
+    /// `frame`, as is the bincode answer.
+    pub fn serve_local(
+        &self,
+        bytes: &[u8],
+        serving: &Serving,
+        reply: impl FnOnce(&AllocateReply),
+        frame: impl FnOnce(&[u8]),
+    ) {
+        use muster::layout::allocate::{is_request, parse_request};
+        if !is_request(bytes) {
+            return frame(&self.serve_bytes(bytes, Encoding::Bincode, serving).0);
+        }
+        let r = protocol::check_payload_len(bytes, self.limits.max_payload_bytes)
+            .and_then(|_| parse_request(bytes))
+            .and_then(|req| self.serve_counted(&req, serving));
+        let error = |e: &Error| {
+            frame(&protocol::encode(
+                Kind::Error,
+                &ErrorReply::from(e),
+                Encoding::Bincode,
+            ))
+        };
+        self.answered(r, serving, reply, error)
+    }
+
+    /// [`Allocator::serve`], with what the status reports keep of the request.
+    fn serve_counted(
+        &self,
+        req: &AllocateRequest,
+        serving: &Serving,
+    ) -> Result<(AllocateReply, Objective, Method)> {
+        let reply = self.serve(req, serving)?;
+        Ok((
+            reply,
+            req.objective.unwrap_or_default(),
+            req.method.unwrap_or_default(),
+        ))
+    }
+
+    /// Count an answered request and hand its reply (or error) to `ok` (or `err`) before
+    /// the status reports keep it.
+    fn answered<T>(
+        &self,
+        r: Result<(AllocateReply, Objective, Method)>,
+        serving: &Serving,
+        ok: impl FnOnce(&AllocateReply) -> T,
+        err: impl FnOnce(&Error) -> T,
+    ) -> T {
         match r {
-            Ok((reply, (objective, method))) => {
+            Ok((reply, objective, method)) => {
                 self.counters.served.fetch_add(1, Ordering::Relaxed);
-                let body = protocol::encode(Kind::AllocateReply, &reply, enc);
+                let out = ok(&reply);
                 self.record(serving, Ok((reply, objective, method)));
-                (body, false)
+                out
             }
             Err(e) => {
                 self.counters.errors.fetch_add(1, Ordering::Relaxed);
-                let body = protocol::encode(Kind::Error, &ErrorReply::from(&e), enc);
+                let out = err(&e);
                 self.record(serving, Err(e.kind()));
-                (body, true)
+                out
             }
         }
     }

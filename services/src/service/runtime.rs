@@ -470,8 +470,12 @@ fn ipc_allocator(
                 arrived: Some(Instant::now()),
                 cancel: Some(cancel.clone()),
             };
-            let (body, _) = alloc.serve_bytes(active.payload(), Encoding::Bincode, &serving);
-            respond(&active, &body);
+            alloc.serve_local(
+                active.payload(),
+                &serving,
+                |reply| respond_reply(&active, reply),
+                |body| respond(&active, body),
+            );
         }
     }
     Ok(())
@@ -495,6 +499,38 @@ fn respond(
             }
         }
         Err(e) => tracing::warn!(error = ?e, "iceoryx2 loan failed"),
+    }
+}
+
+/// Answer an iceoryx2 allocation request with the fixed-layout reply, written straight
+/// into the loaned response.
+fn respond_reply(
+    active: &iceoryx2::active_request::ActiveRequest<
+        iceoryx2::prelude::ipc::Service,
+        [u8],
+        (),
+        [u8],
+        (),
+    >,
+    reply: &muster::wire::AllocateReply,
+) {
+    use muster::layout::allocate::{reply_len, write_reply};
+    let written = reply_len(reply).and_then(|len| {
+        let resp = active
+            .loan_slice(len)
+            .map_err(|e| Error::Transport(format!("iceoryx2 loan: {e:?}")))?;
+        Ok(resp)
+    });
+    match written {
+        Ok(mut resp) => match write_reply(reply, resp.payload_mut()) {
+            Ok(_) => {
+                if let Err(e) = resp.send() {
+                    tracing::warn!(error = ?e, "iceoryx2 response failed");
+                }
+            }
+            Err(e) => tracing::warn!(error = %e, "allocation reply not written"),
+        },
+        Err(e) => tracing::warn!(error = %e, "iceoryx2 loan failed"),
     }
 }
 

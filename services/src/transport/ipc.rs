@@ -483,16 +483,28 @@ impl IpcClient {
         decode_answer(Kind::DemoAck, &answer)
     }
 
-    /// Request an allocation; an error reply becomes an error of the same kind.
+    /// Request an allocation: the request is written in the fixed layout
+    /// ([`muster::layout::allocate`]) straight into the loaned request, and the allocator
+    /// answers in the same layout; an error reply (a bincode frame) becomes an error of
+    /// the same kind. `request_frame` sends bincode frames instead.
     pub fn allocate(
         &self,
         req: &muster::wire::AllocateRequest,
         timeout: Duration,
     ) -> Result<muster::wire::AllocateReply> {
-        use muster::protocol::{encode, Encoding, Kind};
-        let frame = encode(Kind::AllocateRequest, req, Encoding::Bincode);
-        let answer = self.request_frame(&frame, timeout)?;
-        decode_answer(Kind::AllocateReply, &answer)
+        use muster::layout::allocate::{is_reply, parse_reply, request_len, write_request};
+        let answer = round_trip_with(
+            &self.alloc,
+            &self.wake_allocator,
+            request_len(req)?,
+            |out| write_request(req, out).map(drop),
+            timeout,
+            "allocator",
+        )?;
+        if is_reply(&answer) {
+            return parse_reply(&answer);
+        }
+        decode_answer(muster::protocol::Kind::AllocateReply, &answer)
     }
 
     /// The newest model received since the last call, if any (from a weight update of
