@@ -267,9 +267,12 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool, json: bool) -> Resul
         std::thread::sleep(Duration::from_millis(20));
     }
     let frame = protocol::encode(Kind::AllocateRequest, &req, Encoding::Bincode);
+    // What `IpcClient::allocate` sends over iceoryx2: the fixed-layout request.
+    let layout_frame = muster::layout::allocate::encode_request(&req)?;
     say.line(format_args!(
-        "request frame {} bytes (bincode), {} round trips each; same host, 2 cores",
+        "request frame {} bytes (bincode, zenoh), {} bytes (fixed layout, iceoryx2), {} round trips each; same host, 2 cores",
         frame.len(),
+        layout_frame.len(),
         iters
     ));
 
@@ -296,7 +299,7 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool, json: bool) -> Resul
         let r2 = local.allocate(&req, Duration::from_secs(5))?;
         let irtt = t.elapsed().as_secs_f64() * 1e6 - r2.solve_micros as f64;
         let t = Instant::now();
-        local_echo.request_frame(&frame, Duration::from_secs(5))?;
+        local_echo.request_frame(&layout_frame, Duration::from_secs(5))?;
         let ibare = t.elapsed().as_secs_f64() * 1e6;
         if i >= 100 {
             z_alloc.push(rtt);
@@ -343,7 +346,37 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool, json: bool) -> Resul
             v.push(total - r.solve_micros as f64);
         }
         say.latency(
-            "allocator work per request outside the solve (one process)",
+            "allocator work per request outside the solve (one process, bincode)",
+            v,
+        );
+        // The same over the fixed layouts: parse the request frame, serve, write the
+        // reply frame (as into a loaned response).
+        let mut v = Vec::with_capacity(iters);
+        let mut out = vec![0u8; 1 << 16];
+        for _ in 0..iters {
+            let t = Instant::now();
+            let mut solve = None;
+            alloc.serve_local(
+                &layout_frame,
+                &serving,
+                |r| {
+                    if let Ok(n) = muster::layout::allocate::reply_len(r) {
+                        if n <= out.len() {
+                            let _ = muster::layout::allocate::write_reply(r, &mut out[..n]);
+                        }
+                    }
+                    solve = Some(r.solve_micros);
+                },
+                |_| {},
+            );
+            let total = t.elapsed().as_secs_f64() * 1e6;
+            let Some(solve) = solve else {
+                bail!("the in-process allocator refused the layout request");
+            };
+            v.push(total - solve as f64);
+        }
+        say.latency(
+            "allocator work per request outside the solve (one process, fixed layout)",
             v,
         )
         .0
