@@ -316,9 +316,17 @@ async fn the_page_shows_the_fleet_live() {
             .wait()
             .unwrap();
     }
+    // And a status report over the dashboard's 1 MiB, refused before it is parsed.
+    raw.put(
+        format!("muster/{fleet}/status/allocator/rogue"),
+        vec![b' '; 2 << 20],
+    )
+    .congestion_control(zenoh::qos::CongestionControl::Block)
+    .wait()
+    .unwrap();
     let host = url.trim_start_matches("http://").trim_end_matches('/');
     let t0 = Instant::now();
-    while snapshot(host)["unreadable"].as_u64() < Some(2) {
+    while snapshot(host)["unreadable"].as_u64() < Some(3) {
         assert!(
             t0.elapsed() < Duration::from_secs(20),
             "garbage not counted"
@@ -331,7 +339,7 @@ async fn the_page_shows_the_fleet_live() {
         "return document.getElementById('services').textContent",
         |x| {
             x.as_str()
-                .is_some_and(|t| t.contains("could not read (skipped): 2"))
+                .is_some_and(|t| t.contains("could not read (skipped): 3"))
         },
     )
     .await;

@@ -24,8 +24,22 @@ pub const RESYNC: Duration = Duration::from_secs(5);
 /// How often the session's links are checked.
 pub const LINK_CHECK: Duration = Duration::from_millis(500);
 
-/// Largest message read.
+/// Largest model read.
 const MAX_PAYLOAD: usize = 16 << 20;
+
+/// Largest status report read (a report of 5 allocations of 256 cells is about 30 KB).
+const MAX_STATUS: usize = 1 << 20;
+
+/// A status report from a sample, refusing one over [`MAX_STATUS`] before parsing it.
+fn status_of(sample: &zenoh::sample::Sample) -> Result<Status> {
+    let n = sample.payload().len();
+    if n > MAX_STATUS {
+        return Err(Error::Limit(format!(
+            "a status report of {n} bytes is over the dashboard's {MAX_STATUS}"
+        )));
+    }
+    Status::from_json(&sample.payload().to_bytes())
+}
 
 fn zerr(what: &str, e: impl std::fmt::Display) -> Error {
     Error::Transport(format!("zenoh {what}: {e}"))
@@ -108,7 +122,7 @@ pub fn start(
         let hub = hub.clone();
         session
             .declare_subscriber(keys.status("*", "*"))
-            .callback(move |sample| match Status::from_json(&sample.payload().to_bytes()) {
+            .callback(move |sample| match status_of(&sample) {
                 Ok(s) => hub.observe(Observation::Status(Box::new(s))),
                 Err(e) => {
                     hub.unreadable();
