@@ -326,6 +326,44 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool, json: bool) -> Resul
         ia / ib,
     ));
 
+    // The allocator's own view of the iceoryx2 round trip, from its status report: a
+    // block of requests alone in one reporting window; its service time runs from the
+    // request's arrival (after the wake-up) to the reply being ready, so the round trip
+    // minus it is the wake-up, the transport and the client's wait.
+    let (inside_served, inside_service, inside_solve) = {
+        let reports = client
+            .session()
+            .declare_subscriber(client.keys().status("allocator", "*"))
+            .wait()
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let next = || -> Result<muster::status::Window> {
+            let t0 = Instant::now();
+            loop {
+                let left = Duration::from_secs(5).saturating_sub(t0.elapsed());
+                let Some(s) = reports
+                    .recv_timeout(left)
+                    .map_err(|e| anyhow::anyhow!("{e}"))?
+                else {
+                    bail!("no status report from the allocator within 5 s");
+                };
+                let st = muster::status::Status::from_json(&s.payload().to_bytes())?;
+                if let Some(a) = st.allocator {
+                    return Ok(a.window);
+                }
+            }
+        };
+        next()?; // a window starts now
+        for _ in 0..iters.min(2000) {
+            local.allocate(&req, Duration::from_secs(5))?;
+        }
+        let w = next()?;
+        let p50 = |p: Option<muster::status::Percentiles>| p.map_or(f64::NAN, |p| p.p50 as f64);
+        (w.served, p50(w.service_us), p50(w.solve_us))
+    };
+    say.line(format_args!(
+        "iceoryx2 allocate, the allocator's view ({inside_served} requests in one status window): arrival -> reply ready median {inside_service:.0} µs, solve median {inside_solve:.0} µs"
+    ));
+
     // What the allocator does per request besides solving, in one process: decode the
     // bincode request, serve it (checks, set-up, the solve), encode the reply; the solve's
     // own time subtracted.
@@ -551,6 +589,9 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool, json: bool) -> Resul
             "ipc_allocate_rtt_us_median": ia,
             "ipc_bare_rtt_us_median": ib,
             "serve_outside_solve_us_median": served_overhead,
+            "ipc_allocator_service_us_median": inside_service,
+            "ipc_allocator_solve_us_median": inside_solve,
+            "ipc_allocator_window_requests": inside_served,
             "zenoh_allocate_rtt_us_median": za,
             "zenoh_bare_rtt_us_median": zb,
             "ipc_demos_to_weights_us_median": demos_to_weights,
