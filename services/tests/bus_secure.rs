@@ -60,7 +60,8 @@ impl Pki {
         muster_services::certs::issue(&muster_services::certs::Plan::new(dir.path().join("certs")))
             .unwrap();
         gen_certs(&dir.path().join("other-ca"));
-        let peer = ["learner", "allocator", "producer", "client"].map(|r| (r.to_string(), r));
+        let peer =
+            ["learner", "allocator", "producer", "client", "dashboard"].map(|r| (r.to_string(), r));
         let routed = [
             "router",
             "learner",
@@ -243,6 +244,62 @@ fn attempt_everything(s: &zenoh::Session, fleet: &str, forged: &[u8], d: &[u8]) 
     acked
 }
 
+/// The dashboard's identity (`role`: its profile) reads what `muster dashboard` needs:
+/// the status reports of both services, the model (of `version`), the liveliness tokens;
+/// and what it tries to write (a weight update, demonstrations, a submission) changes
+/// nothing: no acknowledgement here, and the callers check the fleet's state after.
+fn dashboard_reads(
+    pki: &Pki,
+    role: &str,
+    via: &[String],
+    fleet: &str,
+    version: u64,
+    forged: &[u8],
+    rogue_demos: &[u8],
+) {
+    let dash = zenoh::open(pki.config(role, via, &[])).wait().unwrap();
+    let reports = dash
+        .declare_subscriber(format!("muster/{fleet}/status/*/*"))
+        .wait()
+        .unwrap();
+    let mut roles = std::collections::BTreeSet::new();
+    let t0 = Instant::now();
+    while roles.len() < 2 {
+        assert!(
+            t0.elapsed() < PATIENCE,
+            "{role}: status reports seen: {roles:?}"
+        );
+        if let Ok(Some(s)) = reports.recv_timeout(Duration::from_millis(200)) {
+            let st = muster::status::Status::from_json(&s.payload().to_bytes()).unwrap();
+            roles.insert(st.role);
+        }
+    }
+    let replies = dash
+        .get(format!("muster/{fleet}/model"))
+        .timeout(Duration::from_secs(5))
+        .wait()
+        .unwrap();
+    let got = replies.recv().unwrap().into_result().unwrap();
+    let seen: Model = serde_json::from_slice(&got.payload().to_bytes()).unwrap();
+    assert_eq!(seen.version, version, "{role}");
+    let tokens = dash
+        .liveliness()
+        .get(format!("muster/{fleet}/alive/*/*"))
+        .timeout(Duration::from_secs(5))
+        .wait()
+        .unwrap();
+    assert_eq!(
+        std::iter::from_fn(|| tokens.recv().ok()).count(),
+        2,
+        "{role}"
+    );
+    assert!(
+        !attempt_everything(&dash, fleet, forged, rogue_demos),
+        "{role}: the dashboard's demonstrations were acknowledged"
+    );
+    dash.close().wait().unwrap();
+}
+
 #[test]
 fn secure_profile_admits_authorised_identities_and_refuses_the_rest() {
     let pki = Pki::new();
@@ -300,6 +357,24 @@ fn secure_profile_admits_authorised_identities_and_refuses_the_rest() {
     forged.learner = Some("rogue".into());
     let forged = protocol::encode(Kind::Model, &forged, Encoding::Json);
     let rogue_demos = batch_json(&demos(30, 3));
+
+    // The dashboard's identity, connected to both services, reads the fleet and may not
+    // write to it: nothing it sent changed the fleet.
+    dashboard_reads(
+        &pki,
+        "dashboard",
+        &both,
+        &fleet,
+        model.version,
+        &forged,
+        &rogue_demos,
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    assert_eq!(
+        state(&client, &req),
+        before,
+        "the dashboard's identity changed the fleet"
+    );
 
     // (a) Sessions without a certificate of the fleet's CA cannot connect. Each edit
     // makes a session fail fast instead of retrying in the background.
@@ -739,44 +814,16 @@ fn router_topology_admits_authorised_identities_and_refuses_the_rest() {
             "a session with {what} connected to the router"
         );
     }
-    // The dashboard's identity reads: the status reports of both services, the model,
-    // the liveliness tokens; and it may not write (checked with the others below).
-    let dash = zenoh::open(pki.config("router-dashboard", via, &[]))
-        .wait()
-        .unwrap();
-    let reports = dash
-        .declare_subscriber(format!("muster/{fleet}/status/*/*"))
-        .wait()
-        .unwrap();
-    let mut roles = std::collections::BTreeSet::new();
-    let t0 = Instant::now();
-    while roles.len() < 2 {
-        assert!(t0.elapsed() < PATIENCE, "status reports seen: {roles:?}");
-        if let Ok(Some(s)) = reports.recv_timeout(Duration::from_millis(200)) {
-            let st = muster::status::Status::from_json(&s.payload().to_bytes()).unwrap();
-            roles.insert(st.role);
-        }
-    }
-    let replies = dash
-        .get(format!("muster/{fleet}/model"))
-        .timeout(Duration::from_secs(5))
-        .wait()
-        .unwrap();
-    let got = replies.recv().unwrap().into_result().unwrap();
-    let seen: Model = serde_json::from_slice(&got.payload().to_bytes()).unwrap();
-    assert_eq!(seen.version, model.version);
-    let tokens = dash
-        .liveliness()
-        .get(format!("muster/{fleet}/alive/*/*"))
-        .timeout(Duration::from_secs(5))
-        .wait()
-        .unwrap();
-    assert_eq!(std::iter::from_fn(|| tokens.recv().ok()).count(), 2);
-    assert!(
-        !attempt_everything(&dash, &fleet, &forged, &rogue_demos),
-        "the dashboard's demonstrations were acknowledged"
+    // The dashboard's identity reads the fleet and may not write to it.
+    dashboard_reads(
+        &pki,
+        "router-dashboard",
+        via,
+        &fleet,
+        model.version,
+        &forged,
+        &rogue_demos,
     );
-    dash.close().wait().unwrap();
 
     // Authenticated identities that may not: the client and the producer publish the
     // forged update, the client publishes and submits demonstrations. The router drops
