@@ -348,7 +348,8 @@ fn report_status(
             if let Err(e) = publisher.put(status.to_json()).wait() {
                 tracing::debug!(error = %e, "could not publish a status report");
             }
-            next += interval;
+            // On schedule, without a burst to catch up after a stall (a stopped process).
+            next = (next + interval).max(Instant::now());
         }
         std::thread::sleep(Duration::from_millis(20).min(interval));
     }
