@@ -349,6 +349,16 @@ pub fn run(a: Args) -> Result<()> {
         println!("muster up: the fleet and its dashboard keep running; Ctrl-C stops them");
         while !stop.load(Ordering::Relaxed) {
             std::thread::sleep(Duration::from_millis(100));
+            // A dashboard that could not start (its port in use, say) has said why on
+            // stderr; there is nothing left to keep running for.
+            let gone = children
+                .0
+                .iter_mut()
+                .find(|(name, _)| name == "dashboard")
+                .and_then(|(_, c)| c.try_wait().ok().flatten());
+            if let Some(status) = gone {
+                bail!("the dashboard exited ({status}); the fleet is stopped");
+            }
         }
     }
     drop(children);
