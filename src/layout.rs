@@ -218,9 +218,6 @@ impl<'a> BatchWriter<'a> {
                 out.len()
             )));
         }
-        let u32_of = |v: usize, what: &str| {
-            u32::try_from(v).map_err(|_| Error::Invalid(format!("{what} {v} does not fit a u32")))
-        };
         let header = [
             u32_of(tasks, "tasks")?,
             u32_of(traits, "traits")?,
@@ -232,12 +229,8 @@ impl<'a> BatchWriter<'a> {
         out[6..8].fill(0);
         out[8..16].copy_from_slice(&origin.producer.to_ne_bytes());
         out[16..24].copy_from_slice(&origin.seq.to_ne_bytes());
-        for (i, v) in header.iter().enumerate() {
-            out[24 + 4 * i..28 + 4 * i].copy_from_slice(&v.to_ne_bytes());
-        }
-        for (i, &s) in species.iter().enumerate() {
-            out[s_off + 4 * i..s_off + 4 * i + 4].copy_from_slice(&s.to_ne_bytes());
-        }
+        put_u32s(&mut out[24..40], header);
+        put_u32s(&mut out[s_off..], species.iter().copied());
         out[s_off + 4 * species.len()..q_off].fill(0);
         out[x_off + 4 * tasks * rows..end].fill(0);
         Ok(BatchWriter {
@@ -316,14 +309,8 @@ impl<'a> BatchWriter<'a> {
         nx: usize,
         x: impl Iterator<Item = u32>,
     ) {
-        let qb = &mut self.out[self.q_at..self.q_at + 8 * nq];
-        for (c, v) in qb.chunks_exact_mut(8).zip(q) {
-            c.copy_from_slice(&v.to_ne_bytes());
-        }
-        let xb = &mut self.out[self.x_at..self.x_at + 4 * nx];
-        for (c, v) in xb.chunks_exact_mut(4).zip(x) {
-            c.copy_from_slice(&v.to_ne_bytes());
-        }
+        put_f64s(&mut self.out[self.q_at..self.q_at + 8 * nq], q);
+        put_u32s(&mut self.out[self.x_at..self.x_at + 4 * nx], x);
         self.q_at += 8 * nq;
         self.x_at += 4 * nx;
         self.next += 1;
@@ -369,6 +356,26 @@ fn read_u32(b: &[u8], at: usize) -> u32 {
 
 fn read_u64(b: &[u8], at: usize) -> u64 {
     u64::from_ne_bytes(b[at..at + 8].try_into().expect("8 bytes"))
+}
+
+/// `v` as a frame's u32 field `what`, or an error naming it.
+fn u32_of(v: usize, what: &str) -> Result<u32> {
+    u32::try_from(v).map_err(|_| Error::Invalid(format!("{what} {v} does not fit a u32")))
+}
+
+/// Write `values` one after another from the start of `out`, native byte order (as many
+/// as `out` holds).
+fn put_f64s(out: &mut [u8], values: impl IntoIterator<Item = f64>) {
+    for (c, v) in out.chunks_exact_mut(8).zip(values) {
+        c.copy_from_slice(&v.to_ne_bytes());
+    }
+}
+
+/// [`put_f64s`] for u32 values.
+fn put_u32s(out: &mut [u8], values: impl IntoIterator<Item = u32>) {
+    for (c, v) in out.chunks_exact_mut(4).zip(values) {
+        c.copy_from_slice(&v.to_ne_bytes());
+    }
 }
 
 /// The array of `T` in `bytes`, borrowed when aligned, else copied.

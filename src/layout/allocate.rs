@@ -47,7 +47,7 @@
 //! structure (length, magic, version, flags, codes); the values of a request are checked
 //! where every request's are, when it is answered ([`crate::serve::answer`]).
 
-use super::{pad8, read_u32, read_u64};
+use super::{pad8, put_f64s, put_u32s, read_u32, read_u64, u32_of};
 use crate::allocate::Objective;
 use crate::error::{Error, Result};
 use crate::infer::{Formula, Method};
@@ -165,24 +165,6 @@ pub fn request_len(req: &AllocateRequest) -> Result<usize> {
     Ok(request_offsets(s, u, m, flags).ok_or_else(|| too_large("the request"))?[4])
 }
 
-fn put_f64s<'a>(out: &mut [u8], at: usize, rows: impl Iterator<Item = &'a Vec<f64>>) {
-    let mut i = at;
-    for v in rows.flatten() {
-        out[i..i + 8].copy_from_slice(&v.to_ne_bytes());
-        i += 8;
-    }
-}
-
-fn put_u32s(out: &mut [u8], at: usize, v: impl Iterator<Item = u32>) {
-    for (k, x) in v.enumerate() {
-        out[at + 4 * k..at + 4 * k + 4].copy_from_slice(&x.to_ne_bytes());
-    }
-}
-
-fn u32_of(v: usize, what: &str) -> Result<u32> {
-    u32::try_from(v).map_err(|_| Error::Limit(format!("{what} {v} does not fit a u32")))
-}
-
 /// Write the frame of `req` into `out` (at least [`request_len`] bytes, zeroed, such as a
 /// loaned sample); returns its length.
 ///
@@ -230,16 +212,16 @@ pub fn write_request(req: &AllocateRequest, out: &mut [u8]) -> Result<usize> {
     let top_k = req.top_k.map_or(0, |k| k as u64);
     out[24..32].copy_from_slice(&top_k.to_ne_bytes());
     out[32..40].copy_from_slice(&req.time_limit_ms.unwrap_or(0).to_ne_bytes());
-    put_f64s(out, REQUEST_HEADER, req.q.iter());
-    put_u32s(out, available, req.available.iter().copied());
+    put_f64s(&mut out[REQUEST_HEADER..], req.q.iter().flatten().copied());
+    put_u32s(&mut out[available..], req.available.iter().copied());
     if let Some(t) = &req.task_size {
-        put_u32s(out, task_size, t.iter().flatten().copied());
+        put_u32s(&mut out[task_size..], t.iter().flatten().copied());
     }
     if let Some(y) = &req.y_star {
-        put_f64s(out, y_star, y.iter());
+        put_f64s(&mut out[y_star..], y.iter().flatten().copied());
     }
     if let Some(w) = &req.weights {
-        put_f64s(out, weights, w.iter());
+        put_f64s(&mut out[weights..], w.iter().flatten().copied());
     }
     Ok(end)
 }
@@ -251,21 +233,21 @@ pub fn encode_request(req: &AllocateRequest) -> Result<Vec<u8>> {
     Ok(out)
 }
 
-fn f64_rows(bytes: &[u8], at: usize, rows: usize, cols: usize) -> Vec<Vec<f64>> {
-    (0..rows)
-        .map(|r| {
-            (0..cols)
-                .map(|c| {
-                    let i = at + 8 * (r * cols + c);
-                    f64::from_ne_bytes(bytes[i..i + 8].try_into().expect("8 bytes"))
-                })
-                .collect()
-        })
+/// `n` rows of `cols` values of `T` from `bytes` at `at`, read through [`super::array`].
+fn rows<T: bytemuck::Pod>(bytes: &[u8], at: usize, n: usize, cols: usize) -> Vec<Vec<T>> {
+    if cols == 0 {
+        return vec![Vec::new(); n];
+    }
+    let len = n * cols * std::mem::size_of::<T>();
+    super::array::<T>(&bytes[at..at + len])
+        .chunks(cols)
+        .map(<[T]>::to_vec)
         .collect()
 }
 
-fn u32s(bytes: &[u8], at: usize, n: usize) -> impl Iterator<Item = u32> + '_ {
-    (0..n).map(move |k| read_u32(bytes, at + 4 * k))
+/// `n` u32 values from `bytes` at `at`.
+fn u32s(bytes: &[u8], at: usize, n: usize) -> Vec<u32> {
+    super::array::<u32>(&bytes[at..at + 4 * n]).into_owned()
 }
 
 /// Read a request frame into the request it carries.
@@ -326,17 +308,13 @@ pub fn parse_request(bytes: &[u8]) -> Result<AllocateRequest> {
     let top_k = read_u64(bytes, 24);
     Ok(AllocateRequest {
         protocol: None,
-        q: f64_rows(bytes, REQUEST_HEADER, s, u),
-        available: u32s(bytes, available, s).collect(),
+        q: rows(bytes, REQUEST_HEADER, s, u),
+        available: u32s(bytes, available, s),
         assign_all: given(ASSIGN_ALL),
         task_size: given(TASK_SIZE).then(|| {
-            (0..m)
-                .map(|t| {
-                    [
-                        read_u32(bytes, task_size + 8 * t),
-                        read_u32(bytes, task_size + 8 * t + 4),
-                    ]
-                })
+            rows::<u32>(bytes, task_size, m, 2)
+                .into_iter()
+                .map(|t| [t[0], t[1]])
                 .collect()
         }),
         top_k: given(TOP_K)
@@ -346,8 +324,8 @@ pub fn parse_request(bytes: &[u8]) -> Result<AllocateRequest> {
         method,
         exact: given(EXACT_GIVEN).then_some(given(EXACT)),
         time_limit_ms: given(TIME_LIMIT).then(|| read_u64(bytes, 32)),
-        y_star: given(Y_STAR).then(|| f64_rows(bytes, y_star, m, u)),
-        weights: given(WEIGHTS).then(|| f64_rows(bytes, weights, m, u)),
+        y_star: given(Y_STAR).then(|| rows(bytes, y_star, m, u)),
+        weights: given(WEIGHTS).then(|| rows(bytes, weights, m, u)),
         formula,
         objective,
     })
@@ -402,13 +380,13 @@ pub fn write_reply(reply: &AllocateReply, out: &mut [u8]) -> Result<usize> {
     out[32..40].copy_from_slice(&reply.solve_micros.to_ne_bytes());
     out[40..48].copy_from_slice(&reply.objective.to_ne_bytes());
     out[48..56].copy_from_slice(&reply.lower_bound.to_ne_bytes());
-    put_u32s(out, REPLY_HEADER, reply.x.iter().flatten().copied());
+    put_u32s(&mut out[REPLY_HEADER..], reply.x.iter().flatten().copied());
     let used = reply
         .traits_used
         .iter()
         .map(|&t| u32_of(t, "trait index"))
         .collect::<Result<Vec<_>>>()?;
-    put_u32s(out, traits, used.into_iter());
+    put_u32s(&mut out[traits..], used);
     Ok(end)
 }
 
@@ -445,14 +423,15 @@ pub fn parse_reply(bytes: &[u8]) -> Result<AllocateReply> {
     }
     let f = |at: usize| f64::from_ne_bytes(bytes[at..at + 8].try_into().expect("8 bytes"));
     Ok(AllocateReply {
-        x: (0..m)
-            .map(|r| u32s(bytes, REPLY_HEADER + 4 * r * s, s).collect())
-            .collect(),
+        x: rows(bytes, REPLY_HEADER, m, s),
         objective: f(40),
         lower_bound: f(48),
         optimal: flags & OPTIMAL != 0,
         model_version: (flags & MODEL_VERSION != 0).then(|| read_u64(bytes, 24)),
-        traits_used: u32s(bytes, traits, k).map(|t| t as usize).collect(),
+        traits_used: u32s(bytes, traits, k)
+            .into_iter()
+            .map(|t| t as usize)
+            .collect(),
         solve_micros: read_u64(bytes, 32),
     })
 }

@@ -101,9 +101,6 @@ pub fn write_weights(m: &Model, published_ns: u64, out: &mut [u8]) -> Result<usi
             "the model's arrays are not {m_n}×{u_n} (and {u_n} for CV_div)"
         )));
     }
-    let u32_of = |v: usize, what: &str| {
-        u32::try_from(v).map_err(|_| Error::Invalid(format!("{what} {v} does not fit a u32")))
-    };
     let p = &m.params;
     let mut bits = 0;
     if p.normalize {
@@ -126,8 +123,8 @@ pub fn write_weights(m: &Model, published_ns: u64, out: &mut [u8]) -> Result<usi
     out[8..16].copy_from_slice(&m.version.to_ne_bytes());
     out[16..24].copy_from_slice(&m.demonstrations.to_ne_bytes());
     out[24..32].copy_from_slice(&published_ns.to_ne_bytes());
-    out[32..36].copy_from_slice(&u32_of(m_n, "tasks")?.to_ne_bytes());
-    out[36..40].copy_from_slice(&u32_of(u_n, "traits")?.to_ne_bytes());
+    out[32..36].copy_from_slice(&super::u32_of(m_n, "tasks")?.to_ne_bytes());
+    out[36..40].copy_from_slice(&super::u32_of(u_n, "traits")?.to_ne_bytes());
     out[40..44].copy_from_slice(&formula.to_ne_bytes());
     out[44..48].copy_from_slice(&bits.to_ne_bytes());
     let scalars = [
@@ -147,15 +144,11 @@ pub fn write_weights(m: &Model, published_ns: u64, out: &mut [u8]) -> Result<usi
         .chain(m.cv_obs.iter().flatten().map(|v| v.unwrap_or(f64::NAN)))
         .chain(m.cv_div.iter().map(|v| v.unwrap_or(f64::NAN)));
     let (head, arrays) = out.split_at_mut(WEIGHTS_HEADER);
-    for (c, v) in head[48..96].chunks_exact_mut(8).zip(&scalars) {
-        c.copy_from_slice(&v.to_ne_bytes());
-    }
+    super::put_f64s(&mut head[48..96], scalars);
     head[96..100].copy_from_slice(&(learner.len() as u32).to_ne_bytes());
     head[100..104].fill(0);
     let n = 8 * (3 * m_n * u_n + u_n);
-    for (c, v) in arrays[..n].chunks_exact_mut(8).zip(values) {
-        c.copy_from_slice(&v.to_ne_bytes());
-    }
+    super::put_f64s(&mut arrays[..n], values);
     arrays[n..n + learner.len()].copy_from_slice(learner);
     arrays[n + learner.len()..].fill(0);
     Ok(len)
