@@ -11,7 +11,7 @@ use muster::error::{Error, Result};
 use muster::model::Model;
 use muster::protocol::{self, Keys, Kind};
 use muster::status::Status;
-use muster_services::transport::zenoh_link::encoding_of;
+use muster_services::transport::zenoh_link::{encoding_of, zerr};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -39,10 +39,6 @@ fn status_of(sample: &zenoh::sample::Sample) -> Result<Status> {
         )));
     }
     Status::from_json(&sample.payload().to_bytes())
-}
-
-fn zerr(what: &str, e: impl std::fmt::Display) -> Error {
-    Error::Transport(format!("zenoh {what}: {e}"))
 }
 
 /// The publication time a learner attaches to a weight update (decimal µs, docs/bus.md).

@@ -297,10 +297,7 @@ fn join(h: std::thread::ScopedJoinHandle<'_, Result<()>>) -> Result<()> {
 /// The attachment of a weight update on zenoh: its publication time as decimal
 /// microseconds since the Unix epoch (UTF-8).
 fn publication_stamp() -> Vec<u8> {
-    let us = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_micros());
-    us.to_string().into_bytes()
+    muster::status::unix_us().to_string().into_bytes()
 }
 
 /// Publish a status report (JSON, [`muster::status`]) on `muster/<fleet>/status/<role>/<id>`
@@ -482,17 +479,12 @@ fn ipc_allocator(
     Ok(())
 }
 
+/// A request received by one of the services' iceoryx2 servers.
+type ActiveRequest =
+    iceoryx2::active_request::ActiveRequest<iceoryx2::prelude::ipc::Service, [u8], (), [u8], ()>;
+
 /// Answer an iceoryx2 request with `body`, written into a loaned response.
-fn respond(
-    active: &iceoryx2::active_request::ActiveRequest<
-        iceoryx2::prelude::ipc::Service,
-        [u8],
-        (),
-        [u8],
-        (),
-    >,
-    body: &[u8],
-) {
+fn respond(active: &ActiveRequest, body: &[u8]) {
     match active.loan_slice_uninit(body.len()) {
         Ok(resp) => {
             if let Err(e) = resp.write_from_slice(body).send() {
@@ -505,33 +497,17 @@ fn respond(
 
 /// Answer an iceoryx2 allocation request with the fixed-layout reply, written straight
 /// into the loaned response.
-fn respond_reply(
-    active: &iceoryx2::active_request::ActiveRequest<
-        iceoryx2::prelude::ipc::Service,
-        [u8],
-        (),
-        [u8],
-        (),
-    >,
-    reply: &muster::wire::AllocateReply,
-) {
+fn respond_reply(active: &ActiveRequest, reply: &muster::wire::AllocateReply) {
+    use crate::transport::ipc::ierr;
     use muster::layout::allocate::{reply_len, write_reply};
-    let written = reply_len(reply).and_then(|len| {
-        let resp = active
-            .loan_slice(len)
-            .map_err(|e| Error::Transport(format!("iceoryx2 loan: {e:?}")))?;
-        Ok(resp)
-    });
-    match written {
-        Ok(mut resp) => match write_reply(reply, resp.payload_mut()) {
-            Ok(_) => {
-                if let Err(e) = resp.send() {
-                    tracing::warn!(error = ?e, "iceoryx2 response failed");
-                }
-            }
-            Err(e) => tracing::warn!(error = %e, "allocation reply not written"),
-        },
-        Err(e) => tracing::warn!(error = %e, "iceoryx2 loan failed"),
+    let sent = reply_len(reply)
+        .and_then(|len| active.loan_slice(len).map_err(|e| ierr("loan", e)))
+        .and_then(|mut resp| {
+            write_reply(reply, resp.payload_mut())?;
+            resp.send().map_err(|e| ierr("response", e))
+        });
+    if let Err(e) = sent {
+        tracing::warn!(error = %e, "allocation reply not sent");
     }
 }
 

@@ -35,7 +35,7 @@ pub struct ZenohArgs {
 }
 
 /// A zenoh failure as a typed error, naming what was being done.
-pub(crate) fn zerr(what: &str, e: impl std::fmt::Display) -> Error {
+pub fn zerr(what: &str, e: impl std::fmt::Display) -> Error {
     Error::Transport(format!("zenoh {what}: {e}"))
 }
 
