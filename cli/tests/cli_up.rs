@@ -1,6 +1,8 @@
 //! `muster up` end to end: child processes, demonstrations over shared memory, weights
 //! converging, allocations naming the model version; everything stops at the end.
 
+mod common;
+
 use std::process::Command;
 
 #[test]
@@ -52,7 +54,7 @@ fn up_runs_the_whole_system_and_stops() {
 /// the run until SIGTERM, then stops cleanly.
 #[test]
 fn up_with_the_dashboard_keeps_the_fleet_running_until_stopped() {
-    use std::io::{BufRead, BufReader, Read, Write};
+    use std::io::{BufRead, BufReader};
     let mut child = Command::new(env!("CARGO_BIN_EXE_muster"))
         .args([
             "up",
@@ -73,29 +75,16 @@ fn up_with_the_dashboard_keeps_the_fleet_running_until_stopped() {
         .spawn()
         .unwrap();
     let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
-    let mut url = None;
+    let mut host = None;
     for line in lines.by_ref() {
         let line = line.unwrap();
-        if let Some(u) = line.split_whitespace().find(|w| w.starts_with("http://")) {
-            url = Some(u.trim_end_matches('/').to_string());
-        }
+        host = host.or_else(|| common::dashboard_host(&line));
         if line.contains("keep running") {
             break;
         }
     }
-    let url = url.expect("the dashboard's URL");
-    let addr = url.trim_start_matches("http://").to_string();
-    let snapshot = || -> serde_json::Value {
-        let mut s = std::net::TcpStream::connect(&addr).unwrap();
-        write!(
-            s,
-            "GET /api/snapshot HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"
-        )
-        .unwrap();
-        let mut body = String::new();
-        s.read_to_string(&mut body).unwrap();
-        serde_json::from_str(&body[body.find("\r\n\r\n").unwrap() + 4..]).unwrap()
-    };
+    let host = host.expect("the dashboard's URL");
+    let snapshot = || common::snapshot(&host);
     let t0 = std::time::Instant::now();
     loop {
         let s = snapshot();

@@ -10,6 +10,9 @@
 //! .ci/run installs): without them the test says so and passes, except under CI (`CI`
 //! set), where it fails. `MUSTER_DASHBOARD_SCREENSHOT=path.png` keeps a screenshot.
 
+mod common;
+
+use common::{dashboard_host, snapshot};
 use fantoccini::{Client, ClientBuilder};
 use muster::Demonstration;
 use muster_paper::sim::{Expert, Scenario};
@@ -63,6 +66,16 @@ fn learner(fleet: &str, at: &str) -> Proc {
         .spawn()
         .unwrap(),
     )
+}
+
+/// `muster dashboard` of `fleet`, connected to `connect`, serving on `port`.
+fn dashboard(fleet: &str, connect: &[&str], port: &str) -> Command {
+    let mut args = vec!["dashboard", "--fleet", fleet, "--no-multicast-scouting"];
+    for at in connect {
+        args.extend(["-e", at]);
+    }
+    args.extend(["--port", port]);
+    muster(&args)
 }
 
 fn allocator(fleet: &str, id: &str, learner: &str, at: &str) -> Proc {
@@ -134,20 +147,6 @@ fn state_of(id: &str) -> String {
     )
 }
 
-/// The dashboard's state as JSON (`/api/snapshot`).
-fn snapshot(host: &str) -> Value {
-    use std::io::{Read, Write};
-    let mut s = std::net::TcpStream::connect(host).unwrap();
-    write!(
-        s,
-        "GET /api/snapshot HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"
-    )
-    .unwrap();
-    let mut body = String::new();
-    s.read_to_string(&mut body).unwrap();
-    serde_json::from_str(&body[body.find("\r\n\r\n").unwrap() + 4..]).unwrap()
-}
-
 fn demos(expert: &Expert, n: usize, seed: u64) -> Vec<Demonstration> {
     expert
         .demonstrations(n, seed)
@@ -175,33 +174,17 @@ async fn the_page_shows_the_fleet_live() {
     let mut a = allocator(&fleet, "alloc-a", &l_at, &a_at);
     let mut b = allocator(&fleet, "alloc-b", &l_at, &b_at);
     let mut dash = Proc(
-        muster(&[
-            "dashboard",
-            "--fleet",
-            &fleet,
-            "--no-multicast-scouting",
-            "-e",
-            &l_at,
-            "-e",
-            &a_at,
-            "-e",
-            &b_at,
-            "--port",
-            "0",
-        ])
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap(),
+        dashboard(&fleet, &[&l_at, &a_at, &b_at], "0")
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap(),
     );
     let mut line = String::new();
     BufReader::new(dash.0.stdout.take().unwrap())
         .read_line(&mut line)
         .unwrap();
-    let url = line
-        .split_whitespace()
-        .find(|w| w.starts_with("http://"))
-        .unwrap_or_else(|| panic!("no URL in {line:?}"))
-        .to_string();
+    let host = dashboard_host(&line).unwrap_or_else(|| panic!("no URL in {line:?}"));
+    let url = format!("http://{host}/");
 
     let bus = Bus::connect(
         &ZenohArgs::loopback(vec![], vec![l_at.clone(), a_at.clone(), b_at.clone()]),
@@ -324,9 +307,8 @@ async fn the_page_shows_the_fleet_live() {
     .congestion_control(zenoh::qos::CongestionControl::Block)
     .wait()
     .unwrap();
-    let host = url.trim_start_matches("http://").trim_end_matches('/');
     let t0 = Instant::now();
-    while snapshot(host)["unreadable"].as_u64() < Some(3) {
+    while snapshot(&host)["unreadable"].as_u64() < Some(3) {
         assert!(
             t0.elapsed() < Duration::from_secs(20),
             "garbage not counted"
@@ -461,26 +443,12 @@ async fn the_page_shows_the_fleet_live() {
         x.as_str() == Some("reconnecting")
     })
     .await;
-    let port = url
-        .trim_end_matches('/')
-        .rsplit(':')
-        .next()
-        .unwrap()
-        .to_string();
+    let port = host.rsplit(':').next().unwrap();
     let _dash = Proc(
-        muster(&[
-            "dashboard",
-            "--fleet",
-            &fleet,
-            "--no-multicast-scouting",
-            "-e",
-            &l_at,
-            "--port",
-            &port,
-        ])
-        .stdout(Stdio::null())
-        .spawn()
-        .unwrap(),
+        dashboard(&fleet, &[&l_at], port)
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap(),
     );
     wait_for(&page, "the page live again", LINK, |x| {
         x.as_str() == Some("live")
