@@ -89,8 +89,9 @@ struct Traffic {
     served: u64,
     errors: u64,
     errors_by_kind: BTreeMap<String, u64>,
-    /// Newest last; the replies are moved here after encoding, not copied.
-    recent: VecDeque<(AllocateReply, Objective, Method, u64)>,
+    /// Newest last; the replies are moved here after encoding, not copied, and shared
+    /// with a report, which reads them outside the lock.
+    recent: VecDeque<(Arc<AllocateReply>, Objective, Method, u64)>,
 }
 
 /// The allocator's state, shared by its transports and workers.
@@ -347,7 +348,8 @@ impl Allocator {
                 if t.recent.len() == RECENT_ALLOCATIONS {
                     t.recent.pop_front();
                 }
-                t.recent.push_back((reply, objective, method, unix_ms()));
+                t.recent
+                    .push_back((Arc::new(reply), objective, method, unix_ms()));
             }
             Err(kind) => {
                 t.errors += 1;
@@ -372,13 +374,15 @@ impl Allocator {
                 std::mem::take(&mut t.served),
                 std::mem::take(&mut t.errors),
                 t.errors_by_kind.clone(),
-                t.recent
-                    .iter()
-                    .map(|(r, o, m, at)| RecentAllocation::of(r, *o, *m, *at))
-                    .collect(),
+                t.recent.clone(),
                 started,
             )
         };
+        // Outside the lock: a team's scan is O(M·S), and requests wait on the lock.
+        let recent = recent
+            .iter()
+            .map(|(r, o, m, at)| RecentAllocation::of(r, *o, *m, *at))
+            .collect();
         let c = &self.counters;
         AllocatorReport {
             served: c.served.load(Ordering::Relaxed),
