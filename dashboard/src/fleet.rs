@@ -209,17 +209,16 @@ impl FleetView {
         published_us: Option<u64>,
         now_ms: u64,
     ) -> Vec<Update> {
-        let current = self.model.as_ref().map(|c| (c.version, c.learner.clone()));
-        let restarted = match &current {
+        let current = self.model.as_ref().map(|c| c.version);
+        let restarted = match current {
             None => false,
-            Some((v, _)) if m.version == *v => return Vec::new(),
-            Some((v, _)) if m.version > *v => false,
+            Some(v) if m.version == v => return Vec::new(),
+            Some(v) if m.version > v => false,
             // Older: a learner that started over, unless it is a query's late reply.
             Some(_) if !published => return Vec::new(),
             Some(_) => true,
         };
-        if restarted {
-            let (from, _) = current.expect("a current model");
+        if let Some(from) = current.filter(|_| restarted) {
             self.restarts.push(Restart {
                 at_ms: now_ms,
                 from_version: from,
@@ -234,11 +233,7 @@ impl FleetView {
             tasks: m.tasks,
             traits: m.traits,
             formula: m.params.formula.to_string(),
-            kind: if m.inverse.is_some() {
-                "inverse"
-            } else {
-                "cv_formula"
-            },
+            kind: m.kind().name(),
             params: m.params,
             half_life: m.half_life,
             task_names: m.task_names.clone(),
@@ -302,7 +297,7 @@ impl FleetView {
         }];
         if role == "allocator" && !alive {
             // Its traffic is no longer the fleet's.
-            out.extend(self.traffic_update(now_ms));
+            out.push(self.traffic_update(now_ms));
         }
         out
     }
@@ -333,14 +328,14 @@ impl FleetView {
             data,
         }];
         if is_allocator {
-            out.extend(self.traffic_update(now_ms));
+            out.push(self.traffic_update(now_ms));
         }
         out
     }
 
     /// A new traffic point from the allocators alive, with the last allocations and the
     /// error counts.
-    fn traffic_update(&mut self, now_ms: u64) -> Option<Update> {
+    fn traffic_update(&mut self, now_ms: u64) -> Update {
         let (mut rps, mut eps) = (0.0, 0.0);
         for s in self
             .services
@@ -362,10 +357,10 @@ impl FleetView {
         if self.traffic.len() > TRAFFIC_POINTS {
             self.traffic.pop_front();
         }
-        Some(Update {
+        Update {
             event: "traffic",
             data: self.traffic_json(),
-        })
+        }
     }
 
     fn traffic_json(&self) -> Value {
