@@ -132,7 +132,6 @@ pub fn start(
     let (learner_seen_tx, learner_seen) = std::sync::mpsc::channel::<()>();
     let alive = {
         let (hub, prefix) = (hub.clone(), format!("{}/", keys.alive));
-        let learner_seen_tx = std::sync::Mutex::new(learner_seen_tx);
         session
             .liveliness()
             .declare_subscriber(keys.alive("*", "*"))
@@ -145,9 +144,8 @@ pub fn start(
                 };
                 let alive = sample.kind() == SampleKind::Put;
                 if alive && role == "learner" {
-                    if let Ok(tx) = learner_seen_tx.lock() {
-                        let _ = tx.send(());
-                    }
+                    // The link thread gone (the dashboard stopping) is no error.
+                    let _ = learner_seen_tx.send(());
                 }
                 hub.observe(Observation::Alive {
                     role: role.to_string(),
