@@ -61,6 +61,33 @@ fn pad8(n: usize) -> usize {
     n.div_ceil(8) * 8
 }
 
+/// Whether every value is in `[0, MAX_VALUE]` (NaN is in no range, so it fails as a
+/// negative value does), and the largest value (0 for none; meaningful only when all are
+/// in range). Eight independent lanes, so that the compiler vectorises the pass instead of
+/// chaining one comparison per value.
+fn q_range(q: &[f64]) -> (bool, f64) {
+    const LANES: usize = 8;
+    let mut ok = [true; LANES];
+    let mut max = [0.0f64; LANES];
+    let chunks = q.chunks_exact(LANES);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for l in 0..LANES {
+            let v = c[l];
+            ok[l] &= (0.0..=MAX_VALUE).contains(&v);
+            max[l] = if v > max[l] { v } else { max[l] };
+        }
+    }
+    for (l, &v) in rest.iter().enumerate() {
+        ok[l] &= (0.0..=MAX_VALUE).contains(&v);
+        max[l] = if v > max[l] { v } else { max[l] };
+    }
+    (
+        ok.iter().all(|&b| b),
+        max.iter().copied().fold(0.0, f64::max),
+    )
+}
+
 /// Offsets of the three arrays and the total length, for `count` demonstrations of `rows`
 /// species rows in all; `None` when it overflows `usize`.
 fn offsets(tasks: usize, traits: usize, count: usize, rows: usize) -> Option<[usize; 4]> {
@@ -457,13 +484,7 @@ impl<'a> BatchView<'a> {
     /// on every aggregation, `Y_mu ≤ max S_i · max X · max Q`; only when one of them fails
     /// is the batch checked demonstration by demonstration (which names the culprit).
     fn check_values(&self) -> Result<()> {
-        let mut q_ok = true;
-        let mut q_max = 0.0f64;
-        for &v in self.q.iter() {
-            // NaN is in no range: it fails as a negative value does.
-            q_ok &= (0.0..=MAX_VALUE).contains(&v);
-            q_max = q_max.max(v);
-        }
+        let (q_ok, q_max) = q_range(&self.q);
         if q_ok {
             let x_max = self.x.iter().copied().max().unwrap_or(0) as f64;
             let s_max = self.species.iter().copied().max().unwrap_or(0) as f64;

@@ -261,3 +261,31 @@ fn a_failed_batch_bound_falls_back_to_each_demonstration() {
     let view = BatchView::parse(&f).unwrap();
     assert_eq!(view.len(), 2);
 }
+
+/// The lane-wise range check used on every batch: each position of a 20-value array (two
+/// full chunks of eight and a remainder of four) is tried with NaN, ±∞, a negative value
+/// and one over `MAX_VALUE`; the largest value is found wherever it is.
+#[test]
+fn the_range_check_finds_a_bad_value_in_any_lane() {
+    use crate::demo::MAX_VALUE;
+    let base: Vec<f64> = (0..20).map(|k| k as f64 * 0.5).collect();
+    assert_eq!(q_range(&base), (true, 9.5));
+    assert_eq!(q_range(&[]), (true, 0.0));
+    assert_eq!(q_range(&[0.0, MAX_VALUE]), (true, MAX_VALUE));
+    for at in 0..base.len() {
+        for bad in [
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            -1e-300,
+            2.0 * MAX_VALUE,
+        ] {
+            let mut q = base.clone();
+            q[at] = bad;
+            assert!(!q_range(&q).0, "{bad} at {at} passed");
+        }
+        let mut q = base.clone();
+        q[at] = 100.0;
+        assert_eq!(q_range(&q), (true, 100.0), "largest at {at}");
+    }
+}
