@@ -102,7 +102,8 @@ pub struct AllocatorReport {
     pub recent: Vec<RecentAllocation>,
 }
 
-/// The requests an allocator answered in one reporting interval.
+/// The requests an allocator answered, and the weight updates it applied, in one reporting
+/// interval.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Window {
@@ -116,6 +117,21 @@ pub struct Window {
     pub solve_us: Option<Percentiles>,
     /// Time from arrival to reply, µs.
     pub service_us: Option<Percentiles>,
+    /// Weight updates applied in the window, over either transport.
+    #[serde(default)]
+    pub updates: u64,
+    /// Of those, the ones applied from iceoryx2 shared memory (the fixed layout).
+    #[serde(default)]
+    pub updates_local: u64,
+    /// Time from a weight update's publication by the learner to the moment it is in use
+    /// here, µs, over the `updates_local` updates of the window that carry a publication
+    /// stamp (the learner stamps every one; both ends read the host's `CLOCK_MONOTONIC`);
+    /// none without any. Updates over zenoh carry no comparable clock and are not in it.
+    ///
+    /// `updates`, `updates_local` and `apply_us` are absent from the reports of allocators
+    /// that predate them, and read as 0 and none.
+    #[serde(default)]
+    pub apply_us: Option<Percentiles>,
 }
 
 /// Nearest-rank percentiles of a set of values (see the module's conventions).
@@ -378,5 +394,21 @@ mod tests {
         assert_eq!(e.kind(), "protocol_mismatch");
         let e = Status::from_json(br#"{"format": "muster.status/1", "x": 1}"#).unwrap_err();
         assert_eq!(e.kind(), "parse_error");
+    }
+
+    /// A window from an allocator that predates `apply_us` reads as one without it.
+    #[test]
+    fn a_window_without_apply_latencies_reads_as_none() {
+        let w: Window = serde_json::from_str(
+            r#"{"ms":5,"served":0,"errors":0,"solve_us":null,"service_us":null}"#,
+        )
+        .unwrap();
+        assert_eq!(
+            w,
+            Window {
+                ms: 5,
+                ..Window::default()
+            }
+        );
     }
 }

@@ -328,6 +328,14 @@ fn status_reports_are_golden() {
                     p99: 130,
                     max: 130,
                 }),
+                updates: 3,
+                updates_local: 2,
+                apply_us: Some(Percentiles {
+                    p50: 14,
+                    p90: 30,
+                    p99: 61,
+                    max: 61,
+                }),
             },
             recent: vec![RecentAllocation::of(
                 &reply(),

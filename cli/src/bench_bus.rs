@@ -208,6 +208,54 @@ pub fn echo_server(fleet: &str, listen: &str, busy: bool) -> Result<()> {
     Ok(())
 }
 
+/// Requests of one kind per block in the round-trip comparison.
+const BLOCK: usize = 50;
+
+/// The four round trips the bench compares, on their clients.
+struct RoundTrips<'a> {
+    client: &'a Client,
+    echo: &'a Client,
+    local: &'a IpcClient,
+    local_echo: &'a IpcClient,
+    req: &'a AllocateRequest,
+    frame: &'a [u8],
+    layout_frame: &'a [u8],
+}
+
+impl RoundTrips<'_> {
+    /// One round trip of `kind` (0 zenoh allocate, 1 zenoh echo, 2 iceoryx2 allocate,
+    /// 3 iceoryx2 echo): its µs minus the allocator's solve time, and its whole µs.
+    fn once(&self, kind: usize) -> Result<(f64, f64)> {
+        let timeout = Duration::from_secs(5);
+        let t = Instant::now();
+        let solve = match kind {
+            0 => self.client.allocate(self.req, timeout)?.solve_micros,
+            1 => {
+                let replies = self
+                    .echo
+                    .session()
+                    .get(self.echo.keys().allocate.clone())
+                    .payload(self.frame.to_vec())
+                    .encoding(zenoh_encoding(Encoding::Bincode))
+                    .timeout(timeout)
+                    .wait()
+                    .map_err(|e| anyhow::anyhow!("{e}"))?;
+                replies
+                    .recv()
+                    .map_err(|e| anyhow::anyhow!("echo reply: {e}"))?;
+                0
+            }
+            2 => self.local.allocate(self.req, timeout)?.solve_micros,
+            _ => {
+                self.local_echo.request_frame(self.layout_frame, timeout)?;
+                0
+            }
+        };
+        let total = t.elapsed().as_secs_f64() * 1e6;
+        Ok((total - solve as f64, total))
+    }
+}
+
 pub fn run(iters: usize, ingest_batches: usize, busy: bool, json: bool) -> Result<()> {
     let say = Say { json };
     let fleet = format!("bench-{}", std::process::id());
@@ -276,44 +324,57 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool, json: bool) -> Resul
         iters
     ));
 
-    // zenoh: allocation (minus solve time) vs bare get of the same payload.
-    let (mut z_alloc, mut z_bare, mut i_alloc, mut i_bare) = (vec![], vec![], vec![], vec![]);
-    for i in 0..iters + 100 {
-        let t = Instant::now();
-        let r = client.allocate(&req, Duration::from_secs(5))?;
-        let rtt = t.elapsed().as_secs_f64() * 1e6 - r.solve_micros as f64;
-        let t = Instant::now();
-        let replies = echo
-            .session()
-            .get(echo.keys().allocate.clone())
-            .payload(frame.clone())
-            .encoding(zenoh_encoding(Encoding::Bincode))
-            .timeout(Duration::from_secs(5))
-            .wait()
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-        let _ = replies
-            .recv()
-            .map_err(|e| anyhow::anyhow!("echo reply: {e}"))?;
-        let bare = t.elapsed().as_secs_f64() * 1e6;
-        let t = Instant::now();
-        let r2 = local.allocate(&req, Duration::from_secs(5))?;
-        let irtt = t.elapsed().as_secs_f64() * 1e6 - r2.solve_micros as f64;
-        let t = Instant::now();
-        local_echo.request_frame(&layout_frame, Duration::from_secs(5))?;
-        let ibare = t.elapsed().as_secs_f64() * 1e6;
-        if i >= 100 {
-            z_alloc.push(rtt);
-            z_bare.push(bare);
-            i_alloc.push(irtt);
-            i_bare.push(ibare);
+    // The four round trips, timed one kind after the other in blocks of BLOCK requests
+    // (after one block of each to warm up), so that each is measured in the steady state
+    // of a client calling one service, and again interleaved request by request, where
+    // each request follows three of other kinds and so meets caches and a scheduler that
+    // the other processes just used.
+    let trips = RoundTrips {
+        client: &client,
+        echo: &echo,
+        local: &local,
+        local_echo: &local_echo,
+        req: &req,
+        frame: &frame,
+        layout_frame: &layout_frame,
+    };
+    let mut blocks: [Vec<f64>; 4] = Default::default();
+    let mut blocks_total = Vec::new();
+    for round in 0..=iters.div_ceil(BLOCK) {
+        for (kind, into) in blocks.iter_mut().enumerate() {
+            for _ in 0..BLOCK {
+                let (minus_solve, total) = trips.once(kind)?;
+                if round > 0 {
+                    into.push(minus_solve);
+                    if kind == 2 {
+                        // The iceoryx2 allocation's whole round trip, solve included.
+                        blocks_total.push(total);
+                    }
+                }
+            }
         }
     }
+    let mut mixed: [Vec<f64>; 4] = Default::default();
+    for i in 0..iters + 100 {
+        for (kind, into) in mixed.iter_mut().enumerate() {
+            let (minus_solve, _) = trips.once(kind)?;
+            if i >= 100 {
+                into.push(minus_solve);
+            }
+        }
+    }
+    let [z_alloc, z_bare, i_alloc, i_bare] = blocks;
+    say.line(format_args!("in blocks of {BLOCK} requests of one kind:"));
     let (za, _) = say.latency("zenoh allocate round trip minus solve time", z_alloc);
     let (zb, _) = say.latency("zenoh bare get, same payload (echo server)", z_bare);
     let (ia, _) = say.latency("iceoryx2 allocate round trip minus solve time", i_alloc);
     let (ib, _) = say.latency(
         "iceoryx2 bare request-response, same payload (echo)",
         i_bare,
+    );
+    let (i_total, _) = say.latency(
+        "iceoryx2 allocate round trip, solve included",
+        std::mem::take(&mut blocks_total),
     );
     let waiting = if busy {
         "services busy-polling"
@@ -325,43 +386,57 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool, json: bool) -> Resul
         za / zb,
         ia / ib,
     ));
+    say.line("interleaved, one request of each kind in turn:");
+    let [mz_alloc, mz_bare, mi_alloc, mi_bare] = mixed;
+    let (mza, _) = say.latency("zenoh allocate round trip minus solve time", mz_alloc);
+    let (mzb, _) = say.latency("zenoh bare get, same payload (echo server)", mz_bare);
+    let (mia, _) = say.latency("iceoryx2 allocate round trip minus solve time", mi_alloc);
+    let (mib, _) = say.latency(
+        "iceoryx2 bare request-response, same payload (echo)",
+        mi_bare,
+    );
+    say.line(format_args!(
+        "overhead ratio vs bare, interleaved: zenoh {:.2}x, iceoryx2 {:.2}x ({waiting})",
+        mza / mzb,
+        mia / mib,
+    ));
 
-    // The allocator's own view of the iceoryx2 round trip, from its status report: a
-    // block of requests alone in one reporting window; its service time runs from the
-    // request's arrival (after the wake-up) to the reply being ready, so the round trip
-    // minus it is the wake-up, the transport and the client's wait.
-    let (inside_served, inside_service, inside_solve) = {
-        let reports = client
-            .session()
-            .declare_subscriber(client.keys().status("allocator", "*"))
-            .wait()
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-        let next = || -> Result<muster::status::Window> {
-            let t0 = Instant::now();
-            loop {
-                let left = Duration::from_secs(5).saturating_sub(t0.elapsed());
-                let Some(s) = reports
-                    .recv_timeout(left)
-                    .map_err(|e| anyhow::anyhow!("{e}"))?
-                else {
-                    bail!("no status report from the allocator within 5 s");
-                };
-                let st = muster::status::Status::from_json(&s.payload().to_bytes())?;
-                if let Some(a) = st.allocator {
-                    return Ok(a.window);
-                }
+    // The allocator's own view, from its status reports: a block of requests (below, and
+    // weight updates further on) alone in one reporting window.
+    let reports = client
+        .session()
+        .declare_subscriber(client.keys().status("allocator", "*"))
+        .wait()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let next_window = || -> Result<muster::status::Window> {
+        let t0 = Instant::now();
+        loop {
+            let left = Duration::from_secs(5).saturating_sub(t0.elapsed());
+            let Some(s) = reports
+                .recv_timeout(left)
+                .map_err(|e| anyhow::anyhow!("{e}"))?
+            else {
+                bail!("no status report from the allocator within 5 s");
+            };
+            let st = muster::status::Status::from_json(&s.payload().to_bytes())?;
+            if let Some(a) = st.allocator {
+                return Ok(a.window);
             }
-        };
-        next()?; // a window starts now
+        }
+    };
+    let p50 = |p: Option<muster::status::Percentiles>| p.map_or(f64::NAN, |p| p.p50 as f64);
+    // Its service time runs from the request's arrival (after the wake-up) to the reply
+    // sent, so the round trip minus it is the wake-up, the transport and the client's wait.
+    let (inside_served, inside_service, inside_solve) = {
+        next_window()?; // a window starts now
         for _ in 0..iters.min(2000) {
             local.allocate(&req, Duration::from_secs(5))?;
         }
-        let w = next()?;
-        let p50 = |p: Option<muster::status::Percentiles>| p.map_or(f64::NAN, |p| p.p50 as f64);
+        let w = next_window()?;
         (w.served, p50(w.service_us), p50(w.solve_us))
     };
     say.line(format_args!(
-        "iceoryx2 allocate, the allocator's view ({inside_served} requests in one status window): arrival -> reply ready median {inside_service:.0} µs, solve median {inside_solve:.0} µs"
+        "iceoryx2 allocate, the allocator's view ({inside_served} requests in one status window): arrival -> reply sent median {inside_service:.0} µs, solve median {inside_solve:.0} µs"
     ));
 
     // What the allocator does per request besides solving, in one process: decode the
@@ -448,55 +523,31 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool, json: bool) -> Resul
         lat,
     );
 
-    // Learner publish -> allocator apply over shared memory: a replica in this process
-    // runs the allocator's own loop (waiting on the allocator's event, then
-    // `Allocator::apply_local` on each fixed-layout update); the latency is the update's
-    // publication stamp against this host's CLOCK_MONOTONIC once it is applied.
-    let publish_to_apply = {
-        let stop = std::sync::atomic::AtomicBool::new(false);
-        let keys = muster_services::service::Keys::new(&fleet)?;
-        let lat = std::thread::scope(|scope| -> Result<Vec<f64>> {
-            let replica = scope.spawn(|| -> Result<Vec<f64>> {
-                let node = ipc::node("muster-bench-replica")?;
-                let sub = ipc::weights_service(&node, &keys)?
-                    .subscriber_builder()
-                    .create()
-                    .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-                let (wake, _) = ipc::event(&node, &ipc::allocator_event(&keys))?;
-                let alloc = muster_services::service::allocator::Allocator::default();
-                let mut lat = vec![];
-                while !stop.load(Ordering::Relaxed) {
-                    let _ = wake.timed_wait(|_| {}, Duration::from_millis(20));
-                    while let Ok(Some(s)) = sub.receive() {
-                        if alloc.apply_local(s.payload()).unwrap_or(false) {
-                            let ns = alloc.counters.last_apply_latency_ns.load(Ordering::Relaxed);
-                            lat.push(ns as f64 / 1e3);
-                        }
-                    }
-                }
-                Ok(lat)
-            });
-            std::thread::sleep(Duration::from_millis(300)); // the replica connects
-            for _ in 0..200 {
-                local.publish_demos(&one)?;
-                std::thread::sleep(Duration::from_millis(2));
-            }
-            std::thread::sleep(Duration::from_millis(100));
-            stop.store(true, Ordering::Relaxed);
-            replica
-                .join()
-                .map_err(|_| anyhow::anyhow!("the replica thread panicked"))?
-        })?;
-        if lat.len() < 100 {
-            bail!("the replica applied only {} weight updates", lat.len());
+    // Learner publish -> allocator apply over shared memory, in the allocator service
+    // itself: its status window times each update it applies from iceoryx2 against the
+    // update's publication stamp (the host's CLOCK_MONOTONIC in both processes). 200
+    // versions, 2 ms apart, alone in one window. An update that reached the allocator over
+    // zenoh first is applied from there and not timed: the count says how many were.
+    let (applied_over_ipc, publish_to_apply) = {
+        next_window()?;
+        for _ in 0..200 {
+            local.publish_demos(&one)?;
+            std::thread::sleep(Duration::from_millis(2));
         }
-        // The first may be the history's (published before the replica connected).
-        say.latency(
-            "iceoryx2 learner publish -> allocator apply (fixed layout)",
-            lat[1..].to_vec(),
-        )
-        .0
+        let w = next_window()?;
+        let median = p50(w.apply_us);
+        (w, median)
     };
+    match applied_over_ipc.apply_us {
+        Some(p) => say.line(format_args!(
+            "iceoryx2 learner publish -> allocator apply (fixed layout), the allocator's view of {} updates applied ({} from shared memory, timed): median {:.1} µs   p90 {} µs   p99 {} µs",
+            applied_over_ipc.updates, applied_over_ipc.updates_local, publish_to_apply, p.p90, p.p99
+        )),
+        None => bail!(
+            "the allocator applied none of 200 weight updates over iceoryx2 ({} over zenoh)",
+            applied_over_ipc.updates
+        ),
+    }
 
     // Learner ingest from iceoryx2: batches of 1,000 paper-size demonstrations, as
     // fixed-layout frames written in place (the default) and as bincode frames, next to
@@ -588,6 +639,12 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool, json: bool) -> Resul
             "inmem_layout_write_demos_per_s": produce,
             "ipc_allocate_rtt_us_median": ia,
             "ipc_bare_rtt_us_median": ib,
+            "ipc_allocate_total_rtt_us_median": i_total,
+            "ipc_allocate_rtt_us_median_interleaved": mia,
+            "ipc_bare_rtt_us_median_interleaved": mib,
+            "zenoh_allocate_rtt_us_median_interleaved": mza,
+            "zenoh_bare_rtt_us_median_interleaved": mzb,
+            "round_trip_block": BLOCK,
             "serve_outside_solve_us_median": served_overhead,
             "ipc_allocator_service_us_median": inside_service,
             "ipc_allocator_solve_us_median": inside_solve,

@@ -86,6 +86,11 @@ struct Traffic {
     started: Option<Instant>,
     solve_us: Vec<u64>,
     service_us: Vec<u64>,
+    /// Publication → application of the weight updates applied over shared memory.
+    apply_us: Vec<u64>,
+    /// Weight updates applied, and of them over shared memory.
+    updates: u64,
+    updates_local: u64,
     served: u64,
     errors: u64,
     errors_by_kind: BTreeMap<String, u64>,
@@ -137,27 +142,58 @@ impl Allocator {
 
     /// Apply a model if it is strictly newer than the one in use. Returns whether it was.
     pub fn apply(&self, m: Model) -> Result<bool> {
+        let swapped = self.swap_in(m)?;
+        Ok(self.applied(swapped, false))
+    }
+
+    /// Put `m` in use if it is valid and strictly newer: `Some(the model it replaced)`,
+    /// or `None` when it is not newer. Nothing else happens under the lock; the replaced
+    /// model is dropped by the caller (after timing, in [`Allocator::apply_local`]).
+    #[allow(clippy::option_option)]
+    fn swap_in(&self, m: Model) -> Result<Option<Option<Arc<Model>>>> {
         m.validate()?;
         let mut slot = self
             .model
             .write()
             .unwrap_or_else(|poisoned| poisoned.into_inner());
         if slot.as_ref().is_some_and(|cur| m.version <= cur.version) {
+            return Ok(None);
+        }
+        Ok(Some(slot.replace(Arc::new(m))))
+    }
+
+    /// The bookkeeping of a [`Allocator::swap_in`]: counters, the window, the log;
+    /// `local` when the update came over shared memory. Returns whether it was applied.
+    #[allow(clippy::option_option)]
+    fn applied(&self, swapped: Option<Option<Arc<Model>>>, local: bool) -> bool {
+        let Some(old) = swapped else {
             self.counters
                 .updates_ignored
                 .fetch_add(1, Ordering::Relaxed);
-            return Ok(false);
-        }
-        tracing::info!(
-            version = m.version,
-            demonstrations = m.demonstrations,
-            "model applied"
-        );
-        *slot = Some(Arc::new(m));
+            return false;
+        };
+        drop(old);
         self.counters
             .updates_applied
             .fetch_add(1, Ordering::Relaxed);
-        Ok(true)
+        {
+            let mut t = self.traffic.lock().unwrap_or_else(|p| p.into_inner());
+            t.updates += 1;
+            t.updates_local += u64::from(local);
+        }
+        // Debug, not info: a learner fed at full rate publishes thousands of versions a
+        // second, and the status reports carry the version in use.
+        if let Some(m) = self
+            .model()
+            .filter(|_| tracing::enabled!(tracing::Level::DEBUG))
+        {
+            tracing::debug!(
+                version = m.version,
+                demonstrations = m.demonstrations,
+                "model applied"
+            );
+        }
+        true
     }
 
     /// Apply an encoded weight update; unreadable ones are counted and refused.
@@ -190,14 +226,20 @@ impl Allocator {
         let r = protocol::check_payload_len(bytes, self.limits.max_payload_bytes)
             .and_then(|_| WeightsView::parse(bytes))
             .and_then(|v| {
-                let applied = self.apply(v.to_model()?)?;
-                if applied && v.published_ns > 0 {
-                    let now = crate::transport::ipc::monotonic_ns();
+                let swapped = self.swap_in(v.to_model()?)?;
+                // Timed the moment the model is in use, before any bookkeeping.
+                let now = crate::transport::ipc::monotonic_ns();
+                if swapped.is_some() && v.published_ns > 0 {
+                    let ns = now.saturating_sub(v.published_ns);
                     self.counters
                         .last_apply_latency_ns
-                        .store(now.saturating_sub(v.published_ns), Ordering::Relaxed);
+                        .store(ns, Ordering::Relaxed);
+                    let mut t = self.traffic.lock().unwrap_or_else(|p| p.into_inner());
+                    if t.apply_us.len() < WINDOW_SAMPLES {
+                        t.apply_us.push(ns / 1000);
+                    }
                 }
-                Ok(applied)
+                Ok(self.applied(swapped, true))
             });
         self.count_refused(r)
     }
@@ -365,18 +407,22 @@ impl Allocator {
     /// since the last call (which starts a new one).
     pub fn report(&self) -> AllocatorReport {
         let now = Instant::now();
-        let (mut solve, mut service, served, errors, by_kind, recent, started) = {
+        let (mut t, by_kind, recent, started) = {
             let mut t = self.traffic.lock().unwrap_or_else(|p| p.into_inner());
             let started = t.started.replace(now);
-            (
-                std::mem::take(&mut t.solve_us),
-                std::mem::take(&mut t.service_us),
-                std::mem::take(&mut t.served),
-                std::mem::take(&mut t.errors),
-                t.errors_by_kind.clone(),
-                t.recent.clone(),
-                started,
-            )
+            let (by_kind, recent) = (t.errors_by_kind.clone(), t.recent.clone());
+            // The window's part moves out; what outlives windows stays.
+            let window = Traffic {
+                solve_us: std::mem::take(&mut t.solve_us),
+                service_us: std::mem::take(&mut t.service_us),
+                apply_us: std::mem::take(&mut t.apply_us),
+                updates: std::mem::take(&mut t.updates),
+                updates_local: std::mem::take(&mut t.updates_local),
+                served: std::mem::take(&mut t.served),
+                errors: std::mem::take(&mut t.errors),
+                ..Traffic::default()
+            };
+            (window, by_kind, recent, started)
         };
         // Outside the lock: a team's scan is O(M·S), and requests wait on the lock.
         let recent = recent
@@ -392,12 +438,72 @@ impl Allocator {
             updates_ignored: c.updates_ignored.load(Ordering::Relaxed),
             window: Window {
                 ms: started.map_or(0, |s| now.duration_since(s).as_millis() as u64),
-                served,
-                errors,
-                solve_us: Percentiles::of(&mut solve),
-                service_us: Percentiles::of(&mut service),
+                served: t.served,
+                errors: t.errors,
+                solve_us: Percentiles::of(&mut t.solve_us),
+                service_us: Percentiles::of(&mut t.service_us),
+                updates: t.updates,
+                updates_local: t.updates_local,
+                apply_us: Percentiles::of(&mut t.apply_us),
             },
             recent,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::transport::ipc::monotonic_ns;
+    use muster::layout::weights::encode_weights;
+    use muster::model::MODEL_FORMAT;
+
+    fn model(version: u64) -> Model {
+        Model {
+            format: MODEL_FORMAT.into(),
+            tasks: 1,
+            traits: 2,
+            demonstrations: 3,
+            y_star: vec![vec![1.0, 2.0]],
+            weights: vec![vec![0.25, 0.75]],
+            cv_obs: vec![vec![Some(0.1), None]],
+            cv_div: vec![Some(0.2), Some(0.6)],
+            params: muster::infer::WeightParams::default(),
+            version,
+            half_life: None,
+            task_names: None,
+            trait_names: None,
+            learner: None,
+            inverse: None,
+        }
+    }
+
+    /// The status window holds the publication → application time of the updates applied
+    /// over shared memory: one stamped 5 ms ago counts at least 5,000 µs; an update that is
+    /// not newer, or one without a stamp, adds nothing; a report starts a new window.
+    #[test]
+    fn applied_updates_are_timed_from_their_publication() {
+        let a = Allocator::default();
+        let stamp = monotonic_ns() - 5_000_000;
+        assert!(a
+            .apply_local(&encode_weights(&model(2), stamp).unwrap())
+            .unwrap());
+        assert!(!a
+            .apply_local(&encode_weights(&model(2), stamp).unwrap())
+            .unwrap());
+        assert!(a
+            .apply_local(&encode_weights(&model(3), 0).unwrap())
+            .unwrap());
+        let w = a.report().window;
+        let p = w.apply_us.expect("one update timed");
+        assert!(p.p50 >= 5_000 && p.p50 < 5_000_000, "{p:?}");
+        assert_eq!((p.p50, p.p99, p.max), (p.p50, p.p50, p.p50));
+        assert_eq!((w.updates, w.updates_local), (2, 2));
+        assert_eq!(a.counters.updates_applied.load(Ordering::Relaxed), 2);
+        // Over zenoh (decoded, no stamp): counted, not timed.
+        let json = muster::protocol::encode(Kind::Model, &model(4), Encoding::Json);
+        assert!(a.apply_bytes(&json, Encoding::Json).unwrap());
+        let w = a.report().window;
+        assert_eq!((w.updates, w.updates_local, w.apply_us), (1, 0, None));
     }
 }

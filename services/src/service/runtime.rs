@@ -405,9 +405,6 @@ fn ipc_learner(
             let body = a.body.unwrap_or_default();
             respond(&active, &body);
         }
-        if accepted {
-            publish_zenoh(false);
-        }
         let model = {
             let l = lock(learner, "learner")?;
             if l.version() > published {
@@ -417,11 +414,18 @@ fn ipc_learner(
                 None
             }
         };
+        let fresh = model.is_some();
         if let Some(m) = model {
             // The fixed layout, written into the loaned sample and stamped now.
             ipc::publish_weights(&weights, &m)?;
             let _ = wake_allocator.notify();
-        } else if connections_checked.elapsed() >= Duration::from_millis(20) {
+        }
+        // zenoh after shared memory: the local update is on its way before the JSON of
+        // the remote one is written.
+        if accepted {
+            publish_zenoh(false);
+        }
+        if !fresh && connections_checked.elapsed() >= Duration::from_millis(20) {
             // Hand the latest model (history 1) to allocators that connected since the
             // last update, e.g. one restarted after a crash, without waiting for new
             // demonstrations; at most every 20 ms, not on every spin of busy-polling.
