@@ -7,6 +7,7 @@ use muster::wire::AllocateRequest;
 use muster_paper::sim::{Expert, Scenario};
 use muster_services::transport::ipc::IpcClient;
 use std::time::{Duration, Instant};
+use zenoh::Wait;
 
 mod common;
 use common::Service;
@@ -123,7 +124,18 @@ fn feed(c: &IpcClient, demos: &[muster::Demonstration], total: u64) -> muster::M
 fn learner_and_allocator_over_shared_memory() {
     let fleet = format!("ipc-{}", std::process::id());
     let learner = Service::start("learner", &fleet, &["-l", &common::endpoint()]);
-    let _allocator = Service::start("allocator", &fleet, &["-l", &common::endpoint()]);
+    let allocator_at = common::endpoint();
+    let _allocator = Service::start("allocator", &fleet, &["-l", &allocator_at]);
+    // The allocator's status reports, over zenoh (it has no zenoh link to the learner:
+    // every weight update reaches it over shared memory).
+    let z = muster_services::transport::zenoh_link::ZenohArgs::loopback(vec![], vec![allocator_at])
+        .open()
+        .unwrap();
+    let keys = muster::protocol::Keys::new(&fleet).unwrap();
+    let reports = z
+        .declare_subscriber(keys.status("allocator", "*"))
+        .wait()
+        .unwrap();
     let c = IpcClient::connect(&fleet).unwrap();
     let t0 = Instant::now();
     while !c.has_allocator() {
@@ -163,6 +175,27 @@ fn learner_and_allocator_over_shared_memory() {
         }
     };
     assert!(reply.optimal);
+    // The allocator timed the updates it applied from shared memory, from their
+    // publication by the learner (the same host's clock) to their use.
+    let t0 = Instant::now();
+    let window = loop {
+        let left = Duration::from_secs(10).saturating_sub(t0.elapsed());
+        let sample = reports
+            .recv_timeout(left)
+            .unwrap()
+            .expect("a status report");
+        let st = muster::status::Status::from_json(&sample.payload().to_bytes()).unwrap();
+        let w = st.allocator.unwrap().window;
+        if w.updates_local > 0 {
+            break w;
+        }
+    };
+    assert_eq!(window.updates, window.updates_local, "{window:?}");
+    let apply = window.apply_us.expect("applied updates are timed");
+    assert!(
+        apply.p50 <= apply.max && apply.max < 10_000_000,
+        "{apply:?}"
+    );
     // Bad weight updates on the weights service (garbage, truncated, another layout
     // version, a NaN weight) are refused: the allocator keeps serving its model.
     bad_weight_updates(&fleet, &m);
