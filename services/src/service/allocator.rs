@@ -99,6 +99,14 @@ struct Traffic {
     recent: VecDeque<(Arc<AllocateReply>, Objective, Method, u64)>,
 }
 
+/// What [`Allocator::swap_in`] did with a valid model.
+enum Swap {
+    /// Not newer than the model in use: nothing changed.
+    NotNewer,
+    /// In use now; the model it replaced, if any.
+    Replaced(Option<Arc<Model>>),
+}
+
 /// The allocator's state, shared by its transports and workers.
 #[derive(Debug, Default)]
 pub struct Allocator {
@@ -146,27 +154,25 @@ impl Allocator {
         Ok(self.applied(swapped, false))
     }
 
-    /// Put `m` in use if it is valid and strictly newer: `Some(the model it replaced)`,
-    /// or `None` when it is not newer. Nothing else happens under the lock; the replaced
-    /// model is dropped by the caller (after timing, in [`Allocator::apply_local`]).
-    #[allow(clippy::option_option)]
-    fn swap_in(&self, m: Model) -> Result<Option<Option<Arc<Model>>>> {
+    /// Put `m` in use if it is valid and strictly newer. Nothing else happens under the
+    /// lock; the model it replaced comes back, for the caller to drop after timing (in
+    /// [`Allocator::apply_local`]).
+    fn swap_in(&self, m: Model) -> Result<Swap> {
         m.validate()?;
         let mut slot = self
             .model
             .write()
             .unwrap_or_else(|poisoned| poisoned.into_inner());
         if slot.as_ref().is_some_and(|cur| m.version <= cur.version) {
-            return Ok(None);
+            return Ok(Swap::NotNewer);
         }
-        Ok(Some(slot.replace(Arc::new(m))))
+        Ok(Swap::Replaced(slot.replace(Arc::new(m))))
     }
 
     /// The bookkeeping of a [`Allocator::swap_in`]: counters, the window, the log;
     /// `local` when the update came over shared memory. Returns whether it was applied.
-    #[allow(clippy::option_option)]
-    fn applied(&self, swapped: Option<Option<Arc<Model>>>, local: bool) -> bool {
-        let Some(old) = swapped else {
+    fn applied(&self, swap: Swap, local: bool) -> bool {
+        let Swap::Replaced(old) = swap else {
             self.counters
                 .updates_ignored
                 .fetch_add(1, Ordering::Relaxed);
@@ -229,7 +235,7 @@ impl Allocator {
                 let swapped = self.swap_in(v.to_model()?)?;
                 // Timed the moment the model is in use, before any bookkeeping.
                 let now = crate::transport::ipc::monotonic_ns();
-                if swapped.is_some() && v.published_ns > 0 {
+                if matches!(swapped, Swap::Replaced(_)) && v.published_ns > 0 {
                     let ns = now.saturating_sub(v.published_ns);
                     self.counters
                         .last_apply_latency_ns
