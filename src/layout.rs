@@ -69,18 +69,19 @@ fn q_range(q: &[f64]) -> (bool, f64) {
     const LANES: usize = 8;
     let mut ok = [true; LANES];
     let mut max = [0.0f64; LANES];
+    let mut step = |l: usize, v: f64| {
+        ok[l] &= (0.0..=MAX_VALUE).contains(&v);
+        max[l] = if v > max[l] { v } else { max[l] };
+    };
     let chunks = q.chunks_exact(LANES);
     let rest = chunks.remainder();
     for c in chunks {
-        for l in 0..LANES {
-            let v = c[l];
-            ok[l] &= (0.0..=MAX_VALUE).contains(&v);
-            max[l] = if v > max[l] { v } else { max[l] };
+        for (l, &v) in c.iter().enumerate() {
+            step(l, v);
         }
     }
     for (l, &v) in rest.iter().enumerate() {
-        ok[l] &= (0.0..=MAX_VALUE).contains(&v);
-        max[l] = if v > max[l] { v } else { max[l] };
+        step(l, v);
     }
     (
         ok.iter().all(|&b| b),

@@ -78,6 +78,23 @@ impl Say {
         }
     }
 
+    /// The medians of the four round-trip kinds of [`RoundTrips::once`], each printed with
+    /// its p99, then the two ratios of allocation to bare transport (`which` names the
+    /// order they were timed in, if not blocks).
+    fn round_trips(&self, samples: [Vec<f64>; 4], which: &str, waiting: &str) -> [f64; 4] {
+        let mut medians = [0.0; 4];
+        for ((median, name), v) in medians.iter_mut().zip(ROUND_TRIPS).zip(samples) {
+            *median = self.latency(name, v).0;
+        }
+        let [za, zb, ia, ib] = medians;
+        self.line(format_args!(
+            "overhead ratio vs bare{which}: zenoh {:.2}x, iceoryx2 {:.2}x ({waiting})",
+            za / zb,
+            ia / ib,
+        ));
+        medians
+    }
+
     fn latency(&self, name: &str, v: Vec<f64>) -> (f64, f64) {
         let (m, p) = stats(v);
         self.line(format_args!(
@@ -207,6 +224,14 @@ pub fn echo_server(fleet: &str, listen: &str, busy: bool) -> Result<()> {
     }
     Ok(())
 }
+
+/// The round trips of [`RoundTrips::once`], by kind.
+const ROUND_TRIPS: [&str; 4] = [
+    "zenoh allocate round trip minus solve time",
+    "zenoh bare get, same payload (echo server)",
+    "iceoryx2 allocate round trip minus solve time",
+    "iceoryx2 bare request-response, same payload (echo)",
+];
 
 /// Requests of one kind per block in the round-trip comparison.
 const BLOCK: usize = 50;
@@ -363,43 +388,16 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool, json: bool) -> Resul
             }
         }
     }
-    let [z_alloc, z_bare, i_alloc, i_bare] = blocks;
-    say.line(format_args!("in blocks of {BLOCK} requests of one kind:"));
-    let (za, _) = say.latency("zenoh allocate round trip minus solve time", z_alloc);
-    let (zb, _) = say.latency("zenoh bare get, same payload (echo server)", z_bare);
-    let (ia, _) = say.latency("iceoryx2 allocate round trip minus solve time", i_alloc);
-    let (ib, _) = say.latency(
-        "iceoryx2 bare request-response, same payload (echo)",
-        i_bare,
-    );
-    let (i_total, _) = say.latency(
-        "iceoryx2 allocate round trip, solve included",
-        std::mem::take(&mut blocks_total),
-    );
     let waiting = if busy {
         "services busy-polling"
     } else {
         "event wake-ups"
     };
-    say.line(format_args!(
-        "overhead ratio vs bare: zenoh {:.2}x, iceoryx2 {:.2}x ({waiting})",
-        za / zb,
-        ia / ib,
-    ));
+    say.line(format_args!("in blocks of {BLOCK} requests of one kind:"));
+    let [za, zb, ia, ib] = say.round_trips(blocks, "", waiting);
+    let (i_total, _) = say.latency("iceoryx2 allocate round trip, solve included", blocks_total);
     say.line("interleaved, one request of each kind in turn:");
-    let [mz_alloc, mz_bare, mi_alloc, mi_bare] = mixed;
-    let (mza, _) = say.latency("zenoh allocate round trip minus solve time", mz_alloc);
-    let (mzb, _) = say.latency("zenoh bare get, same payload (echo server)", mz_bare);
-    let (mia, _) = say.latency("iceoryx2 allocate round trip minus solve time", mi_alloc);
-    let (mib, _) = say.latency(
-        "iceoryx2 bare request-response, same payload (echo)",
-        mi_bare,
-    );
-    say.line(format_args!(
-        "overhead ratio vs bare, interleaved: zenoh {:.2}x, iceoryx2 {:.2}x ({waiting})",
-        mza / mzb,
-        mia / mib,
-    ));
+    let [mza, mzb, mia, mib] = say.round_trips(mixed, ", interleaved", waiting);
 
     // The allocator's own view, from its status reports: a block of requests (below, and
     // weight updates further on) alone in one reporting window.

@@ -107,6 +107,15 @@ enum Swap {
     Replaced(Option<Arc<Model>>),
 }
 
+/// How a weight update reached [`Allocator::applied`].
+enum Arrival {
+    /// Decoded from an encoded model (zenoh, or a bincode frame).
+    Decoded,
+    /// The fixed layout over shared memory, with its publication → in-use time when
+    /// stamped.
+    Local { latency_ns: Option<u64> },
+}
+
 /// The allocator's state, shared by its transports and workers.
 #[derive(Debug, Default)]
 pub struct Allocator {
@@ -151,7 +160,7 @@ impl Allocator {
     /// Apply a model if it is strictly newer than the one in use. Returns whether it was.
     pub fn apply(&self, m: Model) -> Result<bool> {
         let swapped = self.swap_in(m)?;
-        Ok(self.applied(swapped, false))
+        Ok(self.applied(swapped, Arrival::Decoded))
     }
 
     /// Put `m` in use if it is valid and strictly newer. Nothing else happens under the
@@ -169,9 +178,9 @@ impl Allocator {
         Ok(Swap::Replaced(slot.replace(Arc::new(m))))
     }
 
-    /// The bookkeeping of a [`Allocator::swap_in`]: counters, the window, the log;
-    /// `local` when the update came over shared memory. Returns whether it was applied.
-    fn applied(&self, swap: Swap, local: bool) -> bool {
+    /// The bookkeeping of a [`Allocator::swap_in`]: counters, the window (under one lock),
+    /// the log. Returns whether the model was applied.
+    fn applied(&self, swap: Swap, arrival: Arrival) -> bool {
         let Swap::Replaced(old) = swap else {
             self.counters
                 .updates_ignored
@@ -185,19 +194,29 @@ impl Allocator {
         {
             let mut t = self.traffic.lock().unwrap_or_else(|p| p.into_inner());
             t.updates += 1;
-            t.updates_local += u64::from(local);
+            if let Arrival::Local { latency_ns } = arrival {
+                t.updates_local += 1;
+                if let Some(ns) = latency_ns {
+                    self.counters
+                        .last_apply_latency_ns
+                        .store(ns, Ordering::Relaxed);
+                    if t.apply_us.len() < WINDOW_SAMPLES {
+                        t.apply_us.push(ns / 1000);
+                    }
+                }
+            }
         }
         // Debug, not info: a learner fed at full rate publishes thousands of versions a
-        // second, and the status reports carry the version in use.
-        if let Some(m) = self
-            .model()
-            .filter(|_| tracing::enabled!(tracing::Level::DEBUG))
-        {
-            tracing::debug!(
-                version = m.version,
-                demonstrations = m.demonstrations,
-                "model applied"
-            );
+        // second, and the status reports carry the version in use. The model is read only
+        // when the line is wanted.
+        if tracing::enabled!(tracing::Level::DEBUG) {
+            if let Some(m) = self.model() {
+                tracing::debug!(
+                    version = m.version,
+                    demonstrations = m.demonstrations,
+                    "model applied"
+                );
+            }
         }
         true
     }
@@ -235,17 +254,8 @@ impl Allocator {
                 let swapped = self.swap_in(v.to_model()?)?;
                 // Timed the moment the model is in use, before any bookkeeping.
                 let now = crate::transport::ipc::monotonic_ns();
-                if matches!(swapped, Swap::Replaced(_)) && v.published_ns > 0 {
-                    let ns = now.saturating_sub(v.published_ns);
-                    self.counters
-                        .last_apply_latency_ns
-                        .store(ns, Ordering::Relaxed);
-                    let mut t = self.traffic.lock().unwrap_or_else(|p| p.into_inner());
-                    if t.apply_us.len() < WINDOW_SAMPLES {
-                        t.apply_us.push(ns / 1000);
-                    }
-                }
-                Ok(self.applied(swapped, true))
+                let latency_ns = (v.published_ns > 0).then(|| now.saturating_sub(v.published_ns));
+                Ok(self.applied(swapped, Arrival::Local { latency_ns }))
             });
         self.count_refused(r)
     }
