@@ -261,12 +261,7 @@ pub fn parse_request(bytes: &[u8]) -> Result<AllocateRequest> {
         (REQUEST_MAGIC, ALLOCATE_VERSION, REQUEST_FLAGS),
         REQUEST_HEADER,
     )?;
-    let flags = u16::from_ne_bytes([bytes[6], bytes[7]]);
-    let (s, u, m) = (
-        read_u32(bytes, 8) as usize,
-        read_u32(bytes, 12) as usize,
-        read_u32(bytes, 16) as usize,
-    );
+    let (flags, [s, u, m]) = flags_and_dims(bytes);
     let [available, task_size, y_star, weights, end] = request_offsets(s, u, m, flags)
         .ok_or_else(|| Error::Invalid("allocation request dimensions overflow".into()))?;
     if bytes.len() != end {
@@ -397,6 +392,13 @@ pub fn encode_reply(reply: &AllocateReply) -> Result<Vec<u8>> {
     Ok(out)
 }
 
+/// The flags (bytes 6–7) and the three dimensions (bytes 8–19) that both frames' headers
+/// carry, of a frame whose header [`super::check_header`] passed.
+fn flags_and_dims(bytes: &[u8]) -> (u16, [usize; 3]) {
+    let flags = u16::from_ne_bytes([bytes[6], bytes[7]]);
+    (flags, [8, 12, 16].map(|at| read_u32(bytes, at) as usize))
+}
+
 /// Read a reply frame.
 ///
 /// Errors ([`Error::Invalid`]): as [`parse_request`].
@@ -407,12 +409,7 @@ pub fn parse_reply(bytes: &[u8]) -> Result<AllocateReply> {
         (REPLY_MAGIC, ALLOCATE_VERSION, OPTIMAL | MODEL_VERSION),
         REPLY_HEADER,
     )?;
-    let flags = u16::from_ne_bytes([bytes[6], bytes[7]]);
-    let (m, s, k) = (
-        read_u32(bytes, 8) as usize,
-        read_u32(bytes, 12) as usize,
-        read_u32(bytes, 16) as usize,
-    );
+    let (flags, [m, s, k]) = flags_and_dims(bytes);
     let [traits, end] = reply_offsets(m, s, k)
         .ok_or_else(|| Error::Invalid("allocation reply dimensions overflow".into()))?;
     if bytes.len() != end {
