@@ -123,9 +123,12 @@ def test_errors_carry_the_wire_kinds():
 
 def test_the_gil_is_released_while_solving():
     # A large problem that runs to its time limit; while it solves in one thread, Python
-    # code runs in the other (it could not while the solver held the GIL).
+    # code runs in the other (it could not while the solver held the GIL). At 20 tasks
+    # and 200 species the search ended on its own after about 0.29 s on the 2-core CI
+    # machine, under the 0.3 s this test needs; at 30 and 300 it is the time limit that
+    # ends it (about 0.43 s).
     rng = np.random.default_rng(7)
-    m_n, s_n, u_n = 20, 200, 30
+    m_n, s_n, u_n = 30, 300, 30
     q = rng.uniform(0, 10, size=(s_n, u_n))
     y = rng.uniform(50, 100, size=(m_n, u_n))
     w = rng.uniform(0.1, 1, size=(m_n, u_n))
