@@ -10,7 +10,6 @@ use muster_services::client::Client;
 use muster_services::transport::ipc::{self, IpcClient};
 use muster_services::transport::zenoh_link::{free_endpoint, zenoh_encoding, ZenohArgs};
 use std::process::{Child, Command, Stdio};
-use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 use zenoh::Wait;
 
@@ -208,20 +207,15 @@ pub fn echo_server(fleet: &str, listen: &str, busy: bool) -> Result<()> {
         .create()
         .map_err(|e| anyhow::anyhow!("{e:?}"))?;
     let (wake, _) = ipc::event(&node, &ipc::allocator_event(&keys))?;
-    while !stop.load(Ordering::Relaxed) {
-        if busy {
-            let _ = wake.try_wait(|_| {});
-            std::hint::spin_loop();
-        } else {
-            let _ = wake.timed_wait(|_| {}, Duration::from_millis(20));
-        }
+    ipc::Wake::new(wake, busy).serve(&stop, Duration::from_millis(20), || {
         while let Ok(Some(active)) = server.receive() {
             let body = active.payload().to_vec();
             if let Ok(resp) = active.loan_slice_uninit(body.len()) {
                 let _ = resp.write_from_slice(&body).send();
             }
         }
-    }
+        Ok(())
+    })?;
     Ok(())
 }
 

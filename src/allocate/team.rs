@@ -20,6 +20,7 @@ use crate::error::{Error, Result};
 use crate::infer::{Method, WeightParams};
 use crate::matrix;
 use nalgebra::DMatrix;
+use std::borrow::Cow;
 use std::time::{Duration, Instant};
 
 /// A team: its species-trait matrix `Q` (S×U, finite, ≥ 0) and the agents available per
@@ -215,6 +216,14 @@ pub fn top_k_traits(weights: &DMatrix<f64>, k: usize) -> Vec<usize> {
     keep
 }
 
+/// The columns `keep` of `m` (all of them, borrowed, when `None`).
+fn columns<'a>(m: &'a DMatrix<f64>, keep: Option<&[usize]>) -> Cow<'a, DMatrix<f64>> {
+    match keep {
+        None => Cow::Borrowed(m),
+        Some(k) => Cow::Owned(m.select_columns(k.iter())),
+    }
+}
+
 /// Allocate `team` for the target `y_star` and `weights` (both M×U, U the team's traits).
 pub fn allocate_team(
     team: &Team,
@@ -241,13 +250,19 @@ pub fn allocate_team(
             )))
         }
     };
-    let pick = |m: &DMatrix<f64>| m.select_columns(traits_used.iter());
-    let (q, y, w) = (pick(&team.q), pick(y_star), pick(weights));
+    // All traits (the default): the matrices as they are, not copies.
+    let keep = (traits_used.len() < u_n).then_some(&traits_used[..]);
+    let (q, y, w) = (
+        columns(&team.q, keep),
+        columns(y_star, keep),
+        columns(weights, keep),
+    );
+    let (q, y, w) = (&*q, &*y, &*w);
     // The task-norm objective is the square root of each task's squared objective under
     // W∘W, so the same problem data (and the same overflow check) covers both.
     let quadratic_weights = match opts.objective {
-        Objective::Squared => w.clone(),
-        Objective::TaskNorms => w.map(|v| v * v),
+        Objective::Squared => Cow::Borrowed(w),
+        Objective::TaskNorms => Cow::Owned(w.map(|v| v * v)),
     };
     let (m_n, s_n) = (y.nrows(), q.nrows());
     if opts.objective == Objective::TaskNorms
@@ -261,11 +276,11 @@ pub fn allocate_team(
         )));
     }
     let problem = Problem::new(
-        &q,
+        q,
         team.available.clone(),
         opts.assign_all,
         opts.task_size.clone(),
-        &y,
+        y,
         &quadratic_weights,
     )?;
     // Values so large that the objective's coefficients (Q diag(W) Qᵀ, Q diag(W) Ŷ*,
@@ -293,12 +308,12 @@ pub fn allocate_team(
         Objective::Squared => super::solve(&problem, &solver)?,
         Objective::TaskNorms => super::solve_with(
             Objective::TaskNorms,
-            &q,
+            q,
             team.available.clone(),
             opts.assign_all,
             opts.task_size.clone(),
-            &y,
-            &w,
+            y,
+            w,
             &solver,
         )?,
     };

@@ -154,6 +154,21 @@ pub fn write_weights(m: &Model, published_ns: u64, out: &mut [u8]) -> Result<usi
     Ok(len)
 }
 
+/// Set the publication time of a written frame (at least its header long): a publisher
+/// stamps the frame last, just before sending it, so that the time covers the sending
+/// and not the writing.
+///
+/// Errors: [`Error::Invalid`] when `frame` is not a weight update frame.
+pub fn stamp(frame: &mut [u8], published_ns: u64) -> Result<()> {
+    if frame.len() < WEIGHTS_HEADER || !is_weights(frame) {
+        return Err(Error::Invalid(
+            "only a written weight update frame can be stamped".into(),
+        ));
+    }
+    frame[24..32].copy_from_slice(&published_ns.to_ne_bytes());
+    Ok(())
+}
+
 /// The frame of `m` in a new buffer.
 pub fn encode_weights(m: &Model, published_ns: u64) -> Result<Vec<u8>> {
     let len =
@@ -296,31 +311,70 @@ impl<'a> WeightsView<'a> {
     /// The model to serve with (see the module documentation for what it lacks), checked
     /// by [`Model::validate`] (finite values, shapes, parameters).
     pub fn to_model(&self) -> Result<Model> {
-        let (c, u_n) = (self.cells(), self.traits);
-        let rows = |v: &[f64]| v.chunks(u_n).map(<[f64]>::to_vec).collect::<Vec<_>>();
-        let defined = |v: f64| (!v.is_nan()).then_some(v);
-        let m = Model {
-            format: MODEL_FORMAT.into(),
-            tasks: self.tasks,
-            traits: u_n,
-            demonstrations: self.demonstrations,
-            y_star: rows(&self.values[..c]),
-            weights: rows(&self.values[c..2 * c]),
-            cv_obs: self.values[2 * c..3 * c]
-                .chunks(u_n)
-                .map(|r| r.iter().map(|&v| defined(v)).collect())
-                .collect(),
-            cv_div: self.values[3 * c..].iter().map(|&v| defined(v)).collect(),
+        let mut m = Model {
+            format: String::new(),
+            tasks: 0,
+            traits: 0,
+            demonstrations: 0,
+            y_star: Vec::new(),
+            weights: Vec::new(),
+            cv_obs: Vec::new(),
+            cv_div: Vec::new(),
             params: self.params,
-            version: self.version,
-            half_life: self.half_life,
+            version: 0,
+            half_life: None,
             task_names: None,
             trait_names: None,
-            learner: self.learner.map(str::to_string),
+            learner: None,
             inverse: None,
         };
-        m.validate()?;
+        self.fill_model(&mut m)?;
         Ok(m)
+    }
+
+    /// Make `m` the model of [`WeightsView::to_model`] in place, reusing its buffers: a
+    /// model of the same shape (the one an allocator replaced at the last update) takes
+    /// the update without allocating. Checked by [`Model::validate`]; on an error `m`
+    /// holds the update's values unchecked and must not be served.
+    pub fn fill_model(&self, m: &mut Model) -> Result<()> {
+        let (c, u_n) = (self.cells(), self.traits);
+        let defined = |v: f64| (!v.is_nan()).then_some(v);
+        if m.format != MODEL_FORMAT {
+            m.format = MODEL_FORMAT.into();
+        }
+        m.tasks = self.tasks;
+        m.traits = u_n;
+        m.demonstrations = self.demonstrations;
+        fill_rows(&mut m.y_star, &self.values[..c], u_n, |v| v);
+        fill_rows(&mut m.weights, &self.values[c..2 * c], u_n, |v| v);
+        fill_rows(&mut m.cv_obs, &self.values[2 * c..3 * c], u_n, defined);
+        m.cv_div.clear();
+        m.cv_div
+            .extend(self.values[3 * c..].iter().map(|&v| defined(v)));
+        m.params = self.params;
+        m.version = self.version;
+        m.half_life = self.half_life;
+        m.task_names = None;
+        m.trait_names = None;
+        match (self.learner, &mut m.learner) {
+            (Some(id), Some(held)) => {
+                held.clear();
+                held.push_str(id);
+            }
+            (id, held) => *held = id.map(str::to_string),
+        }
+        m.inverse = None;
+        m.validate()
+    }
+}
+
+/// Make `rows` the rows of `values` (`width` values each, mapped by `f`), reusing the
+/// rows it has.
+fn fill_rows<T>(rows: &mut Vec<Vec<T>>, values: &[f64], width: usize, f: impl Fn(f64) -> T) {
+    rows.resize_with(values.len() / width, Vec::new);
+    for (row, v) in rows.iter_mut().zip(values.chunks(width)) {
+        row.clear();
+        row.extend(v.iter().map(|&x| f(x)));
     }
 }
 
@@ -394,6 +448,17 @@ mod tests {
         }
     }
 
+    #[test]
+    fn a_stamp_sets_the_publication_time_only() {
+        let mut f = encode_weights(&model(), 0).unwrap();
+        let before = f.clone();
+        stamp(&mut f, 1234).unwrap();
+        assert_eq!(WeightsView::parse(&f).unwrap().published_ns, 1234);
+        assert_eq!((&f[..24], &f[32..]), (&before[..24], &before[32..]));
+        assert!(stamp(&mut f[..50], 1).is_err());
+        assert!(stamp(&mut [0u8; 128], 1).is_err());
+    }
+
     /// What serving needs comes back; names, learner id and an inverse fit's report stay
     /// behind (documented).
     #[test]
@@ -421,6 +486,61 @@ mod tests {
         let v2 = WeightsView::parse(&shifted[1..]).unwrap();
         assert!(!v2.in_place());
         assert_eq!(v2.to_model().unwrap(), expected);
+    }
+
+    /// Filling a model in place gives what `to_model` builds, whatever the model held;
+    /// one of the same shape keeps its buffers (no allocation).
+    #[test]
+    fn a_model_filled_in_place_is_the_model_of_the_frame() {
+        let m = model();
+        let f = encode_weights(&m, 5).unwrap();
+        let v = WeightsView::parse(&f).unwrap();
+        let expected = v.to_model().unwrap();
+        // A model of another shape, with names, another learner and no half-life.
+        let mut other = model();
+        other.tasks = 3;
+        other.y_star.push(vec![9.0, 9.0]);
+        other.weights.push(vec![1.0, 1.0]);
+        other.cv_obs.push(vec![None, None]);
+        other.cv_div = vec![Some(1.0), Some(1.0), Some(2.0)];
+        other.trait_names = Some(vec!["x".into(), "y".into()]);
+        other.learner = Some("someone-else-with-a-long-id".into());
+        other.half_life = None;
+        other.format = crate::model::MODEL_FORMAT_V1.into();
+        v.fill_model(&mut other).unwrap();
+        assert_eq!(other, expected);
+        // The same shape again: every row buffer and the id's buffer are reused.
+        let rows: Vec<*const f64> = other
+            .y_star
+            .iter()
+            .chain(&other.weights)
+            .map(|r| r.as_ptr())
+            .collect();
+        let id = other.learner.as_ref().unwrap().as_ptr();
+        let mut newer = m.clone();
+        newer.version = 8;
+        newer.y_star[1][0] = 30.0;
+        let f = encode_weights(&newer, 6).unwrap();
+        let v = WeightsView::parse(&f).unwrap();
+        v.fill_model(&mut other).unwrap();
+        assert_eq!(other, v.to_model().unwrap());
+        assert_eq!((other.version, other.y_star[1][0]), (8, 30.0));
+        let after: Vec<*const f64> = other
+            .y_star
+            .iter()
+            .chain(&other.weights)
+            .map(|r| r.as_ptr())
+            .collect();
+        assert_eq!(after, rows);
+        assert_eq!(other.learner.as_ref().unwrap().as_ptr(), id);
+        // A frame with a bad value is refused (the model is then not to be served).
+        let mut bad = f.clone();
+        bad[104 + 8 * 4..112 + 8 * 4].copy_from_slice(&(-1.0f64).to_ne_bytes());
+        let e = WeightsView::parse(&bad)
+            .unwrap()
+            .fill_model(&mut other)
+            .unwrap_err();
+        assert!(e.to_string().contains("weights[0][0]"), "{e}");
     }
 
     #[test]

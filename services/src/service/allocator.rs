@@ -101,8 +101,8 @@ struct Traffic {
 
 /// What [`Allocator::swap_in`] did with a valid model.
 enum Swap {
-    /// Not newer than the model in use: nothing changed.
-    NotNewer,
+    /// Not newer than the model in use: nothing changed; the model offered comes back.
+    NotNewer(Arc<Model>),
     /// In use now; the model it replaced, if any.
     Replaced(Option<Arc<Model>>),
 }
@@ -120,6 +120,11 @@ enum Arrival {
 #[derive(Debug, Default)]
 pub struct Allocator {
     model: RwLock<Option<Arc<Model>>>,
+    /// A model no one uses any more (the one the last update replaced, once no request
+    /// holds it), whose buffers the next shared-memory update is written into
+    /// ([`WeightsView::fill_model`](muster::layout::weights::WeightsView::fill_model)),
+    /// so that applying an update of the same shape allocates nothing.
+    spare: Mutex<Option<Arc<Model>>>,
     limits: AllocatorLimits,
     traffic: Mutex<Traffic>,
     /// Counters.
@@ -135,6 +140,7 @@ impl Allocator {
         };
         Ok(Allocator {
             model: RwLock::new(model),
+            spare: Mutex::default(),
             limits: cfg.limits.clone(),
             traffic: Mutex::default(),
             counters: AllocatorCounters::default(),
@@ -163,31 +169,49 @@ impl Allocator {
         Ok(self.applied(swapped, Arrival::Decoded))
     }
 
-    /// Put `m` in use if it is valid and strictly newer. Nothing else happens under the
-    /// lock; the model it replaced comes back, for the caller to drop after timing (in
-    /// [`Allocator::apply_local`]).
+    /// Put `m` in use if it is valid and strictly newer ([`Allocator::swap_in_valid`]).
     fn swap_in(&self, m: Model) -> Result<Swap> {
         m.validate()?;
+        Ok(self.swap_in_valid(Arc::new(m)))
+    }
+
+    /// Put a validated model in use if it is strictly newer. Nothing else happens under
+    /// the lock; the model it replaced comes back, for [`Allocator::applied`] to keep as
+    /// the spare after timing.
+    fn swap_in_valid(&self, m: Arc<Model>) -> Swap {
         let mut slot = self
             .model
             .write()
             .unwrap_or_else(|poisoned| poisoned.into_inner());
         if slot.as_ref().is_some_and(|cur| m.version <= cur.version) {
-            return Ok(Swap::NotNewer);
+            return Swap::NotNewer(m);
         }
-        Ok(Swap::Replaced(slot.replace(Arc::new(m))))
+        Swap::Replaced(slot.replace(m))
+    }
+
+    /// Keep `m` as the spare if nothing else holds it (a request being served may).
+    fn keep_spare(&self, mut m: Arc<Model>) {
+        if Arc::get_mut(&mut m).is_some() {
+            *self.spare.lock().unwrap_or_else(|p| p.into_inner()) = Some(m);
+        }
     }
 
     /// The bookkeeping of a [`Allocator::swap_in`]: counters, the window (under one lock),
     /// the log. Returns whether the model was applied.
     fn applied(&self, swap: Swap, arrival: Arrival) -> bool {
-        let Swap::Replaced(old) = swap else {
-            self.counters
-                .updates_ignored
-                .fetch_add(1, Ordering::Relaxed);
-            return false;
+        let old = match swap {
+            Swap::NotNewer(offered) => {
+                self.keep_spare(offered);
+                self.counters
+                    .updates_ignored
+                    .fetch_add(1, Ordering::Relaxed);
+                return false;
+            }
+            Swap::Replaced(old) => old,
         };
-        drop(old);
+        if let Some(old) = old {
+            self.keep_spare(old);
+        }
         self.counters
             .updates_applied
             .fetch_add(1, Ordering::Relaxed);
@@ -239,10 +263,10 @@ impl Allocator {
     }
 
     /// Apply a weight update of the shared-memory front end: the fixed layout
-    /// ([`muster::layout::weights`], read in place) or a bincode model frame. Unreadable
-    /// ones are counted and refused; the time from the update's publication to here (its
-    /// stamp against this host's `CLOCK_MONOTONIC`) is kept in
-    /// [`AllocatorCounters::last_apply_latency_ns`].
+    /// ([`muster::layout::weights`], read in place and written into the spare model's
+    /// buffers) or a bincode model frame. Unreadable ones are counted and refused; the
+    /// time from the update's publication to here (its stamp against this host's
+    /// `CLOCK_MONOTONIC`) is kept in [`AllocatorCounters::last_apply_latency_ns`].
     pub fn apply_local(&self, bytes: &[u8]) -> Result<bool> {
         use muster::layout::weights::{is_weights, WeightsView};
         if !is_weights(bytes) {
@@ -251,7 +275,20 @@ impl Allocator {
         let r = protocol::check_payload_len(bytes, self.limits.max_payload_bytes)
             .and_then(|_| WeightsView::parse(bytes))
             .and_then(|v| {
-                let swapped = self.swap_in(v.to_model()?)?;
+                let spare = self.spare.lock().unwrap_or_else(|p| p.into_inner()).take();
+                let next = match spare {
+                    // Kept only when unique, and nothing else takes it from the slot.
+                    Some(mut m) => match Arc::get_mut(&mut m).map(|held| v.fill_model(held)) {
+                        Some(Ok(())) => m,
+                        Some(Err(e)) => {
+                            self.keep_spare(m);
+                            return Err(e);
+                        }
+                        None => Arc::new(v.to_model()?),
+                    },
+                    None => Arc::new(v.to_model()?),
+                };
+                let swapped = self.swap_in_valid(next);
                 // Timed the moment the model is in use, before any bookkeeping.
                 let now = crate::transport::ipc::monotonic_ns();
                 let latency_ns = (v.published_ns > 0).then(|| now.saturating_sub(v.published_ns));
@@ -262,7 +299,11 @@ impl Allocator {
 
     /// Serve one request: its time limit (capped by the service's) is counted from
     /// `serving.arrived`, and `serving.cancel` stops it early.
-    pub fn serve(&self, req: &AllocateRequest, serving: &Serving) -> Result<wire::AllocateReply> {
+    pub fn serve(
+        &self,
+        mut req: AllocateRequest,
+        serving: &Serving,
+    ) -> Result<wire::AllocateReply> {
         let l = &self.limits;
         let species = req.q.len();
         let traits = req.q.first().map_or(0, Vec::len);
@@ -273,7 +314,6 @@ impl Allocator {
             .or_else(|| req.task_size.as_ref().map(Vec::len))
             .unwrap_or(0);
         l.check_shape(tasks, species, traits)?;
-        let mut req = req.clone();
         let cap = l.max_time_limit_ms;
         req.time_limit_ms = Some(
             req.time_limit_ms
@@ -298,7 +338,7 @@ impl Allocator {
             enc,
             self.limits.max_payload_bytes,
         )
-        .and_then(|req| self.serve_counted(&req, serving));
+        .and_then(|req| self.serve_counted(req, serving));
         self.answered(
             r,
             serving,
@@ -330,7 +370,7 @@ impl Allocator {
         }
         let r = protocol::check_payload_len(bytes, self.limits.max_payload_bytes)
             .and_then(|_| parse_request(bytes))
-            .and_then(|req| self.serve_counted(&req, serving));
+            .and_then(|req| self.serve_counted(req, serving));
         let error = |e: &Error| {
             frame(&protocol::encode(
                 Kind::Error,
@@ -344,15 +384,15 @@ impl Allocator {
     /// [`Allocator::serve`], with what the status reports keep of the request.
     fn serve_counted(
         &self,
-        req: &AllocateRequest,
+        req: AllocateRequest,
         serving: &Serving,
     ) -> Result<(AllocateReply, Objective, Method)> {
-        let reply = self.serve(req, serving)?;
-        Ok((
-            reply,
+        let (objective, method) = (
             req.objective.unwrap_or_default(),
             req.method.unwrap_or_default(),
-        ))
+        );
+        let reply = self.serve(req, serving)?;
+        Ok((reply, objective, method))
     }
 
     /// Count an answered request and hand its reply (or error) to `ok` (or `err`) before
@@ -521,5 +561,45 @@ mod tests {
         assert!(a.apply_bytes(&json, Encoding::Json).unwrap());
         let w = a.report().window;
         assert_eq!((w.updates, w.updates_local, w.apply_us), (1, 0, None));
+    }
+
+    /// An update over shared memory is written into the buffers of the model the one
+    /// before it replaced, never into a model a request still holds: that one keeps its
+    /// values, and the update after it gets new buffers.
+    #[test]
+    fn updates_reuse_the_spare_model_but_never_one_in_use() {
+        let a = Allocator::default();
+        let frame = |v: u64, y: f64| {
+            let mut m = model(v);
+            m.y_star[0][0] = y;
+            encode_weights(&m, 0).unwrap()
+        };
+        let row = |a: &Allocator| a.model().unwrap().y_star[0].as_ptr() as usize;
+        assert!(a.apply_local(&frame(1, 1.0)).unwrap());
+        let first = row(&a);
+        assert!(a.apply_local(&frame(2, 2.0)).unwrap());
+        // Version 1 is the spare now; version 3 goes into its buffers.
+        assert!(a.apply_local(&frame(3, 3.0)).unwrap());
+        assert_eq!(row(&a), first);
+        assert_eq!(a.model().unwrap().y_star[0][0], 3.0);
+        // A request holds version 3 while 4 and 5 arrive.
+        let held = a.model().unwrap();
+        assert!(a.apply_local(&frame(4, 4.0)).unwrap());
+        assert!(a.apply_local(&frame(5, 5.0)).unwrap());
+        assert_eq!((held.version, held.y_star[0][0]), (3, 3.0));
+        assert_ne!(row(&a), first);
+        assert_eq!(a.version(), Some(5));
+        // A refused update (a negative weight) leaves the model in use as it was.
+        let bad = {
+            let mut f = encode_weights(&model(6), 0).unwrap();
+            let at = muster::layout::weights::WEIGHTS_HEADER + 8 * 2;
+            f[at..at + 8].copy_from_slice(&(-1.0f64).to_ne_bytes());
+            f
+        };
+        assert!(a.apply_local(&bad).is_err());
+        assert_eq!(a.version(), Some(5));
+        assert_eq!(a.model().unwrap().y_star[0][0], 5.0);
+        assert!(a.apply_local(&frame(7, 7.0)).unwrap());
+        assert_eq!(a.model().unwrap().weights[0], vec![0.25, 0.75]);
     }
 }

@@ -383,8 +383,7 @@ fn ipc_learner(
         .map_err(|e| ipc::ierr("server", e))?;
     let mut published = 0u64;
     let mut connections_checked = Instant::now();
-    while !stop.load(Ordering::Relaxed) {
-        wait(&wake, busy_poll);
+    ipc::Wake::new(wake, busy_poll).serve(stop, TICK, || {
         let mut accepted = false;
         loop {
             let sample = match demos.receive() {
@@ -416,7 +415,7 @@ fn ipc_learner(
         };
         let fresh = model.is_some();
         if let Some(m) = model {
-            // The fixed layout, written into the loaned sample and stamped now.
+            // The fixed layout, written into the loaned sample and stamped as it is sent.
             ipc::publish_weights(&weights, &m)?;
             let _ = wake_allocator.notify();
         }
@@ -435,8 +434,8 @@ fn ipc_learner(
             }
             connections_checked = Instant::now();
         }
-    }
-    Ok(())
+        Ok(())
+    })
 }
 
 /// The allocator's iceoryx2 side: weight updates in, allocation requests served.
@@ -460,8 +459,7 @@ fn ipc_allocator(
         .create()
         .map_err(|e| ipc::ierr("server", e))?;
     let (wake, _) = ipc::event(&node, &ipc::allocator_event(keys))?;
-    while !stop.load(Ordering::Relaxed) {
-        wait(&wake, busy_poll);
+    ipc::Wake::new(wake, busy_poll).serve(stop, TICK, || {
         while let Ok(Some(s)) = weights.receive() {
             if let Err(e) = alloc.apply_local(s.payload()) {
                 tracing::warn!(error = %e, "weight update refused");
@@ -479,8 +477,8 @@ fn ipc_allocator(
                 |body| respond(&active, body),
             );
         }
-    }
-    Ok(())
+        Ok(())
+    })
 }
 
 /// A request received by one of the services' iceoryx2 servers.
@@ -515,19 +513,8 @@ fn respond_reply(active: &ActiveRequest, reply: &muster::wire::AllocateReply) {
     }
 }
 
-/// Wait for the next wake-up: on the event (up to 20 ms, so `stop` is seen), or by
-/// spinning in busy-poll mode.
-fn wait(
-    wake: &iceoryx2::port::listener::Listener<iceoryx2::prelude::ipc::Service>,
-    busy_poll: bool,
-) {
-    if busy_poll {
-        let _ = wake.try_wait(|_| {});
-        std::hint::spin_loop();
-    } else {
-        let _ = wake.timed_wait(|_| {}, Duration::from_millis(20));
-    }
-}
+/// The longest an iceoryx2 loop waits for its event before it looks at `stop`.
+const TICK: Duration = Duration::from_millis(20);
 
 /// Ask the fleet's learner for its latest model and apply it.
 pub fn fetch_model(session: &zenoh::Session, keys: &Keys, alloc: &Allocator, timeout: Duration) {

@@ -33,6 +33,7 @@ use muster::layout::{BatchWriter, Origin};
 use muster::protocol::Keys;
 use muster::Demonstration;
 use std::mem::MaybeUninit;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 /// Initial sample size of demonstration batches (grows on demand; a 1,000-demonstration
@@ -165,6 +166,71 @@ pub fn notifier(node: &IpcNode, name: &str) -> Result<Notifier<ipc::Service>> {
         .map_err(|e| ierr("notifier", e))
 }
 
+/// How a service's iceoryx2 loop waits for work: on its event (a listener that clients
+/// and the learner notify), or by spinning in busy-poll mode.
+///
+/// Waiting is `poll(2)` on the listener's socket, which leaves the notification in it;
+/// the loop takes its samples first and consumes the notifications after, so that a
+/// wake-up costs no system call between the notification and the work. What arrived
+/// between the work and the consuming is taken by a second pass of the work (a notifier
+/// does not signal again while an earlier notification is pending), so nothing waits for
+/// the next tick.
+pub struct Wake {
+    listener: Listener<ipc::Service>,
+    busy_poll: bool,
+}
+
+impl Wake {
+    /// Wait on `listener` (spin instead when `busy_poll`).
+    pub fn new(listener: Listener<ipc::Service>, busy_poll: bool) -> Wake {
+        Wake {
+            listener,
+            busy_poll,
+        }
+    }
+
+    /// Run `work` whenever the event is notified, and at least every `tick` (so that
+    /// `stop` is seen), until `stop` is set or `work` fails (its error comes back); in
+    /// busy-poll mode on every spin.
+    pub fn serve(
+        &self,
+        stop: &AtomicBool,
+        tick: Duration,
+        mut work: impl FnMut() -> Result<()>,
+    ) -> Result<()> {
+        while !stop.load(Ordering::Relaxed) {
+            if self.busy_poll {
+                let _ = self.listener.try_wait(|_| {});
+                work()?;
+                std::hint::spin_loop();
+                continue;
+            }
+            self.pending(tick);
+            work()?;
+            let _ = self.listener.try_wait(|_| {});
+            work()?;
+        }
+        Ok(())
+    }
+
+    /// Block until a notification is pending on the listener's socket or `timeout`
+    /// passes (or a signal interrupts); the notification stays in the socket.
+    fn pending(&self, timeout: Duration) {
+        let ms = timeout.as_millis().min(i32::MAX as u128) as i32;
+        // SAFETY: the descriptor is used for this one call while the listener, which owns
+        // it and keeps it open, is borrowed; it is neither stored nor closed. poll gets one
+        // pollfd that we own.
+        unsafe {
+            let mut fd = libc::pollfd {
+                fd: self.listener.file_descriptor().native_handle(),
+                events: libc::POLLIN,
+                revents: 0,
+            };
+            libc::poll(&mut fd, 1, ms);
+        }
+    }
+}
+
 /// The name of the allocator's wake-up event.
 pub fn allocator_event(keys: &Keys) -> String {
     format!("{}/allocator", keys.demos.trim_end_matches("/demos"))
@@ -199,15 +265,20 @@ pub fn monotonic_ns() -> u64 {
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
-/// Publish a model as a fixed-layout weight update written in place, stamped now.
+/// Publish a model as a fixed-layout weight update written in place, stamped with the
+/// time it is sent: the stamp is written last, after the model, just before the sample
+/// is sent, so that an allocator's publish → apply time covers the sending, the wake-up
+/// and the application, not the learner's writing of the frame.
 pub fn publish_weights(
     publisher: &iceoryx2::port::publisher::Publisher<ipc::Service, [u8], ()>,
     m: &muster::Model,
 ) -> Result<()> {
-    let len = muster::layout::weights::model_frame_len(m)
-        .ok_or_else(|| Error::Invalid("model dimensions overflow".into()))?;
+    use muster::layout::weights::{model_frame_len, stamp, write_weights};
+    let len =
+        model_frame_len(m).ok_or_else(|| Error::Invalid("model dimensions overflow".into()))?;
     send_with(publisher, len, |out| {
-        muster::layout::weights::write_weights(m, monotonic_ns(), out).map(|_| ())
+        write_weights(m, 0, out)?;
+        stamp(out, monotonic_ns())
     })
 }
 
@@ -538,6 +609,81 @@ mod tests {
     use super::*;
     use muster::layout::BatchView;
     use nalgebra::DMatrix;
+
+    /// A notification that comes while the loop is between its work and the consuming of
+    /// the notifications (the notifier sends nothing then, one is still pending) is not
+    /// lost: the work's second pass takes it. The work goes on for 20 µs after taking an
+    /// item (as a service replies and keeps its books), and the producer posts the next
+    /// item the moment it sees the previous one taken, so most notifications land in that
+    /// window; the tick is a minute, so a lost wake-up stalls the item past the
+    /// producer's 30 s bound.
+    #[test]
+    fn wake_loses_no_notification_between_work_and_drain() {
+        use std::sync::atomic::AtomicU64;
+        use std::sync::Arc;
+        let name = format!("muster-wake-test-{}", std::process::id());
+        let (posted, taken) = (Arc::new(AtomicU64::new(0)), Arc::new(AtomicU64::new(0)));
+        let (stop, ready) = (
+            Arc::new(AtomicBool::new(false)),
+            Arc::new(AtomicBool::new(false)),
+        );
+        let (p, t, st, r, n) = (
+            posted.clone(),
+            taken.clone(),
+            stop.clone(),
+            ready.clone(),
+            name.clone(),
+        );
+        // A listener stays on the thread that made it (it is not Send).
+        let consumer = std::thread::spawn(move || {
+            let node = node("muster-test-listener").unwrap();
+            let (listener, _) = event(&node, &n).unwrap();
+            r.store(true, Ordering::SeqCst);
+            let mut passes = 0u64;
+            Wake::new(listener, false)
+                .serve(&st, Duration::from_secs(60), || {
+                    passes += 1;
+                    let item = p.load(Ordering::SeqCst);
+                    if t.swap(item, Ordering::SeqCst) != item {
+                        let busy = Instant::now();
+                        while busy.elapsed() < Duration::from_micros(20) {
+                            std::hint::spin_loop();
+                        }
+                    }
+                    Ok(())
+                })
+                .unwrap();
+            passes
+        });
+        let node = node("muster-test-notifier").unwrap();
+        let notifier = notifier(&node, &name).unwrap();
+        while !ready.load(Ordering::SeqCst) {
+            std::thread::yield_now();
+        }
+        const ITEMS: u64 = 2000;
+        for k in 1..=ITEMS {
+            posted.store(k, Ordering::SeqCst);
+            notifier.notify().unwrap();
+            let t0 = Instant::now();
+            while taken.load(Ordering::SeqCst) < k {
+                assert!(
+                    t0.elapsed() < Duration::from_secs(30),
+                    "item {k} was not taken: a wake-up was lost"
+                );
+                std::hint::spin_loop();
+            }
+        }
+        stop.store(true, Ordering::SeqCst);
+        notifier.notify().unwrap();
+        let passes = consumer.join().unwrap();
+        // A pass per item at least; two per wake-up, and a wake-up per notification (one
+        // more for a notification that raced the drain), at most: a notification left
+        // in the socket would make poll return at once and the loop spin.
+        assert!(
+            (ITEMS..=4 * (ITEMS + 1)).contains(&passes),
+            "{passes} passes"
+        );
+    }
 
     /// A batch published by the client arrives as a fixed-layout frame in an 8-aligned
     /// sample, which the reader borrows in place (no copy), with the demonstrations sent.
