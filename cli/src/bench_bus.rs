@@ -230,6 +230,11 @@ const ROUND_TRIPS: [&str; 4] = [
 /// Requests of one kind per block in the round-trip comparison.
 const BLOCK: usize = 50;
 
+/// The pause before each request of the paced blocks: long enough for every server to
+/// have gone back to sleep, so that each request wakes its server (what a client that
+/// asks now and then sees, and the same for the allocator and the echo server).
+const PAUSE: Duration = Duration::from_micros(200);
+
 /// The four round trips the bench compares, on their clients.
 struct RoundTrips<'a> {
     client: &'a Client,
@@ -242,6 +247,31 @@ struct RoundTrips<'a> {
 }
 
 impl RoundTrips<'_> {
+    /// Round trips of each kind in blocks of [`BLOCK`] (after one block of each to warm
+    /// up), `pause` before each request when given: each kind's times minus the solve,
+    /// and the iceoryx2 allocations' whole times.
+    fn blocks(&self, iters: usize, pause: Option<Duration>) -> Result<([Vec<f64>; 4], Vec<f64>)> {
+        let mut blocks: [Vec<f64>; 4] = Default::default();
+        let mut total_ipc = Vec::new();
+        for round in 0..=iters.div_ceil(BLOCK) {
+            for (kind, into) in blocks.iter_mut().enumerate() {
+                for _ in 0..BLOCK {
+                    if let Some(p) = pause {
+                        std::thread::sleep(p);
+                    }
+                    let (minus_solve, total) = self.once(kind)?;
+                    if round > 0 {
+                        into.push(minus_solve);
+                        if kind == 2 {
+                            total_ipc.push(total);
+                        }
+                    }
+                }
+            }
+        }
+        Ok((blocks, total_ipc))
+    }
+
     /// One round trip of `kind` (0 zenoh allocate, 1 zenoh echo, 2 iceoryx2 allocate,
     /// 3 iceoryx2 echo): its µs minus the allocator's solve time, and its whole µs.
     fn once(&self, kind: usize) -> Result<(f64, f64)> {
@@ -344,10 +374,13 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool, json: bool) -> Resul
     ));
 
     // The four round trips, timed one kind after the other in blocks of BLOCK requests
-    // (after one block of each to warm up), so that each is measured in the steady state
-    // of a client calling one service, and again interleaved request by request, where
-    // each request follows three of other kinds and so meets caches and a scheduler that
-    // the other processes just used.
+    // (after one block of each to warm up): paced, each request after a pause in which
+    // its server goes back to sleep, so that every request pays one wake-up, the
+    // allocator's and the echo server's alike; back to back, where a request often comes
+    // while its server is still finishing the last one and needs no wake-up (the faster
+    // the server's own work, the less often: this favours the allocator over the echo);
+    // and interleaved request by request, where each request follows three of other
+    // kinds and so meets caches and a scheduler that the other processes just used.
     let trips = RoundTrips {
         client: &client,
         echo: &echo,
@@ -357,22 +390,8 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool, json: bool) -> Resul
         frame: &frame,
         layout_frame: &layout_frame,
     };
-    let mut blocks: [Vec<f64>; 4] = Default::default();
-    let mut blocks_total = Vec::new();
-    for round in 0..=iters.div_ceil(BLOCK) {
-        for (kind, into) in blocks.iter_mut().enumerate() {
-            for _ in 0..BLOCK {
-                let (minus_solve, total) = trips.once(kind)?;
-                if round > 0 {
-                    into.push(minus_solve);
-                    if kind == 2 {
-                        // The iceoryx2 allocation's whole round trip, solve included.
-                        blocks_total.push(total);
-                    }
-                }
-            }
-        }
-    }
+    let (paced, paced_total) = trips.blocks(iters, Some(PAUSE))?;
+    let (blocks, blocks_total) = trips.blocks(iters, None)?;
     let mut mixed: [Vec<f64>; 4] = Default::default();
     for i in 0..iters + 100 {
         for (kind, into) in mixed.iter_mut().enumerate() {
@@ -387,9 +406,17 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool, json: bool) -> Resul
     } else {
         "event wake-ups"
     };
-    say.line(format_args!("in blocks of {BLOCK} requests of one kind:"));
-    let [za, zb, ia, ib] = say.round_trips(blocks, "", waiting);
-    let (i_total, _) = say.latency("iceoryx2 allocate round trip, solve included", blocks_total);
+    say.line(format_args!(
+        "in blocks of {BLOCK} requests of one kind, each after a pause of {} µs (the server asleep when it comes):",
+        PAUSE.as_micros()
+    ));
+    let [za, zb, ia, ib] = say.round_trips(paced, "", waiting);
+    let (i_total, _) = say.latency("iceoryx2 allocate round trip, solve included", paced_total);
+    say.line(format_args!(
+        "in blocks of {BLOCK} requests of one kind, back to back (a request may come before the server sleeps again):"
+    ));
+    let [bza, bzb, bia, bib] = say.round_trips(blocks, ", back to back", waiting);
+    let (bi_total, _) = say.latency("iceoryx2 allocate round trip, solve included", blocks_total);
     say.line("interleaved, one request of each kind in turn:");
     let [mza, mzb, mia, mib] = say.round_trips(mixed, ", interleaved", waiting);
 
@@ -419,16 +446,20 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool, json: bool) -> Resul
     let p50 = |p: Option<muster::status::Percentiles>| p.map_or(f64::NAN, |p| p.p50 as f64);
     // Its service time runs from the request's arrival (after the wake-up) to the reply
     // sent, so the round trip minus it is the wake-up, the transport and the client's wait.
+    // Paced like the first blocks: the allocator asleep before each request, its caches
+    // as such a request finds them.
     let (inside_served, inside_service, inside_solve) = {
         next_window()?; // a window starts now
         for _ in 0..iters.min(2000) {
+            std::thread::sleep(PAUSE);
             local.allocate(&req, Duration::from_secs(5))?;
         }
         let w = next_window()?;
         (w.served, p50(w.service_us), p50(w.solve_us))
     };
     say.line(format_args!(
-        "iceoryx2 allocate, the allocator's view ({inside_served} requests in one status window): arrival -> reply sent median {inside_service:.0} µs, solve median {inside_solve:.0} µs"
+        "iceoryx2 allocate, the allocator's view ({inside_served} requests in one status window, each after a pause of {} µs): arrival -> reply sent median {inside_service:.0} µs, solve median {inside_solve:.0} µs",
+        PAUSE.as_micros()
     ));
 
     // What the allocator does per request besides solving, in one process: decode the
@@ -632,6 +663,12 @@ pub fn run(iters: usize, ingest_batches: usize, busy: bool, json: bool) -> Resul
             "ipc_allocate_rtt_us_median": ia,
             "ipc_bare_rtt_us_median": ib,
             "ipc_allocate_total_rtt_us_median": i_total,
+            "round_trip_pause_us": PAUSE.as_micros() as u64,
+            "ipc_allocate_rtt_us_median_back_to_back": bia,
+            "ipc_bare_rtt_us_median_back_to_back": bib,
+            "ipc_allocate_total_rtt_us_median_back_to_back": bi_total,
+            "zenoh_allocate_rtt_us_median_back_to_back": bza,
+            "zenoh_bare_rtt_us_median_back_to_back": bzb,
             "ipc_allocate_rtt_us_median_interleaved": mia,
             "ipc_bare_rtt_us_median_interleaved": mib,
             "zenoh_allocate_rtt_us_median_interleaved": mza,

@@ -348,8 +348,16 @@ fn round_trip_with(
     answer(&pending, wake, timeout, who)
 }
 
-/// Wake the server of a sent request and wait for its answer (spinning briefly, then
-/// sleeping 50 µs between checks).
+/// How long a local client spins on a pending answer before it sleeps between checks
+/// ([`CHECK_EVERY`]): a request answered within it (the allocator's solves of the paper's
+/// size take 40–80 µs here) is seen the moment its answer is written; a longer one is
+/// seen within about one sleep, small next to its own time.
+pub const SPIN_FOR: Duration = Duration::from_millis(1);
+/// The sleep between checks of a pending answer after [`SPIN_FOR`].
+pub const CHECK_EVERY: Duration = Duration::from_micros(50);
+
+/// Wake the server of a sent request and wait for its answer: spinning for
+/// [`SPIN_FOR`], then sleeping [`CHECK_EVERY`] between checks, until `timeout`.
 fn answer(
     pending: &iceoryx2::pending_response::PendingResponse<ipc::Service, [u8], (), [u8], ()>,
     wake: &Notifier<ipc::Service>,
@@ -358,21 +366,20 @@ fn answer(
 ) -> Result<Vec<u8>> {
     wake.notify().map_err(|e| ierr("notify", e))?;
     let start = Instant::now();
-    let mut spins = 0u32;
     loop {
         if let Some(r) = pending.receive().map_err(|e| ierr("receive", e))? {
             return Ok(r.payload().to_vec());
         }
-        if start.elapsed() > timeout {
+        let waited = start.elapsed();
+        if waited > timeout {
             return Err(Error::Timeout(format!(
                 "no {who} answered over iceoryx2 within {timeout:?}"
             )));
         }
-        spins += 1;
-        if spins < 2000 {
+        if waited < SPIN_FOR {
             std::hint::spin_loop();
         } else {
-            std::thread::sleep(Duration::from_micros(50));
+            std::thread::sleep(CHECK_EVERY);
         }
     }
 }
