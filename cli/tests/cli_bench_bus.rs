@@ -31,7 +31,6 @@ fn bench_bus_prints_every_figure_it_promises() {
         "ipc_bare_rtt_us_median",
         "weights_publish_to_apply_us_median",
         "ipc_allocate_total_rtt_us_median",
-        "ipc_ingest_learner_cpu_share",
         "zenoh_allocate_rtt_us_median",
         "zenoh_bare_rtt_us_median",
     ] {
@@ -40,6 +39,12 @@ fn bench_bus_prints_every_figure_it_promises() {
             .unwrap_or_else(|| panic!("{key} is missing or not a number in {doc}"));
         assert!(v.is_finite() && v > 0.0, "{key} = {v}");
     }
+    // The learner's CPU share comes from /proc's clock ticks (10 ms here), so a run this
+    // short may see none: a number, not negative.
+    let share = doc["ipc_ingest_learner_cpu_share"]
+        .as_f64()
+        .unwrap_or_else(|| panic!("ipc_ingest_learner_cpu_share is missing in {doc}"));
+    assert!(share.is_finite() && share >= 0.0, "cpu share {share}");
     // Every demonstration sent was ingested (the bench counts them from the learner's
     // own weight updates), and the lines for people went to stderr.
     assert_eq!(doc["ingest_batches"], 20);
