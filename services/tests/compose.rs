@@ -443,13 +443,23 @@ fn compose_stack_survives_node_loss_and_partitions() {
         lost,
         after_ok
     );
-    // Only requests in flight when the replica died may fail (one per client here,
-    // generously two), and none after the survivor took over.
-    assert!(lost <= 2, "{lost} requests failed");
-    assert!(after
+    // Only the request in flight when the replica died, and those sent in the failover
+    // window before the survivor first answered (while the router still routes to the
+    // dead replica: one or two at this client's pace, three in a clean-clone CI run with
+    // a 17 ms window), may fail: none before the kill, none after the takeover.
+    let in_flight = outcomes
         .iter()
-        .filter(|o| o.sent >= first_survivor.sent)
-        .all(|o| o.ok));
+        .filter(|o| o.sent < killed_at)
+        .map(|o| o.sent)
+        .max()
+        .expect("requests before the kill");
+    for o in outcomes.iter().filter(|o| !o.ok) {
+        assert!(
+            o.sent >= in_flight && o.sent < first_survivor.sent,
+            "a request failed outside the failover window ({lost} failed, failover {} ms)",
+            failover.as_millis()
+        );
+    }
     stack.start(&victim);
     stack.wait_healthy(&[&victim], Duration::from_secs(60));
 
