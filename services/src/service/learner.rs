@@ -19,7 +19,10 @@ pub struct LearnerConfig {
     /// Learner id carried in every model and in its liveliness token (default:
     /// `learner-<host>-<pid>`).
     pub id: Option<String>,
-    /// Publish at most one weight update per this many milliseconds (0: after every batch).
+    /// Publish at most one weight update on zenoh per this many milliseconds (0: after
+    /// every batch; for batches over shared memory, the newest version as soon as the
+    /// publishing thread is free, so versions that come faster than their JSON is
+    /// written are skipped on zenoh). Shared memory gets every version.
     pub publish_interval_ms: u64,
     /// Publish a status report (counters, version, N) on
     /// `muster/<fleet>/status/learner/<id>` every this many milliseconds; 0: never.

@@ -235,11 +235,18 @@ pub fn run_learner(cfg: &LearnerConfig, z: &ZenohArgs, stop: &AtomicBool) -> Res
         .wait()
         .map_err(|e| zerr("liveliness token", e))?;
     tracing::info!(fleet = %cfg.fleet, id = %id, "learner running");
+    // This thread writes the zenoh publication of what arrives over shared memory: the
+    // iceoryx2 thread wakes it after a batch, and it publishes the newest version when it
+    // is free, so versions that come faster than their JSON is written are skipped on
+    // zenoh (an allocator applies only newer versions anyway) and ingest does not wait
+    // for the JSON.
+    let zenoh_publisher = std::thread::current();
     std::thread::scope(|scope| -> Result<()> {
         let ipc = if cfg.ipc {
-            let (learner, publish, keys) = (learner.clone(), publish.clone(), keys.clone());
+            let (learner, keys) = (learner.clone(), keys.clone());
             let busy = cfg.busy_poll;
-            Some(scope.spawn(move || ipc_learner(&keys, &learner, &*publish, busy, stop)))
+            let wake_publisher = move || zenoh_publisher.unpark();
+            Some(scope.spawn(move || ipc_learner(&keys, &learner, &wake_publisher, busy, stop)))
         } else {
             None
         };
@@ -266,8 +273,10 @@ pub fn run_learner(cfg: &LearnerConfig, z: &ZenohArgs, stop: &AtomicBool) -> Res
             }
         });
         while !stop.load(Ordering::Relaxed) {
-            std::thread::sleep(Duration::from_millis(20));
-            publish(false); // flush what the rate limit held back
+            // Woken by the iceoryx2 thread, else every 20 ms to flush what the rate limit
+            // held back.
+            std::thread::park_timeout(Duration::from_millis(20));
+            publish(false);
             if ipc.as_ref().is_some_and(|h| h.is_finished()) {
                 break;
             }
@@ -352,12 +361,12 @@ fn report_status(
     }
 }
 
-/// The learner's iceoryx2 side: demonstration batches in, weight updates out (and the
-/// zenoh publication of updates that arrive this way).
+/// The learner's iceoryx2 side: demonstration batches in, weight updates out; after a
+/// batch is accepted, `accepted_batch` wakes the thread that publishes the update on zenoh.
 fn ipc_learner(
     keys: &Keys,
     learner: &Mutex<Learner>,
-    publish_zenoh: &(dyn Fn(bool) + Send + Sync),
+    accepted_batch: &(dyn Fn() + Send + Sync),
     busy_poll: bool,
     stop: &AtomicBool,
 ) -> Result<()> {
@@ -419,10 +428,11 @@ fn ipc_learner(
             ipc::publish_weights(&weights, &m)?;
             let _ = wake_allocator.notify();
         }
-        // zenoh after shared memory: the local update is on its way before the JSON of
-        // the remote one is written.
+        // zenoh after shared memory, and on another thread: the local update is on its
+        // way before the JSON of the remote one is written, and the next batch does not
+        // wait for it.
         if accepted {
-            publish_zenoh(false);
+            accepted_batch();
         }
         if !fresh && connections_checked.elapsed() >= Duration::from_millis(20) {
             // Hand the latest model (history 1) to allocators that connected since the
