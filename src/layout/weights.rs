@@ -41,6 +41,8 @@ pub const WEIGHTS_VERSION: u16 = 1;
 pub const WEIGHTS_HEADER: usize = 104;
 /// Longest learner id a frame carries (longer ones are refused by the writer).
 pub const MAX_LEARNER_ID: usize = 1024;
+/// Offset of the publication time (u64) in the header.
+const PUBLISHED_AT: usize = 24;
 
 const NORMALIZED: u32 = 1;
 const INVERSE: u32 = 2;
@@ -122,7 +124,7 @@ pub fn write_weights(m: &Model, published_ns: u64, out: &mut [u8]) -> Result<usi
     out[6..8].fill(0);
     out[8..16].copy_from_slice(&m.version.to_ne_bytes());
     out[16..24].copy_from_slice(&m.demonstrations.to_ne_bytes());
-    out[24..32].copy_from_slice(&published_ns.to_ne_bytes());
+    out[PUBLISHED_AT..PUBLISHED_AT + 8].copy_from_slice(&published_ns.to_ne_bytes());
     out[32..36].copy_from_slice(&super::u32_of(m_n, "tasks")?.to_ne_bytes());
     out[36..40].copy_from_slice(&super::u32_of(u_n, "traits")?.to_ne_bytes());
     out[40..44].copy_from_slice(&formula.to_ne_bytes());
@@ -165,7 +167,7 @@ pub fn stamp(frame: &mut [u8], published_ns: u64) -> Result<()> {
             "only a written weight update frame can be stamped".into(),
         ));
     }
-    frame[24..32].copy_from_slice(&published_ns.to_ne_bytes());
+    frame[PUBLISHED_AT..PUBLISHED_AT + 8].copy_from_slice(&published_ns.to_ne_bytes());
     Ok(())
 }
 
@@ -272,7 +274,7 @@ impl<'a> WeightsView<'a> {
         Ok(WeightsView {
             version: read_u64(bytes, 8),
             demonstrations: read_u64(bytes, 16),
-            published_ns: read_u64(bytes, 24),
+            published_ns: read_u64(bytes, PUBLISHED_AT),
             inverse: bits & INVERSE != 0,
             half_life: (bits & HALF_LIFE != 0).then(|| f(88)),
             learner,
@@ -510,12 +512,14 @@ mod tests {
         v.fill_model(&mut other).unwrap();
         assert_eq!(other, expected);
         // The same shape again: every row buffer and the id's buffer are reused.
-        let rows: Vec<*const f64> = other
-            .y_star
-            .iter()
-            .chain(&other.weights)
-            .map(|r| r.as_ptr())
-            .collect();
+        let buffers = |m: &Model| -> Vec<*const f64> {
+            m.y_star
+                .iter()
+                .chain(&m.weights)
+                .map(|r| r.as_ptr())
+                .collect()
+        };
+        let rows = buffers(&other);
         let id = other.learner.as_ref().unwrap().as_ptr();
         let mut newer = m.clone();
         newer.version = 8;
@@ -525,13 +529,7 @@ mod tests {
         v.fill_model(&mut other).unwrap();
         assert_eq!(other, v.to_model().unwrap());
         assert_eq!((other.version, other.y_star[1][0]), (8, 30.0));
-        let after: Vec<*const f64> = other
-            .y_star
-            .iter()
-            .chain(&other.weights)
-            .map(|r| r.as_ptr())
-            .collect();
-        assert_eq!(after, rows);
+        assert_eq!(buffers(&other), rows);
         assert_eq!(other.learner.as_ref().unwrap().as_ptr(), id);
         // A frame with a bad value is refused (the model is then not to be served).
         let mut bad = f.clone();

@@ -275,26 +275,31 @@ impl Allocator {
         let r = protocol::check_payload_len(bytes, self.limits.max_payload_bytes)
             .and_then(|_| WeightsView::parse(bytes))
             .and_then(|v| {
-                let spare = self.spare.lock().unwrap_or_else(|p| p.into_inner()).take();
-                let next = match spare {
-                    // Kept only when unique, and nothing else takes it from the slot.
-                    Some(mut m) => match Arc::get_mut(&mut m).map(|held| v.fill_model(held)) {
-                        Some(Ok(())) => m,
-                        Some(Err(e)) => {
-                            self.keep_spare(m);
-                            return Err(e);
-                        }
-                        None => Arc::new(v.to_model()?),
-                    },
-                    None => Arc::new(v.to_model()?),
-                };
-                let swapped = self.swap_in_valid(next);
+                let swapped = self.swap_in_valid(self.model_of(&v)?);
                 // Timed the moment the model is in use, before any bookkeeping.
                 let now = crate::transport::ipc::monotonic_ns();
                 let latency_ns = (v.published_ns > 0).then(|| now.saturating_sub(v.published_ns));
                 Ok(self.applied(swapped, Arrival::Local { latency_ns }))
             });
         self.count_refused(r)
+    }
+
+    /// The model of a checked weight update: written into the spare's buffers when there
+    /// is a spare (kept again if the update is refused), else new.
+    fn model_of(&self, v: &muster::layout::weights::WeightsView<'_>) -> Result<Arc<Model>> {
+        let spare = self.spare.lock().unwrap_or_else(|p| p.into_inner()).take();
+        let Some(mut m) = spare else {
+            return Ok(Arc::new(v.to_model()?));
+        };
+        // A spare is kept only when nothing else holds it, so this finds it unique.
+        match Arc::get_mut(&mut m).map(|held| v.fill_model(held)) {
+            Some(Ok(())) => Ok(m),
+            Some(Err(e)) => {
+                self.keep_spare(m);
+                Err(e)
+            }
+            None => Ok(Arc::new(v.to_model()?)),
+        }
     }
 
     /// Serve one request: its time limit (capped by the service's) is counted from
