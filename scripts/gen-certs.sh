@@ -56,7 +56,7 @@ done
 
 command -v openssl >/dev/null || die "openssl not found"
 [[ "$days" =~ ^[1-9][0-9]*$ ]] || die "--days must be a positive number, not '$days'"
-[ ${#ids[@]} -gt 0 ] || ids=(learner allocator producer client router)
+[ ${#ids[@]} -gt 0 ] || ids=(learner allocator producer client dashboard ros2 router)
 for id in "${ids[@]}"; do
     [[ "$id" =~ ^[A-Za-z0-9][A-Za-z0-9._-]*$ ]] || die "bad identity name '$id'"
     [ "$id" != ca ] || die "'ca' is the name of the authority, not an identity"

@@ -58,6 +58,20 @@ pub enum Bench {
         #[arg(long, default_value_t = 1000)]
         iters: usize,
     },
+    /// Allocation round trips from a stock rclpy client through `muster ros2` (paper and
+    /// FIFA sizes), next to the direct Python bus client, and the node's own time per call.
+    Ros2 {
+        /// The environment file that ros2/scripts/rclpy-env.sh VENV writes (VENV/ros2.env).
+        #[arg(long, env = "MUSTER_ROS2_ENV")]
+        env: std::path::PathBuf,
+        /// A Python with muster's bus client (`pip install "./python[bus]"`), for the
+        /// direct comparison.
+        #[arg(long, env = "PYTHON")]
+        python_bus: Option<String>,
+        /// Timed calls per size and client.
+        #[arg(long, default_value_t = 500)]
+        iters: usize,
+    },
     /// Round trips over zenoh and iceoryx2 next to the bare transports, learner ingest
     /// from iceoryx2, demonstration-to-weights latency, services' peak memory.
     Bus {
@@ -144,6 +158,15 @@ pub fn run(b: Bench) -> Result<()> {
             ..
         } => allocate(instances, large, time_limit_ms),
         Bench::Router { iters } => crate::bench_router::run(iters),
+        Bench::Ros2 {
+            env,
+            python_bus,
+            iters,
+        } => crate::bench_ros2::run(crate::bench_ros2::Args {
+            env,
+            python_bus,
+            iters,
+        }),
         Bench::Bus {
             iters,
             ingest_batches,

@@ -36,9 +36,19 @@ pub fn spawn_service(args: &[&str]) -> Result<impl Drop> {
     spawn(args)
 }
 
+/// [`spawn_service`] with extra environment variables.
+pub fn spawn_service_env(args: &[&str], vars: &[(&str, &str)]) -> Result<impl Drop> {
+    spawn_with(args, vars)
+}
+
 fn spawn(args: &[&str]) -> Result<Proc> {
+    spawn_with(args, &[])
+}
+
+fn spawn_with(args: &[&str], vars: &[(&str, &str)]) -> Result<Proc> {
     let child = Command::new(std::env::current_exe()?)
         .args(args)
+        .envs(vars.iter().copied())
         .env("MUSTER_LOG", "warn")
         .stdin(Stdio::null())
         .stdout(Stdio::null())

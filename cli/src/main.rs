@@ -4,6 +4,7 @@ mod allocate;
 mod bench;
 mod bench_bus;
 mod bench_inverse;
+mod bench_ros2;
 mod bench_router;
 mod bench_scale;
 mod certs;
@@ -11,6 +12,7 @@ mod experiment;
 mod feed;
 mod health;
 mod learn;
+mod ros2;
 mod simulate;
 mod up;
 
@@ -43,6 +45,10 @@ enum Command {
     /// A live web page of a fleet (weights, their history, services, traffic), served on
     /// 127.0.0.1; read-only.
     Dashboard(muster_dashboard::DashboardArgs),
+    /// Offer a fleet to a ROS 2 graph: allocation and acknowledged submission as ROS 2
+    /// services, demonstrations, the model and status reports as topics (DDS, no ROS
+    /// installation needed; docs/ros2.md).
+    Ros2(ros2::Args),
     /// Check that a zenoh router, learner or allocator is up (exit status 0 if so).
     Health(health::Args),
     /// Make the fleet's certificates (a CA, a key and certificate per identity) for the
@@ -69,6 +75,10 @@ enum Serve {
     Router(muster_services::service::cli::RouterArgs),
 }
 
+/// The log filter without `MUSTER_LOG`: warnings, but only errors of zenoh and of the DDS
+/// stack of `muster ros2` (RustDDS warns of every discovery race it recovers from).
+const DEFAULT_LOG: &str = "warn,zenoh=error,rustdds=error,ros2_client=error";
+
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
@@ -76,7 +86,7 @@ fn main() -> ExitCode {
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_env("MUSTER_LOG")
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,zenoh=error")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(DEFAULT_LOG)),
         )
         .init();
     let cli = Cli::parse();
@@ -100,6 +110,7 @@ fn main() -> ExitCode {
         Command::Dashboard(a) => muster_services::service::cli::stop_flag()
             .and_then(|stop| muster_dashboard::run(&a, stop))
             .map_err(Into::into),
+        Command::Ros2(a) => ros2::run(a),
         Command::Health(a) => health::run(a),
         Command::Certs(a) => certs::run(a),
     };

@@ -23,12 +23,13 @@ use std::path::{Path, PathBuf};
 use time::{Duration, OffsetDateTime};
 
 /// The identities of a fleet when none are named.
-pub const DEFAULT_IDENTITIES: [&str; 6] = [
+pub const DEFAULT_IDENTITIES: [&str; 7] = [
     "learner",
     "allocator",
     "producer",
     "client",
     "dashboard",
+    "ros2",
     "router",
 ];
 

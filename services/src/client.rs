@@ -64,7 +64,13 @@ impl Client {
 
     /// Publish a batch of demonstrations (best effort: no acknowledgement).
     pub fn publish_demos(&self, demos: &[Demonstration]) -> Result<()> {
-        let body = protocol::encode(Kind::Demos, &DemoBatch::new(demos, None, None), self.enc);
+        self.publish_batch(&DemoBatch::new(demos, None, None))
+    }
+
+    /// Publish a batch as it is (best effort): its demonstrations are checked by the
+    /// learner one by one, so a bad one costs only itself.
+    pub fn publish_batch(&self, batch: &DemoBatch) -> Result<()> {
+        let body = protocol::encode(Kind::Demos, batch, self.enc);
         self.session
             .put(self.keys.demos.clone(), body)
             .encoding(zenoh_encoding(self.enc))
@@ -175,7 +181,15 @@ impl Client {
         seq: Option<u64>,
         timeout: Duration,
     ) -> Result<DemoAck> {
-        let body = protocol::encode(Kind::Demos, &DemoBatch::new(demos, producer, seq), self.enc);
+        self.submit_batch(&DemoBatch::new(demos, producer, seq), timeout)
+    }
+
+    /// Submit a batch as it is and wait for the learner's acknowledgement: its
+    /// demonstrations are checked by the learner one by one (the rejected ones are named
+    /// in the acknowledgement), and a batch with a producer and sequence number is applied
+    /// at most once.
+    pub fn submit_batch(&self, batch: &DemoBatch, timeout: Duration) -> Result<DemoAck> {
+        let body = protocol::encode(Kind::Demos, batch, self.enc);
         self.query(
             &format!("{}/submit", self.keys.demos),
             Kind::DemoAck,

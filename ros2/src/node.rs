@@ -1,0 +1,618 @@
+//! The ROS 2 node: a DDS participant that offers a muster fleet to a ROS 2 graph.
+//!
+//! Names are private to the node, `<namespace>/<node>/...` (`/muster/...` with the
+//! defaults):
+//!
+//! | name | kind | QoS | on the bus |
+//! |---|---|---|---|
+//! | `allocate` | service `Allocate` | reliable, volatile | query `muster/<fleet>/allocate` (every replica) |
+//! | `submit_demonstrations` | service `SubmitDemonstrations` | reliable, volatile | query `muster/<fleet>/demos/submit` |
+//! | `demonstrations` | subscription `Demonstration` | best effort, keep last 1000 | publication `muster/<fleet>/demos` |
+//! | `model` | publication `Model` | reliable, transient local, keep last 1 | `muster/<fleet>/weights` and the `model` query |
+//! | `status` | publication `StatusReport` | reliable, volatile, keep last 50 | `muster/<fleet>/status/**`, and the node's own report |
+//!
+//! Every service call is answered on its own task, so a slow solve never holds the calls
+//! behind it; at most `max_in_flight` calls are forwarded at once (the others wait in the
+//! DDS reader's history). A refused call answers `ok = false` with muster's error kind.
+
+use crate::convert;
+use crate::discovery::DiscoveryRange;
+use crate::interfaces as ros;
+use futures_util::StreamExt;
+use muster::error::{Error, ErrorKind};
+use muster_services::client::Client;
+use ros2_client::{
+    Context, Name, NodeName, NodeOptions, Publisher, QosProfile, Server, ServiceMapping,
+};
+use rustdds::DomainParticipantBuilder;
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use zenoh::Wait;
+
+/// What can stop the node from starting.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum NodeError {
+    /// A node name or namespace ROS 2 does not allow.
+    #[error("ROS 2 name {name:?}: {reason}")]
+    Name {
+        /// The name.
+        name: String,
+        /// Why it is refused.
+        reason: String,
+    },
+    /// The DDS participant, a topic, a service or a publisher could not be made.
+    #[error("DDS {what}: {message}")]
+    Dds {
+        /// What was being made.
+        what: String,
+        /// RustDDS's or ros2-client's description.
+        message: String,
+    },
+    /// The fleet could not be reached (zenoh session, keys).
+    #[error(transparent)]
+    Fleet(#[from] Error),
+    /// The runtime could not start.
+    #[error("runtime: {0}")]
+    Runtime(#[source] std::io::Error),
+}
+
+fn dds(what: &str) -> impl FnOnce(ros2_client::CreateError) -> NodeError + '_ {
+    move |e| NodeError::Dds {
+        what: what.to_string(),
+        message: format!("{e:?}"),
+    }
+}
+
+/// How the node runs.
+#[derive(Debug, Clone)]
+pub struct NodeConfig {
+    /// Node name (default `muster`).
+    pub name: String,
+    /// Namespace (default `/`).
+    pub namespace: String,
+    /// DDS domain (`ROS_DOMAIN_ID`).
+    pub domain_id: u16,
+    /// Discovery range (`ROS_AUTOMATIC_DISCOVERY_RANGE`).
+    pub range: DiscoveryRange,
+    /// The muster fleet to serve.
+    pub fleet: String,
+    /// Time allowed for an allocation beyond the request's own time limit, for transport
+    /// and set-up.
+    pub reply_margin: Duration,
+    /// Time allowed for the learner to acknowledge a submission.
+    pub submit_timeout: Duration,
+    /// Most service calls forwarded to the fleet at once.
+    pub max_in_flight: usize,
+    /// How often the node publishes its own status report on `status` (zero: never).
+    pub status_interval: Duration,
+}
+
+impl Default for NodeConfig {
+    fn default() -> Self {
+        NodeConfig {
+            name: "muster".into(),
+            namespace: "/".into(),
+            domain_id: 0,
+            range: DiscoveryRange::Subnet,
+            fleet: "default".into(),
+            reply_margin: Duration::from_secs(5),
+            submit_timeout: Duration::from_secs(10),
+            max_in_flight: 256,
+            status_interval: Duration::from_secs(1),
+        }
+    }
+}
+
+impl NodeConfig {
+    /// The absolute ROS 2 name of the node's `base` (service or topic).
+    pub fn name_of(&self, base: &str) -> Result<Name, NodeError> {
+        let ns = self.namespace.trim_end_matches('/');
+        let full = format!("{ns}/{}", self.name);
+        Name::new(&full, base).map_err(|e| NodeError::Name {
+            name: format!("{full}/{base}"),
+            reason: format!("{e:?}"),
+        })
+    }
+
+    fn node_name(&self) -> Result<NodeName, NodeError> {
+        let ns = if self.namespace.is_empty() {
+            "/"
+        } else {
+            &self.namespace
+        };
+        NodeName::new(ns, &self.name).map_err(|e| NodeError::Name {
+            name: format!("{ns} {}", self.name),
+            reason: format!("{e:?}"),
+        })
+    }
+}
+
+/// The node's counters, published in its own status report (`role` `ros2`).
+#[derive(Default)]
+struct Counters {
+    allocations: AtomicU64,
+    allocation_errors: AtomicU64,
+    submissions: AtomicU64,
+    submission_errors: AtomicU64,
+    streamed: AtomicU64,
+    stream_errors: AtomicU64,
+    models_published: AtomicU64,
+    errors_by_kind: Mutex<BTreeMap<&'static str, u64>>,
+    /// Per allocation call, µs: (the node's own time, the fleet's round trip), the last
+    /// [`TIMED_CALLS`] calls.
+    timings: Mutex<std::collections::VecDeque<(u64, u64)>>,
+}
+
+/// How many allocation calls the node's timing percentiles cover.
+const TIMED_CALLS: usize = 4096;
+
+impl Counters {
+    fn error(&self, counter: &AtomicU64, e: &Error) {
+        counter.fetch_add(1, Ordering::Relaxed);
+        let kind = ErrorKind::from_wire(e.kind()).map_or("internal_error", ErrorKind::as_str);
+        *self.errors_by_kind.lock().unwrap().entry(kind).or_default() += 1;
+    }
+
+    fn timed(&self, own: Duration, fleet: Duration) {
+        let mut t = self.timings.lock().unwrap();
+        if t.len() == TIMED_CALLS {
+            t.pop_front();
+        }
+        t.push_back((own.as_micros() as u64, fleet.as_micros() as u64));
+    }
+
+    /// Nearest-rank percentiles of the node's own time and the fleet's round trip.
+    fn timing_report(&self) -> serde_json::Value {
+        let t = self.timings.lock().unwrap();
+        let pct = |mut v: Vec<u64>| {
+            v.sort_unstable();
+            let at = |p: f64| {
+                v.get(((p * v.len() as f64).ceil() as usize).max(1) - 1)
+                    .copied()
+            };
+            serde_json::json!({"n": v.len(), "p50": at(0.5), "p99": at(0.99), "max": v.last()})
+        };
+        serde_json::json!({
+            "own_us": pct(t.iter().map(|x| x.0).collect()),
+            "fleet_us": pct(t.iter().map(|x| x.1).collect()),
+        })
+    }
+}
+
+/// Run the node until `stop` is set.
+pub fn run(cfg: NodeConfig, zenoh: zenoh::Config, stop: Arc<AtomicBool>) -> Result<(), NodeError> {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .map_err(NodeError::Runtime)?;
+    rt.block_on(serve(cfg, zenoh, stop))
+}
+
+async fn serve(
+    cfg: NodeConfig,
+    zenoh: zenoh::Config,
+    stop: Arc<AtomicBool>,
+) -> Result<(), NodeError> {
+    let client = Arc::new(Client::open(zenoh, &cfg.fleet)?);
+    let mut builder = DomainParticipantBuilder::new(cfg.domain_id);
+    if let Some(nets) = cfg.range.only_networks() {
+        builder = builder.with_only_networks(nets);
+    }
+    let participant = builder.build().map_err(|e| NodeError::Dds {
+        what: "participant".into(),
+        message: format!("{e:?}"),
+    })?;
+    let context = Context::from_domain_participant(participant.clone()).map_err(dds("context"))?;
+    let mut node = context
+        .new_node(cfg.node_name()?, NodeOptions::new().enable_rosout(false))
+        .map_err(|e| NodeError::Name {
+            name: cfg.name.clone(),
+            reason: format!("{e:?}"),
+        })?;
+    let counters = Arc::new(Counters::default());
+
+    let service_qos = QosProfile::publisher_default()
+        .reliability_reliable(ros2_client::qos::WhenFull::DEFAULT)
+        .durability(ros2_client::qos::Durability::Volatile)
+        .history(ros2_client::qos::History::KeepLast { depth: 1000 });
+    let allocate: Arc<Server<ros::AllocateRequest, ros::AllocateResponse>> = Arc::new(
+        node.create_server(
+            ServiceMapping::Enhanced,
+            &cfg.name_of("allocate")?,
+            &ros::service_type("Allocate"),
+            service_qos.clone(),
+            service_qos.clone(),
+        )
+        .map_err(dds("service allocate"))?,
+    );
+    let submit: Arc<Server<ros::SubmitDemonstrationsRequest, ros::SubmitDemonstrationsResponse>> =
+        Arc::new(
+            node.create_server(
+                ServiceMapping::Enhanced,
+                &cfg.name_of("submit_demonstrations")?,
+                &ros::service_type("SubmitDemonstrations"),
+                service_qos.clone(),
+                service_qos,
+            )
+            .map_err(dds("service submit_demonstrations"))?,
+        );
+    let model_qos = QosProfile::publisher_default()
+        .reliability_reliable(ros2_client::qos::WhenFull::DEFAULT)
+        .durability(ros2_client::qos::Durability::TransientLocal)
+        .history(ros2_client::qos::History::KeepLast { depth: 1 });
+    let model_topic = node
+        .create_topic(
+            &cfg.name_of("model")?,
+            ros::message_type("Model"),
+            &model_qos,
+        )
+        .map_err(dds("topic model"))?;
+    let model_pub: Publisher<ros::Model> = node
+        .create_publisher(&model_topic, None)
+        .map_err(dds("publisher model"))?;
+    let status_qos = QosProfile::publisher_default()
+        .reliability_reliable(ros2_client::qos::WhenFull::DEFAULT)
+        .durability(ros2_client::qos::Durability::Volatile)
+        .history(ros2_client::qos::History::KeepLast { depth: 50 });
+    let status_topic = node
+        .create_topic(
+            &cfg.name_of("status")?,
+            ros::message_type("StatusReport"),
+            &status_qos,
+        )
+        .map_err(dds("topic status"))?;
+    let status_pub: Arc<Publisher<ros::StatusReport>> = Arc::new(
+        node.create_publisher(&status_topic, None)
+            .map_err(dds("publisher status"))?,
+    );
+    let demos_qos = QosProfile::subscription_default()
+        .reliability_best_effort()
+        .history(ros2_client::qos::History::KeepLast { depth: 1000 });
+    let demos_topic = node
+        .create_topic(
+            &cfg.name_of("demonstrations")?,
+            ros::message_type("Demonstration"),
+            &demos_qos,
+        )
+        .map_err(dds("topic demonstrations"))?;
+    let demos_sub = node
+        .create_subscription::<ros::Demonstration>(&demos_topic, None)
+        .map_err(dds("subscription demonstrations"))?;
+
+    tokio::spawn(node.spinner().map_err(dds("spinner"))?.spin());
+
+    let in_flight = Arc::new(tokio::sync::Semaphore::new(cfg.max_in_flight.max(1)));
+
+    // The model: from weight updates on the bus, and the learner's current one at start.
+    let (model_tx, mut model_rx) = tokio::sync::mpsc::unbounded_channel::<muster::Model>();
+    let tx = model_tx.clone();
+    let _weights = client.watch_weights(move |m| {
+        let _ = tx.send(m);
+    })?;
+    {
+        let client = client.clone();
+        let stop = stop.clone();
+        tokio::task::spawn_blocking(move || {
+            while !stop.load(Ordering::Relaxed) {
+                match client.model(Duration::from_millis(500)) {
+                    Ok(m) => {
+                        let _ = model_tx.send(m);
+                        return;
+                    }
+                    Err(_) => std::thread::sleep(Duration::from_millis(200)),
+                }
+            }
+        });
+    }
+    let c = counters.clone();
+    tokio::spawn(async move {
+        let mut last: Option<(u64, Option<String>)> = None;
+        while let Some(m) = model_rx.recv().await {
+            let key = (m.version, m.learner.clone());
+            // Versions of one learner only grow; an older one (a late reply to the start
+            // query) is skipped.
+            if let Some((v, l)) = &last {
+                if *l == key.1 && *v >= key.0 {
+                    continue;
+                }
+            }
+            match model_pub.publish(convert::model(&m)) {
+                Ok(()) => {
+                    c.models_published.fetch_add(1, Ordering::Relaxed);
+                    last = Some(key);
+                }
+                Err(e) => tracing::warn!(error = ?e, "could not publish the model"),
+            }
+        }
+    });
+
+    // Status reports of the fleet's services, republished.
+    let (status_tx, mut status_rx) = tokio::sync::mpsc::unbounded_channel::<Vec<u8>>();
+    let _status = client
+        .session()
+        .declare_subscriber(format!("{}/**", client.keys().status))
+        .callback(move |s| {
+            let _ = status_tx.send(s.payload().to_bytes().into_owned());
+        })
+        .wait()
+        .map_err(|e| muster_services::transport::zenoh_link::zerr("status subscriber", e))?;
+    {
+        let status_pub = status_pub.clone();
+        tokio::spawn(async move {
+            while let Some(json) = status_rx.recv().await {
+                match convert::status(&json) {
+                    Ok(r) => {
+                        if let Err(e) = status_pub.publish(r) {
+                            tracing::warn!(error = ?e, "could not publish a status report");
+                        }
+                    }
+                    Err(e) => tracing::warn!(error = %e, "unreadable status report"),
+                }
+            }
+        });
+    }
+
+    // Allocation calls, each on its own task.
+    {
+        let (server, client, counters, in_flight) = (
+            allocate.clone(),
+            client.clone(),
+            counters.clone(),
+            in_flight.clone(),
+        );
+        let margin = cfg.reply_margin;
+        tokio::spawn(async move {
+            let mut requests = server.receive_request_stream();
+            while let Some(next) = requests.next().await {
+                let (id, req) = match next {
+                    Ok(r) => r,
+                    Err(e) => {
+                        tracing::warn!(error = ?e, "unreadable allocate request");
+                        continue;
+                    }
+                };
+                let arrived = Instant::now();
+                let permit = in_flight
+                    .clone()
+                    .acquire_owned()
+                    .await
+                    .expect("never closed");
+                let (server, client, counters) = (server.clone(), client.clone(), counters.clone());
+                tokio::spawn(async move {
+                    let c = counters.clone();
+                    let (resp, fleet) = tokio::task::spawn_blocking(move || {
+                        let (out, fleet) = allocate_one(&client, &req, margin);
+                        if let Err(e) = &out {
+                            c.error(&c.allocation_errors, e);
+                        } else {
+                            c.allocations.fetch_add(1, Ordering::Relaxed);
+                        }
+                        (out.unwrap_or_else(|e| convert::allocate_error(&e)), fleet)
+                    })
+                    .await
+                    .unwrap_or_else(|e| {
+                        let e = Error::Internal(format!("allocation task: {e}"));
+                        (convert::allocate_error(&e), Duration::ZERO)
+                    });
+                    if let Err(e) = server.async_send_response(id, resp).await {
+                        tracing::warn!(error = ?e, "could not send an allocate response");
+                    }
+                    if !fleet.is_zero() {
+                        counters.timed(arrived.elapsed().saturating_sub(fleet), fleet);
+                    }
+                    drop(permit);
+                });
+            }
+        });
+    }
+
+    // Acknowledged submissions, each on its own task.
+    {
+        let (server, client, counters, in_flight) = (
+            submit.clone(),
+            client.clone(),
+            counters.clone(),
+            in_flight.clone(),
+        );
+        let timeout = cfg.submit_timeout;
+        tokio::spawn(async move {
+            let mut requests = server.receive_request_stream();
+            while let Some(next) = requests.next().await {
+                let (id, req) = match next {
+                    Ok(r) => r,
+                    Err(e) => {
+                        tracing::warn!(error = ?e, "unreadable submit request");
+                        continue;
+                    }
+                };
+                let permit = in_flight
+                    .clone()
+                    .acquire_owned()
+                    .await
+                    .expect("never closed");
+                let (server, client, counters) = (server.clone(), client.clone(), counters.clone());
+                tokio::spawn(async move {
+                    let resp = tokio::task::spawn_blocking(move || {
+                        let producer = (!req.producer.is_empty()).then_some(req.producer.as_str());
+                        let out = convert::batch(&req.demonstrations, producer, Some(req.seq))
+                            .and_then(|b| client.submit_batch(&b, timeout));
+                        match out {
+                            Ok(ack) => {
+                                counters.submissions.fetch_add(1, Ordering::Relaxed);
+                                convert::submit_response(&ack)
+                            }
+                            Err(e) => {
+                                counters.error(&counters.submission_errors, &e);
+                                convert::submit_error(&e)
+                            }
+                        }
+                    })
+                    .await
+                    .unwrap_or_else(|e| {
+                        convert::submit_error(&Error::Internal(format!("submit task: {e}")))
+                    });
+                    if let Err(e) = server.async_send_response(id, resp).await {
+                        tracing::warn!(error = ?e, "could not send a submit response");
+                    }
+                    drop(permit);
+                });
+            }
+        });
+    }
+
+    // The best-effort stream of demonstrations, forwarded in batches.
+    {
+        let (client, counters) = (client.clone(), counters.clone());
+        tokio::spawn(async move {
+            let stream = demos_sub.async_stream();
+            futures_util::pin_mut!(stream);
+            while let Some(next) = stream.next().await {
+                let mut demos = Vec::new();
+                match next {
+                    Ok((d, _)) => demos.push(d),
+                    Err(e) => {
+                        tracing::warn!(error = ?e, "unreadable demonstration");
+                        counters.stream_errors.fetch_add(1, Ordering::Relaxed);
+                        continue;
+                    }
+                }
+                // Whatever else is already here goes in the same batch.
+                while demos.len() < 1000 {
+                    match futures_util::FutureExt::now_or_never(stream.next()) {
+                        Some(Some(Ok((d, _)))) => demos.push(d),
+                        _ => break,
+                    }
+                }
+                let n = demos.len() as u64;
+                let out = convert::batch(&demos, None, None).and_then(|b| client.publish_batch(&b));
+                match out {
+                    Ok(()) => {
+                        counters.streamed.fetch_add(n, Ordering::Relaxed);
+                    }
+                    Err(e) => {
+                        tracing::warn!(error = %e, "demonstrations not forwarded");
+                        counters.error(&counters.stream_errors, &e);
+                    }
+                }
+            }
+        });
+    }
+
+    tracing::info!(
+        node = %format!("{}/{}", cfg.namespace.trim_end_matches('/'), cfg.name),
+        domain = cfg.domain_id,
+        range = ?cfg.range,
+        fleet = %cfg.fleet,
+        "ROS 2 node serving"
+    );
+    let started = Instant::now();
+    let mut seq = 0u64;
+    let mut next_report = Instant::now();
+    while !stop.load(Ordering::Relaxed) {
+        tokio::time::sleep(Duration::from_millis(50)).await;
+        if !cfg.status_interval.is_zero() && Instant::now() >= next_report {
+            next_report = Instant::now() + cfg.status_interval;
+            seq += 1;
+            let report = own_report(&cfg, &counters, &participant, seq, started);
+            if let Err(e) = status_pub.publish(report) {
+                tracing::warn!(error = ?e, "could not publish the node's status");
+            }
+        }
+    }
+    Ok(())
+}
+
+/// One allocation through the fleet, with the replica that served it, and how long the
+/// fleet took (zero when the request never reached it).
+fn allocate_one(
+    client: &Client,
+    req: &ros::AllocateRequest,
+    margin: Duration,
+) -> (muster::Result<ros::AllocateResponse>, Duration) {
+    let bus = match convert::allocate_request(req) {
+        Ok(b) => b,
+        Err(e) => return (Err(e), Duration::ZERO),
+    };
+    let limit = bus
+        .time_limit_ms
+        .unwrap_or(muster::wire::DEFAULT_TIME_LIMIT_MS);
+    let timeout = Duration::from_millis(limit) + margin;
+    let start = Instant::now();
+    let (reply, by) = client.allocate_served(&bus, timeout);
+    let fleet = start.elapsed();
+    (
+        reply.map(|r| convert::allocate_response(&r, by.as_deref())),
+        fleet,
+    )
+}
+
+/// The node's own status report: its counters, the timing of its last allocation calls
+/// (`own_us`: from the request taken off the DDS reader to its response written, minus
+/// `fleet_us`, the zenoh round trip to the allocators), and the locators every
+/// participant it discovered announced (so a deployment can check where its DDS traffic
+/// goes).
+fn own_report(
+    cfg: &NodeConfig,
+    c: &Counters,
+    participant: &rustdds::DomainParticipant,
+    seq: u64,
+    started: Instant,
+) -> ros::StatusReport {
+    // Per remote participant (GUID prefix): the locators its endpoints announced.
+    let mut peers: BTreeMap<String, std::collections::BTreeSet<String>> = BTreeMap::new();
+    let own = format!("{:?}", rustdds::RTPSEntity::guid(participant).prefix);
+    let mut note = |prefix: String, locators: Vec<String>| {
+        if prefix != own {
+            peers.entry(prefix).or_default().extend(locators);
+        }
+    };
+    let show = |ls: &[_]| -> Vec<String> { ls.iter().map(|l| format!("{l:?}")).collect() };
+    for r in participant.discovered_readers() {
+        let p = &r.reader_proxy;
+        let mut ls = show(&p.unicast_locator_list);
+        ls.extend(show(&p.multicast_locator_list));
+        note(format!("{:?}", p.remote_reader_guid.prefix), ls);
+    }
+    for w in participant.discovered_writers() {
+        let p = &w.writer_proxy;
+        let mut ls = show(&p.unicast_locator_list);
+        ls.extend(show(&p.multicast_locator_list));
+        note(format!("{:?}", p.remote_writer_guid.prefix), ls);
+    }
+    let n = |a: &AtomicU64| a.load(Ordering::Relaxed);
+    let published_ms = muster::status::unix_ms();
+    let id = format!("{}/{}", cfg.namespace.trim_end_matches('/'), cfg.name);
+    let json = serde_json::json!({
+        "format": "muster.ros2-status/1",
+        "role": "ros2",
+        "id": id,
+        "seq": seq,
+        "uptime_ms": started.elapsed().as_millis() as u64,
+        "published_ms": published_ms,
+        "fleet": cfg.fleet,
+        "domain_id": cfg.domain_id,
+        "discovery_range": format!("{:?}", cfg.range).to_ascii_uppercase(),
+        "allocations": n(&c.allocations),
+        "allocation_errors": n(&c.allocation_errors),
+        "submissions": n(&c.submissions),
+        "submission_errors": n(&c.submission_errors),
+        "streamed": n(&c.streamed),
+        "stream_errors": n(&c.stream_errors),
+        "models_published": n(&c.models_published),
+        "errors_by_kind": *c.errors_by_kind.lock().unwrap(),
+        "allocate_timing": c.timing_report(),
+        "peer_locators": peers,
+    });
+    ros::StatusReport {
+        role: "ros2".into(),
+        id,
+        seq,
+        model_version: 0,
+        published_ms,
+        report_json: json.to_string(),
+    }
+}
