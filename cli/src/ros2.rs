@@ -48,6 +48,11 @@ pub struct Args {
     /// How often the node publishes its own status report, ms (0: never).
     #[arg(long, default_value_t = 1000)]
     pub status_interval_ms: u64,
+    /// Also offer the services and the model topic natively on zenoh in rmw_zenoh's layout
+    /// (key expressions with type name and RIHS01 hash, liveliness tokens, CDR payloads),
+    /// for ROS 2 nodes on rmw_zenoh that share the fleet's zenoh network (docs/ros2.md).
+    #[arg(long)]
+    pub rmw_zenoh: bool,
     /// ROS 2 arguments, as `ros2 run` passes them: `-r __node:=NAME`, `-r __ns:=/NS`.
     #[arg(long = "ros-args", num_args = 1.., allow_hyphen_values = true, value_name = "ARG")]
     pub ros_args: Vec<String>,
@@ -97,6 +102,7 @@ pub fn run(a: Args) -> Result<()> {
         submit_timeout: Duration::from_millis(a.submit_timeout_ms),
         max_in_flight: a.max_in_flight,
         status_interval: Duration::from_millis(a.status_interval_ms),
+        rmw_zenoh: a.rmw_zenoh,
     };
     let stop = muster_services::service::cli::stop_flag()?;
     muster_ros2::run(cfg, a.zenoh.config()?, stop)?;

@@ -63,7 +63,11 @@ pub struct Names {
 
 impl Names {
     fn fq(&self, base: &str) -> String {
-        format!("{}/{}/{base}", self.namespace.trim_end_matches('/'), self.name)
+        format!(
+            "{}/{}/{base}",
+            self.namespace.trim_end_matches('/'),
+            self.name
+        )
     }
 }
 
@@ -103,27 +107,28 @@ impl Native {
         let service_qos = rmw_zenoh::qos_string(true, false, 10);
         let mut queryables = Vec::new();
         let mut eid = 0;
-        let mut serve = |name: &str, ty: &str, q: zenoh::query::Queryable<()>| -> Result<(), NodeError> {
-            eid += 1;
-            let token = rmw_zenoh::entity_token(
-                &ids,
-                eid,
-                EntityKind::ServiceServer,
-                &names.fq(name),
-                &rmw_zenoh::service_dds_type(ty),
-                &rmw_zenoh::service_hash(ty),
-                &service_qos,
-            );
-            tokens.push(
-                session
-                    .liveliness()
-                    .declare_token(token)
-                    .wait()
-                    .map_err(zerr("liveliness token"))?,
-            );
-            queryables.push(q);
-            Ok(())
-        };
+        let mut serve =
+            |name: &str, ty: &str, q: zenoh::query::Queryable<()>| -> Result<(), NodeError> {
+                eid += 1;
+                let token = rmw_zenoh::entity_token(
+                    &ids,
+                    eid,
+                    EntityKind::ServiceServer,
+                    &names.fq(name),
+                    &rmw_zenoh::service_dds_type(ty),
+                    &rmw_zenoh::service_hash(ty),
+                    &service_qos,
+                );
+                tokens.push(
+                    session
+                        .liveliness()
+                        .declare_token(token)
+                        .wait()
+                        .map_err(zerr("liveliness token"))?,
+                );
+                queryables.push(q);
+                Ok(())
+            };
         let key = |name: &str, ty: &str| {
             rmw_zenoh::data_key(
                 names.domain,
@@ -132,13 +137,17 @@ impl Native {
                 &rmw_zenoh::service_hash(ty),
             )
         };
-        let q = queryable(session, key("allocate", "Allocate"), services.allocate, rt.clone(), |e| {
-            ros::AllocateResponse {
+        let q = queryable(
+            session,
+            key("allocate", "Allocate"),
+            services.allocate,
+            rt.clone(),
+            |e| ros::AllocateResponse {
                 error_kind: "parse_error".into(),
                 error_message: e,
                 ..Default::default()
-            }
-        })?;
+            },
+        )?;
         serve("allocate", "Allocate", q)?;
         let q = queryable(
             session,

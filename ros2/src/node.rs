@@ -88,6 +88,9 @@ pub struct NodeConfig {
     pub max_in_flight: usize,
     /// How often the node publishes its own status report on `status` (zero: never).
     pub status_interval: Duration,
+    /// Also declare the services and the model topic natively on zenoh, in rmw_zenoh's
+    /// layout ([`crate::native`]).
+    pub rmw_zenoh: bool,
 }
 
 impl Default for NodeConfig {
@@ -102,6 +105,7 @@ impl Default for NodeConfig {
             submit_timeout: Duration::from_secs(10),
             max_in_flight: 256,
             status_interval: Duration::from_secs(1),
+            rmw_zenoh: false,
         }
     }
 }
@@ -308,6 +312,32 @@ async fn serve(
             }
         });
     }
+    let native = if cfg.rmw_zenoh {
+        let (ca, cs) = (client.clone(), client.clone());
+        let (na, ns) = (counters.clone(), counters.clone());
+        let (margin, timeout) = (cfg.reply_margin, cfg.submit_timeout);
+        let names = crate::native::Names {
+            domain: u32::from(cfg.domain_id),
+            namespace: if cfg.namespace.is_empty() {
+                "/".into()
+            } else {
+                cfg.namespace.clone()
+            },
+            name: cfg.name.clone(),
+        };
+        let services = crate::native::Services {
+            allocate: Arc::new(move |req| allocate_counted(&ca, &na, &req, margin).0),
+            submit: Arc::new(move |req| submit_one(&cs, &ns, &req, timeout)),
+        };
+        Some(Arc::new(crate::native::Native::declare(
+            client.session(),
+            &names,
+            services,
+            tokio::runtime::Handle::current(),
+        )?))
+    } else {
+        None
+    };
     let c = counters.clone();
     tokio::spawn(async move {
         let mut last: Option<(u64, Option<String>)> = None;
@@ -320,7 +350,11 @@ async fn serve(
                     continue;
                 }
             }
-            match model_pub.publish(convert::model(&m)) {
+            let msg = convert::model(&m);
+            if let Some(n) = &native {
+                n.publish_model(&msg);
+            }
+            match model_pub.publish(msg) {
                 Ok(()) => {
                     c.models_published.fetch_add(1, Ordering::Relaxed);
                     last = Some(key);
@@ -385,13 +419,7 @@ async fn serve(
                 tokio::spawn(async move {
                     let c = counters.clone();
                     let (resp, fleet) = tokio::task::spawn_blocking(move || {
-                        let (out, fleet) = allocate_one(&client, &req, margin);
-                        if let Err(e) = &out {
-                            c.error(&c.allocation_errors, e);
-                        } else {
-                            c.allocations.fetch_add(1, Ordering::Relaxed);
-                        }
-                        (out.unwrap_or_else(|e| convert::allocate_error(&e)), fleet)
+                        allocate_counted(&client, &c, &req, margin)
                     })
                     .await
                     .unwrap_or_else(|e| {
@@ -437,19 +465,7 @@ async fn serve(
                 let (server, client, counters) = (server.clone(), client.clone(), counters.clone());
                 tokio::spawn(async move {
                     let resp = tokio::task::spawn_blocking(move || {
-                        let producer = (!req.producer.is_empty()).then_some(req.producer.as_str());
-                        let out = convert::batch(&req.demonstrations, producer, Some(req.seq))
-                            .and_then(|b| client.submit_batch(&b, timeout));
-                        match out {
-                            Ok(ack) => {
-                                counters.submissions.fetch_add(1, Ordering::Relaxed);
-                                convert::submit_response(&ack)
-                            }
-                            Err(e) => {
-                                counters.error(&counters.submission_errors, &e);
-                                convert::submit_error(&e)
-                            }
-                        }
+                        submit_one(&client, &counters, &req, timeout)
                     })
                     .await
                     .unwrap_or_else(|e| {
@@ -524,6 +540,48 @@ async fn serve(
         }
     }
     Ok(())
+}
+
+/// One acknowledged submission through the fleet, counted.
+fn submit_one(
+    client: &Client,
+    counters: &Counters,
+    req: &ros::SubmitDemonstrationsRequest,
+    timeout: Duration,
+) -> ros::SubmitDemonstrationsResponse {
+    let producer = (!req.producer.is_empty()).then_some(req.producer.as_str());
+    let out = convert::batch(&req.demonstrations, producer, Some(req.seq))
+        .and_then(|b| client.submit_batch(&b, timeout));
+    match out {
+        Ok(ack) => {
+            counters.submissions.fetch_add(1, Ordering::Relaxed);
+            convert::submit_response(&ack)
+        }
+        Err(e) => {
+            counters.error(&counters.submission_errors, &e);
+            convert::submit_error(&e)
+        }
+    }
+}
+
+/// One allocation through the fleet, counted: the response, and how long the fleet took.
+fn allocate_counted(
+    client: &Client,
+    counters: &Counters,
+    req: &ros::AllocateRequest,
+    margin: Duration,
+) -> (ros::AllocateResponse, Duration) {
+    let (out, fleet) = allocate_one(client, req, margin);
+    match out {
+        Ok(r) => {
+            counters.allocations.fetch_add(1, Ordering::Relaxed);
+            (r, fleet)
+        }
+        Err(e) => {
+            counters.error(&counters.allocation_errors, &e);
+            (convert::allocate_error(&e), fleet)
+        }
+    }
 }
 
 /// One allocation through the fleet, with the replica that served it, and how long the
