@@ -48,8 +48,8 @@ fn spawn(args: &[&str]) -> Result<Proc> {
 fn spawn_with(args: &[&str], vars: &[(&str, &str)]) -> Result<Proc> {
     let child = Command::new(std::env::current_exe()?)
         .args(args)
+        .env("MUSTER_LOG", crate::DEFAULT_LOG)
         .envs(vars.iter().copied())
-        .env("MUSTER_LOG", "warn")
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .spawn()?;

@@ -193,7 +193,14 @@ pub fn run(a: Args) -> Result<()> {
             timing["fleet_us"]["p50"]
         );
         drop(node);
-        match &a.python_bus {
+        let bus_python = a.python_bus.as_ref().filter(|py| {
+            Command::new(py.as_str())
+                .args(["-c", "import muster.bus"])
+                .stderr(Stdio::null())
+                .status()
+                .is_ok_and(|s| s.success())
+        });
+        match bus_python {
             Some(py) => {
                 let t = Instant::now();
                 let out = Command::new(py)

@@ -75,9 +75,10 @@ enum Serve {
     Router(muster_services::service::cli::RouterArgs),
 }
 
-/// The log filter without `MUSTER_LOG`: warnings, but only errors of zenoh and of the DDS
-/// stack of `muster ros2` (RustDDS warns of every discovery race it recovers from).
-const DEFAULT_LOG: &str = "warn,zenoh=error,rustdds=error,ros2_client=error";
+/// The log filter without `MUSTER_LOG`: warnings, only errors of zenoh, and nothing of the
+/// DDS stack of `muster ros2`, which warns of every discovery race it recovers from and
+/// logs errors while a participant shuts down (`MUSTER_LOG=rustdds=warn` shows them).
+pub const DEFAULT_LOG: &str = "warn,zenoh=error,rustdds=off,ros2_client=off";
 
 fn main() -> ExitCode {
     tracing_subscriber::fmt()

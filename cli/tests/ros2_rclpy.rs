@@ -108,10 +108,7 @@ impl Setup {
             .args(["--no-multicast-scouting", "--status-interval-ms", "300"])
             .env("ROS_DOMAIN_ID", &self.domain)
             .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-            .env(
-                "MUSTER_LOG",
-                "warn,zenoh=error,rustdds=error,ros2_client=error",
-            )
+            .env("MUSTER_LOG", "warn,zenoh=error,rustdds=off,ros2_client=off")
             .stdin(Stdio::null())
             .stdout(Stdio::null());
         Proc(c.spawn().unwrap())
@@ -630,10 +627,7 @@ fn rmw_zenoh_peers_reach_the_node_natively_on_zenoh() {
             ])
             .args(["-e", &learner_at, "-e", &alloc_at, "-l", &node_at])
             .args(z)
-            .env(
-                "MUSTER_LOG",
-                "warn,zenoh=error,rustdds=error,ros2_client=error",
-            )
+            .env("MUSTER_LOG", "warn,zenoh=error,rustdds=off,ros2_client=off")
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .spawn()

@@ -193,14 +193,26 @@ pub fn run(cfg: NodeConfig, zenoh: zenoh::Config, stop: Arc<AtomicBool>) -> Resu
         .enable_all()
         .build()
         .map_err(NodeError::Runtime)?;
-    rt.block_on(serve(cfg, zenoh, stop))
+    let dds = rt.block_on(serve(cfg, zenoh, stop))?;
+    // The tasks hold the node's readers and writers: end them while the participant they
+    // belong to still runs, then the participant (else RustDDS logs an error for each).
+    drop(rt);
+    drop(dds);
+    Ok(())
+}
+
+/// The DDS objects that must outlive the node's tasks.
+struct Dds {
+    _node: ros2_client::Node,
+    _context: Context,
+    _participant: rustdds::DomainParticipant,
 }
 
 async fn serve(
     cfg: NodeConfig,
     zenoh: zenoh::Config,
     stop: Arc<AtomicBool>,
-) -> Result<(), NodeError> {
+) -> Result<Dds, NodeError> {
     let client = Arc::new(Client::open(zenoh, &cfg.fleet)?);
     let mut builder = DomainParticipantBuilder::new(cfg.domain_id);
     if let Some(nets) = cfg.range.only_networks() {
@@ -539,7 +551,11 @@ async fn serve(
             }
         }
     }
-    Ok(())
+    Ok(Dds {
+        _node: node,
+        _context: context,
+        _participant: participant,
+    })
 }
 
 /// One acknowledged submission through the fleet, counted.
