@@ -116,6 +116,28 @@ services:
     depends_on:
       learner: { condition: service_healthy }
 
+  # Optional (`docker-compose --profile ros2 up -d`): the ROS 2 node (docs/ros2.md) on the
+  # Docker host's network, so ROS 2 nodes of the host reach it by DDS; DDS discovery stays
+  # on the host's loopback (ROS_AUTOMATIC_DISCOVERY_RANGE, default LOCALHOST), and the node
+  # reaches the router through its published port with the `ros2` identity.
+  ros2:
+    image: ${MUSTER_IMAGE:-muster:local}
+    profiles: ["ros2"]
+    restart: unless-stopped
+    network_mode: host
+    working_dir: /
+    volumes:
+      - certs:/certs:ro
+    command: ["/bin/muster", "ros2", "-e", "tls/127.0.0.1:7447"]
+    environment:
+      MUSTER_FLEET: ${MUSTER_FLEET:-fleet}
+      MUSTER_LOG: ${MUSTER_LOG:-info}
+      MUSTER_ZENOH_CONFIG: /configs/zenoh/secure/router/ros2.json5
+      ROS_DOMAIN_ID: ${ROS_DOMAIN_ID:-0}
+      ROS_AUTOMATIC_DISCOVERY_RANGE: ${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}
+    depends_on:
+      router: { condition: service_healthy }
+
 networks:
   bus: {}
 
