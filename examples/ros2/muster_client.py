@@ -282,8 +282,9 @@ def main():
     s.add_argument("--save", help="write the last model's document here")
     s.add_argument("--above", type=int, default=-1,
                    help="count only versions above this one (all are printed)")
-    s.add_argument("--settle", type=float, default=0.0,
-                   help="then go on printing for this many seconds")
+    s.add_argument("--settle", type=float, default=0.5,
+                   help="then go on printing for this many seconds (a late subscriber may "
+                        "get a few earlier versions first: the last line is the newest)")
     s = add("status", "print status reports")
     s.add_argument("--count", type=int, default=1)
     s.add_argument("--role", help="only this role (learner, allocator, ros2)")
