@@ -69,6 +69,7 @@ impl Pki {
             "producer",
             "client",
             "dashboard",
+            "ros2",
         ]
         .map(|r| (format!("router-{r}"), r));
         for (role, file) in peer.iter().chain(&routed) {
@@ -334,7 +335,7 @@ fn secure_profile_admits_authorised_identities_and_refuses_the_rest() {
     let model = loop {
         let m = client.model(Duration::from_secs(5));
         match m {
-            Ok(m) if m.demonstrations == 50 || t0.elapsed() > PATIENCE => break m,
+            Ok(m) if m.demonstrations == 55 || t0.elapsed() > PATIENCE => break m,
             Err(e) if t0.elapsed() > PATIENCE => panic!("no model: {e}"),
             _ => {}
         }
@@ -739,21 +740,29 @@ fn router_topology_admits_authorised_identities_and_refuses_the_rest() {
         .unwrap();
     assert_eq!((ack.accepted, ack.demonstrations), (40, 40), "{ack:?}");
     producer.publish_demos(&demos(10, 2)).unwrap();
+    // The ROS 2 node's identity (`muster ros2`) submits too, and allocates below.
+    let node = Client::connect(&pki.args("router-ros2", via), &fleet).unwrap();
+    node.wait_for_learner(PATIENCE).unwrap();
+    let ack = node
+        .submit_demos(&demos(5, 4), Some("ros2"), Some(1), Duration::from_secs(20))
+        .unwrap();
+    assert_eq!(ack.accepted, 5, "{ack:?}");
     let client = Client::connect(&pki.args("router-client", via), &fleet).unwrap();
     let t0 = Instant::now();
     let model = loop {
         match client.model(Duration::from_secs(5)) {
-            Ok(m) if m.demonstrations == 50 || t0.elapsed() > PATIENCE => break m,
+            Ok(m) if m.demonstrations == 55 || t0.elapsed() > PATIENCE => break m,
             Err(e) if t0.elapsed() > PATIENCE => panic!("no model through the router: {e}"),
             _ => std::thread::sleep(Duration::from_millis(100)),
         }
     };
     assert_eq!(
-        model.demonstrations, 50,
+        model.demonstrations, 55,
         "the published batch never arrived"
     );
     let req = team_request(7);
     allocate_at(&client, &req, model.version);
+    allocate_at(&node, &req, model.version);
     let before = state(&client, &req);
 
     // What the attack of the issue sent: the current model, far newer, as a weight
@@ -825,10 +834,10 @@ fn router_topology_admits_authorised_identities_and_refuses_the_rest() {
         &rogue_demos,
     );
 
-    // Authenticated identities that may not: the client and the producer publish the
-    // forged update, the client publishes and submits demonstrations. The router drops
+    // Authenticated identities that may not: the client, the producer and the ROS 2 node
+    // publish the forged update, the client publishes and submits demonstrations. The router drops
     // all of it: no model version, no demonstration count changes.
-    for role in ["router-client", "router-producer"] {
+    for role in ["router-client", "router-producer", "router-ros2"] {
         let s = zenoh::open(pki.config(role, via, &[])).wait().unwrap();
         let key = |k: &str| format!("muster/{fleet}/{k}");
         for _ in 0..3 {
