@@ -402,94 +402,35 @@ async fn serve(
         });
     }
 
-    // Allocation calls, each on its own task.
+    // Allocation calls and acknowledged submissions, each on its own task.
     {
-        let (server, client, counters, in_flight) = (
-            allocate.clone(),
-            client.clone(),
-            counters.clone(),
-            in_flight.clone(),
-        );
+        let (client, counters, timing) = (client.clone(), counters.clone(), counters.clone());
         let margin = cfg.reply_margin;
-        tokio::spawn(async move {
-            let mut requests = server.receive_request_stream();
-            while let Some(next) = requests.next().await {
-                let (id, req) = match next {
-                    Ok(r) => r,
-                    Err(e) => {
-                        tracing::warn!(error = ?e, "unreadable allocate request");
-                        continue;
-                    }
-                };
-                let arrived = Instant::now();
-                let permit = in_flight
-                    .clone()
-                    .acquire_owned()
-                    .await
-                    .expect("never closed");
-                let (server, client, counters) = (server.clone(), client.clone(), counters.clone());
-                tokio::spawn(async move {
-                    let c = counters.clone();
-                    let (resp, fleet) = tokio::task::spawn_blocking(move || {
-                        allocate_counted(&client, &c, &req, margin)
-                    })
-                    .await
-                    .unwrap_or_else(|e| {
-                        let e = Error::Internal(format!("allocation task: {e}"));
-                        (convert::allocate_error(&e), Duration::ZERO)
-                    });
-                    if let Err(e) = server.async_send_response(id, resp).await {
-                        tracing::warn!(error = ?e, "could not send an allocate response");
-                    }
-                    if !fleet.is_zero() {
-                        counters.timed(arrived.elapsed().saturating_sub(fleet), fleet);
-                    }
-                    drop(permit);
-                });
-            }
-        });
-    }
-
-    // Acknowledged submissions, each on its own task.
-    {
-        let (server, client, counters, in_flight) = (
-            submit.clone(),
-            client.clone(),
-            counters.clone(),
+        tokio::spawn(serve_calls(
+            "allocate",
+            allocate.clone(),
             in_flight.clone(),
-        );
+            move |req| allocate_counted(&client, &counters, &req, margin),
+            convert::allocate_error,
+            move |own, fleet| timing.timed(own, fleet),
+        ));
+    }
+    {
+        let (client, counters) = (client.clone(), counters.clone());
         let timeout = cfg.submit_timeout;
-        tokio::spawn(async move {
-            let mut requests = server.receive_request_stream();
-            while let Some(next) = requests.next().await {
-                let (id, req) = match next {
-                    Ok(r) => r,
-                    Err(e) => {
-                        tracing::warn!(error = ?e, "unreadable submit request");
-                        continue;
-                    }
-                };
-                let permit = in_flight
-                    .clone()
-                    .acquire_owned()
-                    .await
-                    .expect("never closed");
-                let (server, client, counters) = (server.clone(), client.clone(), counters.clone());
-                tokio::spawn(async move {
-                    let resp = tokio::task::spawn_blocking(move || {
-                        submit_one(&client, &counters, &req, timeout)
-                    })
-                    .await
-                    .unwrap_or_else(|e| {
-                        convert::submit_error(&Error::Internal(format!("submit task: {e}")))
-                    });
-                    if let Err(e) = server.async_send_response(id, resp).await {
-                        tracing::warn!(error = ?e, "could not send a submit response");
-                    }
-                    drop(permit);
-                });
-            }
-        });
+        tokio::spawn(serve_calls(
+            "submit_demonstrations",
+            submit.clone(),
+            in_flight.clone(),
+            move |req| {
+                (
+                    submit_one(&client, &counters, &req, timeout),
+                    Duration::ZERO,
+                )
+            },
+            convert::submit_error,
+            |_, _| {},
+        ));
     }
 
     // The best-effort stream of demonstrations, forwarded in batches.
@@ -556,6 +497,58 @@ async fn serve(
         _context: context,
         _participant: participant,
     })
+}
+
+/// Answer every call of `server`, each on a task of its own with `handle` on the
+/// blocking pool, at most `in_flight` at once. `handle` returns the response and how long
+/// the fleet took (zero when the call never reached it), and `timed` gets the node's own
+/// time of each call that reached the fleet (taken off the reader to response written,
+/// minus the fleet's) with the fleet's.
+async fn serve_calls<Req, Resp>(
+    what: &'static str,
+    server: Arc<Server<Req, Resp>>,
+    in_flight: Arc<tokio::sync::Semaphore>,
+    handle: impl Fn(Req) -> (Resp, Duration) + Send + Sync + 'static,
+    failed: fn(&Error) -> Resp,
+    timed: impl Fn(Duration, Duration) + Send + Sync + 'static,
+) where
+    Req: ros2_client::Message + Clone + Send + Sync + 'static,
+    Resp: ros2_client::Message + Send + Sync + 'static,
+    Server<Req, Resp>: Send + Sync,
+{
+    let (handle, timed) = (Arc::new(handle), Arc::new(timed));
+    let mut requests = server.receive_request_stream();
+    while let Some(next) = requests.next().await {
+        let (id, req) = match next {
+            Ok(r) => r,
+            Err(e) => {
+                tracing::warn!(error = ?e, service = what, "unreadable request");
+                continue;
+            }
+        };
+        let arrived = Instant::now();
+        let permit = in_flight
+            .clone()
+            .acquire_owned()
+            .await
+            .expect("never closed");
+        let (server, handle, timed) = (server.clone(), handle.clone(), timed.clone());
+        tokio::spawn(async move {
+            let (resp, fleet) = tokio::task::spawn_blocking(move || handle(req))
+                .await
+                .unwrap_or_else(|e| {
+                    let e = Error::Internal(format!("{what} task: {e}"));
+                    (failed(&e), Duration::ZERO)
+                });
+            if let Err(e) = server.async_send_response(id, resp).await {
+                tracing::warn!(error = ?e, service = what, "could not send a response");
+            }
+            if !fleet.is_zero() {
+                timed(arrived.elapsed().saturating_sub(fleet), fleet);
+            }
+            drop(permit);
+        });
+    }
 }
 
 /// One acknowledged submission through the fleet, counted.
