@@ -207,7 +207,16 @@ impl Wake {
             }
             self.pending(tick);
             work()?;
-            let _ = self.listener.try_wait(|_| {});
+            // Drain and work again until a drain finds nothing. One drain is not enough:
+            // a notifier whose datagram that drain took may mark the event notified only
+            // after it (iceoryx2's notifier sends, then sets the state), and while the
+            // state says notified every later notifier sends nothing, so a poll on the
+            // empty socket would sleep through them until `tick`. A drain that took such
+            // a datagram also took its event (activated before the send) and so counts
+            // it; the next drain then resets the state.
+            while matches!(self.listener.try_wait(|_| {}), Ok(n) if n > 0) {
+                work()?;
+            }
             work()?;
         }
         Ok(())
@@ -683,9 +692,10 @@ mod tests {
         stop.store(true, Ordering::SeqCst);
         notifier.notify().unwrap();
         let passes = consumer.join().unwrap();
-        // A pass per item at least; two per wake-up, and a wake-up per notification (one
-        // more for a notification that raced the drain), at most: a notification left
-        // in the socket would make poll return at once and the loop spin.
+        // A pass per item at least; three per wake-up (work, drain, work until a drain finds
+        // nothing, work), and a wake-up per notification (one more for a notification that
+        // raced the drain), at most: a notification left in the socket would make poll
+        // return at once and the loop spin.
         assert!(
             (ITEMS..=4 * (ITEMS + 1)).contains(&passes),
             "{passes} passes"
