@@ -199,10 +199,10 @@ pub fn model(m: &Model) -> ros::Model {
     }
 }
 
-/// A status report (JSON, `muster.status/1`) as its ROS 2 message.
+/// A status report (JSON, `muster.status/1`; another format is refused) as its ROS 2
+/// message.
 pub fn status(json: &[u8]) -> Result<ros::StatusReport> {
-    let s: muster::status::Status =
-        serde_json::from_slice(json).map_err(|e| Error::Parse(format!("status report: {e}")))?;
+    let s = muster::status::Status::from_json(json)?;
     Ok(ros::StatusReport {
         role: s.role,
         id: s.id,
@@ -433,6 +433,24 @@ mod tests {
         );
         let back: Model = serde_json::from_str(&r.document_json).unwrap();
         assert_eq!(back.weights, m.weights);
+    }
+
+    #[test]
+    fn status_reports_keep_their_json_and_refuse_other_formats() {
+        let mut st = muster::status::Status::empty();
+        (st.role, st.id, st.seq, st.model_version) = ("allocator".into(), "a1".into(), 3, Some(9));
+        let json = st.to_json();
+        let r = status(&json).unwrap();
+        assert_eq!(
+            (r.role.as_str(), r.id.as_str(), r.seq, r.model_version),
+            ("allocator", "a1", 3, 9)
+        );
+        assert_eq!(r.report_json.as_bytes(), &json[..]);
+        st.format = "muster.status/9".into();
+        assert_eq!(
+            status(&st.to_json()).unwrap_err().kind(),
+            "protocol_mismatch"
+        );
     }
 
     fn two_demos() -> Vec<muster::demo::Demonstration> {

@@ -168,16 +168,16 @@ impl Counters {
         t.push_back((own.as_micros() as u64, fleet.as_micros() as u64));
     }
 
-    /// Nearest-rank percentiles of the node's own time and the fleet's round trip.
+    /// Nearest-rank percentiles ([`muster::status::Percentiles`]) of the node's own time
+    /// and the fleet's round trip, with the number of calls `n`.
     fn timing_report(&self) -> serde_json::Value {
         let t = self.timings.lock().unwrap();
         let pct = |mut v: Vec<u64>| {
-            v.sort_unstable();
-            let at = |p: f64| {
-                v.get(((p * v.len() as f64).ceil() as usize).max(1) - 1)
-                    .copied()
-            };
-            serde_json::json!({"n": v.len(), "p50": at(0.5), "p99": at(0.99), "max": v.last()})
+            let mut out = muster::status::Percentiles::of(&mut v)
+                .map(|p| serde_json::to_value(p).expect("percentiles serialise"))
+                .unwrap_or_else(|| serde_json::json!({}));
+            out["n"] = v.len().into();
+            out
         };
         serde_json::json!({
             "own_us": pct(t.iter().map(|x| x.0).collect()),
