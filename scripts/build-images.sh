@@ -38,7 +38,7 @@ if [ -n "${MUSTER_BINARIES_DIR:-}" ]; then
 else
   export RUSTFLAGS='-C target-feature=+crt-static'
   echo "== muster static binaries ($TRIPLE, target dir $TARGET_DIR)"
-  cargo build --release --locked --target "$TRIPLE" --target-dir "$TARGET_DIR" --workspace --bins
+  cargo build --release --locked --target "$TRIPLE" --target-dir "$TARGET_DIR" --workspace --bins --all-features
   for b in $BINS; do
     # Without debug info: the image is about 30 MB per binary instead of 170.
     strip --strip-debug -o "$ctx/bin/$b" "$TARGET_DIR/$TRIPLE/release/$b"

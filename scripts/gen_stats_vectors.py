@@ -2,7 +2,7 @@
 """Generate reference vectors for `muster::stats` from SciPy.
 
 Writes tests/data/stats_vectors.json (relative to the repository root), which
-`tests/stats_scipy.rs` checks against. The output is deterministic: every case
+`paper/tests/it/stats_scipy.rs` checks against. The output is deterministic: every case
 is drawn from one seeded numpy Generator, in a fixed order.
 
 Each case holds 2..4 groups of samples, SciPy's Kruskal-Wallis result for all

@@ -31,6 +31,7 @@ impl fmt::Display for Location {
 /// ([`ErrorKind::ALL`], [`ErrorKind::as_str`]) serves both directions.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum ErrorKind {
     /// `invalid_input`: input that parses but breaks a rule.
     InvalidInput,
@@ -106,8 +107,28 @@ impl fmt::Display for ErrorKind {
     }
 }
 
+/// How a numerical solver stopped without an answer (clarabel's status, in muster's
+/// words, so that no solver's type is part of muster's API).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum SolverStop {
+    /// The time limit passed.
+    MaxTime,
+    /// The iteration limit passed.
+    MaxIterations,
+    /// The solver could not make progress (numerical trouble).
+    NumericalError,
+    /// The solver made too little progress to go on.
+    InsufficientProgress,
+    /// The solver found the problem infeasible (primal or dual).
+    Infeasible,
+    /// Any other status.
+    Other,
+}
+
 /// Errors returned by the library.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum Error {
     /// Input that parses but breaks a rule: a NaN or negative trait, a ragged matrix, ...
     #[error("{0}")]
@@ -124,12 +145,12 @@ pub enum Error {
     /// A request that needs a model while none is loaded.
     #[error("no model: {0}")]
     NoModel(String),
-    /// A numerical solver failed; `status` is clarabel's status when it got that far
+    /// A numerical solver failed; `stop` says how it stopped when it got that far
     /// (`MaxTime`, `NumericalError`, ...), the message says which solve and why.
     #[error("solver: {message}")]
     Solver {
-        /// The solver's status, when it reported one.
-        status: Option<clarabel::solver::SolverStatus>,
+        /// How the solver stopped, when it reported it.
+        stop: Option<SolverStop>,
         /// What failed.
         message: String,
     },
@@ -142,9 +163,16 @@ pub enum Error {
     /// A configured limit was exceeded.
     #[error("limit exceeded: {0}")]
     Limit(String),
-    /// A transport (zenoh, iceoryx2) failed.
-    #[error("transport: {0}")]
-    Transport(String),
+    /// A transport (zenoh, iceoryx2) failed: what was being done, and the transport's own
+    /// error as the source when there is one.
+    #[error("transport: {context}")]
+    Transport {
+        /// What was being done, with the transport's message ("zenoh open: ...").
+        context: String,
+        /// The transport's error.
+        #[source]
+        source: Option<Box<dyn std::error::Error + Send + Sync + 'static>>,
+    },
     /// A state the service cannot serve from, e.g. a lock poisoned by an earlier panic.
     #[error("internal: {0}")]
     Internal(String),
@@ -182,7 +210,7 @@ impl Error {
             Error::Protocol(_) => ErrorKind::ProtocolMismatch,
             Error::Timeout(_) => ErrorKind::Timeout,
             Error::Io { .. } => ErrorKind::IoError,
-            Error::Transport(_) => ErrorKind::TransportError,
+            Error::Transport { .. } => ErrorKind::TransportError,
             Error::Internal(_) => ErrorKind::InternalError,
             Error::At { source, .. } => source.error_kind(),
         }
@@ -204,7 +232,7 @@ impl Error {
             ErrorKind::Infeasible => Error::Infeasible(message),
             ErrorKind::NoModel => Error::NoModel(message),
             ErrorKind::SolverError => Error::Solver {
-                status: None,
+                stop: None,
                 message,
             },
             ErrorKind::Timeout => Error::Timeout(message),
@@ -214,19 +242,31 @@ impl Error {
                 context: message,
                 source: std::io::Error::other("reported by the peer"),
             },
-            ErrorKind::TransportError => Error::Transport(message),
+            ErrorKind::TransportError => Error::Transport {
+                context: message,
+                source: None,
+            },
             ErrorKind::InternalError => Error::Internal(message),
         }
     }
 
-    /// A solver failure with clarabel's status.
-    pub fn solver(
-        status: Option<clarabel::solver::SolverStatus>,
-        message: impl Into<String>,
-    ) -> Error {
+    /// A solver failure, with how the solver stopped when known.
+    pub fn solver(stop: Option<SolverStop>, message: impl Into<String>) -> Error {
         Error::Solver {
-            status,
+            stop,
             message: message.into(),
+        }
+    }
+
+    /// A transport failure: `context` says what was being done (and the transport's
+    /// message), `source` is the transport's error.
+    pub fn transport(
+        context: impl Into<String>,
+        source: Option<Box<dyn std::error::Error + Send + Sync + 'static>>,
+    ) -> Error {
+        Error::Transport {
+            context: context.into(),
+            source,
         }
     }
 

@@ -15,26 +15,26 @@
 //! * [`infer`] — the streaming preference inference (Algorithm 1) and both weight formulas;
 //! * [`model`] — the learned model document;
 //! * [`allocate`] — the integer allocator (squared and task-norm objectives);
-//! * [`wire`] — allocation requests and replies (the messages only);
+//! * [`message`] — every message on the wire: bus frames and their encodings
+//!   ([`message::bus`]), allocation requests and replies ([`message::allocation`]), the
+//!   fixed layouts of the shared-memory path ([`message::layout`]) and status reports
+//!   ([`message::status`]);
 //! * [`serve`] — answering a request with a model, within its time limit;
-//! * [`protocol`] — the bus messages and their JSON and bincode encodings;
-//! * [`layout`] — fixed layouts of the shared-memory path, read in place;
 //! * [`matrix`], [`error`] — shared helpers and the typed error.
 //!
 //! The deployment (services, transports, client) is the crate `muster-services`, the
 //! paper's reproduction `muster-paper`, the command line `muster-cli`.
 
+#![warn(missing_docs)]
+
 pub mod allocate;
 pub mod demo;
 pub mod error;
 pub mod infer;
-pub mod layout;
 pub mod matrix;
+pub mod message;
 pub mod model;
-pub mod protocol;
 pub mod serve;
-pub mod status;
-pub mod wire;
 
 pub use demo::Demonstration;
 pub use error::{Error, Result};

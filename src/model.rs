@@ -69,6 +69,7 @@ pub struct Model {
 /// Which method made a model's weights and target.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum ModelKind {
     /// The CV formulas of the paper (Algorithm 1) under the model's `params`.
     CvFormula,

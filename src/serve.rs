@@ -1,6 +1,6 @@
 //! Answering an allocation request ([`AllocateRequest`]) with a model: the one place where
 //! a wire request becomes an in-process allocation ([`allocate_team`]). It sits above
-//! [`crate::wire`] (the messages) and [`crate::allocate`] (the method), which do not know it.
+//! [`crate::message::allocation`] (the messages) and [`crate::allocate`] (the method), which do not know it.
 //!
 //! Where the target and weights come from: `y_star` and `weights` given in the request are
 //! used as they are; otherwise they come from the model (weights under `method`, default
@@ -19,8 +19,8 @@ use crate::allocate::{allocate_team, AllocationOptions, Cancel, Team};
 use crate::error::{Error, Result};
 use crate::infer::{Method, WeightParams};
 use crate::matrix;
+use crate::message::allocation::{AllocateReply, AllocateRequest, DEFAULT_TIME_LIMIT_MS};
 use crate::model::Model;
-use crate::wire::{AllocateReply, AllocateRequest, DEFAULT_TIME_LIMIT_MS};
 use nalgebra::DMatrix;
 use std::time::{Duration, Instant};
 
@@ -40,7 +40,7 @@ pub fn answer(
     serving: &Serving,
 ) -> Result<AllocateReply> {
     let arrived = serving.arrived.unwrap_or_else(Instant::now);
-    crate::protocol::check_protocol(req.protocol)?;
+    crate::message::bus::check_protocol(req.protocol)?;
     let q = matrix::from_rows("q", &req.q)?;
     matrix::check_nonneg_finite("q", &q)?;
     let u_n = q.ncols();

@@ -1,7 +1,7 @@
 //! `muster allocate`: serve allocation requests from files with an optional model.
 
 use anyhow::{Context, Result};
-use muster::wire::{AllocateRequest, ErrorReply};
+use muster::message::allocation::{AllocateRequest, ErrorReply};
 use muster::Model;
 use std::io::{BufRead, BufReader, Write};
 use std::path::PathBuf;

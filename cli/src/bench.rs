@@ -243,25 +243,31 @@ fn infer(n: usize, file_n: usize, repeats: usize) -> Result<()> {
         "infer/flat        {n} demos in flat batches of 1000 via add_flat(): median {:.2} M demos/s",
         median(flat_rates) / 1e6
     );
-    // The same batches as fixed-layout frames (muster::layout), 8-byte aligned as in a
+    // The same batches as fixed-layout frames (muster::message::layout), 8-byte aligned as in a
     // shared-memory sample: checked whole and read in place, then accumulated.
     let frames: Vec<Vec<u64>> = batches
         .iter()
         .map(|b| {
-            let bytes = muster::layout::encode_demo_batch(muster::layout::Origin::default(), b);
+            let bytes = muster::message::layout::encode_demo_batch(
+                muster::message::layout::Origin::default(),
+                b,
+            );
             let mut words = vec![0u64; bytes.len().div_ceil(8)];
             bytemuck::cast_slice_mut::<u64, u8>(&mut words)[..bytes.len()].copy_from_slice(&bytes);
             words
         })
         .collect();
-    let lens: Vec<usize> = batches.iter().map(muster::layout::demo_batch_len).collect();
+    let lens: Vec<usize> = batches
+        .iter()
+        .map(muster::message::layout::demo_batch_len)
+        .collect();
     let mut view_rates = Vec::new();
     for _ in 0..repeats {
         let mut acc = Accumulator::new();
         let t = Instant::now();
         for (f, &len) in frames.iter().zip(&lens) {
             let bytes: &[u8] = &bytemuck::cast_slice::<u64, u8>(f)[..len];
-            let view = muster::layout::BatchView::parse(bytes)?;
+            let view = muster::message::layout::BatchView::parse(bytes)?;
             debug_assert!(view.in_place());
             acc.add_view(&view)?;
         }
@@ -415,29 +421,21 @@ fn run_objective(
     let (mut optimal, mut worst_gap, mut nodes) = (0usize, 0.0f64, Vec::new());
     for _ in 0..n {
         let st = make(&mut rng);
+        let mut b = muster::allocate::Problem::builder(&st.q, &st.y, &st.w)
+            .available(st.available)
+            .assign_all(st.assign_all);
+        if let Some(ts) = st.task_size {
+            b = b.task_size(ts);
+        }
         let (sol, ms) = match objective {
             muster::allocate::Objective::Squared => {
-                let p = muster::allocate::Problem::new(
-                    &st.q,
-                    st.available,
-                    st.assign_all,
-                    st.task_size,
-                    &st.y,
-                    &st.w,
-                )?;
+                let p = b.build()?;
                 let t = Instant::now();
                 let sol = muster::allocate::solve(&p, opts)?;
                 (sol, t.elapsed().as_secs_f64() * 1e3)
             }
-            muster::allocate::Objective::TaskNorms => {
-                let p = muster::allocate::norms::NormProblem::new(
-                    &st.q,
-                    st.available,
-                    st.assign_all,
-                    st.task_size,
-                    &st.y,
-                    &st.w,
-                )?;
+            _ => {
+                let p = b.build_task_norms()?;
                 let t = Instant::now();
                 let sol = muster::allocate::norms::solve(&p, opts)?;
                 (sol, t.elapsed().as_secs_f64() * 1e3)

@@ -88,9 +88,9 @@ fn fifa_demos(path: &Path, n: usize) -> Result<Vec<Demonstration>> {
 /// model kind, acknowledged batches of `batch` paper-size demonstrations over zenoh.
 fn bus(demos: usize, batch: usize) -> Result<()> {
     use muster_services::client::Client;
-    use muster_services::transport::zenoh_link::ZenohArgs;
+    use muster_services::transport::net::ZenohConfig;
     let fleet = format!("bench-inverse-{}", std::process::id());
-    let at = muster_services::transport::zenoh_link::free_endpoint()?;
+    let at = muster_services::transport::net::free_endpoint()?;
     let _learner = crate::bench_bus::spawn_service(&[
         "serve",
         "learner",
@@ -103,7 +103,7 @@ fn bus(demos: usize, batch: usize) -> Result<()> {
         "-l",
         &at,
     ])?;
-    let client = Client::connect(&ZenohArgs::loopback(vec![], vec![at.clone()]), &fleet)?;
+    let client = Client::connect(&ZenohConfig::loopback(vec![], vec![at.clone()]), &fleet)?;
     client.wait_for_learner(Duration::from_secs(20))?;
     let all: Vec<Demonstration> = Expert::paper(&Scenario::Unique)?
         .demonstrations(demos + 100, 5)

@@ -3,7 +3,7 @@
 //! (`muster.bus`) on the same fleet, and the node's own time per call.
 
 use anyhow::{bail, Context, Result};
-use muster_services::transport::zenoh_link::free_endpoint;
+use muster_services::transport::net::free_endpoint;
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};

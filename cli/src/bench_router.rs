@@ -11,9 +11,9 @@
 //! ratio.
 
 use anyhow::{bail, Context, Result};
-use muster::wire::{AllocateReply, AllocateRequest};
+use muster::message::allocation::{AllocateReply, AllocateRequest};
 use muster_services::client::Client;
-use muster_services::transport::zenoh_link::ZenohArgs;
+use muster_services::transport::net::ZenohConfig;
 use nalgebra::DMatrix;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -56,7 +56,7 @@ fn measure(
     let (router_cfg, allocator_cfg, client_cfg) = profiles;
     let endpoint = format!(
         "{scheme}/127.0.0.1:{}",
-        muster_services::transport::zenoh_link::free_port()?
+        muster_services::transport::net::free_port()?
     );
     let mut rc = zenoh::Config::from_file(workdir.join(router_cfg))
         .map_err(|e| anyhow::anyhow!("{router_cfg}: {e}"))?;
@@ -85,12 +85,12 @@ fn measure(
             .spawn()?,
     );
     let z = match client_cfg {
-        Some(c) => ZenohArgs {
+        Some(c) => ZenohConfig {
             config: Some(workdir.join(c)),
             connect: vec![endpoint.clone()],
             ..Default::default()
         },
-        None => ZenohArgs {
+        None => ZenohConfig {
             connect: vec![endpoint.clone()],
             mode: Some("client".into()),
             no_multicast_scouting: true,

@@ -78,7 +78,9 @@ fn run_row(m: usize, s: usize, u: usize, a_max: u32, n: usize, limit: Duration) 
         // Time to the first team a solve has to return: set-up and the greedy
         // construction's first pass (what runs whatever the time).
         let t = Instant::now();
-        let p = Problem::new(&f.q, f.available.clone(), false, None, &f.y, &f.w)?;
+        let p = Problem::builder(&f.q, &f.y, &f.w)
+            .available(f.available.clone())
+            .build()?;
         round::construct(&p, &Deadline::after(Duration::ZERO))?;
         row.first_ms.push(t.elapsed().as_secs_f64() * 1e3);
         drop(p);

@@ -5,10 +5,10 @@ use indicatif::{ProgressBar, ProgressStyle};
 use muster::allocate::Objective;
 use muster::infer::{Formula, WeightParams};
 use muster_paper::experiment::fifa;
-use muster_paper::experiment::paper::Construction;
+use muster_paper::experiment::paper::{self, Construction};
 use muster_paper::sim::Noise;
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 #[derive(clap::Subcommand)]
 pub enum Experiment {
@@ -163,6 +163,7 @@ fn split_scenarios(s: &str) -> Vec<String> {
         .collect()
 }
 
+/// A progress bar of `total` steps labelled `what` on a terminal, a hidden one otherwise.
 pub fn progress_bar(total: u64, what: &str) -> ProgressBar {
     if !std::io::stderr().is_terminal() {
         return ProgressBar::hidden();
@@ -175,6 +176,7 @@ pub fn progress_bar(total: u64, what: &str) -> ProgressBar {
     b
 }
 
+/// Run `muster experiment paper|fifa`: the study, its report, and a summary on stdout.
 pub fn run(e: Experiment) -> Result<()> {
     match e {
         Experiment::Paper {
@@ -199,24 +201,11 @@ pub fn run(e: Experiment) -> Result<()> {
             inverse_squared_only,
             inverse_norm_passes,
         } => {
-            use muster_paper::experiment::paper;
-            let scenarios = scenarios
-                .map(|v| {
-                    v.iter()
-                        .flat_map(|s| split_scenarios(s))
-                        .collect::<Vec<_>>()
-                })
-                .unwrap_or_else(|| match construction {
-                    Construction::Authors => vec!["equal_perm".into()],
-                    Construction::Paper => ["single", "unique", "equal", "close"]
-                        .map(String::from)
-                        .to_vec(),
-                });
             let cfg = paper::Config {
                 construction,
                 params: WeightParams::for_formula(formula),
                 objective,
-                scenarios,
+                scenarios: paper_scenarios(scenarios, construction),
                 repetitions,
                 n_max: demos,
                 step,
@@ -235,64 +224,7 @@ pub fn run(e: Experiment) -> Result<()> {
                 },
                 noise,
             };
-            let bar = progress_bar(paper::work(&cfg) as u64, "demonstrations");
-            let results = paper::run(&cfg, &|| bar.inc(1))?;
-            bar.finish_and_clear();
-            paper::write(&results, &out)?;
-            for s in &results.scenarios {
-                let acc: Vec<String> = s
-                    .accuracy
-                    .iter()
-                    .map(|(n, a)| format!("{n}:{:.0}%", 100.0 * a))
-                    .collect();
-                println!("{:<10} ordering accuracy {}", s.scenario, acc.join(" "));
-                let err: Vec<String> = results
-                    .methods
-                    .iter()
-                    .map(|m| {
-                        let all: Vec<f64> = s.errors[m].iter().flatten().copied().collect();
-                        format!("{m} {:.4}", muster_paper::experiment::mean(&all))
-                    })
-                    .collect();
-                println!("{:<10} mean weighted error: {}", "", err.join(", "));
-                let closed: Vec<String> = s
-                    .gap
-                    .closed
-                    .iter()
-                    .filter(|(m, _)| m.as_str() != "no_preference" && m.as_str() != "oracle")
-                    .map(|(m, v)| match v {
-                        Some(v) => format!("{m} {:.1}%", 100.0 * v),
-                        None => format!("{m} –"),
-                    })
-                    .collect();
-                println!(
-                    "{:<10} gap closed (gap {:.1}% of no_preference): {}; pooled p preference vs inverse {}",
-                    "",
-                    100.0 * s.gap.relative,
-                    closed.join(", "),
-                    s.pooled
-                        .first()
-                        .map(|t| muster_paper::experiment::fmt_p(t.one_sided))
-                        .unwrap_or_default()
-                );
-                for (m, t) in s.p_values.iter().enumerate() {
-                    let p: Vec<String> = t
-                        .pairs
-                        .iter()
-                        .map(|p| {
-                            format!(
-                                "{} vs {} {}",
-                                p.a,
-                                p.b,
-                                muster_paper::experiment::fmt_p(p.two_sided)
-                            )
-                        })
-                        .collect();
-                    println!("{:<10} task {m}: Mann-Whitney p {}", "", p.join(", "));
-                }
-            }
-            println!("report: {}", out.join("report.md").display());
-            Ok(())
+            run_paper(&cfg, &out)
         }
         Experiment::Fifa {
             data,
@@ -329,37 +261,129 @@ pub fn run(e: Experiment) -> Result<()> {
                 }),
                 ..fifa::Config::default()
             };
-            let bar = progress_bar((folds * test) as u64, "test line-ups");
-            let results = fifa::run(&ds, &cfg, |done, _| bar.set_position(done as u64))?;
-            bar.finish_and_clear();
-            fifa::write(&results, &out)?;
-            for v in results
-                .methods
-                .iter()
-                .chain(&results.inverse)
-                .chain(&results.formulas)
-            {
-                println!(
-                    "{:<22} {:.2} of 11 correct ({:.1}%), {:.3} x baseline, {:.2} ms per allocation",
-                    v.name,
-                    v.mean_correct,
-                    100.0 * v.mean_score,
-                    v.normalized_score,
-                    v.mean_solve_ms
-                );
-            }
-            if let Some(best) = results
-                .top_k
-                .iter()
-                .max_by(|a, b| a.mean_score.total_cmp(&b.mean_score))
-            {
-                println!(
-                    "best top-k: {} with {:.2} of 11 ({:.3} x baseline)",
-                    best.name, best.mean_correct, best.normalized_score
-                );
-            }
-            println!("report: {}", out.join("report.md").display());
-            Ok(())
+            run_fifa(&ds, &cfg, &out)
         }
     }
+}
+
+/// The scenarios of `--scenarios`, split ([`split_scenarios`]), or the construction's
+/// default: equal_perm for the authors' and single,unique,equal,close for the paper's.
+fn paper_scenarios(scenarios: Option<Vec<String>>, construction: Construction) -> Vec<String> {
+    scenarios
+        .map(|v| {
+            v.iter()
+                .flat_map(|s| split_scenarios(s))
+                .collect::<Vec<_>>()
+        })
+        .unwrap_or_else(|| match construction {
+            Construction::Authors => vec!["equal_perm".into()],
+            Construction::Paper => ["single", "unique", "equal", "close"]
+                .map(String::from)
+                .to_vec(),
+        })
+}
+
+/// The numerical study: run it with a progress bar, write its report into `out` and
+/// print a summary per scenario.
+fn run_paper(cfg: &paper::Config, out: &Path) -> Result<()> {
+    let bar = progress_bar(paper::work(cfg) as u64, "demonstrations");
+    let results = paper::run(cfg, &|| bar.inc(1))?;
+    bar.finish_and_clear();
+    paper::write(&results, out)?;
+    for s in &results.scenarios {
+        print_scenario(&results, s);
+    }
+    println!("report: {}", out.join("report.md").display());
+    Ok(())
+}
+
+/// One scenario's summary: ordering accuracy, mean errors, the gap closed and the
+/// Mann-Whitney p-values per task.
+fn print_scenario(results: &paper::Results, s: &paper::ScenarioResults) {
+    let acc: Vec<String> = s
+        .accuracy
+        .iter()
+        .map(|(n, a)| format!("{n}:{:.0}%", 100.0 * a))
+        .collect();
+    println!("{:<10} ordering accuracy {}", s.scenario, acc.join(" "));
+    let err: Vec<String> = results
+        .methods
+        .iter()
+        .map(|m| {
+            let all: Vec<f64> = s.errors[m].iter().flatten().copied().collect();
+            format!("{m} {:.4}", muster_paper::experiment::mean(&all))
+        })
+        .collect();
+    println!("{:<10} mean weighted error: {}", "", err.join(", "));
+    let closed: Vec<String> = s
+        .gap
+        .closed
+        .iter()
+        .filter(|(m, _)| m.as_str() != "no_preference" && m.as_str() != "oracle")
+        .map(|(m, v)| match v {
+            Some(v) => format!("{m} {:.1}%", 100.0 * v),
+            None => format!("{m} –"),
+        })
+        .collect();
+    println!(
+        "{:<10} gap closed (gap {:.1}% of no_preference): {}; pooled p preference vs inverse {}",
+        "",
+        100.0 * s.gap.relative,
+        closed.join(", "),
+        s.pooled
+            .first()
+            .map(|t| muster_paper::experiment::fmt_p(t.one_sided))
+            .unwrap_or_default()
+    );
+    for (m, t) in s.p_values.iter().enumerate() {
+        let p: Vec<String> = t
+            .pairs
+            .iter()
+            .map(|p| {
+                format!(
+                    "{} vs {} {}",
+                    p.a,
+                    p.b,
+                    muster_paper::experiment::fmt_p(p.two_sided)
+                )
+            })
+            .collect();
+        println!("{:<10} task {m}: Mann-Whitney p {}", "", p.join(", "));
+    }
+}
+
+/// The FIFA 20 study: run it with a progress bar, write its report into `out` and print
+/// a line per variant and the best top-k.
+fn run_fifa(ds: &muster_paper::fifa::Dataset, cfg: &fifa::Config, out: &Path) -> Result<()> {
+    let bar = progress_bar((cfg.folds * cfg.test_lineups) as u64, "test line-ups");
+    let results = fifa::run(ds, cfg, |done, _| bar.set_position(done as u64))?;
+    bar.finish_and_clear();
+    fifa::write(&results, out)?;
+    for v in results
+        .methods
+        .iter()
+        .chain(&results.inverse)
+        .chain(&results.formulas)
+    {
+        println!(
+            "{:<22} {:.2} of 11 correct ({:.1}%), {:.3} x baseline, {:.2} ms per allocation",
+            v.name,
+            v.mean_correct,
+            100.0 * v.mean_score,
+            v.normalized_score,
+            v.mean_solve_ms
+        );
+    }
+    if let Some(best) = results
+        .top_k
+        .iter()
+        .max_by(|a, b| a.mean_score.total_cmp(&b.mean_score))
+    {
+        println!(
+            "best top-k: {} with {:.2} of 11 ({:.3} x baseline)",
+            best.name, best.mean_correct, best.normalized_score
+        );
+    }
+    println!("report: {}", out.join("report.md").display());
+    Ok(())
 }

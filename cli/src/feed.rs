@@ -1,9 +1,9 @@
 //! `muster feed`: a demonstration producer on the acknowledged path.
 
 use anyhow::{bail, Result};
+use muster_cli::args::ZenohArgs;
 use muster_paper::sim::{Expert, Scenario};
 use muster_services::client::Client;
-use muster_services::transport::zenoh_link::ZenohArgs;
 use rand::SeedableRng;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -48,7 +48,7 @@ pub fn run(a: Args) -> Result<()> {
     if a.batch == 0 {
         bail!("--batch must be at least 1");
     }
-    let stop = muster_services::service::cli::stop_flag()?;
+    let stop = muster_cli::process::stop_flag()?;
     let scenario: Scenario = a.scenario.parse()?;
     let expert = Expert::paper(&scenario)?;
     let producer = a.producer.clone().unwrap_or_else(|| {
@@ -58,7 +58,7 @@ pub fn run(a: Args) -> Result<()> {
             .unwrap_or(0);
         muster_services::service::instance_id(&format!("feed-{ms}"), None)
     });
-    let client = Client::connect(&a.zenoh, &a.fleet)?;
+    let client = Client::connect(&a.zenoh.to_config(), &a.fleet)?;
     let timeout = Duration::from_millis(a.timeout_ms);
     let mut rng = rand::rngs::StdRng::seed_from_u64(a.seed);
     let (mut seq, mut acked, mut retries, mut batches) = (0u64, 0u64, 0u64, 0u64);

@@ -2,8 +2,8 @@
 //! which run it inside images that have no shell: exit status 0 when healthy.
 
 use anyhow::{bail, Result};
+use muster_cli::args::ZenohArgs;
 use muster_services::client::Client;
-use muster_services::transport::zenoh_link::ZenohArgs;
 use std::time::{Duration, Instant};
 
 /// What `muster health` looks for.
@@ -38,16 +38,17 @@ pub struct Args {
     pub timeout_ms: u64,
 }
 
-pub fn run(mut a: Args) -> Result<()> {
+pub fn run(a: Args) -> Result<()> {
     // A checker never listens (it would take the service's port) and always goes
     // through the endpoint it is given.
-    a.zenoh.mode = Some("client".into());
-    a.zenoh.no_listen = true;
+    let mut zenoh = a.zenoh.to_config();
+    zenoh.mode = Some("client".into());
+    zenoh.no_listen = true;
     let timeout = Duration::from_millis(a.timeout_ms);
     let start = Instant::now();
     // Try the endpoint for the time allowed, then fail (a service's own configuration
     // may say to wait forever).
-    let mut config = a.zenoh.config()?;
+    let mut config = zenoh.config()?;
     for (key, value) in [
         ("connect/timeout_ms", a.timeout_ms.to_string()),
         ("connect/exit_on_failure", "true".into()),

@@ -44,7 +44,7 @@ enum Command {
     Feed(feed::Args),
     /// A live web page of a fleet (weights, their history, services, traffic), served on
     /// 127.0.0.1; read-only.
-    Dashboard(muster_dashboard::DashboardArgs),
+    Dashboard(muster_cli::args::DashboardArgs),
     /// Offer a fleet to a ROS 2 graph: allocation and acknowledged submission as ROS 2
     /// services, demonstrations, the model and status reports as topics (DDS, no ROS
     /// installation needed; docs/ros2.md).
@@ -67,29 +67,16 @@ enum Command {
 #[derive(Subcommand)]
 enum Serve {
     /// The learner service.
-    Learner(muster_services::service::cli::LearnerArgs),
+    Learner(muster_cli::args::LearnerArgs),
     /// The allocator service.
-    Allocator(muster_services::service::cli::AllocatorArgs),
+    Allocator(muster_cli::args::AllocatorArgs),
     /// A zenoh router (zenoh's router runtime, as zenohd runs it, without plugins) with a
     /// configuration of configs/zenoh/, e.g. `-c configs/zenoh/router.json5`.
-    Router(muster_services::service::cli::RouterArgs),
+    Router(muster_cli::args::RouterArgs),
 }
 
-/// The log filter without `MUSTER_LOG`: warnings, only errors of zenoh, and nothing of the
-/// DDS stack of `muster ros2`, which warns of every discovery race it recovers from and
-/// logs errors while a participant shuts down (`MUSTER_LOG=rustdds=warn` shows them).
-pub const DEFAULT_LOG: &str = "warn,zenoh=error,rustdds=off,ros2_client=off";
-
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        // Colours only on a terminal, not in log files or `docker logs`.
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_env("MUSTER_LOG")
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(DEFAULT_LOG)),
-        )
-        .init();
+    muster_cli::process::init_logging(muster_cli::process::DEFAULT_LOG);
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Learn(a) => learn::run(a),
@@ -98,18 +85,18 @@ fn main() -> ExitCode {
         Command::Simulate(a) => simulate::run(a),
         Command::Up(a) => up::run(a),
         Command::Serve(Serve::Learner(a)) => {
-            muster_services::service::cli::learner_main(&a).map_err(Into::into)
+            muster_cli::process::serve_learner(&a).map_err(Into::into)
         }
         Command::Serve(Serve::Allocator(a)) => {
-            muster_services::service::cli::allocator_main(&a).map_err(Into::into)
+            muster_cli::process::serve_allocator(&a).map_err(Into::into)
         }
         Command::Serve(Serve::Router(a)) => {
-            muster_services::service::cli::router_main(&a).map_err(Into::into)
+            muster_cli::process::serve_router(&a).map_err(Into::into)
         }
         Command::Bench(b) => bench::run(b),
         Command::Feed(a) => feed::run(a),
-        Command::Dashboard(a) => muster_services::service::cli::stop_flag()
-            .and_then(|stop| muster_dashboard::run(&a, stop))
+        Command::Dashboard(a) => muster_cli::process::stop_flag()
+            .and_then(|stop| muster_dashboard::run(&a.to_config(), stop))
             .map_err(Into::into),
         Command::Ros2(a) => ros2::run(a),
         Command::Health(a) => health::run(a),

@@ -1,8 +1,10 @@
 //! `muster ros2`: the fleet as a ROS 2 node (services, topics) over DDS (docs/ros2.md).
 
 use anyhow::{bail, Context, Result};
+use muster_cli::args::ZenohArgs;
+#[cfg(feature = "ros2")]
 use muster_ros2::{DiscoveryRange, NodeConfig};
-use muster_services::transport::zenoh_link::ZenohArgs;
+#[cfg(feature = "ros2")]
 use std::time::Duration;
 
 /// Offer a fleet to a ROS 2 graph: the services `<ns>/<node>/allocate` and
@@ -59,6 +61,7 @@ pub struct Args {
 }
 
 /// Apply `--ros-args` remappings of the node's name and namespace.
+#[cfg_attr(not(feature = "ros2"), allow(dead_code))]
 fn apply_ros_args(args: &[String], name: &mut String, namespace: &mut String) -> Result<()> {
     let mut it = args.iter();
     while let Some(a) = it.next() {
@@ -82,6 +85,16 @@ fn apply_ros_args(args: &[String], name: &mut String, namespace: &mut String) ->
     Ok(())
 }
 
+/// Without the `ros2` feature: say how to get it.
+#[cfg(not(feature = "ros2"))]
+pub fn run(_a: Args) -> Result<()> {
+    bail!(
+        "this muster was built without ROS 2 support (the DDS stack is optional); \
+         build it with the `ros2` feature: cargo run --release --features ros2 -- ros2 ..."
+    )
+}
+
+#[cfg(feature = "ros2")]
 pub fn run(a: Args) -> Result<()> {
     let (mut name, mut namespace) = (a.node_name.clone(), a.namespace.clone());
     apply_ros_args(&a.ros_args, &mut name, &mut namespace)?;
@@ -104,8 +117,8 @@ pub fn run(a: Args) -> Result<()> {
         status_interval: Duration::from_millis(a.status_interval_ms),
         rmw_zenoh: a.rmw_zenoh,
     };
-    let stop = muster_services::service::cli::stop_flag()?;
-    muster_ros2::run(cfg, a.zenoh.config()?, stop)?;
+    let stop = muster_cli::process::stop_flag()?;
+    muster_ros2::run(cfg, a.zenoh.to_config().config()?, stop)?;
     Ok(())
 }
 

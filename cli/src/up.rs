@@ -3,13 +3,15 @@
 use anyhow::{bail, Context, Result};
 use muster::allocate::Objective;
 use muster::infer::Method;
-use muster::wire::AllocateRequest;
+use muster::message::allocation::{AllocateReply, AllocateRequest};
+use muster::Model;
 use muster_paper::experiment::paper::weighted_mismatch;
 use muster_paper::sim::{self, Expert, Scenario};
 use muster_services::client::Client;
-use muster_services::transport::zenoh_link::ZenohArgs;
+use muster_services::transport::ipc::IpcClient;
+use muster_services::transport::net::ZenohConfig;
 use std::process::{Child, Command, Stdio};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -125,29 +127,92 @@ fn spawn(name: &str, args: &[String]) -> Result<(String, Child)> {
     Ok((name.to_string(), child))
 }
 
+/// `muster up`: see [`Args`].
 pub fn run(a: Args) -> Result<()> {
-    let stop = muster_services::service::cli::stop_flag()?;
+    let stop = muster_cli::process::stop_flag()?;
     let fleet = a
         .fleet
         .clone()
         .unwrap_or_else(|| format!("up-{}", std::process::id()));
-    let port = if a.port == 0 {
-        muster_services::transport::zenoh_link::free_port()?
-    } else {
-        a.port
+    let endpoints = Endpoints::pick(a.port)?;
+    let mut children = start_fleet(&a, &fleet, &endpoints)?;
+    let Endpoints { learner, allocator } = &endpoints;
+    println!("muster up: fleet {fleet:?}; learner on {learner}, allocator on {allocator} (remote clients: -e {learner} -e {allocator})");
+
+    let client = Client::connect(
+        &ZenohConfig::loopback(vec![], vec![learner.clone(), allocator.clone()]),
+        &fleet,
+    )?;
+    let progress = Progress::default();
+    let _watch = progress.watch(&client)?;
+    // Wait for the learner to be reachable.
+    client.wait_for_learner(Duration::from_secs(15))?;
+    let local = connect_local(&fleet, &stop)?;
+
+    let scenario: Scenario = a.scenario.parse()?;
+    let expert = match a.expert {
+        muster_paper::experiment::paper::Construction::Authors => Expert::authors(&scenario, 0)?,
+        muster_paper::experiment::paper::Construction::Paper => Expert::paper(&scenario)?,
     };
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    // The allocator listens on its own loopback port too, so clients reach it directly.
-    let alloc_endpoint = format!(
-        "tcp/127.0.0.1:{}",
-        muster_services::transport::zenoh_link::free_port()?
+    let truth = muster::matrix::to_rows(&expert.weights);
+    println!(
+        "streaming {} demonstrations of the simulated expert ({} expert, scenario {scenario}, W* = {}, objective {})",
+        a.demos,
+        a.expert,
+        fmt_rows(&truth),
+        expert.objective
     );
+    let sent = stream_demos(&a, &expert, &local, &progress, &stop)?;
+    let model = wait_for_demos(&client, sent)?;
+    report_weights(&model, &truth);
+    allocate_teams(&a, &expert, &local, &truth, model.version)?;
+    if a.dashboard {
+        keep_running(&mut children, &stop)?;
+    }
+    drop(children);
+    println!("muster up: stopped the learner and the allocator");
+    Ok(())
+}
+
+/// The loopback zenoh endpoints the learner and the allocator listen on.
+struct Endpoints {
+    /// The learner's: on `--port`, or a free port.
+    learner: String,
+    /// The allocator's own, so that clients reach it directly: a free port.
+    allocator: String,
+}
+
+impl Endpoints {
+    /// The learner on `port` (0: any free port), the allocator on a free port.
+    fn pick(port: u16) -> Result<Self> {
+        let port = if port == 0 {
+            muster_services::transport::net::free_port()?
+        } else {
+            port
+        };
+        let learner = format!("tcp/127.0.0.1:{port}");
+        // The allocator listens on its own loopback port too, so clients reach it directly.
+        let allocator = format!(
+            "tcp/127.0.0.1:{}",
+            muster_services::transport::net::free_port()?
+        );
+        Ok(Self { learner, allocator })
+    }
+}
+
+/// Starts the learner, the allocator and (with `--dashboard`) the dashboard of `fleet`
+/// as child processes, listening on `endpoints`.
+fn start_fleet(a: &Args, fleet: &str, endpoints: &Endpoints) -> Result<Children> {
+    let Endpoints {
+        learner: endpoint,
+        allocator: alloc_endpoint,
+    } = endpoints;
     let common = |role: &str| -> Vec<String> {
         vec![
             "serve".into(),
             role.into(),
             "--fleet".into(),
-            fleet.clone(),
+            fleet.to_string(),
             "--no-multicast-scouting".into(),
         ]
     };
@@ -168,7 +233,7 @@ pub fn run(a: Args) -> Result<()> {
         let dashboard: Vec<String> = vec![
             "dashboard".into(),
             "--fleet".into(),
-            fleet.clone(),
+            fleet.to_string(),
             "--no-multicast-scouting".into(),
             "-e".into(),
             endpoint.clone(),
@@ -179,29 +244,58 @@ pub fn run(a: Args) -> Result<()> {
         ];
         children.0.push(spawn("dashboard", &dashboard)?);
     }
-    println!("muster up: fleet {fleet:?}; learner on {endpoint}, allocator on {alloc_endpoint} (remote clients: -e {endpoint} -e {alloc_endpoint})");
+    Ok(children)
+}
 
-    let client = Client::connect(
-        &ZenohArgs::loopback(vec![], vec![endpoint.clone(), alloc_endpoint.clone()]),
-        &fleet,
-    )?;
-    let latest = Arc::new(AtomicU64::new(0));
-    let n_seen = Arc::new(AtomicU64::new(0));
-    let last_weights = Arc::new(std::sync::Mutex::new(Vec::<Vec<f64>>::new()));
-    let _watch = {
-        let (latest, n_seen, last_weights) = (latest.clone(), n_seen.clone(), last_weights.clone());
-        client.watch_weights(move |m| {
+/// The learner's progress as the weight watch sees it: the latest model version, the
+/// demonstrations it came from, and its weights.
+#[derive(Default)]
+struct Progress {
+    /// The highest model version seen.
+    latest: Arc<AtomicU64>,
+    /// The most demonstrations a model came from.
+    n_seen: Arc<AtomicU64>,
+    /// The weights of the last update (empty before any).
+    last_weights: Arc<std::sync::Mutex<Vec<Vec<f64>>>>,
+}
+
+impl Progress {
+    /// Follows `client`'s weight updates until the returned subscriber drops.
+    fn watch(&self, client: &Client) -> Result<zenoh::pubsub::Subscriber<()>> {
+        let (latest, n_seen, last_weights) = (
+            self.latest.clone(),
+            self.n_seen.clone(),
+            self.last_weights.clone(),
+        );
+        Ok(client.watch_weights(move |m| {
             latest.fetch_max(m.version, Ordering::Relaxed);
             n_seen.fetch_max(m.demonstrations, Ordering::Relaxed);
             *last_weights.lock().expect("lock") = m.weights.clone();
-        })?
-    };
-    // Wait for the learner to be reachable.
-    client.wait_for_learner(Duration::from_secs(15))?;
+        })?)
+    }
 
-    // This process is local: demonstrations and allocation requests go over iceoryx2
-    // shared memory; zenoh serves the model query and the weight watch (and remote clients).
-    let local = muster_services::transport::ipc::IpcClient::connect(&fleet)?;
+    /// The progress line: demonstrations, version and weights so far.
+    fn line(&self) -> String {
+        let w = self.last_weights.lock().expect("lock").clone();
+        format!(
+            "  N = {:>6}  version {:>4}  weights: {}",
+            self.n_seen.load(Ordering::Relaxed),
+            self.latest.load(Ordering::Relaxed),
+            if w.is_empty() {
+                "-".to_string()
+            } else {
+                fmt_rows(&w)
+            }
+        )
+    }
+}
+
+/// This process's client over iceoryx2 shared memory, once `fleet`'s allocator is up
+/// (15 s at most, or until `stop`). This process is local: demonstrations and
+/// allocation requests go over iceoryx2 shared memory; zenoh serves the model query and
+/// the weight watch (and remote clients).
+fn connect_local(fleet: &str, stop: &AtomicBool) -> Result<IpcClient> {
+    let local = IpcClient::connect(fleet)?;
     let t0 = Instant::now();
     while !local.has_allocator() {
         if t0.elapsed() > Duration::from_secs(15) || stop.load(Ordering::Relaxed) {
@@ -211,20 +305,19 @@ pub fn run(a: Args) -> Result<()> {
     }
     // Let the learner's shared-memory subscriber connect before the first batch.
     std::thread::sleep(Duration::from_millis(300));
+    Ok(local)
+}
 
-    let scenario: Scenario = a.scenario.parse()?;
-    let expert = match a.expert {
-        muster_paper::experiment::paper::Construction::Authors => Expert::authors(&scenario, 0)?,
-        muster_paper::experiment::paper::Construction::Paper => Expert::paper(&scenario)?,
-    };
-    let truth = muster::matrix::to_rows(&expert.weights);
-    println!(
-        "streaming {} demonstrations of the simulated expert ({} expert, scenario {scenario}, W* = {}, objective {})",
-        a.demos,
-        a.expert,
-        fmt_rows(&truth),
-        expert.objective
-    );
+/// Streams `--demos` demonstrations of `expert` over `local` in batches of `--batch` at
+/// `--rate`, with a progress bar and, every 500 ms and at the end, the progress line;
+/// stops early on `stop`. The demonstrations sent.
+fn stream_demos(
+    a: &Args,
+    expert: &Expert,
+    local: &IpcClient,
+    progress: &Progress,
+    stop: &AtomicBool,
+) -> Result<usize> {
     let bar = crate::experiment::progress_bar(a.demos as u64, "demonstrations");
     let mut demos = expert.demonstrations(a.demos, a.seed);
     let start = Instant::now();
@@ -244,17 +337,7 @@ pub fn run(a: Args) -> Result<()> {
         }
         if last_print.elapsed() > Duration::from_millis(500) || sent == a.demos {
             last_print = Instant::now();
-            let w = last_weights.lock().expect("lock").clone();
-            let line = format!(
-                "  N = {:>6}  version {:>4}  weights: {}",
-                n_seen.load(Ordering::Relaxed),
-                latest.load(Ordering::Relaxed),
-                if w.is_empty() {
-                    "-".to_string()
-                } else {
-                    fmt_rows(&w)
-                }
-            );
+            let line = progress.line();
             if bar.is_hidden() {
                 println!("{line}");
             } else {
@@ -263,22 +346,31 @@ pub fn run(a: Args) -> Result<()> {
         }
     }
     bar.finish_and_clear();
-    // Wait until the learner has every demonstration (shared memory is best effort:
-    // report what arrived).
+    Ok(sent)
+}
+
+/// The learner's model once it has all `sent` demonstrations, or what it has after 5 s
+/// (shared memory is best effort: report what arrived).
+fn wait_for_demos(client: &Client, sent: usize) -> Result<Model> {
     let t0 = Instant::now();
-    let model = loop {
+    loop {
         let m = client.model(Duration::from_secs(2))?;
         if m.demonstrations as usize >= sent || t0.elapsed() > Duration::from_secs(5) {
-            break m;
+            return Ok(m);
         }
         std::thread::sleep(Duration::from_millis(20));
-    };
+    }
+}
+
+/// Prints the model, then per task its learned weights next to the expert's `truth`
+/// and whether they order the traits alike.
+fn report_weights(model: &Model, truth: &[Vec<f64>]) {
     println!(
         "model version {} from {} demonstrations ({} formula)",
         model.version, model.demonstrations, model.params.formula
     );
     let mut matched = 0;
-    for (m, (learned, t)) in model.weights.iter().zip(&truth).enumerate() {
+    for (m, (learned, t)) in model.weights.iter().zip(truth).enumerate() {
         let ok = sim::order_recovered(learned, t);
         matched += ok as usize;
         println!(
@@ -292,6 +384,18 @@ pub fn run(a: Args) -> Result<()> {
         "  the learned weights order the traits as the expert does in {matched} of {} tasks",
         truth.len()
     );
+}
+
+/// Allocates `--teams` new teams over `local`, each with the learned preferences
+/// (`version` of the model or later) and without, and prints each allocation's
+/// ground-truth error against the expert's `truth` and target.
+fn allocate_teams(
+    a: &Args,
+    expert: &Expert,
+    local: &IpcClient,
+    truth: &[Vec<f64>],
+    version: u64,
+) -> Result<()> {
     let mut rng = <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(a.seed ^ 0xabc);
     let y_true = muster::matrix::to_rows(&expert.y_star);
     let error = |x: &[Vec<u32>], q: &nalgebra::DMatrix<f64>| -> Result<f64> {
@@ -308,23 +412,7 @@ pub fn run(a: Args) -> Result<()> {
         let q = expert.setup.draw_team(&mut rng);
         let mut errors = Vec::new();
         for method in [Method::Preference, Method::NoPreference] {
-            let objective = match method {
-                Method::NoPreference => Objective::Squared,
-                _ => expert.objective,
-            };
-            let req = AllocateRequest {
-                method: Some(method),
-                objective: Some(objective),
-                ..AllocateRequest::for_team(&q, expert.setup.available.clone())
-            };
-            let deadline = Instant::now() + Duration::from_secs(5);
-            let reply = loop {
-                let r = local.allocate(&req, Duration::from_secs(5))?;
-                if r.model_version >= Some(model.version) || Instant::now() > deadline {
-                    break r;
-                }
-                std::thread::sleep(Duration::from_millis(50));
-            };
+            let reply = allocate_team(expert, local, &q, method, version)?;
             let e = error(&reply.x, &q)?;
             errors.push(e);
             println!(
@@ -345,23 +433,54 @@ pub fn run(a: Args) -> Result<()> {
             errors[0], errors[1]
         );
     }
-    if a.dashboard {
-        println!("muster up: the fleet and its dashboard keep running; Ctrl-C stops them");
-        while !stop.load(Ordering::Relaxed) {
-            std::thread::sleep(Duration::from_millis(100));
-            // A dashboard that could not start (its port in use, say) has said why on
-            // stderr; there is nothing left to keep running for.
-            let gone = children
-                .0
-                .iter_mut()
-                .find(|(name, _)| name == "dashboard")
-                .and_then(|(_, c)| c.try_wait().ok().flatten());
-            if let Some(status) = gone {
-                bail!("the dashboard exited ({status}); the fleet is stopped");
-            }
+    Ok(())
+}
+
+/// Team `q` allocated over `local` with `method` (the no-preference baseline with the
+/// squared objective, else the expert's), retried for 5 s until the reply comes from
+/// model `version` or later.
+fn allocate_team(
+    expert: &Expert,
+    local: &IpcClient,
+    q: &nalgebra::DMatrix<f64>,
+    method: Method,
+    version: u64,
+) -> Result<AllocateReply> {
+    let objective = match method {
+        Method::NoPreference => Objective::Squared,
+        _ => expert.objective,
+    };
+    let req = AllocateRequest {
+        method: Some(method),
+        objective: Some(objective),
+        ..AllocateRequest::for_team(q, expert.setup.available.clone())
+    };
+    let deadline = Instant::now() + Duration::from_secs(5);
+    loop {
+        let r = local.allocate(&req, Duration::from_secs(5))?;
+        if r.model_version >= Some(version) || Instant::now() > deadline {
+            return Ok(r);
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// With `--dashboard`: keeps the fleet running until `stop`, or fails once the
+/// dashboard has exited.
+fn keep_running(children: &mut Children, stop: &AtomicBool) -> Result<()> {
+    println!("muster up: the fleet and its dashboard keep running; Ctrl-C stops them");
+    while !stop.load(Ordering::Relaxed) {
+        std::thread::sleep(Duration::from_millis(100));
+        // A dashboard that could not start (its port in use, say) has said why on
+        // stderr; there is nothing left to keep running for.
+        let gone = children
+            .0
+            .iter_mut()
+            .find(|(name, _)| name == "dashboard")
+            .and_then(|(_, c)| c.try_wait().ok().flatten());
+        if let Some(status) = gone {
+            bail!("the dashboard exited ({status}); the fleet is stopped");
         }
     }
-    drop(children);
-    println!("muster up: stopped the learner and the allocator");
     Ok(())
 }

@@ -19,8 +19,8 @@
 //! * A service is known from its liveliness token or its first status report; when its
 //!   token is withdrawn it is kept, marked gone, for [`GONE_KEPT_MS`].
 
+use muster::message::status::{RecentAllocation, Status};
 use muster::model::Model;
-use muster::status::{RecentAllocation, Status};
 use serde::Serialize;
 use serde_json::{json, Value};
 use std::collections::{BTreeMap, VecDeque};
@@ -39,6 +39,7 @@ pub const RECENT_SHOWN: usize = 10;
 
 /// Something the dashboard observed on the bus.
 #[derive(Debug, Clone)]
+#[non_exhaustive]
 pub enum Observation {
     /// A model, published on `weights` (`published: true`, with its publication time in
     /// µs when the learner stamped it) or answered to a `model` query.
@@ -431,7 +432,7 @@ fn thin<T>(v: &mut Vec<T>) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use muster::status::{AllocatorReport, Window, STATUS_FORMAT};
+    use muster::message::status::{AllocatorReport, Window, STATUS_FORMAT};
 
     fn model(version: u64, n: u64, learner: &str) -> Box<Model> {
         let mut acc = muster::Accumulator::new();

@@ -25,7 +25,7 @@ impl Hub {
     /// A hub over an empty view of `fleet`.
     pub fn new(fleet: &str) -> Hub {
         Hub {
-            view: Mutex::new(FleetView::new(fleet, muster::status::unix_ms())),
+            view: Mutex::new(FleetView::new(fleet, muster::message::status::unix_ms())),
             tx: broadcast::channel(BACKLOG).0,
             unreadable: AtomicU64::new(0),
         }
@@ -40,7 +40,7 @@ impl Hub {
     /// Apply an observation now and send its updates to the pages.
     pub fn observe(&self, o: Observation) {
         let mut view = self.view();
-        for u in view.observe(o, muster::status::unix_ms()) {
+        for u in view.observe(o, muster::message::status::unix_ms()) {
             // No page listening is no error.
             let _ = self.tx.send(u);
         }

@@ -9,34 +9,31 @@
 //!
 //! It only reads ([`watch`]): it declares no publisher, queryable or liveliness token.
 
+#![warn(missing_docs)]
+
 pub mod fleet;
 pub mod hub;
 pub mod server;
 pub mod watch;
 
 use muster::error::{Error, Result};
-use muster_services::transport::zenoh_link::ZenohArgs;
+use muster_services::transport::net::ZenohConfig;
 use std::future::IntoFuture;
 use std::net::SocketAddr;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-/// Serve a live web page of a fleet: the learner's current weights (a task × trait heat
-/// map) and their history, the services alive and the model each allocator serves, the
-/// allocation traffic and the last allocations. Read-only: it sends nothing to the fleet.
-#[derive(Debug, Clone, clap::Args)]
-pub struct DashboardArgs {
-    #[command(flatten)]
-    pub zenoh: ZenohArgs,
+/// What the dashboard serves and how it reaches the fleet.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct DashboardConfig {
+    /// How to reach the fleet (any client profile; it only reads).
+    pub zenoh: ZenohConfig,
     /// Fleet name (keys `muster/<fleet>/...`).
-    #[arg(long, env = "MUSTER_FLEET", default_value = "default")]
     pub fleet: String,
     /// Address the web server binds (127.0.0.1: this host only).
-    #[arg(long, env = "MUSTER_DASHBOARD_BIND", default_value = "127.0.0.1")]
     pub bind: std::net::IpAddr,
     /// Port of the web server (0: any free port; the URL is printed).
-    #[arg(long, env = "MUSTER_DASHBOARD_PORT", default_value_t = 7070)]
     pub port: u16,
 }
 
@@ -44,7 +41,7 @@ pub struct DashboardArgs {
 ///
 /// Errors: the zenoh session's (configuration, certificates), and [`Error::Io`] when the
 /// address cannot be bound (a port in use).
-pub fn run(args: &DashboardArgs, stop: Arc<AtomicBool>) -> Result<()> {
+pub fn run(args: &DashboardConfig, stop: Arc<AtomicBool>) -> Result<()> {
     let session = Arc::new(args.zenoh.open()?);
     let hub = Arc::new(hub::Hub::new(&args.fleet));
     let _watch = watch::start(session.clone(), &args.fleet, hub.clone(), stop.clone())?;

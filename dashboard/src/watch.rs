@@ -8,10 +8,10 @@
 use crate::fleet::Observation;
 use crate::hub::Hub;
 use muster::error::{Error, Result};
+use muster::message::bus::{self, Keys, Kind};
+use muster::message::status::Status;
 use muster::model::Model;
-use muster::protocol::{self, Keys, Kind};
-use muster::status::Status;
-use muster_services::transport::zenoh_link::{encoding_of, zerr};
+use muster_services::transport::net::{encoding_of, zerr};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -52,7 +52,7 @@ fn published_us(sample: &zenoh::sample::Sample) -> Option<u64> {
 fn observe_model(hub: &Hub, sample: &zenoh::sample::Sample, published: bool) {
     let bytes = sample.payload().to_bytes();
     let enc = encoding_of(Some(sample.encoding()), &bytes);
-    match protocol::decode::<Model>(Kind::Model, &bytes, enc, MAX_PAYLOAD) {
+    match bus::decode::<Model>(Kind::Model, &bytes, enc, MAX_PAYLOAD) {
         Ok(m) => hub.observe(Observation::Model {
             model: Box::new(m),
             published,

@@ -1,7 +1,7 @@
 //! Shared by the fuzz targets (included with `#[path]`, not a target itself).
 #![allow(dead_code)]
 
-use muster::protocol::{self, Encoding, Kind};
+use muster::message::bus::{self, Encoding, Kind};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 
@@ -29,17 +29,17 @@ where
     T: Serialize + DeserializeOwned,
 {
     if !payload.is_empty() {
-        let e = protocol::decode::<T>(kind, payload, enc, payload.len() - 1)
+        let e = bus::decode::<T>(kind, payload, enc, payload.len() - 1)
             .err()
             .expect("a payload over the limit is refused");
         assert_eq!(e.kind(), "limit_exceeded", "{e}");
     }
-    let msg: T = protocol::decode(kind, payload, enc, LIMIT).ok()?;
-    let frame = protocol::encode(kind, &msg, Encoding::Bincode);
-    let back: T = protocol::decode(kind, &frame, Encoding::Bincode, LIMIT)
+    let msg: T = bus::decode(kind, payload, enc, LIMIT).ok()?;
+    let frame = bus::encode(kind, &msg, Encoding::Bincode);
+    let back: T = bus::decode(kind, &frame, Encoding::Bincode, LIMIT)
         .expect("a re-encoded bincode frame decodes");
     assert_eq!(
-        protocol::encode(kind, &back, Encoding::Bincode),
+        bus::encode(kind, &back, Encoding::Bincode),
         frame,
         "bincode round trip changed the message"
     );
@@ -51,6 +51,6 @@ pub fn json_again<T>(kind: Kind, msg: &T) -> Option<T>
 where
     T: Serialize + DeserializeOwned,
 {
-    let text = protocol::encode(kind, msg, Encoding::Json);
-    protocol::decode(kind, &text, Encoding::Json, usize::MAX).ok()
+    let text = bus::encode(kind, msg, Encoding::Json);
+    bus::decode(kind, &text, Encoding::Json, usize::MAX).ok()
 }

@@ -8,7 +8,7 @@
 mod common;
 
 use libfuzzer_sys::fuzz_target;
-use muster::protocol::{DemoAck, Kind};
+use muster::message::bus::{DemoAck, Kind};
 
 fuzz_target!(|data: &[u8]| {
     let Some((_, enc, payload)) = common::split(data) else {

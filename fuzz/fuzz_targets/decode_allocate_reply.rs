@@ -9,8 +9,8 @@
 mod common;
 
 use libfuzzer_sys::fuzz_target;
-use muster::protocol::{Encoding, Kind};
-use muster::wire::AllocateReply;
+use muster::message::bus::{Encoding, Kind};
+use muster::message::allocation::AllocateReply;
 
 fuzz_target!(|data: &[u8]| {
     let Some((_, enc, payload)) = common::split(data) else {

@@ -16,10 +16,10 @@
 mod common;
 
 use libfuzzer_sys::fuzz_target;
-use muster::protocol::{self, Kind};
+use muster::message::bus::{self, Kind};
 use muster_services::service::allocator::{Allocator, AllocatorConfig};
 use muster_services::service::AllocatorLimits;
-use muster::wire::{AllocateReply, AllocateRequest, ErrorReply};
+use muster::message::allocation::{AllocateReply, AllocateRequest, ErrorReply};
 use muster::{Demonstration, Model};
 use std::sync::OnceLock;
 
@@ -62,12 +62,12 @@ fuzz_target!(|data: &[u8]| {
     }
     let (answer, is_error) = allocator.serve_bytes(payload, enc);
     if is_error {
-        let e: ErrorReply = protocol::decode(Kind::Error, &answer, enc, usize::MAX)
+        let e: ErrorReply = bus::decode(Kind::Error, &answer, enc, usize::MAX)
             .unwrap_or_else(|e| panic!("the error reply does not decode: {e}"));
         assert!(!e.error.kind.is_empty());
         return;
     }
-    let reply: AllocateReply = protocol::decode(Kind::AllocateReply, &answer, enc, usize::MAX)
+    let reply: AllocateReply = bus::decode(Kind::AllocateReply, &answer, enc, usize::MAX)
         .unwrap_or_else(|e| panic!("the reply does not decode ({enc:?}): {e}"));
     let req = req.expect("a served request decodes");
     let s_n = req.q.len();

@@ -12,7 +12,7 @@
 mod common;
 
 use libfuzzer_sys::fuzz_target;
-use muster::protocol::{self, DemoBatch, Encoding, Kind};
+use muster::message::bus::{self, DemoBatch, Encoding, Kind};
 use muster_services::service::learner::{Learner, LearnerConfig};
 use muster::{Demonstration, Model};
 
@@ -22,7 +22,7 @@ fuzz_target!(|data: &[u8]| {
     };
     let _ = common::decode_round_trip::<DemoBatch>(Kind::Demos, payload, enc);
 
-    let Ok(batch) = protocol::decode_batch(payload, enc, common::LIMIT, 64) else {
+    let Ok(batch) = bus::decode_batch(payload, enc, common::LIMIT, 64) else {
         return;
     };
     assert!(batch.rejected.windows(2).all(|w| w[0].0 < w[1].0));
@@ -40,8 +40,8 @@ fuzz_target!(|data: &[u8]| {
             seq: None,
             demos: vec![doc],
         };
-        let frame = protocol::encode(Kind::Demos, &one, Encoding::Bincode);
-        let b = protocol::decode_batch(&frame, Encoding::Bincode, usize::MAX, 1).unwrap();
+        let frame = bus::encode(Kind::Demos, &one, Encoding::Bincode);
+        let b = bus::decode_batch(&frame, Encoding::Bincode, usize::MAX, 1).unwrap();
         assert_eq!((b.demos.len(), b.rejected.len()), (1, 0));
         assert_eq!(&b.demos[0], d);
     }
@@ -66,7 +66,7 @@ fuzz_target!(|data: &[u8]| {
             .unwrap_or_else(|e| panic!("the learner published an invalid model: {e}"));
         for e in [Encoding::Json, Encoding::Bincode] {
             let bytes = learner.model_bytes(e).unwrap();
-            let back: Model = protocol::decode(Kind::Model, &bytes, e, usize::MAX)
+            let back: Model = bus::decode(Kind::Model, &bytes, e, usize::MAX)
                 .unwrap_or_else(|err| panic!("the learner's {e:?} model does not decode: {err}"));
             back.validate()
                 .unwrap_or_else(|err| panic!("the learner's {e:?} model is invalid: {err}"));

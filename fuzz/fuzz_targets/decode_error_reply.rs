@@ -8,8 +8,8 @@
 mod common;
 
 use libfuzzer_sys::fuzz_target;
-use muster::protocol::Kind;
-use muster::wire::ErrorReply;
+use muster::message::bus::Kind;
+use muster::message::allocation::ErrorReply;
 
 fuzz_target!(|data: &[u8]| {
     let Some((_, enc, payload)) = common::split(data) else {

@@ -12,9 +12,9 @@
 mod common;
 
 use libfuzzer_sys::fuzz_target;
-use muster::protocol::{Encoding, Kind};
+use muster::message::bus::{Encoding, Kind};
 use muster_services::service::allocator::{Allocator, AllocatorConfig};
-use muster::wire::{self, AllocateRequest};
+use muster::message::allocation::{self, AllocateRequest};
 use muster::{Method, Model};
 
 fuzz_target!(|data: &[u8]| {

@@ -3,8 +3,8 @@
 //! `cargo fuzz build -O seed_corpus && target/x86_64-unknown-linux-gnu/release/seed_corpus`
 //! (from `fuzz/`; the directory defaults to `fuzz/corpus`).
 
-use muster::protocol::{self, DemoAck, DemoBatch, Encoding, Kind};
-use muster::wire::{self, AllocateRequest, ErrorReply};
+use muster::message::bus::{self, DemoAck, DemoBatch, Encoding, Kind};
+use muster::message::allocation::{self, AllocateRequest, ErrorReply};
 use muster::{Demonstration, Model};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -29,7 +29,7 @@ fn both<T: Serialize>(dir: &Path, target: &str, name: &str, kind: Kind, msg: &T,
         (Encoding::Bincode, "bincode", extra | 1),
     ] {
         let mut bytes = vec![sel];
-        bytes.extend(protocol::encode(kind, msg, enc));
+        bytes.extend(bus::encode(kind, msg, enc));
         write(dir, target, &format!("{name}-{tag}"), &bytes);
     }
 }

@@ -8,6 +8,8 @@
 //! * [`fifa`] — the FIFA 20 player data set loader;
 //! * [`plot`] — SVG figures.
 
+#![warn(missing_docs)]
+
 pub mod experiment;
 pub mod fifa;
 pub mod plot;

@@ -5,7 +5,7 @@
 //! error kinds, with the same messages.
 
 use muster::infer::{Accumulator, Formula, WeightParams};
-use muster::wire::{AllocateReply, AllocateRequest};
+use muster::message::allocation::{AllocateReply, AllocateRequest};
 use muster::{Demonstration, Model};
 use pyo3::create_exception;
 use pyo3::exceptions::PyException;

@@ -9,9 +9,9 @@
 use crate::interfaces as ros;
 use muster::demo::DemonstrationDoc;
 use muster::error::{Error, Result};
+use muster::message::allocation::{AllocateReply, AllocateRequest};
+use muster::message::bus::{DemoAck, DemoBatch, PROTOCOL_VERSION};
 use muster::model::Model;
-use muster::protocol::{DemoAck, DemoBatch, PROTOCOL_VERSION};
-use muster::wire::{AllocateReply, AllocateRequest};
 
 /// `data` (row-major, `rows`×`cols`) as rows, or a `dimension_mismatch` naming `what`.
 pub fn rows<T: Copy>(what: &str, data: &[T], rows: u32, cols: u32) -> Result<Vec<Vec<T>>> {
@@ -101,7 +101,7 @@ pub fn allocate_response(reply: &AllocateReply, by: Option<&str>) -> ros::Alloca
         objective: reply.objective,
         lower_bound: reply.lower_bound,
         optimal: reply.optimal,
-        gap: muster::status::gap(reply.objective, reply.lower_bound),
+        gap: muster::message::status::gap(reply.objective, reply.lower_bound),
         has_model_version: reply.model_version.is_some(),
         model_version: reply.model_version.unwrap_or(0),
         traits_used: reply.traits_used.iter().map(|&u| u as u32).collect(),
@@ -202,7 +202,7 @@ pub fn model(m: &Model) -> ros::Model {
 /// A status report (JSON, `muster.status/1`; another format is refused) as its ROS 2
 /// message.
 pub fn status(json: &[u8]) -> Result<ros::StatusReport> {
-    let s = muster::status::Status::from_json(json)?;
+    let s = muster::message::status::Status::from_json(json)?;
     Ok(ros::StatusReport {
         role: s.role,
         id: s.id,
@@ -437,7 +437,7 @@ mod tests {
 
     #[test]
     fn status_reports_keep_their_json_and_refuse_other_formats() {
-        let mut st = muster::status::Status::empty();
+        let mut st = muster::message::status::Status::empty();
         (st.role, st.id, st.seq, st.model_version) = ("allocator".into(), "a1".into(), 3, Some(9));
         let json = st.to_json();
         let r = status(&json).unwrap();

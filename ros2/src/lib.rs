@@ -9,6 +9,7 @@
 //! * [`rmw_zenoh`] and [`native`]: rmw_zenoh's layout (type hashes, keys, tokens, CDR,
 //!   attachments), and the same services and model topic declared natively on zenoh in
 //!   it (`--rmw-zenoh`).
+
 #![warn(missing_docs)]
 
 pub mod convert;

@@ -33,7 +33,7 @@ use std::sync::Arc;
 use zenoh::Wait;
 
 fn zerr(what: &str) -> impl FnOnce(zenoh::Error) -> NodeError + '_ {
-    move |e| NodeError::Fleet(muster_services::transport::zenoh_link::zerr(what, e))
+    move |e| NodeError::Fleet(muster_services::transport::net::zerr(what, e))
 }
 
 fn now_ns() -> i64 {

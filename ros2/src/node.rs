@@ -15,20 +15,22 @@
 //! behind it; at most `max_in_flight` calls are forwarded at once (the others wait in the
 //! DDS reader's history). A refused call answers `ok = false` with muster's error kind.
 
+mod endpoints;
+
 use crate::convert;
 use crate::discovery::DiscoveryRange;
 use crate::interfaces as ros;
+use endpoints::Endpoints;
 use futures_util::StreamExt;
 use muster::error::{Error, ErrorKind};
 use muster_services::client::Client;
-use ros2_client::{
-    Context, Name, NodeName, NodeOptions, Publisher, QosProfile, Server, ServiceMapping,
-};
+use ros2_client::{Context, Name, NodeName, NodeOptions, Publisher, Server, Subscription};
 use rustdds::DomainParticipantBuilder;
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
+use tokio::sync::mpsc::{UnboundedReceiver, UnboundedSender};
 use zenoh::Wait;
 
 /// What can stop the node from starting.
@@ -168,12 +170,12 @@ impl Counters {
         t.push_back((own.as_micros() as u64, fleet.as_micros() as u64));
     }
 
-    /// Nearest-rank percentiles ([`muster::status::Percentiles`]) of the node's own time
+    /// Nearest-rank percentiles ([`muster::message::status::Percentiles`]) of the node's own time
     /// and the fleet's round trip, with the number of calls `n`.
     fn timing_report(&self) -> serde_json::Value {
         let t = self.timings.lock().unwrap();
         let pct = |mut v: Vec<u64>| {
-            let mut out = muster::status::Percentiles::of(&mut v)
+            let mut out = muster::message::status::Percentiles::of(&mut v)
                 .map(|p| serde_json::to_value(p).expect("percentiles serialise"))
                 .unwrap_or_else(|| serde_json::json!({}));
             out["n"] = v.len().into();
@@ -208,12 +210,66 @@ struct Dds {
     _participant: rustdds::DomainParticipant,
 }
 
+/// Serve the fleet to the ROS 2 graph until `stop` is set: the node's endpoints, each
+/// served on a task of its own, and its own status reports on this one. Returns the DDS
+/// objects, to be dropped after the tasks.
 async fn serve(
     cfg: NodeConfig,
     zenoh: zenoh::Config,
     stop: Arc<AtomicBool>,
 ) -> Result<Dds, NodeError> {
     let client = Arc::new(Client::open(zenoh, &cfg.fleet)?);
+    let (participant, context, mut node) = join_graph(&cfg)?;
+    let counters = Arc::new(Counters::default());
+    let Endpoints {
+        allocate,
+        submit,
+        model,
+        status,
+        demonstrations,
+    } = Endpoints::create(&mut node, &cfg)?;
+
+    tokio::spawn(node.spinner().map_err(dds("spinner"))?.spin());
+
+    // The model: from weight updates on the bus, and the learner's current one at start.
+    let (model_tx, model_rx) = tokio::sync::mpsc::unbounded_channel::<muster::Model>();
+    let _weights = follow_model(&client, model_tx, &stop)?;
+    let native = declare_native(&cfg, &client, &counters)?;
+    tokio::spawn(publish_models(model_rx, native, model, counters.clone()));
+
+    // Status reports of the fleet's services, republished.
+    let _status = republish_status(&client, status.clone())?;
+
+    // Allocation calls and acknowledged submissions, each on its own task.
+    serve_services(&cfg, &client, &counters, allocate, submit);
+
+    // The best-effort stream of demonstrations, forwarded in batches.
+    tokio::spawn(forward_demonstrations(
+        demonstrations,
+        client.clone(),
+        counters.clone(),
+    ));
+
+    tracing::info!(
+        node = %format!("{}/{}", cfg.namespace.trim_end_matches('/'), cfg.name),
+        domain = cfg.domain_id,
+        range = ?cfg.range,
+        fleet = %cfg.fleet,
+        "ROS 2 node serving"
+    );
+    publish_own_status(&cfg, &counters, &participant, &status, &stop).await;
+    Ok(Dds {
+        _node: node,
+        _context: context,
+        _participant: participant,
+    })
+}
+
+/// The node's DDS participant (on the configured domain, within its discovery range),
+/// its ros2-client context, and the node itself.
+fn join_graph(
+    cfg: &NodeConfig,
+) -> Result<(rustdds::DomainParticipant, Context, ros2_client::Node), NodeError> {
     let mut builder = DomainParticipantBuilder::new(cfg.domain_id);
     if let Some(nets) = cfg.range.only_networks() {
         builder = builder.with_only_networks(nets);
@@ -223,261 +279,228 @@ async fn serve(
         message: format!("{e:?}"),
     })?;
     let context = Context::from_domain_participant(participant.clone()).map_err(dds("context"))?;
-    let mut node = context
+    let node = context
         .new_node(cfg.node_name()?, NodeOptions::new().enable_rosout(false))
         .map_err(|e| NodeError::Name {
             name: cfg.name.clone(),
             reason: format!("{e:?}"),
         })?;
-    let counters = Arc::new(Counters::default());
+    Ok((participant, context, node))
+}
 
-    let service_qos = QosProfile::publisher_default()
-        .reliability_reliable(ros2_client::qos::WhenFull::DEFAULT)
-        .durability(ros2_client::qos::Durability::Volatile)
-        .history(ros2_client::qos::History::KeepLast { depth: 1000 });
-    let allocate: Arc<Server<ros::AllocateRequest, ros::AllocateResponse>> = Arc::new(
-        node.create_server(
-            ServiceMapping::Enhanced,
-            &cfg.name_of("allocate")?,
-            &ros::service_type("Allocate"),
-            service_qos.clone(),
-            service_qos.clone(),
-        )
-        .map_err(dds("service allocate"))?,
-    );
-    let submit: Arc<Server<ros::SubmitDemonstrationsRequest, ros::SubmitDemonstrationsResponse>> =
-        Arc::new(
-            node.create_server(
-                ServiceMapping::Enhanced,
-                &cfg.name_of("submit_demonstrations")?,
-                &ros::service_type("SubmitDemonstrations"),
-                service_qos.clone(),
-                service_qos,
-            )
-            .map_err(dds("service submit_demonstrations"))?,
-        );
-    let model_qos = QosProfile::publisher_default()
-        .reliability_reliable(ros2_client::qos::WhenFull::DEFAULT)
-        .durability(ros2_client::qos::Durability::TransientLocal)
-        .history(ros2_client::qos::History::KeepLast { depth: 1 });
-    let model_topic = node
-        .create_topic(
-            &cfg.name_of("model")?,
-            ros::message_type("Model"),
-            &model_qos,
-        )
-        .map_err(dds("topic model"))?;
-    let model_pub: Publisher<ros::Model> = node
-        .create_publisher(&model_topic, None)
-        .map_err(dds("publisher model"))?;
-    let status_qos = QosProfile::publisher_default()
-        .reliability_reliable(ros2_client::qos::WhenFull::DEFAULT)
-        .durability(ros2_client::qos::Durability::Volatile)
-        .history(ros2_client::qos::History::KeepLast { depth: 50 });
-    let status_topic = node
-        .create_topic(
-            &cfg.name_of("status")?,
-            ros::message_type("StatusReport"),
-            &status_qos,
-        )
-        .map_err(dds("topic status"))?;
-    let status_pub: Arc<Publisher<ros::StatusReport>> = Arc::new(
-        node.create_publisher(&status_topic, None)
-            .map_err(dds("publisher status"))?,
-    );
-    let demos_qos = QosProfile::subscription_default()
-        .reliability_best_effort()
-        .history(ros2_client::qos::History::KeepLast { depth: 1000 });
-    let demos_topic = node
-        .create_topic(
-            &cfg.name_of("demonstrations")?,
-            ros::message_type("Demonstration"),
-            &demos_qos,
-        )
-        .map_err(dds("topic demonstrations"))?;
-    let demos_sub = node
-        .create_subscription::<ros::Demonstration>(&demos_topic, None)
-        .map_err(dds("subscription demonstrations"))?;
-
-    tokio::spawn(node.spinner().map_err(dds("spinner"))?.spin());
-
-    let in_flight = Arc::new(tokio::sync::Semaphore::new(cfg.max_in_flight.max(1)));
-
-    // The model: from weight updates on the bus, and the learner's current one at start.
-    let (model_tx, mut model_rx) = tokio::sync::mpsc::unbounded_channel::<muster::Model>();
-    let tx = model_tx.clone();
-    let _weights = client.watch_weights(move |m| {
+/// Send the fleet's model to `models`: every weight update on the bus, as long as the
+/// returned subscriber is held, and the learner's current one, asked from the blocking
+/// pool at start until the learner answers or `stop` is set.
+fn follow_model(
+    client: &Arc<Client>,
+    models: UnboundedSender<muster::Model>,
+    stop: &Arc<AtomicBool>,
+) -> Result<zenoh::pubsub::Subscriber<()>, NodeError> {
+    let tx = models.clone();
+    let weights = client.watch_weights(move |m| {
         let _ = tx.send(m);
     })?;
-    {
-        let client = client.clone();
-        let stop = stop.clone();
-        tokio::task::spawn_blocking(move || {
-            while !stop.load(Ordering::Relaxed) {
-                match client.model(Duration::from_millis(500)) {
-                    Ok(m) => {
-                        let _ = model_tx.send(m);
-                        return;
-                    }
-                    Err(_) => std::thread::sleep(Duration::from_millis(200)),
+    let (client, stop) = (client.clone(), stop.clone());
+    tokio::task::spawn_blocking(move || {
+        while !stop.load(Ordering::Relaxed) {
+            match client.model(Duration::from_millis(500)) {
+                Ok(m) => {
+                    let _ = models.send(m);
+                    return;
                 }
-            }
-        });
-    }
-    let native = if cfg.rmw_zenoh {
-        let (ca, cs) = (client.clone(), client.clone());
-        let (na, ns) = (counters.clone(), counters.clone());
-        let (margin, timeout) = (cfg.reply_margin, cfg.submit_timeout);
-        let names = crate::native::Names {
-            domain: u32::from(cfg.domain_id),
-            namespace: if cfg.namespace.is_empty() {
-                "/".into()
-            } else {
-                cfg.namespace.clone()
-            },
-            name: cfg.name.clone(),
-        };
-        let services = crate::native::Services {
-            allocate: Arc::new(move |req| allocate_counted(&ca, &na, &req, margin).0),
-            submit: Arc::new(move |req| submit_one(&cs, &ns, &req, timeout)),
-        };
-        Some(Arc::new(crate::native::Native::declare(
-            client.session(),
-            &names,
-            services,
-            tokio::runtime::Handle::current(),
-        )?))
-    } else {
-        None
-    };
-    let c = counters.clone();
-    tokio::spawn(async move {
-        let mut last: Option<(u64, Option<String>)> = None;
-        while let Some(m) = model_rx.recv().await {
-            let key = (m.version, m.learner.clone());
-            // Versions of one learner only grow; an older one (a late reply to the start
-            // query) is skipped.
-            if let Some((v, l)) = &last {
-                if *l == key.1 && *v >= key.0 {
-                    continue;
-                }
-            }
-            let msg = convert::model(&m);
-            if let Some(n) = &native {
-                n.publish_model(&msg);
-            }
-            match model_pub.publish(msg) {
-                Ok(()) => {
-                    c.models_published.fetch_add(1, Ordering::Relaxed);
-                    last = Some(key);
-                }
-                Err(e) => tracing::warn!(error = ?e, "could not publish the model"),
+                Err(_) => std::thread::sleep(Duration::from_millis(200)),
             }
         }
     });
+    Ok(weights)
+}
 
-    // Status reports of the fleet's services, republished.
+/// With [`NodeConfig::rmw_zenoh`], the node's services and model topic declared natively
+/// on zenoh ([`crate::native`]), answered through `client` and counted in `counters`
+/// like the DDS ones; else `None`.
+fn declare_native(
+    cfg: &NodeConfig,
+    client: &Arc<Client>,
+    counters: &Arc<Counters>,
+) -> Result<Option<Arc<crate::native::Native>>, NodeError> {
+    if !cfg.rmw_zenoh {
+        return Ok(None);
+    }
+    let (ca, cs) = (client.clone(), client.clone());
+    let (na, ns) = (counters.clone(), counters.clone());
+    let (margin, timeout) = (cfg.reply_margin, cfg.submit_timeout);
+    let names = crate::native::Names {
+        domain: u32::from(cfg.domain_id),
+        namespace: if cfg.namespace.is_empty() {
+            "/".into()
+        } else {
+            cfg.namespace.clone()
+        },
+        name: cfg.name.clone(),
+    };
+    let services = crate::native::Services {
+        allocate: Arc::new(move |req| allocate_counted(&ca, &na, &req, margin).0),
+        submit: Arc::new(move |req| submit_one(&cs, &ns, &req, timeout)),
+    };
+    Ok(Some(Arc::new(crate::native::Native::declare(
+        client.session(),
+        &names,
+        services,
+        tokio::runtime::Handle::current(),
+    )?)))
+}
+
+/// Publish every model that comes on `models` on the `model` topic (and natively on
+/// zenoh when declared), counted; a model not newer than the last one of its learner
+/// (a late reply to the start query) is skipped.
+async fn publish_models(
+    mut models: UnboundedReceiver<muster::Model>,
+    native: Option<Arc<crate::native::Native>>,
+    publisher: Publisher<ros::Model>,
+    counters: Arc<Counters>,
+) {
+    let mut last: Option<(u64, Option<String>)> = None;
+    while let Some(m) = models.recv().await {
+        let key = (m.version, m.learner.clone());
+        // Versions of one learner only grow; an older one (a late reply to the start
+        // query) is skipped.
+        if let Some((v, l)) = &last {
+            if *l == key.1 && *v >= key.0 {
+                continue;
+            }
+        }
+        let msg = convert::model(&m);
+        if let Some(n) = &native {
+            n.publish_model(&msg);
+        }
+        match publisher.publish(msg) {
+            Ok(()) => {
+                counters.models_published.fetch_add(1, Ordering::Relaxed);
+                last = Some(key);
+            }
+            Err(e) => tracing::warn!(error = ?e, "could not publish the model"),
+        }
+    }
+}
+
+/// Republish on the `status` topic the status reports of the fleet's services, as long
+/// as the returned subscriber is held.
+fn republish_status(
+    client: &Client,
+    publisher: Arc<Publisher<ros::StatusReport>>,
+) -> Result<zenoh::pubsub::Subscriber<()>, NodeError> {
     let (status_tx, mut status_rx) = tokio::sync::mpsc::unbounded_channel::<Vec<u8>>();
-    let _status = client
+    let subscriber = client
         .session()
         .declare_subscriber(format!("{}/**", client.keys().status))
         .callback(move |s| {
             let _ = status_tx.send(s.payload().to_bytes().into_owned());
         })
         .wait()
-        .map_err(|e| muster_services::transport::zenoh_link::zerr("status subscriber", e))?;
-    {
-        let status_pub = status_pub.clone();
-        tokio::spawn(async move {
-            while let Some(json) = status_rx.recv().await {
-                match convert::status(&json) {
-                    Ok(r) => {
-                        if let Err(e) = status_pub.publish(r) {
-                            tracing::warn!(error = ?e, "could not publish a status report");
-                        }
+        .map_err(|e| muster_services::transport::net::zerr("status subscriber", e))?;
+    tokio::spawn(async move {
+        while let Some(json) = status_rx.recv().await {
+            match convert::status(&json) {
+                Ok(r) => {
+                    if let Err(e) = publisher.publish(r) {
+                        tracing::warn!(error = ?e, "could not publish a status report");
                     }
-                    Err(e) => tracing::warn!(error = %e, "unreadable status report"),
                 }
+                Err(e) => tracing::warn!(error = %e, "unreadable status report"),
             }
-        });
-    }
+        }
+    });
+    Ok(subscriber)
+}
 
-    // Allocation calls and acknowledged submissions, each on its own task.
+/// Answer the calls of the `allocate` and `submit_demonstrations` services through
+/// `client` ([`serve_calls`]), at most [`NodeConfig::max_in_flight`] of both at once.
+fn serve_services(
+    cfg: &NodeConfig,
+    client: &Arc<Client>,
+    counters: &Arc<Counters>,
+    allocate: Arc<Server<ros::AllocateRequest, ros::AllocateResponse>>,
+    submit: Arc<Server<ros::SubmitDemonstrationsRequest, ros::SubmitDemonstrationsResponse>>,
+) {
+    let in_flight = Arc::new(tokio::sync::Semaphore::new(cfg.max_in_flight.max(1)));
     {
         let (client, counters, timing) = (client.clone(), counters.clone(), counters.clone());
         let margin = cfg.reply_margin;
         tokio::spawn(serve_calls(
             "allocate",
-            allocate.clone(),
+            allocate,
             in_flight.clone(),
             move |req| allocate_counted(&client, &counters, &req, margin),
             convert::allocate_error,
             move |own, fleet| timing.timed(own, fleet),
         ));
     }
-    {
-        let (client, counters) = (client.clone(), counters.clone());
-        let timeout = cfg.submit_timeout;
-        tokio::spawn(serve_calls(
-            "submit_demonstrations",
-            submit.clone(),
-            in_flight.clone(),
-            move |req| {
-                (
-                    submit_one(&client, &counters, &req, timeout),
-                    Duration::ZERO,
-                )
-            },
-            convert::submit_error,
-            |_, _| {},
-        ));
-    }
+    let (client, counters) = (client.clone(), counters.clone());
+    let timeout = cfg.submit_timeout;
+    tokio::spawn(serve_calls(
+        "submit_demonstrations",
+        submit,
+        in_flight,
+        move |req| {
+            (
+                submit_one(&client, &counters, &req, timeout),
+                Duration::ZERO,
+            )
+        },
+        convert::submit_error,
+        |_, _| {},
+    ));
+}
 
-    // The best-effort stream of demonstrations, forwarded in batches.
-    {
-        let (client, counters) = (client.clone(), counters.clone());
-        tokio::spawn(async move {
-            let stream = demos_sub.async_stream();
-            futures_util::pin_mut!(stream);
-            while let Some(next) = stream.next().await {
-                let mut demos = Vec::new();
-                match next {
-                    Ok((d, _)) => demos.push(d),
-                    Err(e) => {
-                        tracing::warn!(error = ?e, "unreadable demonstration");
-                        counters.stream_errors.fetch_add(1, Ordering::Relaxed);
-                        continue;
-                    }
-                }
-                // Whatever else is already here goes in the same batch.
-                while demos.len() < 1000 {
-                    match futures_util::FutureExt::now_or_never(stream.next()) {
-                        Some(Some(Ok((d, _)))) => demos.push(d),
-                        _ => break,
-                    }
-                }
-                let n = demos.len() as u64;
-                let out = convert::batch(&demos, None, None).and_then(|b| client.publish_batch(&b));
-                match out {
-                    Ok(()) => {
-                        counters.streamed.fetch_add(n, Ordering::Relaxed);
-                    }
-                    Err(e) => {
-                        tracing::warn!(error = %e, "demonstrations not forwarded");
-                        counters.error(&counters.stream_errors, &e);
-                    }
-                }
+/// Forward the best-effort stream of demonstrations to the fleet, counted: each batch
+/// holds the next demonstration and whatever else has already arrived (up to 1000).
+async fn forward_demonstrations(
+    subscription: Subscription<ros::Demonstration>,
+    client: Arc<Client>,
+    counters: Arc<Counters>,
+) {
+    let stream = subscription.async_stream();
+    futures_util::pin_mut!(stream);
+    while let Some(next) = stream.next().await {
+        let mut demos = Vec::new();
+        match next {
+            Ok((d, _)) => demos.push(d),
+            Err(e) => {
+                tracing::warn!(error = ?e, "unreadable demonstration");
+                counters.stream_errors.fetch_add(1, Ordering::Relaxed);
+                continue;
             }
-        });
+        }
+        // Whatever else is already here goes in the same batch.
+        while demos.len() < 1000 {
+            match futures_util::FutureExt::now_or_never(stream.next()) {
+                Some(Some(Ok((d, _)))) => demos.push(d),
+                _ => break,
+            }
+        }
+        let n = demos.len() as u64;
+        let out = convert::batch(&demos, None, None).and_then(|b| client.publish_batch(&b));
+        match out {
+            Ok(()) => {
+                counters.streamed.fetch_add(n, Ordering::Relaxed);
+            }
+            Err(e) => {
+                tracing::warn!(error = %e, "demonstrations not forwarded");
+                counters.error(&counters.stream_errors, &e);
+            }
+        }
     }
+}
 
-    tracing::info!(
-        node = %format!("{}/{}", cfg.namespace.trim_end_matches('/'), cfg.name),
-        domain = cfg.domain_id,
-        range = ?cfg.range,
-        fleet = %cfg.fleet,
-        "ROS 2 node serving"
-    );
+/// Publish the node's own status report ([`own_report`]) on `status` every
+/// [`NodeConfig::status_interval`] (never when it is zero) until `stop` is set.
+async fn publish_own_status(
+    cfg: &NodeConfig,
+    counters: &Counters,
+    participant: &rustdds::DomainParticipant,
+    status: &Publisher<ros::StatusReport>,
+    stop: &AtomicBool,
+) {
     let started = Instant::now();
     let mut seq = 0u64;
     let mut next_report = Instant::now();
@@ -486,17 +509,12 @@ async fn serve(
         if !cfg.status_interval.is_zero() && Instant::now() >= next_report {
             next_report = Instant::now() + cfg.status_interval;
             seq += 1;
-            let report = own_report(&cfg, &counters, &participant, seq, started);
-            if let Err(e) = status_pub.publish(report) {
+            let report = own_report(cfg, counters, participant, seq, started);
+            if let Err(e) = status.publish(report) {
                 tracing::warn!(error = ?e, "could not publish the node's status");
             }
         }
     }
-    Ok(Dds {
-        _node: node,
-        _context: context,
-        _participant: participant,
-    })
 }
 
 /// Answer every call of `server`, each on a task of its own with `handle` on the
@@ -606,7 +624,7 @@ fn allocate_one(
     };
     let limit = bus
         .time_limit_ms
-        .unwrap_or(muster::wire::DEFAULT_TIME_LIMIT_MS);
+        .unwrap_or(muster::message::allocation::DEFAULT_TIME_LIMIT_MS);
     let timeout = Duration::from_millis(limit) + margin;
     let start = Instant::now();
     let (reply, by) = client.allocate_served(&bus, timeout);
@@ -651,7 +669,7 @@ fn own_report(
         note(format!("{:?}", p.remote_writer_guid.prefix), ls);
     }
     let n = |a: &AtomicU64| a.load(Ordering::Relaxed);
-    let published_ms = muster::status::unix_ms();
+    let published_ms = muster::message::status::unix_ms();
     let id = format!("{}/{}", cfg.namespace.trim_end_matches('/'), cfg.name);
     let json = serde_json::json!({
         "format": "muster.ros2-status/1",

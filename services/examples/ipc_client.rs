@@ -5,7 +5,7 @@
 //! cargo run --release --example ipc_client
 //! ```
 
-use muster::wire::AllocateRequest;
+use muster::message::allocation::AllocateRequest;
 use muster_paper::sim::{Expert, Scenario};
 use muster_services::transport::ipc::IpcClient;
 use std::time::{Duration, Instant};

@@ -7,15 +7,15 @@
 //! cargo run --release --example zenoh_client -- tcp/127.0.0.1:7447 tcp/127.0.0.1:7448
 //! ```
 
-use muster::wire::AllocateRequest;
+use muster::message::allocation::AllocateRequest;
 use muster_paper::sim::{Expert, Scenario};
 use muster_services::client::Client;
-use muster_services::transport::zenoh_link::ZenohArgs;
+use muster_services::transport::net::ZenohConfig;
 use std::time::Duration;
 
 fn main() -> muster::Result<()> {
     let endpoints: Vec<String> = std::env::args().skip(1).collect();
-    let client = Client::connect(&ZenohArgs::loopback(vec![], endpoints), "demo")?;
+    let client = Client::connect(&ZenohConfig::loopback(vec![], endpoints), "demo")?;
     let _watch = client.watch_weights(|m| {
         println!(
             "weight update: version {} from {} demonstrations",

@@ -2,13 +2,13 @@
 //! watch weight updates, get the model and request allocations. Messages are bincode by
 //! default (JSON with [`Client::with_encoding`]).
 
-use crate::transport::zenoh_link::{encoding_of, zenoh_encoding, zerr, ZenohArgs};
+use crate::transport::net::{encoding_of, zenoh_encoding, zerr, ZenohConfig};
 use muster::demo::Demonstration;
 use muster::error::{Error, Result};
+use muster::message::allocation::{AllocateReply, AllocateRequest, ErrorReply};
+use muster::message::bus::Keys;
+use muster::message::bus::{self, DemoAck, DemoBatch, Encoding, Kind};
 use muster::model::Model;
-use muster::protocol::Keys;
-use muster::protocol::{self, DemoAck, DemoBatch, Encoding, Kind};
-use muster::wire::{AllocateReply, AllocateRequest, ErrorReply};
 use std::time::Duration;
 use zenoh::query::{ConsolidationMode, QueryTarget};
 use zenoh::Wait;
@@ -32,7 +32,7 @@ pub struct Client {
 
 impl Client {
     /// Open a zenoh session with `z` and address `fleet`.
-    pub fn connect(z: &ZenohArgs, fleet: &str) -> Result<Client> {
+    pub fn connect(z: &ZenohConfig, fleet: &str) -> Result<Client> {
         Client::open(z.config()?, fleet)
     }
 
@@ -70,7 +70,7 @@ impl Client {
     /// Publish a batch as it is (best effort): its demonstrations are checked by the
     /// learner one by one, so a bad one costs only itself.
     pub fn publish_batch(&self, batch: &DemoBatch) -> Result<()> {
-        let body = protocol::encode(Kind::Demos, batch, self.enc);
+        let body = bus::encode(Kind::Demos, batch, self.enc);
         self.session
             .put(self.keys.demos.clone(), body)
             .encoding(zenoh_encoding(self.enc))
@@ -124,12 +124,12 @@ impl Client {
                     .map(|a| String::from_utf8_lossy(&a.to_bytes()).into_owned());
                 let bytes = sample.payload().to_bytes();
                 let enc = encoding_of(Some(sample.encoding()), &bytes);
-                (protocol::decode(kind, &bytes, enc, self.limit), by)
+                (bus::decode(kind, &bytes, enc, self.limit), by)
             }
             Err(err) => {
                 let bytes = err.payload().to_bytes();
                 let enc = encoding_of(Some(err.encoding()), &bytes);
-                let e = match protocol::decode::<ErrorReply>(Kind::Error, &bytes, enc, self.limit) {
+                let e = match bus::decode::<ErrorReply>(Kind::Error, &bytes, enc, self.limit) {
                     Ok(e) => remote_error(e),
                     Err(_) => {
                         Error::Invalid(format!("error reply: {}", String::from_utf8_lossy(&bytes)))
@@ -189,7 +189,7 @@ impl Client {
     /// in the acknowledgement), and a batch with a producer and sequence number is applied
     /// at most once.
     pub fn submit_batch(&self, batch: &DemoBatch, timeout: Duration) -> Result<DemoAck> {
-        let body = protocol::encode(Kind::Demos, batch, self.enc);
+        let body = bus::encode(Kind::Demos, batch, self.enc);
         self.query(
             &format!("{}/submit", self.keys.demos),
             Kind::DemoAck,
@@ -223,7 +223,7 @@ impl Client {
 
     /// Request an allocation.
     pub fn allocate(&self, req: &AllocateRequest, timeout: Duration) -> Result<AllocateReply> {
-        let body = protocol::encode(Kind::AllocateRequest, req, self.enc);
+        let body = bus::encode(Kind::AllocateRequest, req, self.enc);
         self.query(
             &self.keys.allocate,
             Kind::AllocateReply,
@@ -239,7 +239,7 @@ impl Client {
         req: &AllocateRequest,
         timeout: Duration,
     ) -> (Result<AllocateReply>, Option<String>) {
-        let body = protocol::encode(Kind::AllocateRequest, req, self.enc);
+        let body = bus::encode(Kind::AllocateRequest, req, self.enc);
         self.query_from(
             &self.keys.allocate,
             Kind::AllocateReply,
@@ -251,7 +251,7 @@ impl Client {
     /// Send the request to every allocator replica of the fleet and collect each
     /// answer with the replica's id, for monitoring (which model version each serves).
     pub fn allocate_each(&self, req: &AllocateRequest, timeout: Duration) -> Result<Vec<Served>> {
-        let body = protocol::encode(Kind::AllocateRequest, req, self.enc);
+        let body = bus::encode(Kind::AllocateRequest, req, self.enc);
         let replies = self.get(&self.keys.allocate, Some(body), timeout, QueryTarget::All)?;
         let mut out = Vec::new();
         while let Ok(reply) = replies.recv() {
@@ -296,7 +296,7 @@ impl Client {
             .callback(move |sample| {
                 let bytes = sample.payload().to_bytes();
                 let enc = encoding_of(Some(sample.encoding()), &bytes);
-                match protocol::decode::<Model>(Kind::Model, &bytes, enc, limit) {
+                match bus::decode::<Model>(Kind::Model, &bytes, enc, limit) {
                     Ok(m) => f(m),
                     Err(e) => tracing::warn!(error = %e, "unreadable weight update"),
                 }

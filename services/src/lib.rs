@@ -2,9 +2,15 @@
 //!
 //! muster's deployment: the learner and allocator services ([`service`]), their transports
 //! ([`transport`]: zenoh across hosts, iceoryx2 shared memory on one host) and the Rust
-//! client ([`client`]). The binaries `muster-learner` and `muster-allocator` (and
-//! `muster serve`) run [`service::cli`]. [`certs`] makes the fleet's certificates for the
-//! secure profiles (`muster certs`).
+//! client ([`client`]). [`certs`] makes the fleet's certificates for the secure profiles
+//! (`muster certs`).
+//!
+//! The library takes typed configurations ([`transport::net::ZenohConfig`],
+//! [`service::learner::LearnerConfig`], [`service::allocator::AllocatorConfig`]); the
+//! binaries `muster-learner`, `muster-allocator` and `muster serve` (crate `muster-cli`)
+//! parse the flags, install the signal handlers and run [`service::runtime`].
+
+#![warn(missing_docs)]
 
 pub mod certs;
 pub mod client;

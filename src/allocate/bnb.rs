@@ -19,10 +19,11 @@ use crate::error::Result;
 use nalgebra::DMatrix;
 use std::collections::BinaryHeap;
 
-/// The current point of the subgradient ascent on the prices: the prices, the per-task
+/// A point of the subgradient ascent on the prices: the prices, the per-task bounds and
 /// minimisers under them, and the Lagrangian bound they give.
 struct DualPoint {
     prices: Vec<f64>,
+    task_bound: Vec<f64>,
     xhat: Vec<f64>,
     bound: f64,
 }
@@ -47,6 +48,20 @@ const SUBGRADIENT_STEPS: usize = 4;
 /// Most nodes kept open at once; past it the search stops and reports its gap.
 const MAX_OPEN: usize = 200_000;
 
+/// The stopping tolerance `gap·|f| + 1e-12·(1 + Σ_m c_m)` around an incumbent value `f`.
+#[derive(Clone, Copy)]
+struct Tolerance {
+    gap: f64,
+    scale: f64,
+}
+
+impl Tolerance {
+    /// The tolerance around the incumbent value `inc`.
+    fn at(self, inc: f64) -> f64 {
+        self.gap * inc.abs() + 1e-12 * self.scale
+    }
+}
+
 /// Run the search from `incumbent` (a feasible team), the root's subproblems warm-started
 /// from `start` (the relaxed point) when given; `floor` is a lower bound proven elsewhere
 /// (0 when none), which the reported bound is never below. In the fast mode (`!opts.exact`) only the
@@ -63,45 +78,23 @@ pub fn search(
     deadline: &Deadline,
     max_nodes: u64,
 ) -> Result<Solution> {
-    let (m_n, s_n) = (p.tasks(), p.species());
-    let mut prices = prices.to_vec();
-    let mut qps: Vec<TaskQp> = (0..m_n).map(|m| TaskQp::new(p, m, &prices)).collect();
+    let m_n = p.tasks();
+    let mut qps: Vec<TaskQp> = (0..m_n).map(|m| TaskQp::new(p, m, prices)).collect();
     let scale = 1.0 + (0..m_n).map(|m| p.constant(m)).sum::<f64>();
-    let tol = |inc: f64| opts.gap * inc.abs() + 1e-12 * scale;
+    let tol = Tolerance {
+        gap: opts.gap,
+        scale,
+    };
 
-    let mut best_x: Vec<u32> = incumbent.transpose().as_slice().to_vec(); // row-major
-    let mut best_f = p.objective(&incumbent);
+    let best_x: Vec<u32> = incumbent.transpose().as_slice().to_vec(); // row-major
+    let best_f = p.objective(&incumbent);
 
     let (l0, u0) = root_bounds(p);
-    let solve_root = |qps: &[TaskQp], warm: &[f64]| -> (Vec<f64>, Vec<f64>, bool) {
-        let mut task_bound = vec![0.0; m_n];
-        let mut xhat = vec![0.0; m_n * s_n];
-        let mut exact = true;
-        for m in 0..m_n {
-            let r = m * s_n..(m + 1) * s_n;
-            let (lo, hi) = p.task_size[m];
-            let tb = qps[m]
-                .solve(
-                    &l0[r.clone()],
-                    &u0[r.clone()],
-                    lo,
-                    hi,
-                    &warm[r.clone()],
-                    deadline,
-                )
-                .expect("root task box is non-empty");
-            task_bound[m] = tb.bound;
-            exact &= tb.exact;
-            xhat[r].copy_from_slice(&tb.x);
-        }
-        (task_bound, xhat, exact)
-    };
-    let price_const = |prices: &[f64]| -> f64 {
-        prices
-            .iter()
-            .zip(&p.available)
-            .map(|(mu, &a)| mu * a as f64)
-            .sum()
+    let root = Root {
+        p,
+        l: l0,
+        u: u0,
+        deadline,
     };
     // The root's subproblems start from the relaxed point (near their minimisers under
     // the relaxation's prices), else from the incumbent.
@@ -109,115 +102,244 @@ pub fn search(
         Some(x) => x.to_vec(),
         None => best_x.iter().map(|&v| v as f64).collect(),
     };
-    let (mut task_bound, mut xhat, exact) = solve_root(&qps, &warm);
-    let mut root_bound = task_bound.iter().sum::<f64>() - price_const(&prices);
-    tracing::debug!(root_bound, incumbent = best_f, "root bound");
+    let (mut dual, exact) = root.dual_point(&qps, prices.to_vec(), &warm);
+    tracing::debug!(root_bound = dual.bound, incumbent = best_f, "root bound");
 
     // With integer subproblems (enumerated exactly) the Lagrangian dual is stronger than
     // the continuous relaxation: improve the prices by a few subgradient steps (Polyak
     // step towards the incumbent), keeping the best.
     if exact && opts.exact {
-        let mut step = 1.0;
-        let mut cur = DualPoint {
-            prices: prices.clone(),
-            xhat: xhat.clone(),
-            bound: root_bound,
+        root.improve_prices(&mut qps, &mut dual, best_f, tol.at(best_f));
+        for (m, qp) in qps.iter_mut().enumerate() {
+            qp.set_prices(p, m, &dual.prices);
+        }
+    }
+    let finish =
+        |x: &[u32], f: f64, lb: f64, nodes: u64| finish_at(p, x, f, lb.max(floor), nodes, opts.gap);
+    let root_bound = dual.bound.max(floor);
+    if !opts.exact || root_bound >= best_f - tol.at(best_f) {
+        return Ok(finish(&best_x, best_f, root_bound, 0));
+    }
+
+    let mut tree = Tree {
+        p,
+        qps,
+        deadline,
+        tol,
+        best_x,
+        best_f,
+        heap: BinaryHeap::new(),
+        pruned_floor: f64::INFINITY,
+        nodes: 1,
+    };
+    tree.heap.push(LowestBoundFirst(Node {
+        bound: root_bound,
+        l: root.l,
+        u: root.u,
+        task_bound: dual.task_bound,
+        xhat: dual.xhat,
+    }));
+    tree.run(max_nodes);
+    Ok(finish(
+        &tree.best_x,
+        tree.best_f,
+        tree.lower_bound(),
+        tree.nodes,
+    ))
+}
+
+/// The root node's box and what solving its task subproblems needs.
+struct Root<'a> {
+    p: &'a Problem,
+    l: Vec<u32>,
+    u: Vec<u32>,
+    deadline: &'a Deadline,
+}
+
+impl Root<'_> {
+    /// Every task's subproblem over the root box under the prices `qps` hold, warm-started
+    /// from `warm`: the per-task bounds, the minimisers, and whether every bound is exact.
+    fn solve(&self, qps: &[TaskQp], warm: &[f64]) -> (Vec<f64>, Vec<f64>, bool) {
+        let (m_n, s_n) = (self.p.tasks(), self.p.species());
+        let mut task_bound = vec![0.0; m_n];
+        let mut xhat = vec![0.0; m_n * s_n];
+        let mut exact = true;
+        for m in 0..m_n {
+            let r = m * s_n..(m + 1) * s_n;
+            let (lo, hi) = self.p.task_size[m];
+            let tb = qps[m]
+                .solve(
+                    &self.l[r.clone()],
+                    &self.u[r.clone()],
+                    lo,
+                    hi,
+                    &warm[r.clone()],
+                    self.deadline,
+                )
+                .expect("root task box is non-empty");
+            task_bound[m] = tb.bound;
+            exact &= tb.exact;
+            xhat[r].copy_from_slice(&tb.x);
+        }
+        (task_bound, xhat, exact)
+    }
+
+    /// `μᵀa`, the prices' charge on the availability.
+    fn price_const(&self, prices: &[f64]) -> f64 {
+        prices
+            .iter()
+            .zip(&self.p.available)
+            .map(|(mu, &a)| mu * a as f64)
+            .sum()
+    }
+
+    /// The Lagrangian bound at `prices` (those `qps` hold), the subproblems warm-started
+    /// from `warm`, and whether every task's bound is exact.
+    fn dual_point(&self, qps: &[TaskQp], prices: Vec<f64>, warm: &[f64]) -> (DualPoint, bool) {
+        let (task_bound, xhat, exact) = self.solve(qps, warm);
+        let bound = task_bound.iter().sum::<f64>() - self.price_const(&prices);
+        let point = DualPoint {
+            prices,
+            task_bound,
+            xhat,
+            bound,
         };
-        for _ in 0..SUBGRADIENT_STEPS {
-            if best_f - root_bound <= tol(best_f) || deadline.passed() {
-                break;
-            }
-            let mut g: Vec<f64> = (0..s_n)
-                .map(|s| {
-                    (0..m_n).map(|m| cur.xhat[m * s_n + s]).sum::<f64>() - p.available[s] as f64
-                })
-                .collect();
-            if !p.assign_all {
-                for s in 0..s_n {
-                    if cur.prices[s] <= 0.0 && g[s] < 0.0 {
-                        g[s] = 0.0;
-                    }
+        (point, exact)
+    }
+
+    /// The projected subgradient `Σ_m x̂_m − a` at `cur` (components of zero prices that
+    /// would turn negative dropped, unless assign_all).
+    fn subgradient(&self, cur: &DualPoint) -> Vec<f64> {
+        let (m_n, s_n) = (self.p.tasks(), self.p.species());
+        let mut g: Vec<f64> = (0..s_n)
+            .map(|s| {
+                (0..m_n).map(|m| cur.xhat[m * s_n + s]).sum::<f64>() - self.p.available[s] as f64
+            })
+            .collect();
+        if !self.p.assign_all {
+            for s in 0..s_n {
+                if cur.prices[s] <= 0.0 && g[s] < 0.0 {
+                    g[s] = 0.0;
                 }
             }
+        }
+        g
+    }
+
+    /// A few subgradient steps from `best` (Polyak step towards the incumbent value
+    /// `best_f`), keeping the best point in `best`; stops early once `best`'s bound is
+    /// within `tol` of the incumbent or at the deadline. `qps` are left at the last prices
+    /// tried.
+    fn improve_prices(&self, qps: &mut [TaskQp], best: &mut DualPoint, best_f: f64, tol: f64) {
+        let mut step = 1.0;
+        let mut cur = DualPoint {
+            prices: best.prices.clone(),
+            task_bound: best.task_bound.clone(),
+            xhat: best.xhat.clone(),
+            bound: best.bound,
+        };
+        for _ in 0..SUBGRADIENT_STEPS {
+            if best_f - best.bound <= tol || self.deadline.passed() {
+                break;
+            }
+            let g = self.subgradient(&cur);
             let norm2: f64 = g.iter().map(|v| v * v).sum();
             if norm2 == 0.0 {
                 break;
             }
             let t = step * (best_f - cur.bound) / norm2;
             let mut mu: Vec<f64> = cur.prices.iter().zip(&g).map(|(m, g)| m + t * g).collect();
-            if !p.assign_all {
+            if !self.p.assign_all {
                 mu.iter_mut().for_each(|v| *v = v.max(0.0));
             }
             for (m, qp) in qps.iter_mut().enumerate() {
-                qp.set_prices(p, m, &mu);
+                qp.set_prices(self.p, m, &mu);
             }
-            let (tb, xh, _) = solve_root(&qps, &cur.xhat);
-            let bound = tb.iter().sum::<f64>() - price_const(&mu);
-            if bound > root_bound {
-                root_bound = bound;
-                prices.clone_from(&mu);
-                task_bound.clone_from(&tb);
-                xhat.clone_from(&xh);
+            let (next, _) = self.dual_point(qps, mu, &cur.xhat);
+            if next.bound > best.bound {
+                best.bound = next.bound;
+                best.prices.clone_from(&next.prices);
+                best.task_bound.clone_from(&next.task_bound);
+                best.xhat.clone_from(&next.xhat);
             } else {
                 step *= 0.5;
             }
-            cur = DualPoint {
-                prices: mu,
-                xhat: xh,
-                bound,
+            cur = next;
+        }
+    }
+}
+
+/// The best-first search below the root: the open nodes, the incumbent, and the bound
+/// of what was pruned.
+struct Tree<'a> {
+    p: &'a Problem,
+    /// Per task subproblem under the final root prices.
+    qps: Vec<TaskQp>,
+    deadline: &'a Deadline,
+    tol: Tolerance,
+    /// The incumbent team, flat row-major, and its value.
+    best_x: Vec<u32>,
+    best_f: f64,
+    heap: BinaryHeap<LowestBoundFirst<Node>>,
+    /// The smallest bound of any node discarded because it could not beat the incumbent
+    /// by more than the tolerance: with the open nodes, it bounds the optimum from below.
+    pruned_floor: f64,
+    /// Nodes counted so far (the root included).
+    nodes: u64,
+}
+
+impl Tree<'_> {
+    /// Bounds at or above this cannot beat the incumbent by more than the tolerance.
+    fn cutoff(&self) -> f64 {
+        self.best_f - self.tol.at(self.best_f)
+    }
+
+    /// Expand nodes best first until none can beat the incumbent, or the deadline, the
+    /// open-node limit or `max_nodes` stops the search (the node in hand left open).
+    fn run(&mut self, max_nodes: u64) {
+        while let Some(LowestBoundFirst(node)) = self.heap.pop() {
+            if node.bound >= self.cutoff() {
+                // Best-first: every other open node is at least as bad.
+                self.pruned_floor = self.pruned_floor.min(node.bound);
+                self.heap.clear();
+                break;
+            }
+            if self.deadline.passed() || self.heap.len() >= MAX_OPEN || self.nodes >= max_nodes {
+                self.heap.push(LowestBoundFirst(node));
+                break;
+            }
+            self.nodes += 1;
+
+            if self.nodes <= 64 || self.nodes.is_multiple_of(16) {
+                self.improve_incumbent(&node);
+            }
+            let Some((k, split)) = choose_branch(self.p, &node, &mut self.best_x, &mut self.best_f)
+            else {
+                continue; // the node is solved: its best team is at least the incumbent
             };
-        }
-        for (m, qp) in qps.iter_mut().enumerate() {
-            qp.set_prices(p, m, &prices);
+            self.branch(&node, k, split);
         }
     }
-    let mut nodes = 1u64;
-    let finish =
-        |x: &[u32], f: f64, lb: f64, nodes: u64| finish_at(p, x, f, lb.max(floor), nodes, opts.gap);
-    root_bound = root_bound.max(floor);
-    if !opts.exact || root_bound >= best_f - tol(best_f) {
-        return Ok(finish(&best_x, best_f, root_bound, 0));
-    }
 
-    let mut heap = BinaryHeap::new();
-    heap.push(LowestBoundFirst(Node {
-        bound: root_bound,
-        l: l0,
-        u: u0,
-        task_bound,
-        xhat,
-    }));
-    // The smallest bound of any node discarded because it could not beat the incumbent
-    // by more than the tolerance: with the open nodes, it bounds the optimum from below.
-    let mut pruned_floor = f64::INFINITY;
-    while let Some(LowestBoundFirst(node)) = heap.pop() {
-        if node.bound >= best_f - tol(best_f) {
-            // Best-first: every other open node is at least as bad.
-            pruned_floor = pruned_floor.min(node.bound);
-            heap.clear();
-            break;
-        }
-        if deadline.passed() || heap.len() >= MAX_OPEN || nodes >= max_nodes {
-            heap.push(LowestBoundFirst(node));
-            break;
-        }
-        nodes += 1;
-
-        // Heuristic: repair the node's point into a feasible team and improve it.
-        if nodes <= 64 || nodes.is_multiple_of(16) {
-            if let Some(mut x) = round::repair(p, &node.xhat, &node.l, &node.u) {
-                round::local_search(p, &mut x, &node.l, &node.u, deadline);
-                let f = p.objective(&round::to_matrix(p, &x));
-                if f < best_f {
-                    best_f = f;
-                    best_x = x;
-                }
+    /// Heuristic: repair the node's point into a feasible team, improve it by local
+    /// search, and keep it if it beats the incumbent.
+    fn improve_incumbent(&mut self, node: &Node) {
+        let p = self.p;
+        if let Some(mut x) = round::repair(p, &node.xhat, &node.l, &node.u) {
+            round::local_search(p, &mut x, &node.l, &node.u, self.deadline);
+            let f = p.objective(&round::to_matrix(p, &x));
+            if f < self.best_f {
+                self.best_f = f;
+                self.best_x = x;
             }
         }
+    }
 
-        let Some((k, split)) = choose_branch(p, &node, &mut best_x, &mut best_f) else {
-            continue; // the node is solved: its best team is at least the incumbent
-        };
+    /// Open the children `x_k ≤ split` and `x_k ≥ split + 1` of `node`, re-solving only
+    /// the branched task's subproblem; children with an empty box are dropped, those that
+    /// cannot beat the incumbent are pruned.
+    fn branch(&mut self, node: &Node, k: usize, split: u32) {
+        let s_n = self.p.species();
         let m = k / s_n;
         let r = m * s_n..(m + 1) * s_n;
         for side in 0..2 {
@@ -227,14 +349,14 @@ pub fn search(
             } else {
                 l[k] = split + 1;
             }
-            let (lo, hi) = p.task_size[m];
-            let Some(tb) = qps[m].solve(
+            let (lo, hi) = self.p.task_size[m];
+            let Some(tb) = self.qps[m].solve(
                 &l[r.clone()],
                 &u[r.clone()],
                 lo,
                 hi,
                 &node.xhat[r.clone()],
-                deadline,
+                self.deadline,
             ) else {
                 continue; // empty box
             };
@@ -242,13 +364,13 @@ pub fn search(
             task_bound[m] = tb.bound;
             // The parent's bound is valid for the child too.
             let bound = (node.bound - node.task_bound[m] + tb.bound).max(node.bound);
-            if bound >= best_f - tol(best_f) {
-                pruned_floor = pruned_floor.min(bound);
+            if bound >= self.cutoff() {
+                self.pruned_floor = self.pruned_floor.min(bound);
                 continue;
             }
             let mut xhat = node.xhat.clone();
             xhat[r.clone()].copy_from_slice(&tb.x);
-            heap.push(LowestBoundFirst(Node {
+            self.heap.push(LowestBoundFirst(Node {
                 bound,
                 l,
                 u,
@@ -257,8 +379,12 @@ pub fn search(
             }));
         }
     }
-    let open = heap.peek().map(|n| n.0.bound).unwrap_or(f64::INFINITY);
-    Ok(finish(&best_x, best_f, open.min(pruned_floor), nodes))
+
+    /// The proven lower bound: the least of the open nodes' and the pruned ones' bounds.
+    fn lower_bound(&self) -> f64 {
+        let open = self.heap.peek().map(|n| n.0.bound).unwrap_or(f64::INFINITY);
+        open.min(self.pruned_floor)
+    }
 }
 
 /// The solution for team `x` (flat) of value `f` with the lower bound `lb` (clamped to

@@ -25,27 +25,52 @@
 //! A second objective, the sum of per-task weighted Euclidean norms
 //! `g(X) = Σ_m ‖diag(W_m)(Ŷ*_m − (XQ)_m)‖₂` (the paper's authors' formulation), is solved by
 //! [`norms`] under the same constraints and the same [`Solution`] contract; [`Objective`]
-//! names the two and [`solve_with`] dispatches on it.
+//! names the two.
+//!
+//! The public surface: [`Team`], [`AllocationOptions`] and [`allocate_team`] (or
+//! [`crate::Model::allocate`]) for an allocation as a request describes it;
+//! [`Problem::builder`], [`solve`] and [`norms::solve`] for a problem given by its
+//! matrices; [`Options`] and [`Cancel`] for how long and how hard; [`Relaxation`] to
+//! replay a relaxation dumped by a failed solve.
 
 // Index loops mirror the formulas (H[i·S + j], x[m·S + s]) throughout the solver.
 #![allow(clippy::needless_range_loop)]
 
-pub mod bnb;
-pub mod deadline;
-pub mod hessian;
+// The solver's parts are internal; the `internals` feature shows them (hidden from the
+// documentation) to the workspace's benches, which time them one by one.
+macro_rules! internal {
+    ($($m:ident),* $(,)?) => {$(
+        #[cfg(feature = "internals")]
+        #[doc(hidden)]
+        pub mod $m;
+        #[cfg(not(feature = "internals"))]
+        pub(crate) mod $m;
+    )*};
+}
+internal!(
+    bnb,
+    deadline,
+    hessian,
+    problem,
+    relax,
+    round,
+    species_descent,
+    task_qp,
+    team,
+    trait_dual
+);
 pub mod norms;
-pub mod problem;
-pub mod relax;
-pub mod round;
-pub mod species_descent;
-pub mod task_qp;
-pub mod team;
-pub mod trait_dual;
 
-pub use deadline::{Cancel, Deadline, Options, DEFAULT_TIME_LIMIT_MS};
-pub use hessian::TaskHessian;
-pub use problem::Problem;
-pub use team::{allocate_team, Allocation, AllocationOptions, Team};
+#[cfg(feature = "internals")]
+#[doc(hidden)]
+pub use deadline::Deadline;
+#[cfg(not(feature = "internals"))]
+pub(crate) use deadline::Deadline;
+pub use deadline::{Cancel, Options, DEFAULT_TIME_LIMIT_MS};
+pub(crate) use hessian::TaskHessian;
+pub use problem::{Problem, ProblemBuilder};
+pub use relax::Relaxation;
+pub use team::{allocate_team, top_k_traits, Allocation, AllocationOptions, Team};
 
 use crate::error::{Error, Result};
 use nalgebra::DMatrix;
@@ -53,6 +78,7 @@ use nalgebra::DMatrix;
 /// What an allocation minimises.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum Objective {
     /// The paper's text: `Σ_m Σ_u W_mu (Ŷ*_mu − (XQ)_mu)²` (the default).
     #[default]
@@ -87,7 +113,7 @@ impl std::fmt::Display for Objective {
 /// Build and solve a problem under `objective`: [`Problem`] and [`solve`] for the squared
 /// objective, the task-norm problem and its solver otherwise.
 #[allow(clippy::too_many_arguments)]
-pub fn solve_with(
+pub(crate) fn solve_with(
     objective: Objective,
     q: &DMatrix<f64>,
     available: Vec<u32>,
@@ -258,7 +284,7 @@ pub fn solve(p: &Problem, opts: &Options) -> Result<Solution> {
                 if matches!(
                     e,
                     Error::Solver {
-                        status: Some(clarabel::solver::SolverStatus::MaxTime),
+                        stop: Some(crate::error::SolverStop::MaxTime),
                         ..
                     }
                 ) {

@@ -52,9 +52,7 @@
 // Index loops mirror the formulas (x[m·S + s], dq[s·K + k]) throughout.
 #![allow(clippy::needless_range_loop)]
 
-pub mod bnb;
-pub mod socp;
-pub mod table;
+internal!(bnb, socp, table);
 
 mod bound;
 mod local;
@@ -97,8 +95,9 @@ impl NormProblem {
     /// M×U (finite; weights ≥ 0), `task_size` has M entries `(lo, hi)` with `lo ≤ hi`.
     /// Refuses exactly what [`Problem::new`] refuses, with the same errors
     /// ([`Error::Invalid`], [`Error::Dimension`], [`Error::Infeasible`]), and in addition
-    /// weights whose products with `q` or `y_star` overflow.
-    pub fn new(
+    /// weights whose products with `q` or `y_star` overflow. Outside the crate, problems
+    /// are built with [`Problem::builder`] and [`super::ProblemBuilder::build_task_norms`].
+    pub(crate) fn new(
         q: &DMatrix<f64>,
         available: Vec<u32>,
         assign_all: bool,

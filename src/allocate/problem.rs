@@ -32,10 +32,103 @@ pub struct Problem {
     weights: Vec<f64>,
 }
 
+/// Builds a [`Problem`] (squared objective) or a [`NormProblem`] (task norms) from the
+/// team's species-trait matrix `Q` (S×U), the target `Ŷ*` and the weights `W` (both
+/// M×U), with the constraints set by name. Nothing is checked until `build`, which
+/// checks everything: `Q` finite and ≥ 0, `Ŷ*` finite, `W` finite and ≥ 0, dimensions
+/// that agree, and constraints that can hold.
+///
+/// ```
+/// use muster::allocate::{solve, Options, Problem};
+/// use nalgebra::DMatrix;
+///
+/// let q = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 1.0]);
+/// let y_star = DMatrix::from_row_slice(1, 2, &[2.0, 1.0]);
+/// let weights = DMatrix::from_element(1, 2, 1.0);
+/// let p = Problem::builder(&q, &y_star, &weights).available(vec![3, 3]).build()?;
+/// let sol = solve(&p, &Options::default())?;
+/// assert_eq!(sol.x.as_slice(), &[2, 1]);
+/// assert!(sol.optimal);
+/// # Ok::<(), muster::Error>(())
+/// ```
+#[derive(Debug, Clone)]
+#[must_use = "a builder does nothing until `build`"]
+pub struct ProblemBuilder<'a> {
+    q: &'a DMatrix<f64>,
+    y_star: &'a DMatrix<f64>,
+    weights: &'a DMatrix<f64>,
+    available: Option<Vec<u32>>,
+    assign_all: bool,
+    task_size: Option<Vec<(u32, u32)>>,
+}
+
+impl<'a> ProblemBuilder<'a> {
+    /// Agents available per species (S entries; required).
+    pub fn available(mut self, available: Vec<u32>) -> Self {
+        self.available = Some(available);
+        self
+    }
+
+    /// Whether every available agent must be assigned (`Σ_m X[m][s] = a_s`; default:
+    /// agents may stay idle).
+    pub fn assign_all(mut self, on: bool) -> Self {
+        self.assign_all = on;
+        self
+    }
+
+    /// Agents per task, `(lo, hi)` for each of the M tasks (default: unconstrained).
+    pub fn task_size(mut self, sizes: Vec<(u32, u32)>) -> Self {
+        self.task_size = Some(sizes);
+        self
+    }
+
+    fn parts(self) -> Result<(Vec<u32>, Self)> {
+        let available = self.available.clone().ok_or_else(|| {
+            Error::Invalid("a problem needs the agents available per species".into())
+        })?;
+        Ok((available, self))
+    }
+
+    /// The squared-objective problem.
+    ///
+    /// Errors: [`Error::Invalid`] (availability not given, a NaN, a negative trait or
+    /// weight), [`Error::Dimension`] (dimensions that disagree), [`Error::Infeasible`]
+    /// (task sizes the availability cannot meet).
+    pub fn build(self) -> Result<Problem> {
+        let (a, b) = self.parts()?;
+        Problem::new(b.q, a, b.assign_all, b.task_size, b.y_star, b.weights)
+    }
+
+    /// The task-norm problem (`Σ_m ‖diag(W_m)(Ŷ*_m − (XQ)_m)‖₂`), with the errors of
+    /// [`ProblemBuilder::build`] and weights whose products overflow.
+    pub fn build_task_norms(self) -> Result<super::norms::NormProblem> {
+        let (a, b) = self.parts()?;
+        super::norms::NormProblem::new(b.q, a, b.assign_all, b.task_size, b.y_star, b.weights)
+    }
+}
+
 impl Problem {
+    /// Start building a problem for the team `q` (S×U), the target `y_star` and the
+    /// weights `weights` (both M×U): see [`ProblemBuilder`].
+    pub fn builder<'a>(
+        q: &'a DMatrix<f64>,
+        y_star: &'a DMatrix<f64>,
+        weights: &'a DMatrix<f64>,
+    ) -> ProblemBuilder<'a> {
+        ProblemBuilder {
+            q,
+            y_star,
+            weights,
+            available: None,
+            assign_all: false,
+            task_size: None,
+        }
+    }
+
     /// Build and validate a problem. `q` is S×U (finite, ≥ 0), `y_star` and `weights` are
     /// M×U (finite; weights ≥ 0), `task_size` has M entries `(lo, hi)` with `lo ≤ hi`.
-    pub fn new(
+    /// Outside the crate, problems are built with [`Problem::builder`].
+    pub(crate) fn new(
         q: &DMatrix<f64>,
         available: Vec<u32>,
         assign_all: bool,

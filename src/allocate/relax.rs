@@ -18,7 +18,7 @@
 //! replayed with [`Relaxation::solve`] outside the allocator.
 
 use super::Problem;
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, SolverStop};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
@@ -170,7 +170,7 @@ impl Relaxation {
             Ok(r) => Ok(r),
             Err(
                 e @ Error::Solver {
-                    status: Some(SolverStatus::MaxTime),
+                    stop: Some(SolverStop::MaxTime),
                     ..
                 },
             ) => Err(e),
@@ -178,7 +178,7 @@ impl Relaxation {
                 let left = time_limit.map(|t| t.saturating_sub(start.elapsed()));
                 if left.is_some_and(|l| l.is_zero()) {
                     return Err(Error::solver(
-                        Some(SolverStatus::MaxTime),
+                        Some(SolverStop::MaxTime),
                         "clarabel ran out of time".to_string(),
                     ));
                 }
@@ -236,7 +236,7 @@ impl Relaxation {
                 Ok((solver.solution.x.clone(), solver.solution.z.clone()))
             }
             other => Err(Error::solver(
-                Some(other),
+                Some(stop_of(other)),
                 format!("clarabel status {other:?}"),
             )),
         }
@@ -303,10 +303,10 @@ pub fn solve(p: &Problem, time_limit: Option<Duration>) -> Result<RelaxedSolutio
         }
         Err(why) => {
             let status = match &why {
-                Error::Solver { status, .. } => *status,
+                Error::Solver { stop, .. } => *stop,
                 _ => None,
             };
-            if status == Some(SolverStatus::MaxTime) {
+            if status == Some(SolverStop::MaxTime) {
                 return Err(why);
             }
             let where_ = match r.dump() {
@@ -316,5 +316,20 @@ pub fn solve(p: &Problem, time_limit: Option<Duration>) -> Result<RelaxedSolutio
             };
             Err(Error::solver(status, format!("{why}; {where_}")))
         }
+    }
+}
+
+/// clarabel's status in muster's words.
+pub(crate) fn stop_of(status: SolverStatus) -> SolverStop {
+    match status {
+        SolverStatus::MaxTime => SolverStop::MaxTime,
+        SolverStatus::MaxIterations => SolverStop::MaxIterations,
+        SolverStatus::NumericalError => SolverStop::NumericalError,
+        SolverStatus::InsufficientProgress => SolverStop::InsufficientProgress,
+        SolverStatus::PrimalInfeasible
+        | SolverStatus::DualInfeasible
+        | SolverStatus::AlmostPrimalInfeasible
+        | SolverStatus::AlmostDualInfeasible => SolverStop::Infeasible,
+        _ => SolverStop::Other,
     }
 }

@@ -26,22 +26,6 @@ pub fn root_bounds(p: &Problem) -> (Vec<u32>, Vec<u32>) {
     (l, u)
 }
 
-/// Round `start` (or the empty team) to a feasible integer team and improve it by local
-/// search until `deadline`.
-pub fn round_and_improve(
-    p: &Problem,
-    start: Option<&[f64]>,
-    deadline: &Deadline,
-) -> Result<DMatrix<u32>> {
-    let (l, u) = root_bounds(p);
-    let mut x = match start {
-        Some(target) => repair(p, target, &l, &u).ok_or_else(infeasible)?,
-        None => construct(p, deadline)?,
-    };
-    local_search(p, &mut x, &l, &u, deadline);
-    Ok(to_matrix(p, &x))
-}
-
 fn infeasible() -> Error {
     Error::Infeasible("no allocation satisfies availability and task sizes".into())
 }

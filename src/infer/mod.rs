@@ -352,8 +352,8 @@ impl Accumulator {
     }
 
     /// Add a demonstration batch read in place from its fixed-layout frame
-    /// ([`crate::layout::BatchView`], already checked whole), as [`Accumulator::add_flat`].
-    pub fn add_view(&mut self, view: &crate::layout::BatchView<'_>) -> Result<()> {
+    /// ([`crate::message::layout::BatchView`], already checked whole), as [`Accumulator::add_flat`].
+    pub fn add_view(&mut self, view: &crate::message::layout::BatchView<'_>) -> Result<()> {
         let (species, q, x) = view.parts();
         self.add_parts(view.tasks(), view.traits(), species, q, x)
     }

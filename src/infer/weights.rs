@@ -22,6 +22,7 @@ use serde::{Deserialize, Serialize};
 /// see the README's "Which formula" section for the figures.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum Formula {
     /// The paper's text: raw CVs, clipped to [0, 1].
     Paper,
@@ -228,6 +229,7 @@ impl WeightParams {
 /// Which weights an allocation uses: the learned ones or one of the paper's baselines.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum Method {
     /// The learned preference weights.
     #[default]
@@ -237,6 +239,17 @@ pub enum Method {
     /// Baseline: the weight function with the diversity term fixed at
     /// [`WeightParams::no_inherent`] (0.5 by default) for every trait.
     NoInherentDiversity,
+}
+
+impl Method {
+    /// The wire name (`preference`, `no_preference`, `no_inherent_diversity`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Preference => "preference",
+            Method::NoPreference => "no_preference",
+            Method::NoInherentDiversity => "no_inherent_diversity",
+        }
+    }
 }
 
 impl std::str::FromStr for Method {

@@ -6,7 +6,7 @@ then counts IPv4 UDP packets to a DDS port (7400 and up, RTPS's port mapping for
 0 to 232) or to DDS's discovery multicast group 239.255.0.1, on every interface except
 `lo`, until its standard input closes; then prints one JSON line with the counts per
 interface, a few of the packets seen, and the count on loopback (which shows that the
-sniffer does see the DDS traffic). Used by cli/tests/ros2_rclpy.rs to check that
+sniffer does see the DDS traffic). Used by cli/tests/it/ros2_rclpy.rs to check that
 `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST` keeps every participant on loopback.
 """
 

@@ -233,6 +233,7 @@ fn options(method: Method, top_k: Option<usize>, time_limit_ms: u64) -> Allocati
     o
 }
 
+/// One variant's scores, solve times and proven-optimal count over the test line-ups.
 #[derive(Default)]
 struct Tally {
     scores: Vec<f64>,
@@ -240,6 +241,27 @@ struct Tally {
     optimal: usize,
 }
 
+impl Tally {
+    /// The variant `name`, its mean score and time also divided by `baseline`'s
+    /// (the no-preference mean score and mean solve time).
+    fn variant(&self, name: String, baseline: (f64, f64)) -> Variant {
+        let (base_score, base_time) = baseline;
+        Variant {
+            mean_score: mean(&self.scores),
+            mean_correct: mean(&self.scores) * LINEUP_SIZE as f64,
+            mean_solve_ms: mean(&self.solve_ms),
+            normalized_score: mean(&self.scores) / base_score.max(1e-300),
+            normalized_time: mean(&self.solve_ms) / base_time.max(1e-300),
+            name,
+            scores: self.scores.clone(),
+            solve_ms: self.solve_ms.clone(),
+            optimal: self.optimal,
+        }
+    }
+}
+
+/// Place `lineup` with `model` under `opts` and tally the share of players placed at
+/// their true position, the solve time and whether it was proven optimal.
 fn evaluate(
     model: &Model,
     lineup: &[usize; LINEUP_SIZE],
@@ -274,23 +296,7 @@ pub fn run(ds: &Dataset, cfg: &Config, mut progress: impl FnMut(usize, usize)) -
     }
     let folds = ds.nationality_folds(cfg.folds, cfg.seed);
     let mut rng = StdRng::seed_from_u64(cfg.seed ^ 0x5eed);
-    let mut method_tally: Vec<Tally> = METHODS.iter().map(|_| Tally::default()).collect();
-    let mut k_tally: Vec<Tally> = cfg.top_k.iter().map(|_| Tally::default()).collect();
-    let mut weight_sum = vec![vec![0.0; NUM_TRAITS]; NUM_POSITIONS];
-    let mut variant_names = Vec::new();
-    let mut variants = Vec::new();
-    if cfg.formula_variants {
-        for name in FORMULA_VARIANTS {
-            let (params, objective) = formula_variant(name).expect("listed variant");
-            for method in [Method::Preference, Method::NoInherentDiversity] {
-                variant_names.push(format!("{name}:{}", method_name(method)));
-                variants.push((params, objective, method));
-            }
-        }
-    }
-    let mut variant_tally: Vec<Tally> = variants.iter().map(|_| Tally::default()).collect();
-    let mut inverse_tally: Vec<Tally> = INVERSE_VARIANTS.iter().map(|_| Tally::default()).collect();
-    let mut cost: std::collections::BTreeMap<String, Cost> = std::collections::BTreeMap::new();
+    let mut study = Study::new(ds, cfg);
     let total = cfg.folds * cfg.test_lineups;
     let mut done = 0;
     for (f, test) in folds.iter().enumerate() {
@@ -302,9 +308,89 @@ pub fn run(ds: &Dataset, cfg: &Config, mut progress: impl FnMut(usize, usize)) -
             .collect();
         let train_parts = ds.partition_by_position(&train);
         let test_parts = ds.partition_by_position(test);
+        let (model, inverse_models) = study.learn_fold(f, &train_parts, &mut rng)?;
+        for _ in 0..cfg.test_lineups {
+            let lineup = fifa::sample_lineup_from_partition(&test_parts, &mut rng)
+                .ok_or_else(|| Error::Invalid(format!("fold {f}: too few test players")))?;
+            study.evaluate_lineup(&model, &inverse_models, &lineup)?;
+            done += 1;
+            progress(done, total);
+        }
+    }
+    Ok(study.results())
+}
+
+/// The formula variants run when [`Config::formula_variants`] is set, in report order:
+/// (`<variant>:<method>`, parameters, objective, method).
+fn formula_runs(cfg: &Config) -> Vec<(String, WeightParams, Objective, Method)> {
+    let mut runs = Vec::new();
+    if cfg.formula_variants {
+        for name in FORMULA_VARIANTS {
+            let (params, objective) = formula_variant(name).expect("listed variant");
+            for method in [Method::Preference, Method::NoInherentDiversity] {
+                runs.push((
+                    format!("{name}:{}", method_name(method)),
+                    params,
+                    objective,
+                    method,
+                ));
+            }
+        }
+    }
+    runs
+}
+
+/// The study under way: the tallies of every variant over the test line-ups so far, the
+/// learned weights and the learners' cost summed over the folds.
+struct Study<'a> {
+    ds: &'a Dataset,
+    cfg: &'a Config,
+    /// The formula variants run, see [`formula_runs`].
+    variants: Vec<(String, WeightParams, Objective, Method)>,
+    /// Per method of [`METHODS`].
+    methods: Vec<Tally>,
+    /// Per k of [`Config::top_k`].
+    top_k: Vec<Tally>,
+    /// Per formula variant run.
+    formulas: Vec<Tally>,
+    /// Per learner of [`INVERSE_VARIANTS`].
+    inverse: Vec<Tally>,
+    /// The learned weights divided by the folds, summed (their mean, 4×37).
+    weight_sum: Vec<Vec<f64>>,
+    /// Per learner, over the folds.
+    cost: std::collections::BTreeMap<String, Cost>,
+}
+
+impl<'a> Study<'a> {
+    /// A study with empty tallies for every variant of `cfg`.
+    fn new(ds: &'a Dataset, cfg: &'a Config) -> Study<'a> {
+        let variants = formula_runs(cfg);
+        Study {
+            ds,
+            cfg,
+            methods: METHODS.iter().map(|_| Tally::default()).collect(),
+            top_k: cfg.top_k.iter().map(|_| Tally::default()).collect(),
+            formulas: variants.iter().map(|_| Tally::default()).collect(),
+            inverse: INVERSE_VARIANTS.iter().map(|_| Tally::default()).collect(),
+            variants,
+            weight_sum: vec![vec![0.0; NUM_TRAITS]; NUM_POSITIONS],
+            cost: std::collections::BTreeMap::new(),
+        }
+    }
+
+    /// Fold `f`: draw its training line-ups from `train_parts` and learn from them the CV
+    /// model and (when [`Config::inverse`] is set) the inverse models, in
+    /// [`INVERSE_VARIANTS`] order; their weights and cost are added to the study's.
+    fn learn_fold(
+        &mut self,
+        f: usize,
+        train_parts: &[Vec<usize>; NUM_POSITIONS],
+        rng: &mut StdRng,
+    ) -> Result<(Model, Vec<Model>)> {
+        let (ds, cfg) = (self.ds, self.cfg);
         let mut demos = Vec::with_capacity(cfg.train_lineups);
         for _ in 0..cfg.train_lineups {
-            let lineup = fifa::sample_lineup_from_partition(&train_parts, &mut rng)
+            let lineup = fifa::sample_lineup_from_partition(train_parts, rng)
                 .ok_or_else(|| Error::Invalid(format!("fold {f}: too few training players")))?;
             demos.push(lineup_demo(ds, &lineup)?);
         }
@@ -317,7 +403,7 @@ pub fn run(ds: &Dataset, cfg: &Config, mut progress: impl FnMut(usize, usize)) -
             .statistics()
             .ok_or_else(|| Error::Invalid("no training line-ups".into()))?;
         let _ = st.weights(Method::Preference, &cfg.params);
-        let c = cost.entry("formulas".into()).or_default();
+        let c = self.cost.entry("formulas".into()).or_default();
         c.seconds += t.elapsed().as_secs_f64();
         let names = Some(vec![
             "goalkeeper".to_string(),
@@ -330,103 +416,113 @@ pub fn run(ds: &Dataset, cfg: &Config, mut progress: impl FnMut(usize, usize)) -
             Model::from_statistics(&st, cfg.params, 1 + f as u64).with_names(names, traits)?;
         for (m, row) in model.weights.iter().enumerate() {
             for (u, w) in row.iter().enumerate() {
-                weight_sum[m][u] += w / cfg.folds as f64;
+                self.weight_sum[m][u] += w / cfg.folds as f64;
             }
         }
         let inverse_models = match &cfg.inverse {
-            Some(inv) => learn_inverse(&demos, &st, cfg, inv, &mut cost)?,
+            Some(inv) => learn_inverse(&demos, &st, cfg, inv, &mut self.cost)?,
             None => Vec::new(),
         };
-        for _ in 0..cfg.test_lineups {
-            let lineup = fifa::sample_lineup_from_partition(&test_parts, &mut rng)
-                .ok_or_else(|| Error::Invalid(format!("fold {f}: too few test players")))?;
-            let req = |method, k| options(method, k, cfg.time_limit_ms);
-            for (i, &method) in METHODS.iter().enumerate() {
-                evaluate(&model, &lineup, req(method, None), ds, &mut method_tally[i])?;
-            }
-            for (i, &k) in cfg.top_k.iter().enumerate() {
-                let r = req(Method::Preference, Some(k));
-                evaluate(&model, &lineup, r, ds, &mut k_tally[i])?;
-            }
-            for (i, (params, objective, method)) in variants.iter().enumerate() {
-                let r = req(*method, None).params(*params).objective(*objective);
-                evaluate(&model, &lineup, r, ds, &mut variant_tally[i])?;
-            }
-            for (i, m) in inverse_models.iter().enumerate() {
-                let r = req(Method::Preference, None);
-                evaluate(m, &lineup, r, ds, &mut inverse_tally[i])?;
-            }
-            done += 1;
-            progress(done, total);
+        Ok((model, inverse_models))
+    }
+
+    /// Place one test line-up with every variant: the methods, top-k, the formula
+    /// variants and the inverse models.
+    fn evaluate_lineup(
+        &mut self,
+        model: &Model,
+        inverse_models: &[Model],
+        lineup: &[usize; LINEUP_SIZE],
+    ) -> Result<()> {
+        let (ds, cfg) = (self.ds, self.cfg);
+        let req = |method, k| options(method, k, cfg.time_limit_ms);
+        for (i, &method) in METHODS.iter().enumerate() {
+            evaluate(model, lineup, req(method, None), ds, &mut self.methods[i])?;
+        }
+        for (i, &k) in cfg.top_k.iter().enumerate() {
+            let r = req(Method::Preference, Some(k));
+            evaluate(model, lineup, r, ds, &mut self.top_k[i])?;
+        }
+        for (i, (_, params, objective, method)) in self.variants.iter().enumerate() {
+            let r = req(*method, None).params(*params).objective(*objective);
+            evaluate(model, lineup, r, ds, &mut self.formulas[i])?;
+        }
+        for (i, m) in inverse_models.iter().enumerate() {
+            let r = req(Method::Preference, None);
+            evaluate(m, lineup, r, ds, &mut self.inverse[i])?;
+        }
+        Ok(())
+    }
+
+    /// Everything measured, each variant normalised by the no-preference baseline.
+    fn results(mut self) -> Results {
+        let cfg = self.cfg;
+        let base = &self.methods[1];
+        let baseline = (mean(&base.scores), mean(&base.solve_ms));
+        let methods: Vec<Variant> = METHODS
+            .iter()
+            .zip(&self.methods)
+            .map(|(&m, t)| t.variant(method_name(m).to_string(), baseline))
+            .collect();
+        let top_k = cfg
+            .top_k
+            .iter()
+            .zip(&self.top_k)
+            .map(|(k, t)| t.variant(format!("top_k={k}"), baseline))
+            .collect();
+        let formulas = self
+            .variants
+            .into_iter()
+            .map(|(n, ..)| n)
+            .zip(&self.formulas)
+            .map(|(n, t)| t.variant(n, baseline))
+            .collect();
+        let inverse: Vec<Variant> = if cfg.inverse.is_some() {
+            INVERSE_VARIANTS
+                .iter()
+                .zip(&self.inverse)
+                .map(|(n, t)| t.variant(n.to_string(), baseline))
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let inverse_tests = inverse_tests(&methods[..2], &inverse);
+        for c in self.cost.values_mut() {
+            c.start_loss /= cfg.folds as f64;
+            c.loss /= cfg.folds as f64;
+            c.loss_bound /= cfg.folds as f64;
+        }
+        let names: Vec<&str> = METHODS.iter().map(|&m| method_name(m)).collect();
+        let samples: Vec<Vec<f64>> = methods.iter().map(|v| v.scores.clone()).collect();
+        Results {
+            inverse,
+            inverse_tests,
+            cost: self.cost,
+            formulas,
+            config: cfg.clone(),
+            players: self.ds.len(),
+            comparison: compare(&names, &samples),
+            methods,
+            top_k,
+            mean_weights: self.weight_sum,
         }
     }
-    let base = &method_tally[1];
-    let (base_score, base_time) = (mean(&base.scores), mean(&base.solve_ms));
-    let variant = |name: String, t: &Tally| Variant {
-        mean_score: mean(&t.scores),
-        mean_correct: mean(&t.scores) * LINEUP_SIZE as f64,
-        mean_solve_ms: mean(&t.solve_ms),
-        normalized_score: mean(&t.scores) / base_score.max(1e-300),
-        normalized_time: mean(&t.solve_ms) / base_time.max(1e-300),
-        name,
-        scores: t.scores.clone(),
-        solve_ms: t.solve_ms.clone(),
-        optimal: t.optimal,
-    };
-    let methods: Vec<Variant> = METHODS
-        .iter()
-        .zip(&method_tally)
-        .map(|(&m, t)| variant(method_name(m).to_string(), t))
-        .collect();
-    let top_k = cfg
-        .top_k
-        .iter()
-        .zip(&k_tally)
-        .map(|(k, t)| variant(format!("top_k={k}"), t))
-        .collect();
-    let formulas = variant_names
-        .into_iter()
-        .zip(&variant_tally)
-        .map(|(n, t)| variant(n, t))
-        .collect();
-    let inverse: Vec<Variant> = if cfg.inverse.is_some() {
-        INVERSE_VARIANTS
-            .iter()
-            .zip(&inverse_tally)
-            .map(|(n, t)| variant(n.to_string(), t))
-            .collect()
-    } else {
-        Vec::new()
-    };
-    let mut inverse_tests = Vec::new();
-    for v in &inverse {
-        for base in &methods[..2] {
+}
+
+/// Mann-Whitney U (two-sided) of each of `bases` against each inverse variant, inverse
+/// variant by inverse variant: (base, inverse, U, p); an undefined test reports p = 1.
+fn inverse_tests(bases: &[Variant], inverse: &[Variant]) -> Vec<(String, String, f64, f64)> {
+    let mut tests = Vec::new();
+    for v in inverse {
+        for base in bases {
             let (u, p) = match crate::stats::mann_whitney_u(&base.scores, &v.scores) {
                 Ok(r) => (r.statistic, r.pvalue),
                 Err(_) => (f64::NAN, 1.0),
             };
-            inverse_tests.push((base.name.clone(), v.name.clone(), u, p));
+            tests.push((base.name.clone(), v.name.clone(), u, p));
         }
     }
-    for c in cost.values_mut() {
-        c.start_loss /= cfg.folds as f64;
-        c.loss /= cfg.folds as f64;
-        c.loss_bound /= cfg.folds as f64;
-    }
-    let names: Vec<&str> = METHODS.iter().map(|&m| method_name(m)).collect();
-    let samples: Vec<Vec<f64>> = methods.iter().map(|v| v.scores.clone()).collect();
-    Ok(Results {
-        inverse,
-        inverse_tests,
-        cost,
-        formulas,
-        config: cfg.clone(),
-        players: ds.len(),
-        comparison: compare(&names, &samples),
-        methods,
-        top_k,
-        mean_weights: weight_sum,
-    })
+    tests
 }
 
 /// The inverse learners compared.

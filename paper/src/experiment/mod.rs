@@ -17,11 +17,7 @@ pub const METHODS: [Method; 3] = [
 
 /// Display name of a method (its wire name).
 pub fn method_name(m: Method) -> &'static str {
-    match m {
-        Method::Preference => "preference",
-        Method::NoPreference => "no_preference",
-        Method::NoInherentDiversity => "no_inherent_diversity",
-    }
+    m.name()
 }
 
 /// Kruskal-Wallis across methods and pairwise two-sided Mann-Whitney U, as in the paper's

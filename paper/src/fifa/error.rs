@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 /// Errors from loading `players_20.csv`.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum FifaError {
     /// The file could not be opened.
     #[error("cannot open FIFA data file {}: {source}", path.display())]

@@ -23,6 +23,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 /// Errors from drawing a figure.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum PlotError {
     /// An input that must not be empty was empty (no series, a series without values, ...).
     #[error("empty input: {0}")]

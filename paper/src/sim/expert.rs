@@ -56,14 +56,9 @@ impl Expert {
 
     /// The allocation problem the expert solves for team `q` (squared objective).
     pub fn problem(&self, q: &DMatrix<f64>) -> Result<Problem> {
-        Problem::new(
-            q,
-            self.setup.available.clone(),
-            false,
-            None,
-            &self.y_star,
-            &self.weights,
-        )
+        Problem::builder(q, &self.y_star, &self.weights)
+            .available(self.setup.available.clone())
+            .build()
     }
 
     /// The expert's allocation of team `q` (exact solve of [`Expert::objective`]).
@@ -87,16 +82,11 @@ impl Expert {
     }
 
     fn allocate_with(&self, q: &DMatrix<f64>, weights: &DMatrix<f64>) -> Result<DMatrix<u32>> {
-        let sol = allocate::solve_with(
-            self.objective,
-            q,
-            self.setup.available.clone(),
-            false,
-            None,
-            &self.y_star,
-            weights,
-            &Options::default(),
-        )?;
+        let b = Problem::builder(q, &self.y_star, weights).available(self.setup.available.clone());
+        let sol = match self.objective {
+            Objective::Squared => allocate::solve(&b.build()?, &Options::default())?,
+            _ => allocate::norms::solve(&b.build_task_norms()?, &Options::default())?,
+        };
         if !sol.optimal {
             tracing::warn!(
                 objective = sol.objective,

@@ -34,6 +34,7 @@ pub struct Attachment {
 
 /// Why bytes are not an attachment.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
 pub enum AttachmentError {
     /// The bytes end before the GID does.
     #[error("an attachment of {0} bytes, short of its {ATTACHMENT_LEN}")]

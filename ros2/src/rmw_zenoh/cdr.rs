@@ -28,6 +28,7 @@ pub const HEADER: [u8; 4] = [0x00, 0x01, 0x00, 0x00];
 
 /// What [`decode`] (or [`try_encode`]) refused.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum CdrError {
     /// Fewer bytes than the 4-byte encapsulation header.
     #[error("a CDR payload of {0} bytes, shorter than its 4-byte header")]

@@ -300,26 +300,53 @@ fn json_string(out: &mut String, s: &str) {
     out.push('"');
 }
 
-fn json_description(out: &mut String, d: &Description) {
-    out.push_str("{\"type_name\": ");
-    json_string(out, &d.type_name);
-    out.push_str(", \"fields\": [");
-    for (i, f) in d.fields.iter().enumerate() {
+/// `items` as a JSON list, each written by `item`, with Python's `", "` between them.
+fn json_list<T>(
+    out: &mut String,
+    items: impl IntoIterator<Item = T>,
+    mut item: impl FnMut(&mut String, T),
+) {
+    out.push('[');
+    for (i, x) in items.into_iter().enumerate() {
         if i > 0 {
             out.push_str(", ");
         }
-        out.push_str("{\"name\": ");
-        json_string(out, &f.name);
-        let _ = write!(
-            out,
-            ", \"type\": {{\"type_id\": {}, \"capacity\": {}, \"string_capacity\": {}, \
-             \"nested_type_name\": ",
-            f.type_id, f.capacity, f.string_capacity
-        );
-        json_string(out, &f.nested_type_name);
-        out.push_str("}}");
+        item(out, x);
     }
-    out.push_str("]}");
+    out.push(']');
+}
+
+/// The members of a field's `type` object that are numbers, in rosidl's order (its last
+/// member, `nested_type_name`, is a string).
+fn field_type_numbers(f: &Field) -> [(&'static str, u64); 3] {
+    [
+        ("type_id", u64::from(f.type_id)),
+        ("capacity", f.capacity),
+        ("string_capacity", f.string_capacity),
+    ]
+}
+
+/// A field as rosidl's JSON has it: `{"name": …, "type": {"type_id": …, "capacity": …,
+/// "string_capacity": …, "nested_type_name": …}}`.
+fn json_field(out: &mut String, f: &Field) {
+    out.push_str("{\"name\": ");
+    json_string(out, &f.name);
+    out.push_str(", \"type\": {");
+    for (key, value) in field_type_numbers(f) {
+        let _ = write!(out, "\"{key}\": {value}, ");
+    }
+    out.push_str("\"nested_type_name\": ");
+    json_string(out, &f.nested_type_name);
+    out.push_str("}}");
+}
+
+/// A type's description as rosidl's JSON has it: `{"type_name": …, "fields": […]}`.
+fn json_description(out: &mut String, d: &Description) {
+    out.push_str("{\"type_name\": ");
+    json_string(out, &d.type_name);
+    out.push_str(", \"fields\": ");
+    json_list(out, &d.fields, json_field);
+    out.push('}');
 }
 
 /// The hashable REP-2016 text of a type (full name: `muster_interfaces/msg/Model`,
@@ -343,14 +370,9 @@ pub fn hashable_description(type_name: &str) -> Option<String> {
     }
     let mut out = String::from("{\"type_description\": ");
     json_description(&mut out, top);
-    out.push_str(", \"referenced_type_descriptions\": [");
-    for (i, d) in referenced.values().enumerate() {
-        if i > 0 {
-            out.push_str(", ");
-        }
-        json_description(&mut out, d);
-    }
-    out.push_str("]}");
+    out.push_str(", \"referenced_type_descriptions\": ");
+    json_list(&mut out, referenced.values().copied(), json_description);
+    out.push('}');
     Some(out)
 }
 
@@ -476,11 +498,13 @@ mod tests {
         let text = hashable_description("builtin_interfaces/msg/Time").unwrap();
         assert_eq!(
             text,
-            "{\"type_description\": {\"type_name\": \"builtin_interfaces/msg/Time\", \"fields\": \
-             [{\"name\": \"sec\", \"type\": {\"type_id\": 6, \"capacity\": 0, \"string_capacity\": \
-             0, \"nested_type_name\": \"\"}}, {\"name\": \"nanosec\", \"type\": {\"type_id\": 7, \
-             \"capacity\": 0, \"string_capacity\": 0, \"nested_type_name\": \"\"}}]}, \
-             \"referenced_type_descriptions\": []}"
+            concat!(
+                "{\"type_description\": {\"type_name\": \"builtin_interfaces/msg/Time\", ",
+                "\"fields\": [{\"name\": \"sec\", \"type\": {\"type_id\": 6, \"capacity\": 0, ",
+                "\"string_capacity\": 0, \"nested_type_name\": \"\"}}, {\"name\": \"nanosec\", ",
+                "\"type\": {\"type_id\": 7, \"capacity\": 0, \"string_capacity\": 0, ",
+                "\"nested_type_name\": \"\"}}]}, \"referenced_type_descriptions\": []}",
+            )
         );
         // References are sorted by name, each once.
         let text = hashable_description("muster_interfaces/srv/Allocate").unwrap();

@@ -5,13 +5,13 @@ use super::AllocatorLimits;
 use muster::allocate::Objective;
 use muster::error::{Error, Result};
 use muster::infer::Method;
-use muster::model::Model;
-use muster::protocol::{self, Encoding, Kind};
-use muster::serve::Serving;
-use muster::status::{
+use muster::message::allocation::{self, AllocateReply, AllocateRequest, ErrorReply};
+use muster::message::bus::{self, Encoding, Kind};
+use muster::message::status::{
     unix_ms, AllocatorReport, Percentiles, RecentAllocation, Window, RECENT_ALLOCATIONS,
 };
-use muster::wire::{self, AllocateReply, AllocateRequest, ErrorReply};
+use muster::model::Model;
+use muster::serve::Serving;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, VecDeque};
 use std::path::PathBuf;
@@ -122,7 +122,7 @@ pub struct Allocator {
     model: RwLock<Option<Arc<Model>>>,
     /// A model no one uses any more (the one the last update replaced, once no request
     /// holds it), whose buffers the next shared-memory update is written into
-    /// ([`WeightsView::fill_model`](muster::layout::weights::WeightsView::fill_model)),
+    /// ([`WeightsView::fill_model`](muster::message::layout::weights::WeightsView::fill_model)),
     /// so that applying an update of the same shape allocates nothing.
     spare: Mutex<Option<Arc<Model>>>,
     limits: AllocatorLimits,
@@ -247,7 +247,7 @@ impl Allocator {
 
     /// Apply an encoded weight update; unreadable ones are counted and refused.
     pub fn apply_bytes(&self, bytes: &[u8], enc: Encoding) -> Result<bool> {
-        let r = protocol::decode::<Model>(Kind::Model, bytes, enc, self.limits.max_payload_bytes)
+        let r = bus::decode::<Model>(Kind::Model, bytes, enc, self.limits.max_payload_bytes)
             .and_then(|m| self.apply(m));
         self.count_refused(r)
     }
@@ -263,16 +263,16 @@ impl Allocator {
     }
 
     /// Apply a weight update of the shared-memory front end: the fixed layout
-    /// ([`muster::layout::weights`], read in place and written into the spare model's
+    /// ([`muster::message::layout::weights`], read in place and written into the spare model's
     /// buffers) or a bincode model frame. Unreadable ones are counted and refused; the
     /// time from the update's publication to here (its stamp against this host's
     /// `CLOCK_MONOTONIC`) is kept in [`AllocatorCounters::last_apply_latency_ns`].
     pub fn apply_local(&self, bytes: &[u8]) -> Result<bool> {
-        use muster::layout::weights::{is_weights, WeightsView};
+        use muster::message::layout::weights::{is_weights, WeightsView};
         if !is_weights(bytes) {
             return self.apply_bytes(bytes, Encoding::Bincode);
         }
-        let r = protocol::check_payload_len(bytes, self.limits.max_payload_bytes)
+        let r = bus::check_payload_len(bytes, self.limits.max_payload_bytes)
             .and_then(|_| WeightsView::parse(bytes))
             .and_then(|v| {
                 let swapped = self.swap_in_valid(self.model_of(&v)?);
@@ -286,7 +286,10 @@ impl Allocator {
 
     /// The model of a checked weight update: written into the spare's buffers when there
     /// is a spare (kept again if the update is refused), else new.
-    fn model_of(&self, v: &muster::layout::weights::WeightsView<'_>) -> Result<Arc<Model>> {
+    fn model_of(
+        &self,
+        v: &muster::message::layout::weights::WeightsView<'_>,
+    ) -> Result<Arc<Model>> {
         let spare = self.spare.lock().unwrap_or_else(|p| p.into_inner()).take();
         let Some(mut m) = spare else {
             return Ok(Arc::new(v.to_model()?));
@@ -308,7 +311,7 @@ impl Allocator {
         &self,
         mut req: AllocateRequest,
         serving: &Serving,
-    ) -> Result<wire::AllocateReply> {
+    ) -> Result<allocation::AllocateReply> {
         let l = &self.limits;
         let species = req.q.len();
         let traits = req.q.first().map_or(0, Vec::len);
@@ -322,7 +325,7 @@ impl Allocator {
         let cap = l.max_time_limit_ms;
         req.time_limit_ms = Some(
             req.time_limit_ms
-                .unwrap_or(wire::DEFAULT_TIME_LIMIT_MS)
+                .unwrap_or(allocation::DEFAULT_TIME_LIMIT_MS)
                 .min(cap),
         );
         let model = self.model();
@@ -337,7 +340,7 @@ impl Allocator {
     /// Serve one encoded request; the answer is encoded like the request. Returns the
     /// answer and whether it is an error reply.
     pub fn serve_bytes(&self, bytes: &[u8], enc: Encoding, serving: &Serving) -> (Vec<u8>, bool) {
-        let r = protocol::decode::<AllocateRequest>(
+        let r = bus::decode::<AllocateRequest>(
             Kind::AllocateRequest,
             bytes,
             enc,
@@ -347,18 +350,13 @@ impl Allocator {
         self.answered(
             r,
             serving,
-            |reply| (protocol::encode(Kind::AllocateReply, reply, enc), false),
-            |e| {
-                (
-                    protocol::encode(Kind::Error, &ErrorReply::from(e), enc),
-                    true,
-                )
-            },
+            |reply| (bus::encode(Kind::AllocateReply, reply, enc), false),
+            |e| (bus::encode(Kind::Error, &ErrorReply::from(e), enc), true),
         )
     }
 
     /// Serve one request of the shared-memory front end. A fixed-layout request
-    /// ([`muster::layout::allocate`], read without a serde decoder) is answered with the
+    /// ([`muster::message::layout::allocate`], read without a serde decoder) is answered with the
     /// fixed-layout reply, which `reply` gets to write in place; a bincode frame as
     /// [`Allocator::serve_bytes`]. Error replies (of either) are bincode frames, handed to
     /// `frame`, as is the bincode answer.
@@ -369,15 +367,15 @@ impl Allocator {
         reply: impl FnOnce(&AllocateReply),
         frame: impl FnOnce(&[u8]),
     ) {
-        use muster::layout::allocate::{is_request, parse_request};
+        use muster::message::layout::allocate::{is_request, parse_request};
         if !is_request(bytes) {
             return frame(&self.serve_bytes(bytes, Encoding::Bincode, serving).0);
         }
-        let r = protocol::check_payload_len(bytes, self.limits.max_payload_bytes)
+        let r = bus::check_payload_len(bytes, self.limits.max_payload_bytes)
             .and_then(|_| parse_request(bytes))
             .and_then(|req| self.serve_counted(req, serving));
         let error = |e: &Error| {
-            frame(&protocol::encode(
+            frame(&bus::encode(
                 Kind::Error,
                 &ErrorReply::from(e),
                 Encoding::Bincode,
@@ -516,7 +514,7 @@ impl Allocator {
 mod tests {
     use super::*;
     use crate::transport::ipc::monotonic_ns;
-    use muster::layout::weights::encode_weights;
+    use muster::message::layout::weights::encode_weights;
     use muster::model::MODEL_FORMAT;
 
     fn model(version: u64) -> Model {
@@ -562,7 +560,7 @@ mod tests {
         assert_eq!((w.updates, w.updates_local), (2, 2));
         assert_eq!(a.counters.updates_applied.load(Ordering::Relaxed), 2);
         // Over zenoh (decoded, no stamp): counted, not timed.
-        let json = muster::protocol::encode(Kind::Model, &model(4), Encoding::Json);
+        let json = muster::message::bus::encode(Kind::Model, &model(4), Encoding::Json);
         assert!(a.apply_bytes(&json, Encoding::Json).unwrap());
         let w = a.report().window;
         assert_eq!((w.updates, w.updates_local, w.apply_us), (1, 0, None));
@@ -597,7 +595,7 @@ mod tests {
         // A refused update (a negative weight) leaves the model in use as it was.
         let bad = {
             let mut f = encode_weights(&model(6), 0).unwrap();
-            let at = muster::layout::weights::WEIGHTS_HEADER + 8 * 2;
+            let at = muster::message::layout::weights::WEIGHTS_HEADER + 8 * 2;
             f[at..at + 8].copy_from_slice(&(-1.0f64).to_ne_bytes());
             f
         };

@@ -234,12 +234,12 @@ impl InverseLearner {
 mod tests {
     use super::super::learner::{Learner, LearnerConfig};
     use super::*;
+    use muster::message::bus::{self, DemoBatch, Encoding, Kind};
     use muster::model::ModelKind;
-    use muster::protocol::{self, DemoBatch, Encoding, Kind};
     use muster_paper::sim::{Expert, Scenario};
 
     fn batch(demos: &[Demonstration]) -> Vec<u8> {
-        protocol::encode(
+        bus::encode(
             Kind::Demos,
             &DemoBatch::new(demos, None, None),
             Encoding::Json,

@@ -5,8 +5,8 @@ use super::inverse::{InverseLearner, InverseLearnerConfig};
 use super::LearnerLimits;
 use muster::error::{Error, Result};
 use muster::infer::{Accumulator, WeightParams};
+use muster::message::bus::{self, DemoAck, Encoding, Kind};
 use muster::model::{Model, ModelKind};
-use muster::protocol::{self, DemoAck, Encoding, Kind};
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -117,8 +117,13 @@ impl LearnerAnswer {
             tracing::warn!(error = %e, "demonstration batch refused");
         }
         LearnerAnswer {
-            body: (req != LearnerRequest::Publish)
-                .then(|| protocol::encode(Kind::Error, &muster::wire::ErrorReply::from(e), enc)),
+            body: (req != LearnerRequest::Publish).then(|| {
+                bus::encode(
+                    Kind::Error,
+                    &muster::message::allocation::ErrorReply::from(e),
+                    enc,
+                )
+            }),
             is_error: true,
             accepted: false,
         }
@@ -176,6 +181,11 @@ impl Learner {
         let inverse = match cfg.model {
             ModelKind::Inverse => Some(InverseLearner::new(&cfg.inverse, snapshot)?),
             ModelKind::CvFormula => None,
+            other => {
+                return Err(Error::Invalid(format!(
+                    "model kind {other} is not one this learner makes"
+                )))
+            }
         };
         Ok(Learner {
             acc,
@@ -206,10 +216,10 @@ impl Learner {
     }
 
     /// The learner's part of a status report: N and the counters.
-    pub fn report(&self) -> muster::status::LearnerReport {
+    pub fn report(&self) -> muster::message::status::LearnerReport {
         let c = &self.counters;
         let get = |a: &AtomicU64| a.load(Ordering::Relaxed);
-        muster::status::LearnerReport {
+        muster::message::status::LearnerReport {
             demonstrations: self.demonstrations(),
             batches: get(&c.batches),
             accepted: get(&c.accepted),
@@ -226,11 +236,11 @@ impl Learner {
     }
 
     /// Serve one request of the shared-memory front end: a fixed-layout demonstration
-    /// batch frame (told by its magic, [`muster::layout::is_demo_batch`]) is read in place
+    /// batch frame (told by its magic, [`muster::message::layout::is_demo_batch`]) is read in place
     /// ([`Learner::ingest_layout`]); anything else is a bincode frame, as [`Learner::handle`].
     /// Answers are bincode.
     pub fn handle_local(&mut self, req: LearnerRequest, bytes: &[u8]) -> LearnerAnswer {
-        if req != LearnerRequest::Model && muster::layout::is_demo_batch(bytes) {
+        if req != LearnerRequest::Model && muster::message::layout::is_demo_batch(bytes) {
             self.answer(req, bytes, Encoding::Bincode, |l, b, _| l.ingest_layout(b))
         } else {
             self.handle(req, bytes, Encoding::Bincode)
@@ -252,7 +262,7 @@ impl Learner {
                     }
                     LearnerAnswer {
                         body: (req == LearnerRequest::Submit)
-                            .then(|| protocol::encode(Kind::DemoAck, &ack, enc)),
+                            .then(|| bus::encode(Kind::DemoAck, &ack, enc)),
                         is_error: false,
                         accepted: ack.accepted > 0,
                     }
@@ -274,7 +284,7 @@ impl Learner {
     /// are kept; the version grows by one when anything was accepted. An unreadable batch
     /// is an error (counted) and changes nothing.
     pub fn ingest(&mut self, bytes: &[u8], enc: Encoding) -> Result<DemoAck> {
-        let batch = protocol::decode_batch(
+        let batch = bus::decode_batch(
             bytes,
             enc,
             self.limits.max_payload_bytes,
@@ -327,7 +337,7 @@ impl Learner {
         self.commit(before, accepted, origin, &learned, rejected)
     }
 
-    /// Ingest one fixed-layout demonstration batch frame ([`muster::layout`], the
+    /// Ingest one fixed-layout demonstration batch frame ([`muster::message::layout`], the
     /// shared-memory path), read in place. The frame is checked whole before anything is
     /// applied, and the batch is accepted whole or refused whole (an error, counted).
     /// Producer id `n` (not 0) is the producer `local:n` for exactly-once submission.
@@ -368,10 +378,10 @@ impl Learner {
     }
 
     /// A layout frame checked against the limits and the learner's shape.
-    fn check_layout<'a>(&self, bytes: &'a [u8]) -> Result<muster::layout::BatchView<'a>> {
-        protocol::check_payload_len(bytes, self.limits.max_payload_bytes)?;
-        let view = muster::layout::BatchView::parse(bytes)?;
-        protocol::check_batch_len(view.len(), self.limits.max_batch)?;
+    fn check_layout<'a>(&self, bytes: &'a [u8]) -> Result<muster::message::layout::BatchView<'a>> {
+        bus::check_payload_len(bytes, self.limits.max_payload_bytes)?;
+        let view = muster::message::layout::BatchView::parse(bytes)?;
+        bus::check_batch_len(view.len(), self.limits.max_batch)?;
         let widest = view.parts().0.iter().copied().max().unwrap_or(1) as usize;
         self.limits
             .check_shape(view.tasks(), widest, view.traits())?;
@@ -492,7 +502,7 @@ impl Learner {
         let m = self
             .model()
             .ok_or_else(|| Error::NoModel("the learner has no demonstrations yet".into()))?;
-        Ok(protocol::encode(Kind::Model, &m, enc))
+        Ok(bus::encode(Kind::Model, &m, enc))
     }
 }
 
@@ -531,7 +541,7 @@ mod handler_tests {
 #[cfg(test)]
 mod layout_tests {
     use super::*;
-    use muster::layout::{encode_demo_batch, Origin};
+    use muster::message::layout::{encode_demo_batch, Origin};
     use muster::Demonstration;
     use nalgebra::DMatrix;
 
@@ -562,9 +572,9 @@ mod layout_tests {
         let ack = a.ingest_layout(&frame(Origin::default(), &d)).unwrap();
         assert_eq!((ack.accepted, ack.version, ack.demonstrations), (5, 1, 5));
         let mut b = Learner::new(&LearnerConfig::default()).unwrap();
-        let bytes = protocol::encode(
+        let bytes = bus::encode(
             Kind::Demos,
-            &protocol::DemoBatch::new(&d, None, None),
+            &bus::DemoBatch::new(&d, None, None),
             Encoding::Bincode,
         );
         b.ingest(&bytes, Encoding::Bincode).unwrap();
@@ -641,12 +651,33 @@ mod layout_tests {
         let mut a = Learner::new(&cfg).unwrap();
         a.ingest_layout(&frame(Origin::default(), &d)).unwrap();
         let mut b = Learner::new(&cfg).unwrap();
-        let bytes = protocol::encode(
+        let bytes = bus::encode(
             Kind::Demos,
-            &protocol::DemoBatch::new(&d, None, None),
+            &bus::DemoBatch::new(&d, None, None),
             Encoding::Bincode,
         );
         b.ingest(&bytes, Encoding::Bincode).unwrap();
         assert_eq!(a.model().unwrap().y_star, b.model().unwrap().y_star);
+    }
+
+    /// Found with the fuzz/decode_demos oracle (a model the learner publishes must validate):
+    /// three demonstrations, each with a finite aggregation Y = XQ (1.7e308, 0, 0), overflow
+    /// the learner's shifted block sums (`Accumulator::add_flat`: Σ(y − K) = −3.4e308), so
+    /// Ŷ* becomes −inf for good and every model it publishes fails `Model::validate` (the
+    /// allocators refuse all later updates). Fixed by bounding Q and Y at
+    /// `demo::MAX_VALUE` (1e150), which keeps every sum and square finite.
+    #[test]
+    fn huge_finite_demonstrations_do_not_poison_the_learner() {
+        let batch: &[u8] = br#"{"demos":[{"q":[[1.7e308]],"x":[[1]]},{"q":[[1.7e308]],"x":[[0]]},{"q":[[1.7e308]],"x":[[0]]}]}"#;
+        let cfg = LearnerConfig {
+            id: Some("t".into()),
+            ipc: false,
+            ..LearnerConfig::default()
+        };
+        let mut learner = Learner::new(&cfg).unwrap();
+        learner.ingest(batch, Encoding::Json).unwrap();
+        if let Some(model) = learner.model() {
+            model.validate().unwrap();
+        }
     }
 }

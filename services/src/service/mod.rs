@@ -1,14 +1,14 @@
 //! The learner and allocator services. The cores ([`learner::Learner::handle`],
 //! [`allocator::Allocator::serve_bytes`] and `apply_bytes`) take encoded messages and return
 //! encoded answers and know no transport; [`runtime`] wires them to the zenoh and iceoryx2
-//! front ends ([`crate::transport`]), which only move bytes; [`cli`] holds the settings and
-//! flags of the binaries; [`state`] the learner's durable state.
+//! front ends ([`crate::transport`]), which only move bytes; [`settings`] reads their
+//! settings files; [`state`] is the learner's durable state.
 
 pub mod allocator;
-pub mod cli;
 pub mod inverse;
 pub mod learner;
 pub mod runtime;
+pub mod settings;
 pub mod state;
 
 use serde::{Deserialize, Serialize};
@@ -132,7 +132,7 @@ impl AllocatorLimits {
     }
 }
 
-pub use muster::protocol::Keys;
+pub use muster::message::bus::Keys;
 
 /// The id of a service instance: `explicit` when given, else `<role>-<host>-<pid>`, so
 /// that replicas on different hosts (or containers) differ.

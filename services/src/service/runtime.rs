@@ -13,13 +13,13 @@
 use super::allocator::{Allocator, AllocatorConfig};
 use super::learner::{Learner, LearnerAnswer, LearnerConfig, LearnerRequest};
 use super::Keys;
-use crate::transport::zenoh_link::{encoding_of, zenoh_encoding, zerr, ZenohArgs};
+use crate::transport::net::{encoding_of, zenoh_encoding, zerr, ZenohConfig};
 use muster::allocate::Cancel;
 use muster::error::{lock, Error, Result};
-use muster::protocol::{self, Encoding, Kind};
+use muster::message::allocation::ErrorReply;
+use muster::message::bus::{self, Encoding, Kind};
+use muster::message::status::Status;
 use muster::serve::Serving;
-use muster::status::Status;
-use muster::wire::ErrorReply;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -80,7 +80,7 @@ fn reply(q: &Query, body: Vec<u8>, is_error: bool, enc: Encoding, served_by: Opt
 }
 
 fn reply_error(q: &Query, e: &Error, enc: Encoding) {
-    let body = protocol::encode(Kind::Error, &ErrorReply::from(e), enc);
+    let body = bus::encode(Kind::Error, &ErrorReply::from(e), enc);
     if let Err(err) = q.reply_err(body).encoding(zenoh_encoding(enc)).wait() {
         tracing::warn!(error = %err, "could not send an error reply");
     }
@@ -101,7 +101,7 @@ fn reply_ok_from(q: &Query, body: Vec<u8>, enc: Encoding, served_by: Option<&str
 /// Open the service's zenoh session, warning when the configuration turns zenoh's access
 /// control on while iceoryx2 is served too: shared memory is outside zenoh's access
 /// control, so any local process could publish demonstrations or ask allocations.
-fn open_session(z: &ZenohArgs, ipc: bool) -> Result<zenoh::Session> {
+fn open_session(z: &ZenohConfig, ipc: bool) -> Result<zenoh::Session> {
     let config = z.config()?;
     let guarded = config
         .get_json("access_control/enabled")
@@ -122,112 +122,43 @@ struct Publishing {
     published_version: u64,
 }
 
+/// Run a zenoh router (a session in router mode: what zenohd runs, without its plugin
+/// loader) with the configuration `z` until `stop` is set.
+///
+/// Errors: [`Error::Invalid`] for a mode other than `router`; the configuration's or the
+/// session's errors (a port in use, a certificate that cannot be read).
+pub fn run_router(z: &ZenohConfig, stop: &AtomicBool) -> Result<()> {
+    let mut z = z.clone();
+    if let Some(m) = z.mode.as_deref().filter(|m| *m != "router") {
+        return Err(Error::Invalid(format!(
+            "a router runs in router mode, not {m:?}"
+        )));
+    }
+    z.mode = Some("router".into());
+    let session = z.open()?;
+    tracing::info!(zid = %session.zid(), "zenoh router running");
+    while !stop.load(Ordering::Relaxed) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    session.close().wait().map_err(|e| zerr("close", e))?;
+    tracing::info!("zenoh router stopped");
+    Ok(())
+}
+
 /// Run a learner until `stop` is set.
-pub fn run_learner(cfg: &LearnerConfig, z: &ZenohArgs, stop: &AtomicBool) -> Result<()> {
+pub fn run_learner(cfg: &LearnerConfig, z: &ZenohConfig, stop: &AtomicBool) -> Result<()> {
     let keys = Keys::new(&cfg.fleet)?;
     let session = open_session(z, cfg.ipc)?;
     let learner = Arc::new(Mutex::new(Learner::new(cfg)?));
-    let publisher = session
-        .declare_publisher(keys.weights.clone())
-        .encoding(zenoh_encoding(Encoding::Json))
-        .wait()
-        .map_err(|e| zerr("publisher", e))?;
-    let publisher = Arc::new(publisher);
-    let publishing = Arc::new(Mutex::new(Publishing {
-        interval: Duration::from_millis(cfg.publish_interval_ms),
-        last: None,
-        published_version: 0,
-    }));
-    // Publish the current model if it is newer than the last published one and the
-    // rate limit allows (or `force`).
-    let publish = {
-        let (learner, publisher, publishing) =
-            (learner.clone(), publisher.clone(), publishing.clone());
-        move |force: bool| {
-            let locked =
-                lock(&publishing, "publishing").and_then(|p| Ok((p, lock(&learner, "learner")?)));
-            let (mut p, l) = match locked {
-                Ok(both) => both,
-                Err(e) => {
-                    tracing::error!(error = %e, "not publishing weights");
-                    return;
-                }
-            };
-            if !force && p.last.is_some_and(|t| t.elapsed() < p.interval) {
-                return;
-            }
-            if l.version() <= p.published_version {
-                return;
-            }
-            if let Some(m) = l.model() {
-                let body = protocol::encode(Kind::Model, &m, Encoding::Json);
-                drop(l);
-                // The publication time rides as the attachment (see docs/bus.md), so that
-                // watchers can tell how long an update took to reach them.
-                let stamp = publication_stamp();
-                match publisher.put(body).attachment(stamp).wait() {
-                    Ok(()) => {
-                        p.published_version = m.version;
-                        p.last = Some(Instant::now());
-                        tracing::debug!(version = m.version, "weights published");
-                    }
-                    Err(e) => tracing::warn!(error = %e, "could not publish weights"),
-                }
-            }
-        }
-    };
-    let publish = Arc::new(publish);
-
-    let _demos = {
-        let (learner, publish) = (learner.clone(), publish.clone());
-        session
-            .declare_subscriber(keys.demos.clone())
-            .callback(move |sample| {
-                let bytes = sample.payload().to_bytes();
-                let enc = encoding_of(Some(sample.encoding()), &bytes);
-                let a = handle(&learner, LearnerRequest::Publish, &bytes, enc);
-                if a.accepted {
-                    publish(false);
-                }
-            })
-            .wait()
-            .map_err(|e| zerr("subscriber", e))?
-    };
-    let _submit = {
-        let (learner, publish) = (learner.clone(), publish.clone());
-        session
-            .declare_queryable(format!("{}/submit", keys.demos))
-            .callback(move |q| {
-                let enc = query_encoding(&q);
-                let Some(payload) = q.payload() else {
-                    reply_error(
-                        &q,
-                        &Error::Invalid("submit needs a demonstration batch as payload".into()),
-                        enc,
-                    );
-                    return;
-                };
-                let a = handle(&learner, LearnerRequest::Submit, &payload.to_bytes(), enc);
-                if a.accepted {
-                    publish(false);
-                }
-                reply(&q, a.body.unwrap_or_default(), a.is_error, enc, None);
-            })
-            .wait()
-            .map_err(|e| zerr("queryable", e))?
-    };
-    let _model = {
-        let learner = learner.clone();
-        session
-            .declare_queryable(keys.model.clone())
-            .callback(move |q| {
-                let enc = query_encoding(&q);
-                let a = handle(&learner, LearnerRequest::Model, &[], enc);
-                reply(&q, a.body.unwrap_or_default(), a.is_error, enc, None);
-            })
-            .wait()
-            .map_err(|e| zerr("queryable", e))?
-    };
+    let weights = Arc::new(WeightPublisher::declare(
+        &session,
+        &keys,
+        learner.clone(),
+        cfg.publish_interval_ms,
+    )?);
+    let _demos = subscribe_demos(&session, &keys, &learner, &weights)?;
+    let _submit = serve_submissions(&session, &keys, &learner, &weights)?;
+    let _model = serve_model(&session, &keys, &learner)?;
     let id = lock(&learner, "learner")?.id().to_string();
     let _alive = session
         .liveliness()
@@ -259,16 +190,7 @@ pub fn run_learner(cfg: &LearnerConfig, z: &ZenohArgs, stop: &AtomicBool) -> Res
                     ("learner", id),
                     cfg.status_interval_ms,
                     stop,
-                    || match lock(&learner, "learner") {
-                        Ok(l) => (
-                            (l.version() > 0).then_some(l.version()),
-                            Status {
-                                learner: Some(l.report()),
-                                ..Status::empty()
-                            },
-                        ),
-                        Err(_) => (None, Status::empty()),
-                    },
+                    || learner_status(&learner),
                 )
             }
         });
@@ -276,7 +198,7 @@ pub fn run_learner(cfg: &LearnerConfig, z: &ZenohArgs, stop: &AtomicBool) -> Res
             // Woken by the iceoryx2 thread, else every 20 ms to flush what the rate limit
             // held back.
             std::thread::park_timeout(Duration::from_millis(20));
-            publish(false);
+            weights.publish(false);
             if ipc.as_ref().is_some_and(|h| h.is_finished()) {
                 break;
             }
@@ -286,7 +208,7 @@ pub fn run_learner(cfg: &LearnerConfig, z: &ZenohArgs, stop: &AtomicBool) -> Res
         }
         Ok(())
     })?;
-    publish(true);
+    weights.publish(true);
     let l = lock(&learner, "learner")?;
     tracing::info!(
         version = l.version(),
@@ -294,6 +216,163 @@ pub fn run_learner(cfg: &LearnerConfig, z: &ZenohArgs, stop: &AtomicBool) -> Res
         "learner stopped"
     );
     Ok(())
+}
+
+/// The learner's weight updates on zenoh (`muster/<fleet>/weights`, JSON), rate limited.
+struct WeightPublisher {
+    /// The learner whose model is published.
+    learner: Arc<Mutex<Learner>>,
+    /// The zenoh publisher of the updates.
+    publisher: zenoh::pubsub::Publisher<'static>,
+    /// What was published last, and when.
+    publishing: Mutex<Publishing>,
+}
+
+impl WeightPublisher {
+    /// Declare the publisher of `learner`'s updates, at most one every `interval_ms`.
+    fn declare(
+        session: &zenoh::Session,
+        keys: &Keys,
+        learner: Arc<Mutex<Learner>>,
+        interval_ms: u64,
+    ) -> Result<Self> {
+        let publisher = session
+            .declare_publisher(keys.weights.clone())
+            .encoding(zenoh_encoding(Encoding::Json))
+            .wait()
+            .map_err(|e| zerr("publisher", e))?;
+        Ok(WeightPublisher {
+            learner,
+            publisher,
+            publishing: Mutex::new(Publishing {
+                interval: Duration::from_millis(interval_ms),
+                last: None,
+                published_version: 0,
+            }),
+        })
+    }
+
+    /// Publish the current model if it is newer than the last published one and the
+    /// rate limit allows (or `force`).
+    fn publish(&self, force: bool) {
+        let locked = lock(&self.publishing, "publishing")
+            .and_then(|p| Ok((p, lock(&self.learner, "learner")?)));
+        let (mut p, l) = match locked {
+            Ok(both) => both,
+            Err(e) => {
+                tracing::error!(error = %e, "not publishing weights");
+                return;
+            }
+        };
+        if !force && p.last.is_some_and(|t| t.elapsed() < p.interval) {
+            return;
+        }
+        if l.version() <= p.published_version {
+            return;
+        }
+        if let Some(m) = l.model() {
+            let body = bus::encode(Kind::Model, &m, Encoding::Json);
+            drop(l);
+            // The publication time rides as the attachment (see docs/bus.md), so that
+            // watchers can tell how long an update took to reach them.
+            let stamp = publication_stamp();
+            match self.publisher.put(body).attachment(stamp).wait() {
+                Ok(()) => {
+                    p.published_version = m.version;
+                    p.last = Some(Instant::now());
+                    tracing::debug!(version = m.version, "weights published");
+                }
+                Err(e) => tracing::warn!(error = %e, "could not publish weights"),
+            }
+        }
+    }
+}
+
+/// The learner's subscriber of published demonstrations (`muster/<fleet>/demos`); an
+/// accepted batch is followed by its weight update when the rate limit allows.
+fn subscribe_demos(
+    session: &zenoh::Session,
+    keys: &Keys,
+    learner: &Arc<Mutex<Learner>>,
+    weights: &Arc<WeightPublisher>,
+) -> Result<zenoh::pubsub::Subscriber<()>> {
+    let (learner, weights) = (learner.clone(), weights.clone());
+    session
+        .declare_subscriber(keys.demos.clone())
+        .callback(move |sample| {
+            let bytes = sample.payload().to_bytes();
+            let enc = encoding_of(Some(sample.encoding()), &bytes);
+            let a = handle(&learner, LearnerRequest::Publish, &bytes, enc);
+            if a.accepted {
+                weights.publish(false);
+            }
+        })
+        .wait()
+        .map_err(|e| zerr("subscriber", e))
+}
+
+/// The learner's queryable of acknowledged submissions (`muster/<fleet>/demos/submit`);
+/// an accepted batch is followed by its weight update when the rate limit allows.
+fn serve_submissions(
+    session: &zenoh::Session,
+    keys: &Keys,
+    learner: &Arc<Mutex<Learner>>,
+    weights: &Arc<WeightPublisher>,
+) -> Result<zenoh::query::Queryable<()>> {
+    let (learner, weights) = (learner.clone(), weights.clone());
+    session
+        .declare_queryable(format!("{}/submit", keys.demos))
+        .callback(move |q| {
+            let enc = query_encoding(&q);
+            let Some(payload) = q.payload() else {
+                reply_error(
+                    &q,
+                    &Error::Invalid("submit needs a demonstration batch as payload".into()),
+                    enc,
+                );
+                return;
+            };
+            let a = handle(&learner, LearnerRequest::Submit, &payload.to_bytes(), enc);
+            if a.accepted {
+                weights.publish(false);
+            }
+            reply(&q, a.body.unwrap_or_default(), a.is_error, enc, None);
+        })
+        .wait()
+        .map_err(|e| zerr("queryable", e))
+}
+
+/// The learner's queryable of its current model (`muster/<fleet>/model`).
+fn serve_model(
+    session: &zenoh::Session,
+    keys: &Keys,
+    learner: &Arc<Mutex<Learner>>,
+) -> Result<zenoh::query::Queryable<()>> {
+    let learner = learner.clone();
+    session
+        .declare_queryable(keys.model.clone())
+        .callback(move |q| {
+            let enc = query_encoding(&q);
+            let a = handle(&learner, LearnerRequest::Model, &[], enc);
+            reply(&q, a.body.unwrap_or_default(), a.is_error, enc, None);
+        })
+        .wait()
+        .map_err(|e| zerr("queryable", e))
+}
+
+/// The model version and the report of the learner's status reports (no version before
+/// the first model; an empty status when the learner's lock is poisoned).
+fn learner_status(learner: &Mutex<Learner>) -> (Option<u64>, Status) {
+    match lock(learner, "learner") {
+        Ok(l) => (
+            (l.version() > 0).then_some(l.version()),
+            Status {
+                learner: Some(l.report()),
+                ..Status::empty()
+            },
+        ),
+        Err(_) => (None, Status::empty()),
+    }
 }
 
 fn join(h: std::thread::ScopedJoinHandle<'_, Result<()>>) -> Result<()> {
@@ -306,10 +385,10 @@ fn join(h: std::thread::ScopedJoinHandle<'_, Result<()>>) -> Result<()> {
 /// The attachment of a weight update on zenoh: its publication time as decimal
 /// microseconds since the Unix epoch (UTF-8).
 fn publication_stamp() -> Vec<u8> {
-    muster::status::unix_us().to_string().into_bytes()
+    muster::message::status::unix_us().to_string().into_bytes()
 }
 
-/// Publish a status report (JSON, [`muster::status`]) on `muster/<fleet>/status/<role>/<id>`
+/// Publish a status report (JSON, [`muster::message::status`]) on `muster/<fleet>/status/<role>/<id>`
 /// every `interval_ms` until `stop` is set, the first one at once; `parts` gives the
 /// model version and the role's report each time. Nothing when `interval_ms` is 0.
 fn report_status(
@@ -343,13 +422,13 @@ fn report_status(
         if Instant::now() >= next {
             seq += 1;
             let (model_version, mut status) = parts();
-            status.format = muster::status::STATUS_FORMAT.into();
+            status.format = muster::message::status::STATUS_FORMAT.into();
             status.role = role.into();
             status.id = id.into();
             status.seq = seq;
             status.uptime_ms = started.elapsed().as_millis() as u64;
             status.interval_ms = interval_ms;
-            status.published_ms = muster::status::unix_ms();
+            status.published_ms = muster::message::status::unix_ms();
             status.model_version = model_version;
             if let Err(e) = publisher.put(status.to_json()).wait() {
                 tracing::debug!(error = %e, "could not publish a status report");
@@ -509,9 +588,9 @@ fn respond(active: &ActiveRequest, body: &[u8]) {
 
 /// Answer an iceoryx2 allocation request with the fixed-layout reply, written straight
 /// into the loaned response.
-fn respond_reply(active: &ActiveRequest, reply: &muster::wire::AllocateReply) {
+fn respond_reply(active: &ActiveRequest, reply: &muster::message::allocation::AllocateReply) {
     use crate::transport::ipc::ierr;
-    use muster::layout::allocate::{reply_len, write_reply};
+    use muster::message::layout::allocate::{reply_len, write_reply};
     let sent = reply_len(reply)
         .and_then(|len| active.loan_slice(len).map_err(|e| ierr("loan", e)))
         .and_then(|mut resp| {
@@ -547,7 +626,7 @@ pub fn fetch_model(session: &zenoh::Session, keys: &Keys, alloc: &Allocator, tim
 }
 
 /// Run an allocator until `stop` is set.
-pub fn run_allocator(cfg: &AllocatorConfig, z: &ZenohArgs, stop: &AtomicBool) -> Result<()> {
+pub fn run_allocator(cfg: &AllocatorConfig, z: &ZenohConfig, stop: &AtomicBool) -> Result<()> {
     let keys = Keys::new(&cfg.fleet)?;
     let session = open_session(z, cfg.ipc)?;
     let alloc = Arc::new(Allocator::new(cfg)?);

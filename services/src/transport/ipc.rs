@@ -3,13 +3,13 @@
 //! Services (names as the zenoh keys of the fleet):
 //!
 //! * `muster/<fleet>/demos` — publish-subscribe of `[u8]` frames of demonstration
-//!   batches, payload alignment 8: the fixed layout of [`muster::layout`] (written in
+//!   batches, payload alignment 8: the fixed layout of [`muster::message::layout`] (written in
 //!   place by [`IpcClient::publish_demos`], read in place by the learner) or a bincode
 //!   frame, told apart by their magic. An event service of the same name wakes the
 //!   learner. Best effort: a subscriber buffer of 32 batches, oldest dropped on overflow.
 //! * `muster/<fleet>/weights` — publish-subscribe of weight updates with a history of 1,
 //!   so an allocator that starts late gets the latest model at once: the fixed layout of
-//!   [`muster::layout::weights`] (payload alignment 8), written in place by the learner
+//!   [`muster::message::layout::weights`] (payload alignment 8), written in place by the learner
 //!   and stamped with its publication time ([`monotonic_ns`]); bincode model frames are
 //!   still taken.
 //! * `muster/<fleet>/demos/submit` — request-response of `[u8]` frames (requests of
@@ -29,8 +29,8 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use iceoryx2::service::port_factory::request_response::PortFactory as RrFactory;
 use muster::error::{Error, Result};
-use muster::layout::{BatchWriter, Origin};
-use muster::protocol::Keys;
+use muster::message::bus::Keys;
+use muster::message::layout::{BatchWriter, Origin};
 use muster::Demonstration;
 use std::mem::MaybeUninit;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -51,8 +51,13 @@ type RrClient = iceoryx2::port::client::Client<ipc::Service, [u8], (), [u8], ()>
 /// The iceoryx2 node type used throughout.
 pub type IpcNode = Node<ipc::Service>;
 
-pub(crate) fn ierr(what: &str, e: impl std::fmt::Debug) -> Error {
-    Error::Transport(format!("iceoryx2 {what}: {e:?}"))
+/// An iceoryx2 failure as a typed error, naming what was being done and keeping
+/// iceoryx2's error as its source.
+pub(crate) fn ierr<E>(what: &str, e: E) -> Error
+where
+    E: std::error::Error + Send + Sync + 'static,
+{
+    Error::transport(format!("iceoryx2 {what}: {e:?}"), Some(Box::new(e)))
 }
 
 fn service_name(name: &str) -> Result<ServiceName> {
@@ -282,7 +287,7 @@ pub fn publish_weights(
     publisher: &iceoryx2::port::publisher::Publisher<ipc::Service, [u8], ()>,
     m: &muster::Model,
 ) -> Result<()> {
-    use muster::layout::weights::{model_frame_len, stamp, write_weights};
+    use muster::message::layout::weights::{model_frame_len, stamp, write_weights};
     let len =
         model_frame_len(m).ok_or_else(|| Error::Invalid("model dimensions overflow".into()))?;
     send_with(publisher, len, |out| {
@@ -293,11 +298,11 @@ pub fn publish_weights(
 
 /// A weight update of either form (fixed layout, else a bincode model frame) as a model.
 pub fn decode_weights(bytes: &[u8]) -> Result<muster::Model> {
-    use muster::layout::weights::{is_weights, WeightsView};
+    use muster::message::layout::weights::{is_weights, WeightsView};
     if is_weights(bytes) {
         WeightsView::parse(bytes)?.to_model()
     } else {
-        use muster::protocol::{decode, Encoding, Kind};
+        use muster::message::bus::{decode, Encoding, Kind};
         decode(Kind::Model, bytes, Encoding::Bincode, 64 << 20)
     }
 }
@@ -529,7 +534,7 @@ fn write_demos(
 
 impl IpcClient {
     /// Publish demonstrations (best effort) and wake the learner: their fixed-layout frame
-    /// ([`muster::layout`]) is written straight into a loaned shared-memory sample, which
+    /// ([`muster::message::layout`]) is written straight into a loaned shared-memory sample, which
     /// the learner reads in place. All must have the same tasks and traits (else
     /// [`Error::Dimension`], and nothing is sent); an empty slice sends nothing. The
     /// learner takes the batch whole or refuses it whole (counting it).
@@ -556,8 +561,8 @@ impl IpcClient {
         demos: &[Demonstration],
         origin: Origin,
         timeout: Duration,
-    ) -> Result<muster::protocol::DemoAck> {
-        use muster::protocol::Kind;
+    ) -> Result<muster::message::bus::DemoAck> {
+        use muster::message::bus::Kind;
         let (species, len) = layout_of(demos)?;
         let answer = round_trip_with(
             &self.submit,
@@ -571,15 +576,17 @@ impl IpcClient {
     }
 
     /// Request an allocation: the request is written in the fixed layout
-    /// ([`muster::layout::allocate`]) straight into the loaned request, and the allocator
+    /// ([`muster::message::layout::allocate`]) straight into the loaned request, and the allocator
     /// answers in the same layout; an error reply (a bincode frame) becomes an error of
     /// the same kind. `request_frame` sends bincode frames instead.
     pub fn allocate(
         &self,
-        req: &muster::wire::AllocateRequest,
+        req: &muster::message::allocation::AllocateRequest,
         timeout: Duration,
-    ) -> Result<muster::wire::AllocateReply> {
-        use muster::layout::allocate::{is_reply, parse_reply, request_len, write_request};
+    ) -> Result<muster::message::allocation::AllocateReply> {
+        use muster::message::layout::allocate::{
+            is_reply, parse_reply, request_len, write_request,
+        };
         let answer = round_trip_with(
             &self.alloc,
             &self.wake_allocator,
@@ -591,7 +598,7 @@ impl IpcClient {
         if is_reply(&answer) {
             return parse_reply(&answer);
         }
-        decode_answer(muster::protocol::Kind::AllocateReply, &answer)
+        decode_answer(muster::message::bus::Kind::AllocateReply, &answer)
     }
 
     /// The newest model received since the last call, if any (from a weight update of
@@ -606,14 +613,14 @@ impl IpcClient {
 /// A service's answer: the expected message, or its error reply as an error of the same
 /// kind.
 fn decode_answer<T: serde::de::DeserializeOwned>(
-    kind: muster::protocol::Kind,
+    kind: muster::message::bus::Kind,
     answer: &[u8],
 ) -> Result<T> {
-    use muster::protocol::{decode, Encoding, Kind};
+    use muster::message::bus::{decode, Encoding, Kind};
     match decode(kind, answer, Encoding::Bincode, 64 << 20) {
         Ok(r) => Ok(r),
         Err(_) => {
-            let e: muster::wire::ErrorReply =
+            let e: muster::message::allocation::ErrorReply =
                 decode(Kind::Error, answer, Encoding::Bincode, 64 << 20)?;
             Err(e.into_error())
         }
@@ -623,7 +630,7 @@ fn decode_answer<T: serde::de::DeserializeOwned>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use muster::layout::BatchView;
+    use muster::message::layout::BatchView;
     use nalgebra::DMatrix;
 
     /// A notification that comes while the loop is between its work and the consuming of

@@ -1,5 +1,7 @@
 //! Transports: zenoh (across hosts, any client) and iceoryx2 (zero-copy shared memory on
-//! one host). Both carry the same encoded messages ([`muster::protocol`]).
+//! one host). Both carry the same encoded messages ([`muster::message::bus`]).
 
+/// iceoryx2: zero-copy shared memory between processes of one host.
 pub mod ipc;
-pub mod zenoh_link;
+/// zenoh: sessions across hosts, for any client.
+pub mod net;

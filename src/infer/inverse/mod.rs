@@ -51,6 +51,7 @@ use serde::{Deserialize, Serialize};
 /// Which inverse learner made a fit.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum Mode {
     /// Full passes over stored demonstrations ([`fit`]).
     Batch,

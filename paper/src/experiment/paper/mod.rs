@@ -301,7 +301,7 @@ pub struct ScenarioResults {
     pub no_inherent_weights: Vec<Vec<f64>>,
     /// The objective each method allocated with.
     pub objectives: BTreeMap<String, Objective>,
-    /// errors.<method>[task][team]: the raw per-test-team errors.
+    /// `errors.<method>[task][team]`: the raw per-test-team errors.
     pub errors: BTreeMap<String, Vec<Vec<f64>>>,
     /// Per task: the tests as reported.
     pub p_values: Vec<TaskTests>,

@@ -1,7 +1,7 @@
 //! The study's report: `report.md` with its accuracy and allocation-quality tables,
 //! `results.json`, and the SVG plots.
 
-use super::{objective_of, Results, PAIRS, PAPER_ACCURACY, PAPER_TABLE_I};
+use super::{objective_of, Results, ScenarioResults, PAIRS, PAPER_ACCURACY, PAPER_TABLE_I};
 use crate::experiment::{fmt_p, mean, median, method_name, METHODS};
 use muster::error::{Error, Result};
 use muster::infer::{Formula, Method};
@@ -29,12 +29,28 @@ pub fn write(results: &Results, dir: &Path) -> Result<()> {
         serde_json::to_string_pretty(results).expect("serializes"),
     )
     .map_err(|e| Error::io(format!("writing {}", path.display()), e))?;
-    let plot_err = |e: crate::plot::PlotError| Error::Invalid(format!("plot: {e}"));
-    let c = &results.config;
-    let params = c.params;
+    plot_weight_function(results, dir)?;
+    plot_accuracy(results, dir)?;
+    let mut md = setup_section(results);
+    md.push_str(&accuracy_section(results));
+    md.push_str(&gap_section(results));
+    md.push_str(&quality_section(results, dir)?);
+    let path = dir.join("report.md");
+    std::fs::write(&path, md).map_err(|e| Error::io(format!("writing {}", path.display()), e))?;
+    Ok(())
+}
+
+/// A plotting failure as the crate's error.
+fn plot_error(e: crate::plot::PlotError) -> Error {
+    Error::Invalid(format!("plot: {e}"))
+}
+
+/// `weight_function.svg`: the weight formula of the study's parameters.
+fn plot_weight_function(results: &Results, dir: &Path) -> Result<()> {
+    let params = results.config.params;
     let (xlabel, ylabel) = match params.formula {
         Formula::Paper => ("CV_obs", "CV_div"),
-        Formula::Scaled => ("o = CV_obs / max", "n = CV_div / max"),
+        _ => ("o = CV_obs / max", "n = CV_div / max"),
     };
     crate::plot::weight_heatmap(
         &dir.join("weight_function.svg"),
@@ -44,7 +60,11 @@ pub fn write(results: &Results, dir: &Path) -> Result<()> {
             params.formula, params.alpha, params.beta, params.tau, params.c
         ),
     )
-    .map_err(plot_err)?;
+    .map_err(plot_error)
+}
+
+/// `accuracy.svg`: the ordering accuracy against N, per scenario and rule.
+fn plot_accuracy(results: &Results, dir: &Path) -> Result<()> {
     let mut series: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
     for s in &results.scenarios {
         let pct = |v: &[(usize, f64)]| v.iter().map(|&(n, a)| (n as f64, 100.0 * a)).collect();
@@ -68,7 +88,13 @@ pub fn write(results: &Results, dir: &Path) -> Result<()> {
         &series,
         Some((0.0, 100.0)),
     )
-    .map_err(plot_err)?;
+    .map_err(plot_error)
+}
+
+/// The title and the study's settings, up to the heading of the ordering accuracy.
+fn setup_section(results: &Results) -> String {
+    let c = &results.config;
+    let params = c.params;
     let mut md = String::from("# Numerical study\n\n");
     md.push_str(&format!(
         "Construction: **{}**. Formula: **{}** (α={}, β={}, τ={}, c={}, rows normalised: {}, no-inherent value {}). \
@@ -105,7 +131,14 @@ pub fn write(results: &Results, dir: &Path) -> Result<()> {
         },
         c.inverse.warmup
     ));
-    md.push_str("Tie-insensitive rule (a task counts when every strict order of W* holds) / the authors' elementwise argsort rule (share of positions where the argsorts agree).\n\n| N |");
+    md
+}
+
+/// The ordering-accuracy tables: the formulas' weights against the paper's, then (when
+/// measured) the inverse weights.
+fn accuracy_section(results: &Results) -> String {
+    let c = &results.config;
+    let mut md = String::from("Tie-insensitive rule (a task counts when every strict order of W* holds) / the authors' elementwise argsort rule (share of positions where the argsorts agree).\n\n| N |");
     for s in &results.scenarios {
         md.push_str(&format!(" {} |", s.scenario));
     }
@@ -158,101 +191,117 @@ pub fn write(results: &Results, dir: &Path) -> Result<()> {
             }
         }
     }
-    md.push_str(&gap_section(results));
-    md.push_str("\n## Allocation quality\n\nGround-truth-weighted mismatch ‖W*⊙(Y* − XQ)‖₂ / ‖W*⊙Y*‖₂ per task: median (mean) over test teams; Kruskal-Wallis p across methods; Mann-Whitney U p-values for the pairs of the paper's Table I, two-sided / one-sided (alternative: the second method has smaller errors), next to Table I's.\n\n");
+    md
+}
+
+/// The allocation-quality section: per scenario its weights, its table of errors and
+/// tests, and its box plots (`errors_<scenario>.svg`, written into `dir`).
+fn quality_section(results: &Results, dir: &Path) -> Result<String> {
+    let mut md = String::from("\n## Allocation quality\n\nGround-truth-weighted mismatch ‖W*⊙(Y* − XQ)‖₂ / ‖W*⊙Y*‖₂ per task: median (mean) over test teams; Kruskal-Wallis p across methods; Mann-Whitney U p-values for the pairs of the paper's Table I, two-sided / one-sided (alternative: the second method has smaller errors), next to Table I's.\n\n");
     for s in &results.scenarios {
-        md.push_str(&format!(
-            "### {}\n\nW* = {}; learned (rep 0, N = {}) = {}; no_inherent_diversity = {}; inverse (rows normalised) = {}, its target {}; Y* = {}\n\n| task |",
-            s.scenario,
-            fmt_rows(&s.true_weights),
-            c.n_max,
-            fmt_rows(&s.learned_weights),
-            fmt_rows(&s.no_inherent_weights),
-            fmt_rows(&s.inverse_weights),
-            fmt_rows(&s.inverse_target),
-            fmt_rows(&s.true_target),
-        ));
-        for m in &results.methods {
-            md.push_str(&format!(" {m} |"));
-        }
-        md.push_str(" KW p |");
-        for (a, b) in PAIRS {
-            md.push_str(&format!(
-                " {} vs {} | Table I |",
-                method_name(a),
-                method_name(b)
-            ));
-        }
-        md.push_str(" preference vs inverse |");
-        md.push_str("\n|---|");
-        md.push_str(&"---|".repeat(results.methods.len() + 2 + 2 * PAIRS.len()));
-        md.push('\n');
-        for (m, t) in s.p_values.iter().enumerate() {
-            md.push_str(&format!("| {m} |"));
-            for name in &results.methods {
-                let e = &s.errors[name][m];
-                md.push_str(&format!(" {:.4} ({:.4}) |", median(e), mean(e)));
-            }
-            md.push_str(&format!(" {} |", fmt_p(t.kruskal_p)));
-            for (i, p) in t.pairs.iter().enumerate() {
-                let paper = PAPER_TABLE_I[i]
-                    .get(m)
-                    .map(|&v| fmt_p(v))
-                    .unwrap_or_default();
-                md.push_str(&format!(
-                    " {} / {} | {paper} |",
-                    fmt_p(p.two_sided),
-                    fmt_p(p.one_sided)
-                ));
-            }
-            md.push_str(&format!(
-                " {} / {} |",
-                fmt_p(t.inverse.two_sided),
-                fmt_p(t.inverse.one_sided)
-            ));
-            md.push('\n');
-        }
-        let file = format!("errors_{}.svg", sanitize(&s.scenario));
-        let groups: Vec<crate::plot::BoxGroup> = (0..s.p_values.len())
-            .map(|m| crate::plot::BoxGroup {
-                label: format!("task {m}"),
-                series: results
-                    .methods
-                    .iter()
-                    .map(|name| (name.clone(), s.errors[name][m].clone()))
-                    .collect(),
-            })
-            .collect();
-        let index = |m: Method| METHODS.iter().position(|&x| x == m).expect("method listed");
-        let marks: Vec<crate::plot::Significance> = s
-            .p_values
-            .iter()
-            .enumerate()
-            .flat_map(|(m, t)| {
-                t.pairs
-                    .iter()
-                    .zip(PAIRS)
-                    .map(move |(p, (a, b))| crate::plot::Significance {
-                        group: m,
-                        a: index(a).min(index(b)),
-                        b: index(a).max(index(b)),
-                        pvalue: p.two_sided,
-                    })
-            })
-            .collect();
-        crate::plot::box_plots(
-            &dir.join(&file),
-            &format!("Weighted allocation error, scenario {}", s.scenario),
-            "‖W*⊙(Y*−XQ)‖ / ‖W*⊙Y*‖",
-            &groups,
-            &marks,
-        )
-        .map_err(plot_err)?;
+        md.push_str(&scenario_quality(results, s));
+        let file = plot_errors(results, s, dir)?;
         md.push_str(&format!("\n![errors]({file})\n\n"));
     }
-    let path = dir.join("report.md");
-    std::fs::write(&path, md).map_err(|e| Error::io(format!("writing {}", path.display()), e))?;
-    Ok(())
+    Ok(md)
+}
+
+/// One scenario's weights and its table of errors and tests per task.
+fn scenario_quality(results: &Results, s: &ScenarioResults) -> String {
+    let mut md = format!(
+        "### {}\n\nW* = {}; learned (rep 0, N = {}) = {}; no_inherent_diversity = {}; inverse (rows normalised) = {}, its target {}; Y* = {}\n\n| task |",
+        s.scenario,
+        fmt_rows(&s.true_weights),
+        results.config.n_max,
+        fmt_rows(&s.learned_weights),
+        fmt_rows(&s.no_inherent_weights),
+        fmt_rows(&s.inverse_weights),
+        fmt_rows(&s.inverse_target),
+        fmt_rows(&s.true_target),
+    );
+    for m in &results.methods {
+        md.push_str(&format!(" {m} |"));
+    }
+    md.push_str(" KW p |");
+    for (a, b) in PAIRS {
+        md.push_str(&format!(
+            " {} vs {} | Table I |",
+            method_name(a),
+            method_name(b)
+        ));
+    }
+    md.push_str(" preference vs inverse |");
+    md.push_str("\n|---|");
+    md.push_str(&"---|".repeat(results.methods.len() + 2 + 2 * PAIRS.len()));
+    md.push('\n');
+    for (m, t) in s.p_values.iter().enumerate() {
+        md.push_str(&format!("| {m} |"));
+        for name in &results.methods {
+            let e = &s.errors[name][m];
+            md.push_str(&format!(" {:.4} ({:.4}) |", median(e), mean(e)));
+        }
+        md.push_str(&format!(" {} |", fmt_p(t.kruskal_p)));
+        for (i, p) in t.pairs.iter().enumerate() {
+            let paper = PAPER_TABLE_I[i]
+                .get(m)
+                .map(|&v| fmt_p(v))
+                .unwrap_or_default();
+            md.push_str(&format!(
+                " {} / {} | {paper} |",
+                fmt_p(p.two_sided),
+                fmt_p(p.one_sided)
+            ));
+        }
+        md.push_str(&format!(
+            " {} / {} |",
+            fmt_p(t.inverse.two_sided),
+            fmt_p(t.inverse.one_sided)
+        ));
+        md.push('\n');
+    }
+    md
+}
+
+/// `errors_<scenario>.svg`: the box plots of one scenario's errors per task and method,
+/// the Table I pairs marked; returns the file's name.
+fn plot_errors(results: &Results, s: &ScenarioResults, dir: &Path) -> Result<String> {
+    let file = format!("errors_{}.svg", sanitize(&s.scenario));
+    let groups: Vec<crate::plot::BoxGroup> = (0..s.p_values.len())
+        .map(|m| crate::plot::BoxGroup {
+            label: format!("task {m}"),
+            series: results
+                .methods
+                .iter()
+                .map(|name| (name.clone(), s.errors[name][m].clone()))
+                .collect(),
+        })
+        .collect();
+    let index = |m: Method| METHODS.iter().position(|&x| x == m).expect("method listed");
+    let marks: Vec<crate::plot::Significance> = s
+        .p_values
+        .iter()
+        .enumerate()
+        .flat_map(|(m, t)| {
+            t.pairs
+                .iter()
+                .zip(PAIRS)
+                .map(move |(p, (a, b))| crate::plot::Significance {
+                    group: m,
+                    a: index(a).min(index(b)),
+                    b: index(a).max(index(b)),
+                    pvalue: p.two_sided,
+                })
+        })
+        .collect();
+    crate::plot::box_plots(
+        &dir.join(&file),
+        &format!("Weighted allocation error, scenario {}", s.scenario),
+        "‖W*⊙(Y*−XQ)‖ / ‖W*⊙Y*‖",
+        &groups,
+        &marks,
+    )
+    .map_err(plot_error)?;
+    Ok(file)
 }
 
 /// The gap each method closes, the pooled tests and the learners' cost, one row per

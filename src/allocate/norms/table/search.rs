@@ -2,7 +2,7 @@
 //! prices, a heuristic team, and (exact mode) the depth-first search over the tasks with the
 //! last task's best answer looked up.
 
-use super::Tables;
+use super::{Layout, Table, Tables};
 use crate::allocate::norms::{finish, local_search, NormProblem};
 use crate::allocate::{round, Deadline, Options, Solution};
 use crate::error::{Error, Result};
@@ -39,57 +39,158 @@ fn lagrangian(t: &Tables, s_n: usize, mu: &[f64]) -> (Vec<f64>, Vec<usize>) {
 
 /// Solve on the tables: Lagrangian bound and heuristic team, then (exact mode) the search.
 pub fn solve(p: &NormProblem, t: &Tables, opts: &Options, deadline: &Deadline) -> Result<Solution> {
-    let (m_n, s_n) = (p.tasks(), p.species());
     if t.tables.iter().any(|tb| tb.cost.is_empty()) {
         return Err(Error::Infeasible(
             "a task has no team within its size and the availability".into(),
         ));
     }
-    let all = p.assign_all();
-    let avail = p.available();
-    let tol = |f: f64| opts.gap * f.abs() + p.abs_tol();
-    let price = |mu: &[f64]| -> f64 { mu.iter().zip(avail).map(|(m, &a)| m * a as f64).sum() };
-    let team = |args: &[usize]| -> Vec<u32> {
-        let mut x = vec![0u32; m_n * s_n];
+    let solver = TableSolver {
+        p,
+        t,
+        opts,
+        deadline,
+    };
+    let (prices, mut incumbent) = solver.bound_and_heuristic()?;
+    // A feasible team the caller knows (`Options::incumbent`), when it beats the heuristic's.
+    if let Some(inc) = opts.incumbent.as_ref().filter(|x| p.is_feasible(x)) {
+        let flat: Vec<u32> = inc.transpose().as_slice().to_vec(); // row-major
+        let f = p.objective_flat(&flat);
+        incumbent.offer(flat, f);
+    }
+    if !opts.exact || incumbent.f - prices.bound <= solver.tol(incumbent.f) {
+        return Ok(finish(p, &incumbent.x, prices.bound, 0, opts));
+    }
+    Ok(solver.search(&prices, incumbent))
+}
+
+/// The best prices the ascent found: the prices, the per-task minima under them, and the
+/// Lagrangian bound they give (less the rounding margin).
+struct Prices {
+    mu: Vec<f64>,
+    mins: Vec<f64>,
+    bound: f64,
+}
+
+/// The best feasible team known, flat row-major, and its value.
+struct Incumbent {
+    x: Vec<u32>,
+    f: f64,
+}
+
+impl Incumbent {
+    /// Keep team `x` of value `f` if it beats the incumbent.
+    fn offer(&mut self, x: Vec<u32>, f: f64) {
+        if f < self.f {
+            self.f = f;
+            self.x = x;
+        }
+    }
+}
+
+/// One solve on the tables: the problem, its tables, the options and the deadline.
+struct TableSolver<'a> {
+    p: &'a NormProblem,
+    t: &'a Tables,
+    opts: &'a Options,
+    deadline: &'a Deadline,
+}
+
+impl TableSolver<'_> {
+    /// The tolerance `gap·|f| + abs_tol` around an incumbent value `f`.
+    fn tol(&self, f: f64) -> f64 {
+        self.opts.gap * f.abs() + self.p.abs_tol()
+    }
+
+    /// `μᵀa`, the prices' charge on the availability.
+    fn price(&self, mu: &[f64]) -> f64 {
+        mu.iter()
+            .zip(self.p.available())
+            .map(|(m, &a)| m * a as f64)
+            .sum()
+    }
+
+    /// The flat team of table entry `args[m]` for every task m.
+    fn team(&self, args: &[usize]) -> Vec<u32> {
+        let s_n = self.p.species();
+        let mut x = vec![0u32; self.p.tasks() * s_n];
         for (m, &e) in args.iter().enumerate() {
-            x[m * s_n..(m + 1) * s_n].copy_from_slice(&t.tables[m].xs[e * s_n..(e + 1) * s_n]);
+            x[m * s_n..(m + 1) * s_n].copy_from_slice(&self.t.tables[m].xs[e * s_n..(e + 1) * s_n]);
         }
         x
-    };
-    let feasible = |x: &[u32]| -> bool {
+    }
+
+    /// Whether team `x` fits the availability (and uses all of it under assign_all).
+    fn feasible(&self, x: &[u32]) -> bool {
+        let (m_n, s_n) = (self.p.tasks(), self.p.species());
+        let (avail, all) = (self.p.available(), self.p.assign_all());
         (0..s_n).all(|s| {
             let used: u64 = (0..m_n).map(|m| x[m * s_n + s] as u64).sum();
             used <= avail[s] as u64 && (!all || used == avail[s] as u64)
         })
-    };
+    }
 
-    // Prices: projected subgradient ascent on L(μ) from μ = 0.
-    let mut mu = vec![0.0; s_n];
-    let (mut mins, mut args) = lagrangian(t, s_n, &mu);
-    let mut best_mu = mu.clone();
-    let mut best_mins = mins.clone();
-    let mut root = mins.iter().sum::<f64>() - p.abs_tol();
+    /// The Lagrangian bound at μ = 0 and a heuristic team; when the per-task minima do
+    /// not fit together, the team is repaired from them and the prices improved by
+    /// projected subgradient ascent.
+    fn bound_and_heuristic(&self) -> Result<(Prices, Incumbent)> {
+        let p = self.p;
+        let mu = vec![0.0; p.species()];
+        let (mins, args) = lagrangian(self.t, p.species(), &mu);
+        let bound = mins.iter().sum::<f64>() - p.abs_tol();
+        let mut prices = Prices { mu, mins, bound };
+        let xhat = self.team(&args);
+        if self.feasible(&xhat) {
+            // The per-task minima fit together: optimal at once.
+            let f = p.objective_flat(&xhat);
+            return Ok((prices, Incumbent { x: xhat, f }));
+        }
+        let mut incumbent = self.repaired(&xhat)?;
+        self.ascend(&mut prices, &mut incumbent, args);
+        Ok((prices, incumbent))
+    }
 
-    let xhat = team(&args);
-    let mut best_x;
-    let mut best_f;
-    if feasible(&xhat) {
-        // The per-task minima fit together: optimal at once.
-        best_f = p.objective_flat(&xhat);
-        best_x = xhat;
-    } else {
-        let inner = &p.inner;
+    /// Team `xhat` repaired into a feasible one and improved by local search.
+    fn repaired(&self, xhat: &[u32]) -> Result<Incumbent> {
+        let inner = &self.p.inner;
         let (l0, u0) = round::root_bounds(inner);
         let target: Vec<f64> = xhat.iter().map(|&v| v as f64).collect();
-        best_x = round::repair(inner, &target, &l0, &u0).ok_or_else(|| {
+        let mut x = round::repair(inner, &target, &l0, &u0).ok_or_else(|| {
             Error::Infeasible("no allocation satisfies availability and task sizes".into())
         })?;
-        local_search(p, &mut best_x, &l0, &u0, deadline);
-        best_f = p.objective_flat(&best_x);
+        local_search(self.p, &mut x, &l0, &u0, self.deadline);
+        let f = self.p.objective_flat(&x);
+        Ok(Incumbent { x, f })
+    }
+
+    /// The projected subgradient `Σ_m x_m − a` of team `x` at prices `mu` (components of
+    /// zero prices that would turn negative dropped, unless assign_all).
+    fn subgradient(&self, x: &[u32], mu: &[f64]) -> Vec<f64> {
+        let (m_n, s_n) = (self.p.tasks(), self.p.species());
+        let avail = self.p.available();
+        let mut g: Vec<f64> = (0..s_n)
+            .map(|s| (0..m_n).map(|m| x[m * s_n + s] as f64).sum::<f64>() - avail[s] as f64)
+            .collect();
+        if !self.p.assign_all() {
+            for s in 0..s_n {
+                if mu[s] <= 0.0 && g[s] < 0.0 {
+                    g[s] = 0.0;
+                }
+            }
+        }
+        g
+    }
+
+    /// Projected subgradient ascent on L(μ) from `best.mu` (whose per-task argmins are
+    /// `args`), Polyak steps towards the incumbent: keeps the best prices in `best` and
+    /// any feasible team of the argmins that beats `incumbent`.
+    fn ascend(&self, best: &mut Prices, incumbent: &mut Incumbent, mut args: Vec<usize>) {
+        let p = self.p;
+        let all = p.assign_all();
+        let mut mu = best.mu.clone();
         let mut step = 1.0;
-        let mut cur_bound = root;
+        let mut cur_bound = best.bound;
         let mut stall = 0;
-        let steps = if opts.exact {
+        let steps = if self.opts.exact {
             SUBGRADIENT_STEPS_EXACT
         } else {
             SUBGRADIENT_STEPS
@@ -98,170 +199,128 @@ pub fn solve(p: &NormProblem, t: &Tables, opts: &Options, deadline: &Deadline) -
             if stall >= SUBGRADIENT_STALL {
                 break;
             }
-            if best_f - root <= tol(best_f) || deadline.passed() {
+            if incumbent.f - best.bound <= self.tol(incumbent.f) || self.deadline.passed() {
                 break;
             }
-            let x = team(&args);
-            let mut g: Vec<f64> = (0..s_n)
-                .map(|s| (0..m_n).map(|m| x[m * s_n + s] as f64).sum::<f64>() - avail[s] as f64)
-                .collect();
-            if !all {
-                for s in 0..s_n {
-                    if mu[s] <= 0.0 && g[s] < 0.0 {
-                        g[s] = 0.0;
-                    }
-                }
-            }
+            let g = self.subgradient(&self.team(&args), &mu);
             let n2: f64 = g.iter().map(|v| v * v).sum();
             if n2 == 0.0 {
                 break;
             }
-            let tstep = step * (best_f - cur_bound) / n2;
-            for s in 0..s_n {
-                mu[s] += tstep * g[s];
+            let tstep = step * (incumbent.f - cur_bound) / n2;
+            for (m, g) in mu.iter_mut().zip(&g) {
+                *m += tstep * g;
                 if !all {
-                    mu[s] = mu[s].max(0.0);
+                    *m = m.max(0.0);
                 }
             }
-            let (mn, ar) = lagrangian(t, s_n, &mu);
-            let bound = mn.iter().sum::<f64>() - price(&mu) - p.abs_tol();
-            let x = team(&ar);
-            if feasible(&x) {
+            let (mn, ar) = lagrangian(self.t, p.species(), &mu);
+            let bound = mn.iter().sum::<f64>() - self.price(&mu) - p.abs_tol();
+            let x = self.team(&ar);
+            if self.feasible(&x) {
                 let f = p.objective_flat(&x);
-                if f < best_f {
-                    best_f = f;
-                    best_x = x;
-                }
+                incumbent.offer(x, f);
             }
-            if bound > root {
-                root = bound;
-                best_mu.clone_from(&mu);
-                best_mins.clone_from(&mn);
+            if bound > best.bound {
+                best.bound = bound;
+                best.mu.clone_from(&mu);
+                best.mins.clone_from(&mn);
                 stall = 0;
             } else {
                 step *= 0.5;
                 stall += 1;
             }
             cur_bound = bound;
-            mins = mn;
             args = ar;
         }
-        let _ = mins;
-    }
-    // A feasible team the caller knows (`Options::incumbent`), when it beats the heuristic's.
-    if let Some(inc) = opts.incumbent.as_ref().filter(|x| p.is_feasible(x)) {
-        let flat: Vec<u32> = inc.transpose().as_slice().to_vec(); // row-major
-        let f = p.objective_flat(&flat);
-        if f < best_f {
-            best_f = f;
-            best_x = flat;
-        }
-    }
-    if !opts.exact || best_f - root <= tol(best_f) {
-        return Ok(finish(p, &best_x, root, 0, opts));
     }
 
-    // Depth-first search: tasks by table size, the largest last (looked up).
-    let mut order: Vec<usize> = (0..m_n).collect();
-    order.sort_by_key(|&m| t.tables[m].cost.len());
-    let last_m = order[m_n - 1];
-    let lt = &t.tables[last_m];
-    let layout = &t.layout;
-    let last = if let Some(st) = &layout.stride {
-        let mut arr = vec![(f64::INFINITY, u32::MAX); layout.states as usize];
-        for e in 0..lt.cost.len() {
-            arr[lt.dense[e] as usize] = (lt.cost[e], e as u32);
-        }
-        if !all {
-            // Prefix minimum over x ≤ r, one species at a time.
-            for s in 0..s_n {
-                let (stride, radix) = (st[s] as usize, avail[s] as usize + 1);
-                for i in 0..arr.len() {
-                    if (i / stride) % radix > 0 && arr[i - stride].0 < arr[i].0 {
-                        arr[i] = arr[i - stride];
-                    }
-                }
+    /// The exact depth-first search under the prices `prices`, from `incumbent`: tasks by
+    /// table size, the largest last (looked up).
+    fn search(&self, prices: &Prices, incumbent: Incumbent) -> Solution {
+        let (p, t) = (self.p, self.t);
+        let m_n = p.tasks();
+        let all = p.assign_all();
+        let avail = p.available();
+        let mut order: Vec<usize> = (0..m_n).collect();
+        order.sort_by_key(|&m| t.tables[m].cost.len());
+        let layout = &t.layout;
+        let last = Last::new(&t.tables[order[m_n - 1]], layout, all, avail);
+        let lists = shifted_lists(t, p.species(), &order[..m_n - 1], &prices.mu);
+        let (suffix_lb, need_lo, need_hi) = suffix_sums(p, &order, &prices.mins);
+        let mut dfs = Dfs {
+            t,
+            order: &order,
+            lists: &lists,
+            last,
+            suffix_lb,
+            need_lo,
+            need_hi,
+            offset: self.price(&prices.mu) + p.abs_tol(),
+            all,
+            gap: self.opts.gap,
+            abs_tol: p.abs_tol(),
+            cur: vec![0; m_n],
+            best_f: incumbent.f,
+            best: None,
+            floor: f64::INFINITY,
+            nodes: 0,
+            deadline: self.deadline,
+            aborted: false,
+        };
+        let total: u64 = avail.iter().map(|&a| a as u64).sum();
+        dfs.rec(0, layout.pack(avail), layout.dense(avail), total, 0.0, 0.0);
+        let mut best_x = incumbent.x;
+        if let Some(entries) = &dfs.best {
+            let mut args = vec![0usize; m_n];
+            for (d, &m) in order.iter().enumerate() {
+                args[m] = entries[d] as usize;
             }
+            best_x = self.team(&args);
         }
-        Last::Dense(arr)
-    } else if all {
-        Last::Exact(
-            (0..lt.cost.len())
-                .map(|e| (lt.packed[e], e as u32))
-                .collect(),
-        )
-    } else {
-        let mut v: Vec<(f64, u32)> = (0..lt.cost.len()).map(|e| (lt.cost[e], e as u32)).collect();
-        v.sort_by(|a, b| a.0.total_cmp(&b.0));
-        Last::Sorted(v)
-    };
-    let lists: Vec<Vec<(f64, u32)>> = order[..m_n - 1]
+        let lb = if dfs.aborted {
+            prices.bound
+        } else {
+            dfs.floor.min(dfs.best_f)
+        };
+        finish(p, &best_x, lb, dfs.nodes.max(1), self.opts)
+    }
+}
+
+/// Per task of `tasks` (in order), its entries `(cost + μᵀx, entry)` sorted by that
+/// shifted cost.
+fn shifted_lists(t: &Tables, s_n: usize, tasks: &[usize], mu: &[f64]) -> Vec<Vec<(f64, u32)>> {
+    tasks
         .iter()
         .map(|&m| {
             let tb = &t.tables[m];
             let mut v: Vec<(f64, u32)> = (0..tb.cost.len())
                 .map(|e| {
                     let xs = &tb.xs[e * s_n..(e + 1) * s_n];
-                    let sh: f64 = xs.iter().zip(&best_mu).map(|(&x, m)| x as f64 * m).sum();
+                    let sh: f64 = xs.iter().zip(mu).map(|(&x, m)| x as f64 * m).sum();
                     (tb.cost[e] + sh, e as u32)
                 })
                 .collect();
             v.sort_by(|a, b| a.0.total_cmp(&b.0));
             v
         })
-        .collect();
+        .collect()
+}
+
+/// Per depth d of the search `order`: the sum of the shifted minima `mins` and of the
+/// task sizes' lower and upper ends over the tasks at depth ≥ d.
+fn suffix_sums(p: &NormProblem, order: &[usize], mins: &[f64]) -> (Vec<f64>, Vec<u64>, Vec<u64>) {
+    let m_n = order.len();
     let mut suffix_lb = vec![0.0; m_n + 1];
     let mut need_lo = vec![0u64; m_n + 1];
     let mut need_hi = vec![0u64; m_n + 1];
     for d in (0..m_n).rev() {
         let m = order[d];
-        suffix_lb[d] = suffix_lb[d + 1] + best_mins[m];
+        suffix_lb[d] = suffix_lb[d + 1] + mins[m];
         need_lo[d] = need_lo[d + 1] + p.task_size()[m].0 as u64;
         need_hi[d] = need_hi[d + 1] + p.task_size()[m].1 as u64;
     }
-    let a_vec: Vec<u32> = avail.to_vec();
-    let mut dfs = Dfs {
-        t,
-        order: &order,
-        lists: &lists,
-        last,
-        suffix_lb,
-        need_lo,
-        need_hi,
-        offset: price(&best_mu) + p.abs_tol(),
-        all,
-        gap: opts.gap,
-        abs_tol: p.abs_tol(),
-        cur: vec![0; m_n],
-        best_f,
-        best: None,
-        floor: f64::INFINITY,
-        nodes: 0,
-        deadline,
-        aborted: false,
-    };
-    let total: u64 = a_vec.iter().map(|&a| a as u64).sum();
-    dfs.rec(
-        0,
-        layout.pack(&a_vec),
-        layout.dense(&a_vec),
-        total,
-        0.0,
-        0.0,
-    );
-    if let Some(entries) = &dfs.best {
-        let mut args = vec![0usize; m_n];
-        for (d, &m) in order.iter().enumerate() {
-            args[m] = entries[d] as usize;
-        }
-        best_x = team(&args);
-    }
-    let lb = if dfs.aborted {
-        root
-    } else {
-        dfs.floor.min(dfs.best_f)
-    };
-    Ok(finish(p, &best_x, lb, dfs.nodes.max(1), opts))
+    (suffix_lb, need_lo, need_hi)
 }
 
 /// The last task's lookup: its best cost for the remaining availability.
@@ -274,6 +333,41 @@ enum Last {
     Sorted(Vec<(f64, u32)>),
 }
 
+impl Last {
+    /// The lookup for the last task's table `lt`, dense when the availability grid is
+    /// small.
+    fn new(lt: &Table, layout: &Layout, all: bool, avail: &[u32]) -> Last {
+        if let Some(st) = &layout.stride {
+            let mut arr = vec![(f64::INFINITY, u32::MAX); layout.states as usize];
+            for e in 0..lt.cost.len() {
+                arr[lt.dense[e] as usize] = (lt.cost[e], e as u32);
+            }
+            if !all {
+                // Prefix minimum over x ≤ r, one species at a time.
+                for (&stride, &a) in st.iter().zip(avail) {
+                    let (stride, radix) = (stride as usize, a as usize + 1);
+                    for i in 0..arr.len() {
+                        if (i / stride) % radix > 0 && arr[i - stride].0 < arr[i].0 {
+                            arr[i] = arr[i - stride];
+                        }
+                    }
+                }
+            }
+            Last::Dense(arr)
+        } else if all {
+            Last::Exact(
+                (0..lt.cost.len())
+                    .map(|e| (lt.packed[e], e as u32))
+                    .collect(),
+            )
+        } else {
+            let mut v: Vec<(f64, u32)> =
+                (0..lt.cost.len()).map(|e| (lt.cost[e], e as u32)).collect();
+            v.sort_by(|a, b| a.0.total_cmp(&b.0));
+            Last::Sorted(v)
+        }
+    }
+}
 struct Dfs<'a> {
     t: &'a Tables,
     order: &'a [usize],
