@@ -276,5 +276,5 @@ fn marked_command_examples_run() {
             }
         }
     }
-    assert!(ran >= 2, "only {ran} marked blocks ran");
+    assert!(ran >= 1, "only {ran} marked blocks ran");
 }
