@@ -416,7 +416,7 @@ impl Peers {
         let model = loop {
             let m = client.model(Duration::from_secs(5));
             match m {
-                Ok(m) if m.demonstrations == 55 || t0.elapsed() > PATIENCE => break m,
+                Ok(m) if m.demonstrations == 50 || t0.elapsed() > PATIENCE => break m,
                 Err(e) if t0.elapsed() > PATIENCE => panic!("no model: {e}"),
                 _ => {}
             }

@@ -9,10 +9,11 @@
 //! free ones. A line ending in ` &` runs in the background until the block ends; the next
 //! line waits until the ports it listens on (`-l tcp/127.0.0.1:PORT`) accept connections.
 
+use crate::services::Service;
 use std::collections::BTreeSet;
 use std::net::TcpStream;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 const MARKER: &str = "<!-- tested: cli/tests/it/docs.rs -->";
@@ -174,17 +175,6 @@ fn example(name: &str) -> Option<PathBuf> {
     p.exists().then_some(p)
 }
 
-struct Background(Vec<Child>);
-
-impl Drop for Background {
-    fn drop(&mut self) {
-        for c in &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
-
 fn wait_for_port(port: u16) {
     let deadline = Instant::now() + Duration::from_secs(30);
     while TcpStream::connect(("127.0.0.1", port)).is_err() {
@@ -209,7 +199,8 @@ fn run_block(block: &[String], tmp: &Path) -> Result<(), String> {
             muster_services::transport::net::free_port().unwrap(),
         ),
     ];
-    let mut background = Background(Vec::new());
+    // Stopped (SIGTERM, then SIGKILL) when the block ends.
+    let mut background: Vec<Service> = Vec::new();
     let mut listening: Vec<u16> = Vec::new();
     for line in block {
         let mut cmd = line.replace("cargo run --release -- ", &format!("{muster} "));
@@ -233,7 +224,7 @@ fn run_block(block: &[String], tmp: &Path) -> Result<(), String> {
                 .stderr(Stdio::null())
                 .spawn()
                 .unwrap();
-            background.0.push(child);
+            background.push(Service(child));
             let words: Vec<&str> = bg.split_whitespace().collect();
             for w in words.windows(2).filter(|w| w[0] == "-l") {
                 listening.push(w[1].rsplit(':').next().unwrap().parse().unwrap());

@@ -13,6 +13,8 @@
 //! This module holds the DDS test and what both tests share; `rmw_zenoh` the test of
 //! `--rmw-zenoh`.
 
+// A child process stopped (SIGTERM, then SIGKILL) when dropped: the bus tests' own.
+use crate::services::Service as Proc;
 use serde_json::Value;
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
@@ -55,35 +57,6 @@ fn ros() -> Option<Ros> {
         python: venv.join("bin/python"),
         vars,
     })
-}
-
-/// A child process stopped (SIGTERM, then SIGKILL) when dropped.
-struct Proc(Child);
-
-impl Proc {
-    fn kill(mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-        std::mem::forget(self);
-    }
-}
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        // SAFETY: kill(2) on our own child.
-        unsafe {
-            libc::kill(self.0.id() as i32, libc::SIGTERM);
-        }
-        let deadline = Instant::now() + Duration::from_secs(5);
-        while Instant::now() < deadline {
-            if let Ok(Some(_)) = self.0.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
 }
 
 fn muster(args: &[&str]) -> Proc {
@@ -602,7 +575,7 @@ fn an_rclpy_client_allocates_submits_and_watches_through_the_node() {
     status_reports(&s);
 
     // One allocator replica killed: the calls keep succeeding.
-    fleet.a1.kill();
+    fleet.a1.sigkill();
     let after = s.client(&["allocate", request, "--repeat", "5"]);
     assert!(
         after
@@ -612,7 +585,7 @@ fn an_rclpy_client_allocates_submits_and_watches_through_the_node() {
     );
 
     // The node killed and restarted: the client's next calls succeed.
-    fleet.node.kill();
+    fleet.node.sigkill();
     let _node = s.node();
     let after = s.client(&["allocate", request, "--timeout", "30"]);
     assert_eq!(after[0]["ok"], true, "{after:?}");
