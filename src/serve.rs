@@ -15,7 +15,7 @@
 //! [`Serving::arrived`] (a service passes the arrival of the request, so that waiting in
 //! its queue counts); [`Serving::cancel`] stops it early with the best team so far.
 
-use crate::allocate::{allocate_team, AllocationOptions, Cancel, Team};
+use crate::allocate::{allocate_team, AllocationOptions, Cancel, SpareCores, Team};
 use crate::error::{Error, Result};
 use crate::infer::{Method, WeightParams};
 use crate::matrix;
@@ -31,6 +31,10 @@ pub struct Serving {
     pub arrived: Option<Instant>,
     /// Set to stop solving (the service is shutting down, the client went away).
     pub cancel: Option<Cancel>,
+    /// Threads the solve may use (0 is taken as 1, the default).
+    pub threads: usize,
+    /// The service's idle cores, which a solve's helper thread needs one of.
+    pub cores: Option<SpareCores>,
 }
 
 /// Answer one request, with the model (if any) supplying what the request leaves out.
@@ -98,6 +102,8 @@ pub fn answer(
     opts.top_k = req.top_k;
     opts.started = Some(arrived);
     opts.cancel = serving.cancel.clone();
+    opts.threads = serving.threads.max(1);
+    opts.cores = serving.cores.clone();
     opts.task_size = req
         .task_size
         .as_ref()

@@ -23,6 +23,10 @@ pub struct Args {
     /// order; a bad line gets an error reply and the rest go on.
     #[arg(long)]
     pub requests: Option<PathBuf>,
+    /// Threads per solve: 2 (the default) runs the neighbourhood search on a second
+    /// thread beside the bound for problems not settled at once; 1 keeps one thread.
+    #[arg(long, default_value_t = 2, env = "MUSTER_SOLVE_THREADS")]
+    pub threads: usize,
 }
 
 fn open(path: &PathBuf) -> Result<Box<dyn BufRead>> {
@@ -35,9 +39,13 @@ fn open(path: &PathBuf) -> Result<Box<dyn BufRead>> {
     })
 }
 
-fn reply_line(text: &str, model: Option<&Model>) -> (String, bool) {
-    let result = AllocateRequest::from_json(text)
-        .and_then(|r| muster::serve::answer(&r, model, &Default::default()));
+fn reply_line(text: &str, model: Option<&Model>, threads: usize) -> (String, bool) {
+    let serving = muster::serve::Serving {
+        threads,
+        ..Default::default()
+    };
+    let result =
+        AllocateRequest::from_json(text).and_then(|r| muster::serve::answer(&r, model, &serving));
     match result {
         Ok(reply) => (
             serde_json::to_string(&reply).expect("reply serializes"),
@@ -56,7 +64,7 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(path) = &a.request {
         let mut text = String::new();
         open(path)?.read_to_string(&mut text)?;
-        let (line, ok) = reply_line(&text, model.as_ref());
+        let (line, ok) = reply_line(&text, model.as_ref(), a.threads);
         writeln!(out, "{line}")?;
         if !ok {
             anyhow::bail!("the request failed (the error reply is on standard output)");
@@ -70,7 +78,7 @@ pub fn run(a: Args) -> Result<()> {
         if line.trim().is_empty() {
             continue;
         }
-        let (reply, ok) = reply_line(&line, model.as_ref());
+        let (reply, ok) = reply_line(&line, model.as_ref(), a.threads);
         writeln!(out, "{reply}")?;
         out.flush()?;
         if ok {

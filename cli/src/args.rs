@@ -171,6 +171,10 @@ pub struct AllocatorArgs {
     /// Worker threads solving requests.
     #[arg(long, env = "MUSTER_WORKERS")]
     pub workers: Option<usize>,
+    /// Threads one request's solve may use: 2 gives a large request a second thread
+    /// (the neighbourhood search) while a core is idle; 1 never does.
+    #[arg(long, env = "MUSTER_SOLVE_THREADS")]
+    pub solve_threads: Option<usize>,
 }
 
 impl AllocatorArgs {
@@ -191,6 +195,9 @@ impl AllocatorArgs {
         }
         if let Some(w) = self.workers {
             c.workers = w;
+        }
+        if let Some(t) = self.solve_threads {
+            c.solve_threads = t;
         }
         Ok(c)
     }
@@ -278,6 +285,9 @@ mod tests {
         let a = A::parse_from(["x", "--settings", &allocator, "--no-ipc", "--workers", "3"]);
         let c = a.a.resolve().unwrap();
         assert_eq!((c.fleet.as_str(), c.workers, c.ipc), ("default", 3, false));
+        assert_eq!(c.solve_threads, 2);
+        let a = A::parse_from(["x", "--settings", &allocator, "--solve-threads", "1"]);
+        assert_eq!(a.a.resolve().unwrap().solve_threads, 1);
     }
 
     #[test]

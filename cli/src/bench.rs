@@ -30,7 +30,8 @@ pub enum Bench {
         /// Instances per setting.
         #[arg(long, default_value_t = 200)]
         instances: usize,
-        /// Instances of the large fleet.
+        /// Instances of the large fleet (with `--scale`: per row of the growth table; 0
+        /// skips it and the large fleet, for the individual-robot table alone).
         #[arg(long, default_value_t = 10)]
         large: usize,
         /// Time limit per solve, ms.
@@ -50,6 +51,19 @@ pub enum Bench {
         /// Traits U of the growth table.
         #[arg(long, default_value_t = 60)]
         traits: usize,
+        /// Instances per row of the individual-robot table (`--scale`; 0 skips it).
+        #[arg(long, default_value_t = 3)]
+        robots: usize,
+        /// The long limit of the individual-robot table, ms: the gap given this much, and
+        /// the best team known (the better of both runs).
+        #[arg(long, default_value_t = 10_000)]
+        long_ms: u64,
+        /// Threads per solve (`--scale`): 2 runs the neighbourhood search beside the bound.
+        #[arg(long, default_value_t = 2)]
+        threads: usize,
+        /// Without the large-neighbourhood search (`--scale`): what the solver did before it.
+        #[arg(long)]
+        no_neighbourhoods: bool,
     },
     /// Allocation round trips through a zenoh router: plain TCP against the secure router
     /// profiles (mutual TLS, password, access control). Run from the repository root.
@@ -148,8 +162,22 @@ pub fn run(b: Bench) -> Result<()> {
             species,
             tasks,
             traits,
+            robots,
+            long_ms,
+            threads,
+            no_neighbourhoods,
             ..
-        } => crate::bench_scale::run(large, time_limit_ms, &species, tasks, traits),
+        } => crate::bench_scale::run(&crate::bench_scale::Settings {
+            instances: large,
+            limit_ms: time_limit_ms,
+            species,
+            tasks,
+            traits,
+            robots,
+            long_ms,
+            threads,
+            neighbourhoods: !no_neighbourhoods,
+        }),
         Bench::Allocate {
             instances,
             large,

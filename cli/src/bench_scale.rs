@@ -8,7 +8,11 @@
 //! the whole allocation as a service runs it (checks, set-up, solve), its ratio to the
 //! limit, the relative gap `(f − bound)/f` at the reply, and the peak resident memory of
 //! the process during the row (VmHWM, reset before each row). Then the gap at the limit
-//! for the large-fleet setting M = 10, S = 50, U = 40, a_s in 1..=20.
+//! for the large-fleet setting M = 10, S = 50, U = 40, a_s in 1..=20. Then the
+//! individual-robot table (a_s = 1, every robot its own species) on reachable targets (a
+//! random assignment's aggregation, ±10 % per cell), M = 5 … 20 and S = 30 … 1000: per row
+//! the gap at the limit and at the long limit, and how far the team at the limit is from
+//! the best team known (the better of both runs). Every solve uses `--threads` threads.
 
 use anyhow::Result;
 use muster::allocate::{allocate_team, round, AllocationOptions, Deadline, Problem, Team};
@@ -60,13 +64,59 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
+/// What `--scale` measures.
+pub struct Settings {
+    /// Instances per row of the growth table and of the large fleet.
+    pub instances: usize,
+    /// The time limit, ms.
+    pub limit_ms: u64,
+    /// Species of the growth table's rows.
+    pub species: Vec<usize>,
+    /// Tasks of the growth table.
+    pub tasks: usize,
+    /// Traits of the growth table.
+    pub traits: usize,
+    /// Instances per row of the individual-robot table (0: none).
+    pub robots: usize,
+    /// The individual-robot table's long limit, ms.
+    pub long_ms: u64,
+    /// Threads per solve.
+    pub threads: usize,
+    /// With the large-neighbourhood search.
+    pub neighbourhoods: bool,
+}
+
 struct Row {
     first_ms: Vec<f64>,
     reply_ms: Vec<f64>,
     gap: Vec<f64>,
 }
 
-fn run_row(m: usize, s: usize, u: usize, a_max: u32, n: usize, limit: Duration) -> Result<Row> {
+/// One allocation as a service runs it: its objective, lower bound and wall time (ms).
+fn allocate_timed(f: &Fleet, limit: Duration, how: (usize, bool)) -> Result<(f64, f64, f64)> {
+    let t = Instant::now();
+    let team = Team::new(f.q.clone(), f.available.clone())?;
+    let mut opts = AllocationOptions::new()
+        .time_limit(limit)
+        .started(t)
+        .threads(how.0);
+    opts.neighbourhoods = how.1;
+    let a = allocate_team(&team, &f.y, &f.w, &opts)?;
+    Ok((a.objective, a.lower_bound, t.elapsed().as_secs_f64() * 1e3))
+}
+
+fn relative_gap(f: f64, lb: f64) -> f64 {
+    (f - lb) / f.abs().max(1e-12)
+}
+
+fn run_row(
+    shape: (usize, usize, usize),
+    a_max: u32,
+    n: usize,
+    limit: Duration,
+    how: (usize, bool),
+) -> Result<Row> {
+    let (m, s, u) = shape;
     let mut rng = StdRng::seed_from_u64(7 + s as u64 + a_max as u64);
     let mut row = Row {
         first_ms: Vec::new(),
@@ -84,37 +134,121 @@ fn run_row(m: usize, s: usize, u: usize, a_max: u32, n: usize, limit: Duration) 
         round::construct(&p, &Deadline::after(Duration::ZERO))?;
         row.first_ms.push(t.elapsed().as_secs_f64() * 1e3);
         drop(p);
-        // The whole allocation, as a service runs it.
-        let t = Instant::now();
-        let team = Team::new(f.q, f.available)?;
-        let a = allocate_team(
-            &team,
-            &f.y,
-            &f.w,
-            &AllocationOptions::new().time_limit(limit).started(t),
-        )?;
-        row.reply_ms.push(t.elapsed().as_secs_f64() * 1e3);
-        row.gap
-            .push((a.objective - a.lower_bound) / a.objective.abs().max(1e-12));
+        let (obj, lb, ms) = allocate_timed(&f, limit, how)?;
+        row.reply_ms.push(ms);
+        row.gap.push(relative_gap(obj, lb));
     }
     Ok(row)
 }
 
-/// Print the growth table and the large-fleet gap.
-pub fn run(instances: usize, limit_ms: u64, species: &[usize], m: usize, u: usize) -> Result<()> {
+/// Individual robots (a_s = 1) of U traits in [0, 10), and M tasks whose targets a random
+/// assignment reaches (each robot on a random task with probability 0.8), ±10 % per cell.
+pub fn robots_fleet(rng: &mut StdRng, m: usize, s: usize, u: usize) -> Fleet {
+    let q = DMatrix::from_fn(s, u, |_, _| rng.random_range(0.0..10.0));
+    let mut y = DMatrix::zeros(m, u);
+    for i in 0..s {
+        if rng.random_bool(0.8) {
+            let task = rng.random_range(0..m);
+            for j in 0..u {
+                y[(task, j)] += q[(i, j)];
+            }
+        }
+    }
+    y.apply(|v| *v *= rng.random_range(0.9..1.1));
+    Fleet {
+        q,
+        available: vec![1; s],
+        y,
+        w: DMatrix::from_fn(m, u, |_, _| rng.random_range(0.1..1.0)),
+    }
+}
+
+/// Print the individual-robot table.
+fn robots(cfg: &Settings) -> Result<()> {
+    let (limit, long) = (
+        Duration::from_millis(cfg.limit_ms),
+        Duration::from_millis(cfg.long_ms),
+    );
+    println!(
+        "individual robots (a_s = 1, reachable targets), {} ms and {} ms limits, {} threads \
+         ({} instances per row; medians, worst)",
+        cfg.limit_ms, cfg.long_ms, cfg.threads, cfg.robots
+    );
+    println!(
+        "{:<4} {:<6} {:<4} {:>9} {:>13} {:>10} {:>11} {:>16} {:>12} {:>12} {:>12}",
+        "M",
+        "S",
+        "U",
+        "reply",
+        "worst/limit",
+        "gap",
+        "gap long",
+        "team vs best",
+        "worst",
+        "f (geomean)",
+        "f long"
+    );
+    for (m, s, u) in [(5, 30, 8), (10, 60, 12), (20, 200, 20), (20, 1000, 20)] {
+        let mut rng = StdRng::seed_from_u64(11 + (m * s) as u64);
+        let (mut reply, mut gap, mut gap_long, mut behind) = (vec![], vec![], vec![], vec![]);
+        let (mut f_at, mut f_long) = (vec![], vec![]);
+        for _ in 0..cfg.robots {
+            let f = robots_fleet(&mut rng, m, s, u);
+            let how = (cfg.threads, cfg.neighbourhoods);
+            let (f1, lb1, ms) = allocate_timed(&f, limit, how)?;
+            let (f2, lb2, _) = allocate_timed(&f, long, how)?;
+            reply.push(ms);
+            gap.push(relative_gap(f1, lb1));
+            gap_long.push(relative_gap(f2, lb2));
+            f_at.push(f1);
+            f_long.push(f2);
+            let best = f1.min(f2);
+            behind.push((f1 - best) / best.max(1e-12));
+        }
+        let worst = |v: &[f64]| v.iter().cloned().fold(0.0, f64::max);
+        // Objectives differ by instance; their geometric mean compares runs of the same
+        // instances (the same seeds) under other settings.
+        let geomean = |v: &[f64]| {
+            (v.iter().map(|x| x.max(1e-300).ln()).sum::<f64>() / v.len().max(1) as f64).exp()
+        };
+        println!(
+            "{m:<4} {s:<6} {u:<4} {:>6.0} ms {:>12.3}x {:>9.2}% {:>10.2}% {:>15.2}% {:>11.2}% \
+             {:>12.4e} {:>12.4e}",
+            median(reply.clone()),
+            worst(&reply) / cfg.limit_ms as f64,
+            100.0 * median(gap),
+            100.0 * median(gap_long),
+            100.0 * median(behind.clone()),
+            100.0 * worst(&behind),
+            geomean(&f_at),
+            geomean(&f_long),
+        );
+    }
+    Ok(())
+}
+
+/// Print the growth table, the large-fleet gap and the individual-robot table.
+pub fn run(cfg: &Settings) -> Result<()> {
+    let (instances, limit_ms, threads) = (cfg.instances, cfg.limit_ms, cfg.threads);
+    let how = (threads, cfg.neighbourhoods);
+    if instances == 0 {
+        return robots(cfg);
+    }
+    let (m, u) = (cfg.tasks, cfg.traits);
     let limit = Duration::from_millis(limit_ms);
     println!(
-        "growth under a {limit_ms} ms limit, M={m} U={u} ({instances} instances per row; medians, \
-         worst reply/limit)"
+        "growth under a {limit_ms} ms limit, M={m} U={u}, {threads} threads, neighbourhood \
+         search {} ({instances} instances per row; medians, worst reply/limit)",
+        if cfg.neighbourhoods { "on" } else { "off" }
     );
     println!(
         "{:<6} {:<8} {:>12} {:>11} {:>13} {:>10} {:>10} {:>10}",
         "S", "a_s", "first team", "reply", "worst/limit", "gap", "worst gap", "peak RSS"
     );
     for a_max in [30u32, 1] {
-        for &s in species {
+        for &s in &cfg.species {
             reset_peak_rss();
-            let r = run_row(m, s, u, a_max, instances, limit)?;
+            let r = run_row((m, s, u), a_max, instances, limit, how)?;
             let worst = r.reply_ms.iter().cloned().fold(0.0, f64::max);
             let worst_gap = r.gap.iter().cloned().fold(0.0, f64::max);
             let a = if a_max == 1 {
@@ -133,7 +267,7 @@ pub fn run(instances: usize, limit_ms: u64, species: &[usize], m: usize, u: usiz
             );
         }
     }
-    let r = run_row(10, 50, 40, 20, instances.max(5), limit)?;
+    let r = run_row((10, 50, 40), 20, instances.max(5), limit, how)?;
     let worst_gap = r.gap.iter().cloned().fold(0.0, f64::max);
     println!(
         "large fleet M=10 S=50 U=40 a_s 1..20: gap at the limit median {:.2}%  worst {:.2}%  \
@@ -143,5 +277,8 @@ pub fn run(instances: usize, limit_ms: u64, species: &[usize], m: usize, u: usiz
         median(r.reply_ms),
         r.gap.len()
     );
+    if cfg.robots > 0 {
+        robots(cfg)?;
+    }
     Ok(())
 }

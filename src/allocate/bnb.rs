@@ -13,6 +13,7 @@
 //! by more than the tolerance `gap·|f*| + 1e-12·(1 + Σ_m c_m)`, or at the deadline.
 
 use super::round::{self, root_bounds};
+use super::incumbent::SharedIncumbent;
 use super::task_qp::TaskQp;
 use super::{Bounded, Deadline, LowestBoundFirst, Options, Problem, Solution};
 use crate::error::Result;
@@ -77,6 +78,7 @@ pub fn search(
     opts: &Options,
     deadline: &Deadline,
     max_nodes: u64,
+    shared: Option<&SharedIncumbent>,
 ) -> Result<Solution> {
     let m_n = p.tasks();
     let mut qps: Vec<TaskQp> = (0..m_n).map(|m| TaskQp::new(p, m, prices)).collect();
@@ -86,8 +88,11 @@ pub fn search(
         scale,
     };
 
-    let best_x: Vec<u32> = incumbent.transpose().as_slice().to_vec(); // row-major
-    let best_f = p.objective(&incumbent);
+    let mut best_x: Vec<u32> = incumbent.transpose().as_slice().to_vec(); // row-major
+    let mut best_f = p.objective(&incumbent);
+    if let Some(shared) = shared {
+        shared.exchange(&mut best_f, &mut best_x);
+    }
 
     let (l0, u0) = root_bounds(p);
     let root = Root {
@@ -131,6 +136,7 @@ pub fn search(
         heap: BinaryHeap::new(),
         pruned_floor: f64::INFINITY,
         nodes: 1,
+        shared,
     };
     tree.heap.push(LowestBoundFirst(Node {
         bound: root_bound,
@@ -286,6 +292,8 @@ struct Tree<'a> {
     pruned_floor: f64,
     /// Nodes counted so far (the root included).
     nodes: u64,
+    /// The incumbent shared with a neighbourhood search on another thread.
+    shared: Option<&'a SharedIncumbent>,
 }
 
 impl Tree<'_> {
@@ -313,8 +321,11 @@ impl Tree<'_> {
             if self.nodes <= 64 || self.nodes.is_multiple_of(16) {
                 self.improve_incumbent(&node);
             }
-            let Some((k, split)) = choose_branch(self.p, &node, &mut self.best_x, &mut self.best_f)
-            else {
+            let branch = choose_branch(self.p, &node, &mut self.best_x, &mut self.best_f);
+            if let Some(shared) = self.shared {
+                shared.exchange(&mut self.best_f, &mut self.best_x);
+            }
+            let Some((k, split)) = branch else {
                 continue; // the node is solved: its best team is at least the incumbent
             };
             self.branch(&node, k, split);

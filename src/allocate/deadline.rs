@@ -37,6 +37,21 @@ pub struct Options {
     /// task costs ([`super::norms::solve_squared`]; the default). `false` sends them to
     /// the branch and bound as larger ones are (for tests and benchmarks of that path).
     pub tabulate: bool,
+    /// Threads the solve may use (default 1). With 2 or more, a problem the branch and
+    /// bound or the bounds do not settle at once gets the neighbourhood search on a
+    /// second thread beside the bound (a portfolio: the reply takes the better team and
+    /// the better bound); with 1 the same phases share one thread, the search after the
+    /// bound. One thread and the same time gives the same answer to the same problem
+    /// only as far as the phases' time shares allow: for reproducible results set a
+    /// limit the solve does not reach (it then stops when proven or when no phase can
+    /// improve).
+    pub threads: usize,
+    /// Idle cores shared with other solves (a service's): a helper thread starts only
+    /// when one is idle. None (the default): `threads` alone decides.
+    pub cores: Option<super::SpareCores>,
+    /// Improve the team by large-neighbourhood search where the bounds do not settle it
+    /// at once (default true; `false` skips the phase, for measurements of what it adds).
+    pub neighbourhoods: bool,
 }
 
 /// A flag that stops the solves holding it: cloned into their [`Options`], set once by
@@ -76,6 +91,9 @@ impl Default for Options {
             cancel: None,
             incumbent: None,
             tabulate: true,
+            threads: 1,
+            cores: None,
+            neighbourhoods: true,
         }
     }
 }
@@ -134,6 +152,17 @@ impl Deadline {
             return Duration::ZERO;
         }
         self.at.saturating_duration_since(Instant::now())
+    }
+
+    /// The same deadline, ending once `fraction` (0..=1) of the time left now has passed.
+    pub fn of_rest(&self, fraction: f64) -> Deadline {
+        let now = Instant::now().min(self.at);
+        let left = self.at.saturating_duration_since(now);
+        Deadline {
+            start: self.start,
+            at: now + left.mul_f64(fraction.clamp(0.0, 1.0)),
+            cancel: self.cancel.clone(),
+        }
     }
 
     /// The same deadline, ending once `fraction` (0..=1) of the whole span has passed.

@@ -49,8 +49,11 @@ macro_rules! internal {
 }
 internal!(
     bnb,
+    cores,
     deadline,
     hessian,
+    incumbent,
+    neighbourhood,
     problem,
     relax,
     round,
@@ -61,6 +64,7 @@ internal!(
 );
 pub mod norms;
 
+pub use cores::{CoreGuard, SpareCores};
 #[cfg(feature = "internals")]
 #[doc(hidden)]
 pub use deadline::Deadline;
@@ -68,6 +72,7 @@ pub use deadline::Deadline;
 pub(crate) use deadline::Deadline;
 pub use deadline::{Cancel, Options, DEFAULT_TIME_LIMIT_MS};
 pub(crate) use hessian::TaskHessian;
+use incumbent::SharedIncumbent;
 pub use problem::{Problem, ProblemBuilder};
 pub use relax::Relaxation;
 pub use team::{allocate_team, top_k_traits, Allocation, AllocationOptions, Team};
@@ -225,6 +230,15 @@ pub const TABLES_FIRST_ENTRIES: u64 = 4096;
 ///
 /// Errors: [`Error::Infeasible`] when no team satisfies the constraints.
 pub fn solve(p: &Problem, opts: &Options) -> Result<Solution> {
+    solve_in(p, opts, true)
+}
+
+/// [`solve`] without the neighbourhood search: how that search solves its parts.
+pub(crate) fn solve_part(p: &Problem, opts: &Options) -> Result<Solution> {
+    solve_in(p, opts, false)
+}
+
+fn solve_in(p: &Problem, opts: &Options, neighbourhoods: bool) -> Result<Solution> {
     // Small task boxes: straight to the table search when the tables are tiny (FIFA's
     // line-ups: 726 entries); otherwise the branch and bound first, within a node budget
     // (it proves most such problems in microseconds), then the table search from its team
@@ -316,55 +330,253 @@ pub fn solve(p: &Problem, opts: &Options) -> Result<Solution> {
     }
     round::local_search(p, &mut x, &l, &u, &end.share(LOCAL_SEARCH_SHARE));
     phase("local search");
-    let team = round::to_matrix(p, &x);
-    // The trait-space dual: from the relaxed point and the incumbent, a bound in
-    // O(M·S·U) per step (all the time left for large problems, a tenth otherwise).
-    let incumbent = p.objective(&team);
-    let cells = p.tasks() * p.species();
-    let large = cells > BRANCH_MAX_CELLS;
-    // Where clarabel solved the relaxation, its prices already give the branch and
-    // bound's root the relaxation's value, which no multipliers can beat.
-    let floor = if enumerable || cells <= CLARABEL_MAX_CELLS {
-        0.0
-    } else {
-        let xf: Vec<f64> = x.iter().map(|&v| v as f64).collect();
-        let mut points: Vec<&[f64]> = vec![&xf];
-        if let Some(r) = &relaxed {
-            points.push(&r.x);
-        }
-        // Exact and large: the rest of the time; otherwise a few hundred steps.
-        let steps = if large && opts.exact { usize::MAX } else { 300 };
-        trait_dual::improve(p, &points, incumbent, steps, &end)
+    let after = AfterLocalSearch {
+        relaxed,
+        prices,
+        enumerable,
+        tabulable,
     };
-    phase("trait dual");
-    if large {
-        return Ok(bnb::finish_at(p, &x, incumbent, floor, 0, opts.gap));
+    let searched = neighbourhoods
+        && opts.neighbourhoods
+        && opts.exact
+        && !tabulable
+        && p.tasks() * p.species() >= NEIGHBOURHOOD_MIN_CELLS
+        && !end.passed();
+    if !searched {
+        return after.bound(p, opts, (&end, &end), x, (u64::MAX, None));
     }
-    let start = relaxed.as_ref().map(|r| r.x.as_slice());
-    let max_nodes = if tabulable {
-        NODES_BEFORE_TABLES
-    } else {
-        u64::MAX
-    };
-    let sol = bnb::search(p, &prices, team, start, floor, opts, &end, max_nodes)?;
-    phase("branch and bound");
-    if tabulable && !sol.optimal && !end.passed() {
-        let warm = Options {
-            incumbent: Some(sol.x.clone()),
-            ..opts.clone()
+    let helper = (opts.threads >= 2)
+        .then(|| {
+            opts.cores
+                .as_ref()
+                .map_or(Some(None), |c| c.take().map(Some))
+        })
+        .flatten();
+    match helper {
+        Some(core) => after.search_beside(p, opts, &end, x, core),
+        None => after.search_between(p, opts, &end, x),
+    }
+}
+
+/// Problems of at least this many cells M·S that the tables do not solve get the
+/// neighbourhood search ([`neighbourhood`]); smaller ones are proven by the branch and
+/// bound within microseconds (the paper's setting: 12 cells).
+pub const NEIGHBOURHOOD_MIN_CELLS: usize = 64;
+
+/// Nodes the branch and bound takes, on one thread, before the neighbourhood search gets
+/// its share of the time (most problems it can prove, it proves within them).
+pub const NODES_BEFORE_NEIGHBOURHOODS: u64 = 1000;
+
+/// The share of the time limit by which the neighbourhood search stops on one thread, so
+/// that the branch and bound gets the rest with the better team.
+const NEIGHBOURHOOD_SHARE: f64 = 0.85;
+
+/// The share of the time limit by which the trait-space dual of a large problem stops on
+/// one thread, so that the neighbourhood search gets the rest.
+const DUAL_SHARE: f64 = 0.85;
+
+/// Seed of the neighbourhood search's draws (fixed: the same problem, the same draws).
+const NEIGHBOURHOOD_SEED: u64 = 0x6d75_7374_6572;
+
+/// What the phases after the local search need from the ones before.
+struct AfterLocalSearch {
+    relaxed: Option<relax::RelaxedSolution>,
+    prices: Vec<f64>,
+    enumerable: bool,
+    tabulable: bool,
+}
+
+impl AfterLocalSearch {
+    /// The bounds from team `x` (flat): the trait-space dual (until `dual_end` at the
+    /// latest), then the branch and bound (at most `max_nodes` nodes, until `end`, trading
+    /// incumbents with `shared` when given) and the tables, or the dual alone for large
+    /// problems.
+    fn bound(
+        &self,
+        p: &Problem,
+        opts: &Options,
+        (end, dual_end): (&Deadline, &Deadline),
+        x: Vec<u32>,
+        (max_nodes, shared): (u64, Option<&SharedIncumbent>),
+    ) -> Result<Solution> {
+        let phase = |name: &str| {
+            tracing::debug!(
+                phase = name,
+                elapsed_ms = end.elapsed().as_secs_f64() * 1e3,
+                "solve phase done"
+            );
         };
-        if let Some(t) = norms::solve_squared(p, &warm)? {
-            phase("tables");
-            let nodes = sol.nodes + t.nodes;
-            let mut best = if t.objective <= sol.objective {
-                t
-            } else {
-                sol.clone()
+        let team = round::to_matrix(p, &x);
+        // The trait-space dual: from the relaxed point and the incumbent, a bound in
+        // O(M·S·U) per step (all the time left for large problems, a tenth otherwise).
+        let incumbent = p.objective(&team);
+        let cells = p.tasks() * p.species();
+        let large = cells > BRANCH_MAX_CELLS;
+        // Where clarabel solved the relaxation, its prices already give the branch and
+        // bound's root the relaxation's value, which no multipliers can beat.
+        let floor = if self.enumerable || cells <= CLARABEL_MAX_CELLS {
+            0.0
+        } else {
+            let xf: Vec<f64> = x.iter().map(|&v| v as f64).collect();
+            let mut points: Vec<&[f64]> = vec![&xf];
+            if let Some(r) = &self.relaxed {
+                points.push(&r.x);
+            }
+            // Exact and large: the rest of the time; otherwise a few hundred steps.
+            let steps = if large && opts.exact { usize::MAX } else { 300 };
+            trait_dual::improve(p, &points, incumbent, steps, dual_end)
+        };
+        phase("trait dual");
+        if large {
+            return Ok(bnb::finish_at(p, &x, incumbent, floor, 0, opts.gap));
+        }
+        let start = self.relaxed.as_ref().map(|r| r.x.as_slice());
+        let max_nodes = if self.tabulable {
+            NODES_BEFORE_TABLES
+        } else {
+            max_nodes
+        };
+        let sol = bnb::search(
+            p,
+            &self.prices,
+            team,
+            start,
+            floor,
+            opts,
+            end,
+            max_nodes,
+            shared,
+        )?;
+        phase("branch and bound");
+        if self.tabulable && !sol.optimal && !end.passed() {
+            let warm = Options {
+                incumbent: Some(sol.x.clone()),
+                ..opts.clone()
             };
-            best.lower_bound = best.lower_bound.max(sol.lower_bound.min(best.objective));
-            best.nodes = nodes;
-            return Ok(best);
+            if let Some(t) = norms::solve_squared(p, &warm)? {
+                phase("tables");
+                let nodes = sol.nodes + t.nodes;
+                let mut best = if t.objective <= sol.objective {
+                    t
+                } else {
+                    sol.clone()
+                };
+                best.lower_bound = best.lower_bound.max(sol.lower_bound.min(best.objective));
+                best.nodes = nodes;
+                return Ok(best);
+            }
+        }
+        Ok(sol)
+    }
+
+    /// One thread: the bounds first (the branch and bound within
+    /// [`NODES_BEFORE_NEIGHBOURHOODS`] nodes and a tenth of the time left), then, unless they proved the team, the
+    /// neighbourhood search (until [`NEIGHBOURHOOD_SHARE`] of the limit where the branch
+    /// and bound runs again after it, from the better team; until the limit for large
+    /// problems).
+    fn search_between(
+        &self,
+        p: &Problem,
+        opts: &Options,
+        end: &Deadline,
+        x: Vec<u32>,
+    ) -> Result<Solution> {
+        let large = p.tasks() * p.species() > BRANCH_MAX_CELLS;
+        // Large problems: the dual until [`DUAL_SHARE`] of the limit, the search after it.
+        let dual_end = if large {
+            end.share(DUAL_SHARE)
+        } else {
+            end.clone()
+        };
+        // The branch and bound first for a tenth of the time left (at most
+        // [`NODES_BEFORE_NEIGHBOURHOODS`] nodes): what it proves quickly ends there.
+        let first_end = if large { end.clone() } else { end.of_rest(0.1) };
+        let first = self.bound(
+            p,
+            opts,
+            (&first_end, &dual_end),
+            x,
+            (NODES_BEFORE_NEIGHBOURHOODS, None),
+        )?;
+        if first.optimal || end.passed() {
+            return Ok(first);
+        }
+        let mut y = first.x.transpose().as_slice().to_vec();
+        let until = if large {
+            end.clone()
+        } else {
+            end.share(NEIGHBOURHOOD_SHARE)
+        };
+        neighbourhood::improve(p, &mut y, &until, None, NEIGHBOURHOOD_SEED);
+        tracing::debug!(
+            elapsed_ms = end.elapsed().as_secs_f64() * 1e3,
+            "neighbourhoods"
+        );
+        let mut sols = vec![first];
+        if !large && !end.passed() {
+            sols.push(self.bound(p, opts, (end, end), y.clone(), (u64::MAX, None))?);
+        }
+        Ok(better(p, sols, &[&y], opts.gap))
+    }
+
+    /// Two threads: the neighbourhood search on a second thread (holding `core`) from the
+    /// local search's team while this one bounds; the search stops when the bounds prove
+    /// their team, else at the limit. Bounds that stop early unproven (the dual of a large
+    /// problem stalls) leave this thread to a second search, from their team with other
+    /// draws.
+    fn search_beside(
+        &self,
+        p: &Problem,
+        opts: &Options,
+        end: &Deadline,
+        x: Vec<u32>,
+        core: Option<CoreGuard>,
+    ) -> Result<Solution> {
+        let stop = Cancel::new();
+        let mut y = x.clone();
+        let shared = SharedIncumbent::new(p.objective(&round::to_matrix(p, &x)), x.clone());
+        let (first, own, joined) = std::thread::scope(|scope| {
+            let helper = scope.spawn(|| {
+                let _core = core;
+                let (seed, shared) = (NEIGHBOURHOOD_SEED, Some(&shared));
+                neighbourhood::improve_shared(p, &mut y, end, Some(&stop), seed, shared)
+            });
+            let first = self.bound(p, opts, (end, end), x, (u64::MAX, Some(&shared)));
+            let mut own = None;
+            match &first {
+                Ok(s) if !s.optimal && !end.passed() => {
+                    let mut z = s.x.transpose().as_slice().to_vec();
+                    neighbourhood::improve(p, &mut z, end, Some(&stop), NEIGHBOURHOOD_SEED + 1);
+                    own = Some(z);
+                }
+                _ => stop.cancel(),
+            }
+            (first, own, helper.join())
+        });
+        if let Err(panic) = joined {
+            std::panic::resume_unwind(panic);
+        }
+        let mut teams: Vec<&[u32]> = vec![&y];
+        teams.extend(own.as_deref());
+        Ok(better(p, vec![first?], &teams, opts.gap))
+    }
+}
+
+/// The best of the bounds' solutions and the searched teams (flat), with the best lower
+/// bound of them all.
+fn better(p: &Problem, sols: Vec<Solution>, teams: &[&[u32]], gap: f64) -> Solution {
+    let nodes = sols.iter().map(|s| s.nodes).sum();
+    let lb = sols.iter().map(|s| s.lower_bound).fold(0.0, f64::max);
+    let best = sols
+        .into_iter()
+        .min_by(|a, b| a.objective.total_cmp(&b.objective))
+        .expect("at least one solution");
+    let (mut x, mut f) = (best.x.transpose().as_slice().to_vec(), best.objective);
+    for t in teams {
+        let ft = p.objective(&round::to_matrix(p, t));
+        if ft < f {
+            (x, f) = (t.to_vec(), ft);
         }
     }
-    Ok(sol)
+    bnb::finish_at(p, &x, f, lb, nodes, gap)
 }

@@ -89,6 +89,12 @@ pub struct AllocationOptions {
     pub started: Option<Instant>,
     /// A flag that stops the allocation early with the best team found so far.
     pub cancel: Option<Cancel>,
+    /// Threads the solve may use ([`super::Options::threads`]; default 1).
+    pub threads: usize,
+    /// Idle cores shared with other allocations ([`super::Options::cores`]).
+    pub cores: Option<super::SpareCores>,
+    /// Large-neighbourhood search ([`super::Options::neighbourhoods`]; default true).
+    pub neighbourhoods: bool,
 }
 
 impl Default for AllocationOptions {
@@ -111,6 +117,9 @@ impl AllocationOptions {
             time_limit: Duration::from_millis(super::DEFAULT_TIME_LIMIT_MS),
             started: None,
             cancel: None,
+            threads: 1,
+            cores: None,
+            neighbourhoods: true,
         }
     }
     /// Count the time limit from `t` (e.g. a request's arrival) instead of from the call.
@@ -161,6 +170,16 @@ impl AllocationOptions {
     /// Time limit.
     pub fn time_limit(mut self, t: Duration) -> Self {
         self.time_limit = t;
+        self
+    }
+    /// Threads the solve may use (at least 1).
+    pub fn threads(mut self, n: usize) -> Self {
+        self.threads = n.max(1);
+        self
+    }
+    /// Start a helper thread only when one of these cores is idle.
+    pub fn cores(mut self, c: super::SpareCores) -> Self {
+        self.cores = Some(c);
         self
     }
 
@@ -301,6 +320,9 @@ pub fn allocate_team(
         time_limit: opts.time_limit,
         started: Some(opts.started.unwrap_or(start)),
         cancel: opts.cancel.clone(),
+        threads: opts.threads,
+        cores: opts.cores.clone(),
+        neighbourhoods: opts.neighbourhoods,
         ..Options::default()
     };
     let solve_start = Instant::now();

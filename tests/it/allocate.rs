@@ -4,7 +4,7 @@
 use crate::common;
 
 use common::instance;
-use muster::allocate::{solve, Options, Problem};
+use muster::allocate::{solve, Options, Problem, SpareCores};
 use nalgebra::DMatrix;
 use proptest::prelude::*;
 use rand::rngs::StdRng;
@@ -203,6 +203,75 @@ fn fleet(seed: u64, m: usize, s: usize, u: usize) -> Problem {
     });
     let w = DMatrix::from_fn(m, u, |_, _| rng.random_range(0.1..1.0));
     common::problem(&q, a, false, None, &y, &w).unwrap()
+}
+
+/// Individual robots (a_s = 1, every robot its own species) and targets a random
+/// assignment reaches, ±10 % per cell.
+fn robots(seed: u64, m: usize, s: usize, u: usize) -> Problem {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let q = DMatrix::from_fn(s, u, |_, _| rng.random_range(0.0..10.0));
+    let mut y = DMatrix::zeros(m, u);
+    for i in 0..s {
+        let task = rng.random_range(0..m);
+        for j in 0..u {
+            y[(task, j)] += q[(i, j)] * rng.random_range(0.9..1.1);
+        }
+    }
+    let w = DMatrix::from_fn(m, u, |_, _| rng.random_range(0.1..1.0));
+    common::problem(&q, vec![1; s], false, None, &y, &w).unwrap()
+}
+
+/// Big enough for the neighbourhood search (M·S ≥ 64), which the branch and bound does
+/// not prove: on one thread, on two, and with two asked for but no idle core, the team is
+/// feasible, its objective is its own, it is no worse than the fast mode's (rounding and
+/// local search, where the search starts), and no bound is above a team found.
+#[test]
+fn individual_robots_get_the_neighbourhood_search_on_one_thread_and_two() {
+    for seed in 0..2 {
+        let p = robots(seed, 5, 30, 8);
+        let base = Options {
+            time_limit: Duration::from_secs(1),
+            ..Options::default()
+        };
+        let fast = solve(
+            &p,
+            &Options {
+                exact: false,
+                ..base.clone()
+            },
+        )
+        .unwrap();
+        let one = solve(&p, &base).unwrap();
+        let two = solve(
+            &p,
+            &Options {
+                threads: 2,
+                ..base.clone()
+            },
+        )
+        .unwrap();
+        let busy = Options {
+            threads: 2,
+            cores: Some(SpareCores::new(0)),
+            ..base.clone()
+        };
+        let no_core = solve(&p, &busy).unwrap();
+        let best = [&fast, &one, &two, &no_core]
+            .iter()
+            .map(|s| s.objective)
+            .fold(f64::INFINITY, f64::min);
+        for (what, s) in [("one", &one), ("two", &two), ("no core", &no_core)] {
+            assert!(p.is_feasible(&s.x), "{what}");
+            assert!((s.objective - p.objective(&s.x)).abs() <= 1e-9 * (1.0 + s.objective));
+            assert!(
+                s.objective <= fast.objective * (1.0 + 1e-12),
+                "{what}: {} after the search, {} before",
+                s.objective,
+                fast.objective
+            );
+            assert!(s.lower_bound <= best * (1.0 + 1e-9), "{what}");
+        }
+    }
 }
 
 #[test]

@@ -2,7 +2,7 @@
 //! serves allocation requests with it.
 
 use super::AllocatorLimits;
-use muster::allocate::Objective;
+use muster::allocate::{Objective, SpareCores};
 use muster::error::{Error, Result};
 use muster::infer::Method;
 use muster::message::allocation::{self, AllocateReply, AllocateRequest, ErrorReply};
@@ -32,6 +32,11 @@ pub struct AllocatorConfig {
     pub initial_model: Option<PathBuf>,
     /// Worker threads solving requests.
     pub workers: usize,
+    /// Threads one request's solve may use (default 2): with 2, a large request gets the
+    /// neighbourhood search on a second thread while a core is idle (each request being
+    /// worked on holds one of the machine's cores, so two large requests at once run one
+    /// thread each instead of oversubscribing it); 1: never a second thread.
+    pub solve_threads: usize,
     /// Also serve local processes over iceoryx2 shared memory (default true).
     pub ipc: bool,
     /// Busy-poll iceoryx2 instead of waiting on its events: lowest latency, one core
@@ -51,6 +56,7 @@ impl Default for AllocatorConfig {
             id: None,
             initial_model: None,
             workers: 2,
+            solve_threads: 2,
             ipc: true,
             busy_poll: false,
             status_interval_ms: 1000,
@@ -127,6 +133,11 @@ pub struct Allocator {
     spare: Mutex<Option<Arc<Model>>>,
     limits: AllocatorLimits,
     traffic: Mutex<Traffic>,
+    /// The machine's idle cores, held by each request being solved and by its solve's
+    /// helper thread.
+    cores: SpareCores,
+    /// Threads one solve may use.
+    solve_threads: usize,
     /// Counters.
     pub counters: AllocatorCounters,
 }
@@ -143,6 +154,8 @@ impl Allocator {
             spare: Mutex::default(),
             limits: cfg.limits.clone(),
             traffic: Mutex::default(),
+            cores: SpareCores::of_machine(),
+            solve_threads: cfg.solve_threads.max(1),
             counters: AllocatorCounters::default(),
         })
     }
@@ -334,7 +347,13 @@ impl Allocator {
                 "the allocator has no model yet (the learner has published none); give y_star and weights in the request or wait".into(),
             ));
         }
-        muster::serve::answer(&req, model.as_deref(), serving)
+        let _core = self.cores.occupy();
+        let serving = Serving {
+            threads: self.solve_threads,
+            cores: Some(self.cores.clone()),
+            ..serving.clone()
+        };
+        muster::serve::answer(&req, model.as_deref(), &serving)
     }
 
     /// Serve one encoded request; the answer is encoded like the request. Returns the

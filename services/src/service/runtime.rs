@@ -558,6 +558,7 @@ fn ipc_allocator(
             let serving = Serving {
                 arrived: Some(Instant::now()),
                 cancel: Some(cancel.clone()),
+                ..Serving::default()
             };
             alloc.serve_local(
                 active.payload(),
@@ -751,6 +752,7 @@ pub fn run_allocator(cfg: &AllocatorConfig, z: &ZenohConfig, stop: &AtomicBool) 
                     let serving = Serving {
                         arrived: Some(arrived),
                         cancel: Some(cancel.clone()),
+                        ..Serving::default()
                     };
                     let (body, is_err) = alloc.serve_bytes(&payload.to_bytes(), enc, &serving);
                     reply(&q, body, is_err, enc, Some(id));
