@@ -12,7 +12,7 @@
 //! * A task whose weights are all zero costs 0 whatever it gets; traits of weight 0 are
 //!   ignored. A target `Ŷ*` that no team reaches simply leaves a positive residual: the
 //!   solver returns the team closest in the norm; nothing is an error beyond what
-//!   [`super::Problem::new`] refuses (same validation, same errors).
+//!   [`super::Problem::builder`] refuses (same validation, same errors).
 //! * [`Solution::lower_bound`] is a *proven* lower bound on the optimum of `g` over the
 //!   feasible integer teams (up to floating-point rounding of the bound's own arithmetic,
 //!   from which a margin of `1e-12·(1 + Σ_m ‖W_m∘Ŷ*_m‖)` is subtracted); it never exceeds the

@@ -32,7 +32,8 @@ pub struct Problem {
     weights: Vec<f64>,
 }
 
-/// Builds a [`Problem`] (squared objective) or a [`NormProblem`] (task norms) from the
+/// Builds a [`Problem`] (squared objective) or a
+/// [`NormProblem`](super::norms::NormProblem) (task norms) from the
 /// team's species-trait matrix `Q` (S×U), the target `Ŷ*` and the weights `W` (both
 /// M×U), with the constraints set by name. Nothing is checked until `build`, which
 /// checks everything: `Q` finite and ≥ 0, `Ŷ*` finite, `W` finite and ≥ 0, dimensions
@@ -236,7 +237,7 @@ impl Problem {
     }
 
     /// The same problem with its Hessians in the form asked for (dense or low rank, see
-    /// [`hessian`]) instead of the one [`Problem::new`] chose by size: for tests and
+    /// the solver's `hessian` module) instead of the one the builder chose by size: for tests and
     /// measurements; both forms give the same answers up to rounding.
     pub fn with_dense_hessians(mut self, dense: bool) -> Problem {
         self.hess = hessian::of_tasks(&self.q, self.s_n, self.u_n, &self.weights, dense);

@@ -11,7 +11,7 @@
 //! "traits_used", "solve_micros"}`; errors: `{"error": {"kind", "message"}}`.
 //!
 //! How a request is answered (where the target and weights come from, the time limit) is
-//! [`crate::allocate::answer`]'s job; this module only defines the messages.
+//! [`crate::serve::answer`]'s job; this module only defines the messages.
 
 use crate::allocate::Objective;
 use crate::error::{Error, Result};

@@ -5,7 +5,7 @@
 //! The submodules by job: [`service`] starts the service processes, [`echo`] is the
 //! bare-transport server, [`round_trip`] times the round trips, [`allocator`] the
 //! allocator's own view and work, [`weights`] the weight updates, [`ingest`] the
-//! learner's ingest, [`report`] prints; [`soak`] is `muster bench soak`.
+//! learner's ingest, [`report`] prints; [`soak()`] is `muster bench soak`.
 
 mod allocator;
 mod echo;

@@ -59,7 +59,7 @@ fn spawn_with(args: &[&str], vars: &[(&str, &str)]) -> Result<Proc> {
     Ok(Proc(child))
 }
 
-/// A `kB` field of /proc/<pid>/status (`VmHWM:`, `VmRSS:`).
+/// A `kB` field of `/proc/<pid>/status` (`VmHWM:`, `VmRSS:`).
 fn status_kb(pid: u32, field: &str) -> Option<u64> {
     let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
     s.lines()
@@ -80,7 +80,7 @@ pub(super) fn rss_kb(pid: u32) -> Option<u64> {
     status_kb(pid, "VmRSS:")
 }
 
-/// CPU seconds (user + system) a process has used, from /proc/<pid>/stat.
+/// CPU seconds (user + system) a process has used, from `/proc/<pid>/stat`.
 pub(super) fn cpu_seconds(pid: u32) -> Option<f64> {
     let s = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
     // Fields after the command name (which may hold spaces) close with ')'.

@@ -4,13 +4,13 @@
 //!
 //! * `muster/<fleet>/demos` — publish-subscribe of `[u8]` frames of demonstration
 //!   batches, payload alignment 8: the fixed layout of [`muster::message::layout`] (written in
-//!   place by [`IpcClient::publish_demos`], read in place by the learner) or a bincode
+//!   place by [`IpcClient::publish_demos`](crate::transport::ipc::IpcClient::publish_demos), read in place by the learner) or a bincode
 //!   frame, told apart by their magic. An event service of the same name wakes the
 //!   learner. Best effort: a subscriber buffer of 32 batches, oldest dropped on overflow.
 //! * `muster/<fleet>/weights` — publish-subscribe of weight updates with a history of 1,
 //!   so an allocator that starts late gets the latest model at once: the fixed layout of
 //!   [`muster::message::layout::weights`] (payload alignment 8), written in place by the learner
-//!   and stamped with its publication time ([`monotonic_ns`]); bincode model frames are
+//!   and stamped with its publication time ([`monotonic_ns`](crate::transport::ipc::monotonic_ns)); bincode model frames are
 //!   still taken.
 //! * `muster/<fleet>/demos/submit` — request-response of `[u8]` frames (requests of
 //!   alignment 8, in either form as above): a batch in, the learner's acknowledgement (or

@@ -1,6 +1,6 @@
 //! zenoh sessions and payload helpers.
 //!
-//! [`ZenohConfig`] says how to open a session: a zenoh JSON5 configuration file and what
+//! [`ZenohConfig`](crate::transport::net::ZenohConfig) says how to open a session: a zenoh JSON5 configuration file and what
 //! overrides it (the `muster` binaries fill it from zenoh's usual flags, `-c/--config`,
 //! `-e/--connect`, `-l/--listen`, `-m/--mode`, `--no-multicast-scouting`).
 

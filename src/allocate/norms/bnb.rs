@@ -5,7 +5,7 @@
 //! ([`crate::allocate::round::repair`]) and improved by local search on `g`. The fast mode
 //! stops there with the root's certified bound. Exact mode: best-first branch and bound on
 //! the cells; every node re-solves the relaxation over its box, its bound is the certified
-//! Lagrangian bound ([`super::certified_bound`]) of that solution, at least the parent's
+//! Lagrangian bound (`norms::certified_bound`) of that solution, at least the parent's
 //! (when clarabel fails on a node the parent's prices and duals are re-certified on the
 //! child's box instead), and each node's point is repaired into an incumbent candidate.
 //! A node whose box admits no integer team (repair, complete for these constraints, finds

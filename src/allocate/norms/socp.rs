@@ -5,7 +5,7 @@
 //! subject to `(t_m, W_m∘(Ŷ*_m − Qᵀx_m)) ∈ SOC` (traits of weight 0 left out; a task with
 //! no weighted trait gets `t_m ≥ 0`), availability (`≤`, or `=` with `assign_all`), task
 //! sizes, and the node's box `l ≤ x ≤ u`. The returned duals feed
-//! [`super::certified_bound`], which does not depend on their accuracy.
+//! `norms::certified_bound`, which does not depend on their accuracy.
 
 use super::NormProblem;
 use clarabel::algebra::CscMatrix;
