@@ -327,50 +327,49 @@ pub fn improve_shared(
         };
         let tasks = st.pick_tasks(k, &mut rng);
         let species = st.pick_species(&tasks, width, &mut rng);
-        if species.is_empty() {
+        // A neighbourhood with no species, or a part that cannot be built or solved
+        // (neither happens for a feasible team), counts as proven and barren.
+        let mut proven_barren = true;
+        let solved = (!species.is_empty())
+            .then(|| st.part(&tasks, &species))
+            .and_then(|part| part.ok());
+        if let Some((part, cur)) = solved {
+            let budget = deadline.left().min(PART_LIMIT);
+            let opts = Options {
+                time_limit: budget,
+                incumbent: Some(cur.clone()),
+                cancel: stop.cloned(),
+                ..Options::default()
+            };
+            let t0 = Instant::now();
+            if let Ok(sol) = super::solve_part(&part, &opts) {
+                out.tried += 1;
+                let before = part.objective(&cur);
+                let better = sol.objective < before - 1e-12 * (1.0 + before.abs())
+                    && part.is_feasible(&sol.x);
+                if better {
+                    st.apply(&tasks, &species, &sol.x);
+                    value = objective(st.x);
+                    out.improved += 1;
+                    barren = 0;
+                }
+                proven_barren = sol.optimal && !better;
+                // Parts of a few milliseconds: many neighbourhoods in a short limit,
+                // each proven.
+                let took = t0.elapsed();
+                if sol.optimal && took < PART_QUICK {
+                    width = (width + 1).min(MAX_SPECIES);
+                } else if !sol.optimal || took > 4 * PART_QUICK {
+                    width = (width * 3 / 4).max(MIN_SPECIES);
+                }
+            }
+        }
+        if proven_barren {
             barren += 1;
             if barren >= patience {
                 out.exhausted = true;
                 break;
             }
-            continue;
-        }
-        let Ok((part, cur)) = st.part(&tasks, &species) else {
-            // Cannot happen for a feasible team (its own cells are feasible); skip it.
-            tracing::debug!("neighbourhood part rejected");
-            continue;
-        };
-        let budget = deadline.left().min(PART_LIMIT);
-        let opts = Options {
-            time_limit: budget,
-            incumbent: Some(cur.clone()),
-            cancel: stop.cloned(),
-            ..Options::default()
-        };
-        let t0 = Instant::now();
-        let Ok(sol) = super::solve_part(&part, &opts) else {
-            continue;
-        };
-        out.tried += 1;
-        let before = part.objective(&cur);
-        if sol.objective < before - 1e-12 * (1.0 + before.abs()) && part.is_feasible(&sol.x) {
-            st.apply(&tasks, &species, &sol.x);
-            value = objective(st.x);
-            out.improved += 1;
-            barren = 0;
-        } else if sol.optimal {
-            barren += 1;
-            if barren >= patience {
-                out.exhausted = true;
-                break;
-            }
-        }
-        // Parts of a few milliseconds: many neighbourhoods in a short limit, each proven.
-        let took = t0.elapsed();
-        if sol.optimal && took < PART_QUICK {
-            width = (width + 1).min(MAX_SPECIES);
-        } else if !sol.optimal || took > 4 * PART_QUICK {
-            width = (width * 3 / 4).max(MIN_SPECIES);
         }
     }
     tracing::debug!(
