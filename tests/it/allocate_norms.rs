@@ -324,30 +324,7 @@ fn fifa_like_setting_matches_enumeration() {
         let sol = norms::solve(&p, &Options::default()).unwrap();
         assert!(sol.optimal);
         assert!(p.is_feasible(&sol.x));
-        let mut best = f64::INFINITY;
-        let mut pos = [0usize; 11];
-        fn rec(
-            i: usize,
-            pos: &mut [usize; 11],
-            left: &mut [u32; 4],
-            p: &NormProblem,
-            best: &mut f64,
-        ) {
-            if i == 11 {
-                let x = DMatrix::from_fn(4, 11, |m, s| (pos[s] == m) as u32);
-                *best = best.min(p.objective(&x));
-                return;
-            }
-            for m in 0..4 {
-                if left[m] > 0 {
-                    left[m] -= 1;
-                    pos[i] = m;
-                    rec(i + 1, pos, left, p, best);
-                    left[m] += 1;
-                }
-            }
-        }
-        rec(0, &mut pos, &mut sizes.clone(), &p, &mut best);
+        let best = common::best_lineup(sizes, |x| p.objective(x));
         assert!(
             (sol.objective - best).abs() <= 1e-9 * (1.0 + best),
             "{} vs {best}",

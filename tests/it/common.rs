@@ -131,3 +131,35 @@ pub fn solve_objective(
         _ => muster::allocate::norms::solve(&b.build_task_norms()?, &opts),
     }
 }
+
+/// The least `objective` over every line-up of 11 players (each on exactly one of 4
+/// positions) with `sizes[m]` players on position m, by enumeration (34,650 line-ups for
+/// sizes 1/4/4/2). A line-up is the 4×11 matrix with a 1 where a player plays.
+pub fn best_lineup(sizes: [u32; 4], objective: impl Fn(&DMatrix<u32>) -> f64) -> f64 {
+    fn rec(
+        i: usize,
+        pos: &mut [usize; 11],
+        left: &mut [u32; 4],
+        visit: &mut dyn FnMut(&[usize; 11]),
+    ) {
+        if i == 11 {
+            visit(pos);
+            return;
+        }
+        for m in 0..4 {
+            if left[m] > 0 {
+                left[m] -= 1;
+                pos[i] = m;
+                rec(i + 1, pos, left, visit);
+                left[m] += 1;
+            }
+        }
+    }
+    let mut best = f64::INFINITY;
+    let mut left = sizes;
+    rec(0, &mut [0; 11], &mut left, &mut |pos| {
+        let x = DMatrix::from_fn(4, 11, |m, s| (pos[s] == m) as u32);
+        best = best.min(objective(&x));
+    });
+    best
+}
