@@ -267,13 +267,7 @@ fn solve_in(p: &Problem, opts: &Options, neighbourhoods: bool) -> Result<Solutio
         Some(x) => x,
         None => round::construct(p, &end.share(GREEDY_SHARE))?,
     };
-    let phase = |name: &str| {
-        tracing::debug!(
-            phase = name,
-            elapsed_ms = end.elapsed().as_secs_f64() * 1e3,
-            "solve phase done"
-        );
-    };
+    let phase = |name: &str| log_phase(&end, name);
     phase("greedy");
     // When every task's subproblem is solved exactly by enumeration, the exact search
     // gets its prices from subgradient steps on those integer subproblems, which is
@@ -378,6 +372,15 @@ const DUAL_SHARE: f64 = 0.85;
 /// Seed of the neighbourhood search's draws (fixed: the same problem, the same draws).
 const NEIGHBOURHOOD_SEED: u64 = 0x6d75_7374_6572;
 
+/// Log the end of a solve phase with the time since the solve's clock started.
+fn log_phase(end: &Deadline, name: &str) {
+    tracing::debug!(
+        phase = name,
+        elapsed_ms = end.elapsed().as_secs_f64() * 1e3,
+        "solve phase done"
+    );
+}
+
 /// What the phases after the local search need from the ones before.
 struct AfterLocalSearch {
     relaxed: Option<relax::RelaxedSolution>,
@@ -399,13 +402,7 @@ impl AfterLocalSearch {
         x: Vec<u32>,
         (max_nodes, shared): (u64, Option<&SharedIncumbent>),
     ) -> Result<Solution> {
-        let phase = |name: &str| {
-            tracing::debug!(
-                phase = name,
-                elapsed_ms = end.elapsed().as_secs_f64() * 1e3,
-                "solve phase done"
-            );
-        };
+        let phase = |name: &str| log_phase(end, name);
         let team = round::to_matrix(p, &x);
         // The trait-space dual: from the relaxed point and the incumbent, a bound in
         // O(M·S·U) per step (all the time left for large problems, a tenth otherwise).
