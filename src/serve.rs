@@ -35,6 +35,10 @@ pub struct Serving {
     pub threads: usize,
     /// The service's idle cores, which a solve's helper thread needs one of.
     pub cores: Option<SpareCores>,
+    /// The deterministic mode's work budget per solve ([`crate::allocate::Options::work_limit`]):
+    /// the same request gets the same answer (on one thread) when the budget, not the
+    /// request's time limit, ends the solve. Default none.
+    pub work_limit: Option<u64>,
 }
 
 /// Answer one request, with the model (if any) supplying what the request leaves out.
@@ -104,12 +108,23 @@ pub fn answer(
     opts.cancel = serving.cancel.clone();
     opts.threads = serving.threads.max(1);
     opts.cores = serving.cores.clone();
+    opts.work_limit = serving.work_limit;
     opts.task_size = req
         .task_size
         .as_ref()
         .map(|ts| ts.iter().map(|&[lo, hi]| (lo, hi)).collect());
     let team = Team::new(q, req.available.clone())?;
     let a = allocate_team(&team, &y_star, &weights, &opts)?;
+    if let Some(work) = a.work {
+        tracing::debug!(work, timed_out = a.timed_out, "metered solve");
+        if a.timed_out {
+            tracing::warn!(
+                work,
+                "the time limit ended a metered solve before its work limit: its answer may \
+                 differ from run to run (raise time_limit_ms or lower the work limit)"
+            );
+        }
+    }
     Ok(AllocateReply {
         x: matrix::to_rows(&a.x),
         objective: a.objective,

@@ -27,6 +27,13 @@ pub struct Args {
     /// thread beside the bound for problems not settled at once; 1 keeps one thread.
     #[arg(long, default_value_t = 2, env = "MUSTER_SOLVE_THREADS")]
     pub threads: usize,
+    /// Deterministic mode: each solve shares this many work units among its phases
+    /// instead of the time, on one thread, so that the same request gets the same reply
+    /// on any machine and under any load (as long as the request's time limit does not
+    /// end it first; a warning says so). About 10⁶ units take a second at S ≤ 60; see
+    /// docs/allocation.md.
+    #[arg(long, env = "MUSTER_WORK_LIMIT", value_parser = clap::value_parser!(u64).range(1..))]
+    pub work_limit: Option<u64>,
 }
 
 fn open(path: &PathBuf) -> Result<Box<dyn BufRead>> {
@@ -39,9 +46,10 @@ fn open(path: &PathBuf) -> Result<Box<dyn BufRead>> {
     })
 }
 
-fn reply_line(text: &str, model: Option<&Model>, threads: usize) -> (String, bool) {
+fn reply_line(text: &str, model: Option<&Model>, a: &Args) -> (String, bool) {
     let serving = muster::serve::Serving {
-        threads,
+        threads: a.threads,
+        work_limit: a.work_limit,
         ..Default::default()
     };
     let result =
@@ -64,21 +72,24 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(path) = &a.request {
         let mut text = String::new();
         open(path)?.read_to_string(&mut text)?;
-        let (line, ok) = reply_line(&text, model.as_ref(), a.threads);
+        let (line, ok) = reply_line(&text, model.as_ref(), &a);
         writeln!(out, "{line}")?;
         if !ok {
             anyhow::bail!("the request failed (the error reply is on standard output)");
         }
         return Ok(());
     }
-    let path = a.requests.expect("clap requires one of request/requests");
+    let path = a
+        .requests
+        .clone()
+        .expect("clap requires one of request/requests");
     let (mut served, mut failed) = (0u64, 0u64);
     for line in open(&path)?.lines() {
         let line = line.with_context(|| format!("reading {}", path.display()))?;
         if line.trim().is_empty() {
             continue;
         }
-        let (reply, ok) = reply_line(&line, model.as_ref(), a.threads);
+        let (reply, ok) = reply_line(&line, model.as_ref(), &a);
         writeln!(out, "{reply}")?;
         out.flush()?;
         if ok {

@@ -175,6 +175,11 @@ pub struct AllocatorArgs {
     /// (the neighbourhood search) while a core is idle; 1 never does.
     #[arg(long, env = "MUSTER_SOLVE_THREADS")]
     pub solve_threads: Option<usize>,
+    /// Deterministic mode: each solve shares this many work units among its phases
+    /// instead of the time, on one thread, so that the same request gets the same reply
+    /// on every replica (docs/allocation.md, "The deterministic mode").
+    #[arg(long, env = "MUSTER_WORK_LIMIT", value_parser = clap::value_parser!(u64).range(1..))]
+    pub work_limit: Option<u64>,
 }
 
 impl AllocatorArgs {
@@ -198,6 +203,9 @@ impl AllocatorArgs {
         }
         if let Some(t) = self.solve_threads {
             c.solve_threads = t;
+        }
+        if let Some(n) = self.work_limit {
+            c.work_limit = Some(n);
         }
         Ok(c)
     }
@@ -288,6 +296,10 @@ mod tests {
         assert_eq!(c.solve_threads, 2);
         let a = A::parse_from(["x", "--settings", &allocator, "--solve-threads", "1"]);
         assert_eq!(a.a.resolve().unwrap().solve_threads, 1);
+        assert_eq!(a.a.resolve().unwrap().work_limit, None);
+        let a = A::parse_from(["x", "--settings", &allocator, "--work-limit", "500000"]);
+        assert_eq!(a.a.resolve().unwrap().work_limit, Some(500_000));
+        assert!(A::try_parse_from(["x", "--work-limit", "0"]).is_err());
     }
 
     #[test]

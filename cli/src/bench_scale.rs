@@ -13,6 +13,9 @@
 //! random assignment's aggregation, ±10 % per cell), M = 5 … 20 and S = 30 … 1000: per row
 //! the gap at the limit and at the long limit, and how far the team at the limit is from
 //! the best team known (the better of both runs). Every solve uses `--threads` threads.
+//! Then the deterministic mode's table: work units per second at the robot table's
+//! shapes, and whether a metered solve repeats its team; last, two large requests at once
+//! through one allocator service ([`crate::bench_concurrent`]).
 
 use anyhow::Result;
 use muster::allocate::{allocate_team, round, AllocationOptions, Deadline, Problem, Team};
@@ -59,7 +62,7 @@ fn reset_peak_rss() {
     let _ = std::fs::write("/proc/self/clear_refs", "5");
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
+pub fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
     v[v.len() / 2]
 }
@@ -227,12 +230,74 @@ fn robots(cfg: &Settings) -> Result<()> {
     Ok(())
 }
 
+/// One metered allocation (the deterministic mode) within `limit` and `work` units: its
+/// objective, the units spent, whether the limit cut it, and its wall time (ms).
+fn allocate_metered(f: &Fleet, limit: Duration, work: u64) -> Result<(f64, u64, bool, f64)> {
+    let t = Instant::now();
+    let team = Team::new(f.q.clone(), f.available.clone())?;
+    let opts = AllocationOptions::new()
+        .time_limit(limit)
+        .started(t)
+        .work_limit(work);
+    let a = allocate_team(&team, &f.y, &f.w, &opts)?;
+    let spent = a.work.unwrap_or(0);
+    Ok((
+        a.objective,
+        spent,
+        a.timed_out,
+        t.elapsed().as_secs_f64() * 1e3,
+    ))
+}
+
+/// Print the deterministic mode's table: per individual-robot shape (first instance of
+/// the robot table), the rate of a metered solve of 10⁶ units (units per second of its
+/// wall time), then a solve given the units that rate spends in the limit, run twice
+/// under a limit ten times longer (so that the work ends it): its wall time, whether the
+/// second run repeats the first's objective, and its objective against the timed
+/// solve's at the limit on one thread.
+fn work_rate(cfg: &Settings) -> Result<()> {
+    let limit = Duration::from_millis(cfg.limit_ms);
+    println!(
+        "deterministic mode (work units instead of time, one thread), {} ms limit",
+        cfg.limit_ms
+    );
+    println!(
+        "{:<4} {:<6} {:<4} {:>10} {:>14} {:>12} {:>10} {:>16}",
+        "M", "S", "U", "units/s", "units (limit)", "metered run", "repeats", "f metered/timed"
+    );
+    for (m, s, u) in [(5, 30, 8), (10, 60, 12), (20, 200, 20), (20, 1000, 20)] {
+        let mut rng = StdRng::seed_from_u64(11 + (m * s) as u64);
+        let f = robots_fleet(&mut rng, m, s, u);
+        let (_, spent, _, ms) = allocate_metered(&f, 10 * limit, 1_000_000)?;
+        let rate = spent as f64 / (ms / 1e3);
+        let budget = ((rate * limit.as_secs_f64()) as u64).max(1);
+        let (f1, _, cut1, run_ms) = allocate_metered(&f, 10 * limit, budget)?;
+        let (f2, _, cut2, _) = allocate_metered(&f, 10 * limit, budget)?;
+        let (timed, _, _) = allocate_timed(&f, limit, (1, cfg.neighbourhoods))?;
+        let repeats = if cut1 || cut2 {
+            "timed out"
+        } else if f1 == f2 {
+            "yes"
+        } else {
+            "NO"
+        };
+        println!(
+            "{m:<4} {s:<6} {u:<4} {rate:>10.3e} {budget:>14} {run_ms:>9.0} ms {repeats:>10} \
+             {:>16.4}",
+            f1 / timed.max(1e-300),
+        );
+    }
+    Ok(())
+}
+
 /// Print the growth table, the large-fleet gap and the individual-robot table.
 pub fn run(cfg: &Settings) -> Result<()> {
     let (instances, limit_ms, threads) = (cfg.instances, cfg.limit_ms, cfg.threads);
     let how = (threads, cfg.neighbourhoods);
     if instances == 0 {
-        return robots(cfg);
+        robots(cfg)?;
+        work_rate(cfg)?;
+        return crate::bench_concurrent::run(cfg.limit_ms, cfg.robots);
     }
     let (m, u) = (cfg.tasks, cfg.traits);
     let limit = Duration::from_millis(limit_ms);
@@ -279,6 +344,8 @@ pub fn run(cfg: &Settings) -> Result<()> {
     );
     if cfg.robots > 0 {
         robots(cfg)?;
+        work_rate(cfg)?;
+        crate::bench_concurrent::run(cfg.limit_ms, cfg.robots)?;
     }
     Ok(())
 }

@@ -3,6 +3,7 @@
 mod allocate;
 mod bench;
 mod bench_bus;
+mod bench_concurrent;
 mod bench_inverse;
 mod bench_ros2;
 mod bench_router;

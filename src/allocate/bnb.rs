@@ -409,6 +409,8 @@ pub fn finish_at(p: &Problem, x: &[u32], f: f64, lb: f64, nodes: u64, gap: f64) 
         lower_bound: lb,
         optimal: f - lb <= gap * f.abs() + 1e-12 * scale,
         nodes,
+        work: None,
+        timed_out: false,
     }
 }
 

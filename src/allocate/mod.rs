@@ -179,6 +179,20 @@ pub struct Solution {
     pub optimal: bool,
     /// Branch-and-bound nodes explored (0 in the fast mode).
     pub nodes: u64,
+    /// Work units spent, when the solve was metered ([`Options::work_limit`]).
+    pub work: Option<u64>,
+    /// Whether the time limit or a cancellation stopped a phase of the solve. A metered
+    /// solve that did not time out gives the same answer on every run.
+    pub timed_out: bool,
+}
+
+impl Solution {
+    /// This solution with the spending and stop of the solve that `end` timed.
+    fn timed_by(mut self, end: &Deadline) -> Solution {
+        self.work = end.work_spent();
+        self.timed_out = end.timed_out();
+        self
+    }
 }
 
 /// Shares of the time limit by the end of which each phase of [`solve`] stops.
@@ -230,15 +244,17 @@ pub const TABLES_FIRST_ENTRIES: u64 = 4096;
 ///
 /// Errors: [`Error::Infeasible`] when no team satisfies the constraints.
 pub fn solve(p: &Problem, opts: &Options) -> Result<Solution> {
-    solve_in(p, opts, true)
+    let end = opts.deadline();
+    Ok(solve_in(p, opts, &end, true)?.timed_by(&end))
 }
 
-/// [`solve`] without the neighbourhood search: how that search solves its parts.
-pub(crate) fn solve_part(p: &Problem, opts: &Options) -> Result<Solution> {
-    solve_in(p, opts, false)
+/// [`solve`] without the neighbourhood search, until `end`: how that search solves its
+/// parts.
+pub(crate) fn solve_part(p: &Problem, opts: &Options, end: &Deadline) -> Result<Solution> {
+    solve_in(p, opts, end, false)
 }
 
-fn solve_in(p: &Problem, opts: &Options, neighbourhoods: bool) -> Result<Solution> {
+fn solve_in(p: &Problem, opts: &Options, end: &Deadline, neighbourhoods: bool) -> Result<Solution> {
     // Small task boxes: straight to the table search when the tables are tiny (FIFA's
     // line-ups: 726 entries); otherwise the branch and bound first, within a node budget
     // (it proves most such problems in microseconds), then the table search from its team
@@ -247,12 +263,11 @@ fn solve_in(p: &Problem, opts: &Options, neighbourhoods: bool) -> Result<Solutio
     let entries =
         norms::table::entries(&p.available, &p.task_size).filter(|_| opts.exact && opts.tabulate);
     if entries.is_some_and(|n| n <= TABLES_FIRST_ENTRIES) {
-        if let Some(sol) = norms::solve_squared(p, opts)? {
+        if let Some(sol) = norms::solve_squared_until(p, opts, end)? {
             return Ok(sol);
         }
     }
     let tabulable = entries.is_some();
-    let end = opts.deadline();
     let (l, u) = round::root_bounds(p);
     // A feasible team given by the caller replaces the greedy one.
     let known = opts
@@ -267,7 +282,7 @@ fn solve_in(p: &Problem, opts: &Options, neighbourhoods: bool) -> Result<Solutio
         Some(x) => x,
         None => round::construct(p, &end.share(GREEDY_SHARE))?,
     };
-    let phase = |name: &str| log_phase(&end, name);
+    let phase = |name: &str| log_phase(end, name);
     phase("greedy");
     // When every task's subproblem is solved exactly by enumeration, the exact search
     // gets its prices from subgradient steps on those integer subproblems, which is
@@ -296,6 +311,7 @@ fn solve_in(p: &Problem, opts: &Options, neighbourhoods: bool) -> Result<Solutio
                         ..
                     }
                 ) {
+                    end.note_timed_out();
                     tracing::debug!(error = %e, "relaxation out of time; continuing without prices");
                 } else {
                     tracing::warn!(error = %e, "relaxation failed; continuing without prices");
@@ -337,9 +353,10 @@ fn solve_in(p: &Problem, opts: &Options, neighbourhoods: bool) -> Result<Solutio
         && p.tasks() * p.species() >= NEIGHBOURHOOD_MIN_CELLS
         && !end.passed();
     if !searched {
-        return after.bound(p, opts, (&end, &end), x, (u64::MAX, None));
+        return after.bound(p, opts, (end, end), x, (u64::MAX, None));
     }
-    let helper = (opts.threads >= 2)
+    // Metered solves stay on one thread: a portfolio's exchanges follow the clock.
+    let helper = (opts.threads >= 2 && !end.metered())
         .then(|| {
             opts.cores
                 .as_ref()
@@ -347,8 +364,8 @@ fn solve_in(p: &Problem, opts: &Options, neighbourhoods: bool) -> Result<Solutio
         })
         .flatten();
     match helper {
-        Some(core) => after.search_beside(p, opts, &end, x, core),
-        None => after.search_between(p, opts, &end, x),
+        Some(core) => after.search_beside(p, opts, end, x, core),
+        None => after.search_between(p, opts, end, x),
     }
 }
 
@@ -450,7 +467,7 @@ impl AfterLocalSearch {
                 incumbent: Some(sol.x.clone()),
                 ..opts.clone()
             };
-            if let Some(t) = norms::solve_squared(p, &warm)? {
+            if let Some(t) = norms::solve_squared_until(p, &warm, end)? {
                 phase("tables");
                 let nodes = sol.nodes + t.nodes;
                 let mut best = if t.objective <= sol.objective {

@@ -47,6 +47,9 @@ const PART_LIMIT: Duration = Duration::from_millis(50);
 /// A part proven within this time widens the next neighbourhood; one that takes four
 /// times as long (or is not proven) narrows it.
 const PART_QUICK: Duration = Duration::from_millis(2);
+/// [`PART_LIMIT`] and [`PART_QUICK`] of a metered solve, in work units.
+const PART_WORK: u64 = 50_000;
+const PART_QUICK_WORK: u64 = 2_000;
 
 /// What a search did.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -334,15 +337,13 @@ pub fn improve_shared(
             .then(|| st.part(&tasks, &species))
             .and_then(|part| part.ok());
         if let Some((part, cur)) = solved {
-            let budget = deadline.left().min(PART_LIMIT);
             let opts = Options {
-                time_limit: budget,
                 incumbent: Some(cur.clone()),
-                cancel: stop.cloned(),
                 ..Options::default()
             };
-            let t0 = Instant::now();
-            if let Ok(sol) = super::solve_part(&part, &opts) {
+            let until = deadline.part(PART_LIMIT, PART_WORK).halted_by(stop);
+            let (t0, w0) = (Instant::now(), deadline.work_spent());
+            if let Ok(sol) = super::solve_part(&part, &opts, &until) {
                 out.tried += 1;
                 let before = part.objective(&cur);
                 let better = sol.objective < before - 1e-12 * (1.0 + before.abs())
@@ -354,12 +355,15 @@ pub fn improve_shared(
                     barren = 0;
                 }
                 proven_barren = sol.optimal && !better;
-                // Parts of a few milliseconds: many neighbourhoods in a short limit,
-                // each proven.
-                let took = t0.elapsed();
-                if sol.optimal && took < PART_QUICK {
+                // Parts of a few milliseconds (metered: a few thousand units): many
+                // neighbourhoods in a short limit, each proven.
+                let cost = match (w0, deadline.work_spent()) {
+                    (Some(a), Some(b)) => (b - a) as f64 / PART_QUICK_WORK as f64,
+                    _ => t0.elapsed().as_secs_f64() / PART_QUICK.as_secs_f64(),
+                };
+                if sol.optimal && cost < 1.0 {
                     width = (width + 1).min(MAX_SPECIES);
-                } else if !sol.optimal || took > 4 * PART_QUICK {
+                } else if !sol.optimal || cost > 4.0 {
                     width = (width * 3 / 4).max(MIN_SPECIES);
                 }
             }

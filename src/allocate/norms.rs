@@ -57,7 +57,7 @@ internal!(bnb, socp, table);
 mod bound;
 mod local;
 
-use super::{Options, Problem, Solution};
+use super::{Deadline, Options, Problem, Solution};
 use crate::error::{Error, Result};
 use bound::certified_bound;
 use local::local_search;
@@ -293,6 +293,16 @@ fn to_matrix(p: &NormProblem, x: &[u32]) -> DMatrix<u32> {
 /// task-norm objective's table path, each task costing its weighted sum of squares. The
 /// objective reported is `p.objective` of the team.
 pub fn solve_squared(p: &Problem, opts: &Options) -> Result<Option<Solution>> {
+    let end = opts.deadline();
+    Ok(solve_squared_until(p, opts, &end)?.map(|s| s.timed_by(&end)))
+}
+
+/// [`solve_squared`] until `end` (a phase of a larger solve).
+pub(crate) fn solve_squared_until(
+    p: &Problem,
+    opts: &Options,
+    end: &Deadline,
+) -> Result<Option<Solution>> {
     if table::entries(&p.available, &p.task_size).is_none() {
         return Ok(None);
     }
@@ -300,7 +310,7 @@ pub fn solve_squared(p: &Problem, opts: &Options) -> Result<Option<Solution>> {
     let Some(tables) = table::Tables::build(&np) else {
         return Ok(None);
     };
-    let mut sol = table::solve(&np, &tables, opts, &opts.deadline())?;
+    let mut sol = table::solve(&np, &tables, opts, end)?;
     sol.objective = p.objective(&sol.x);
     sol.lower_bound = sol.lower_bound.min(sol.objective);
     Ok(Some(sol))
@@ -313,10 +323,11 @@ pub fn solve_squared(p: &Problem, opts: &Options) -> Result<Option<Solution>> {
 /// `opts.time_limit` the best team found is returned with `optimal = false`.
 pub fn solve(p: &NormProblem, opts: &Options) -> Result<Solution> {
     let deadline = &opts.deadline();
-    if let Some(tables) = table::Tables::build(p) {
-        return table::solve(p, &tables, opts, deadline);
-    }
-    bnb::search(p, opts, deadline)
+    let sol = match table::Tables::build(p) {
+        Some(tables) => table::solve(p, &tables, opts, deadline)?,
+        None => bnb::search(p, opts, deadline)?,
+    };
+    Ok(sol.timed_by(deadline))
 }
 
 /// The finished answer for a flat team `x` and a proven bound `lb`.
@@ -330,6 +341,8 @@ fn finish(p: &NormProblem, x: &[u32], lb: f64, nodes: u64, opts: &Options) -> So
         lower_bound: lb,
         optimal: f - lb <= opts.gap * f.abs() + p.abs_tol(),
         nodes,
+        work: None,
+        timed_out: false,
     }
 }
 

@@ -95,6 +95,9 @@ pub struct AllocationOptions {
     pub cores: Option<super::SpareCores>,
     /// Large-neighbourhood search ([`super::Options::neighbourhoods`]; default true).
     pub neighbourhoods: bool,
+    /// The deterministic mode's work budget ([`super::Options::work_limit`]; default
+    /// none: the solve's phases share the time).
+    pub work_limit: Option<u64>,
 }
 
 impl Default for AllocationOptions {
@@ -120,6 +123,7 @@ impl AllocationOptions {
             threads: 1,
             cores: None,
             neighbourhoods: true,
+            work_limit: None,
         }
     }
     /// Count the time limit from `t` (e.g. a request's arrival) instead of from the call.
@@ -177,6 +181,12 @@ impl AllocationOptions {
         self.threads = n.max(1);
         self
     }
+    /// The deterministic mode: share `units` of work instead of the time, on one thread
+    /// ([`super::Options::work_limit`]).
+    pub fn work_limit(mut self, units: u64) -> Self {
+        self.work_limit = Some(units);
+        self
+    }
     /// Start a helper thread only when one of these cores is idle.
     pub fn cores(mut self, c: super::SpareCores) -> Self {
         self.cores = Some(c);
@@ -221,6 +231,11 @@ pub struct Allocation {
     pub traits_used: Vec<usize>,
     /// Time spent solving.
     pub solve_time: Duration,
+    /// Work units spent, in the deterministic mode ([`super::Solution::work`]).
+    pub work: Option<u64>,
+    /// Whether the time limit or a cancellation cut the solve short
+    /// ([`super::Solution::timed_out`]).
+    pub timed_out: bool,
 }
 
 /// The traits to keep: the `k` of highest total weight over tasks (ties: lower index
@@ -323,6 +338,7 @@ pub fn allocate_team(
         threads: opts.threads,
         cores: opts.cores.clone(),
         neighbourhoods: opts.neighbourhoods,
+        work_limit: opts.work_limit,
         ..Options::default()
     };
     let solve_start = Instant::now();
@@ -352,6 +368,8 @@ pub fn allocate_team(
         optimal: sol.optimal,
         traits_used,
         solve_time: solve_start.elapsed(),
+        work: sol.work,
+        timed_out: sol.timed_out,
     })
 }
 

@@ -257,6 +257,63 @@ fn individual_robots_get_the_neighbourhood_search_on_one_thread_and_two() {
     }
 }
 
+/// The deterministic mode: a solve metered by a work budget that the time limit does not
+/// reach gives the same answer with one thread or two asked for, and while another
+/// thread keeps a core busy (the machine's load shifts every phase's timing). The
+/// problem is large enough for the neighbourhood search and not proven within the budget,
+/// so every phase runs and stops on its share of the work.
+#[test]
+fn a_metered_solve_gives_the_same_answer_whatever_the_threads_and_the_load() {
+    let p = robots(7, 10, 60, 12);
+    let opts = Options {
+        time_limit: Duration::from_secs(120),
+        work_limit: Some(200_000),
+        ..Options::default()
+    };
+    let quiet = solve(&p, &opts).unwrap();
+    assert!(!quiet.timed_out, "the time limit, not the work, ended it");
+    assert!(
+        !quiet.optimal,
+        "proven: the test would not reach the later phases"
+    );
+    let spent = quiet.work.expect("metered");
+    assert!(spent <= 210_000, "{spent} units spent");
+    let two = solve(
+        &p,
+        &Options {
+            threads: 2,
+            ..opts.clone()
+        },
+    )
+    .unwrap();
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let loaded = std::thread::scope(|scope| {
+        scope.spawn(|| {
+            let mut x = 0u64;
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+            }
+        });
+        let sol = solve(&p, &opts).unwrap();
+        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        sol
+    });
+    assert_eq!(two, quiet, "two threads asked for");
+    assert_eq!(loaded, quiet, "under load");
+    // A smaller budget stops sooner (each phase checks a few more times once its share
+    // is spent, hence the margin).
+    let short = solve(
+        &p,
+        &Options {
+            work_limit: Some(20_000),
+            ..opts.clone()
+        },
+    )
+    .unwrap();
+    assert!(p.is_feasible(&short.x));
+    assert!(short.work.unwrap() <= 21_000, "{:?} units", short.work);
+}
+
 #[test]
 fn a_solve_past_its_deadline_or_cancelled_still_returns_a_feasible_team_and_a_valid_bound() {
     let p = fleet(3, 10, 50, 40);

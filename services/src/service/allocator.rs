@@ -37,6 +37,12 @@ pub struct AllocatorConfig {
     /// worked on holds one of the machine's cores, so two large requests at once run one
     /// thread each instead of oversubscribing it); 1: never a second thread.
     pub solve_threads: usize,
+    /// The deterministic mode for every solve (default none): each shares this many work
+    /// units among its phases instead of the time, on one thread, so that the same
+    /// request gets the same reply on any replica and under any load, as long as the
+    /// request's time limit does not end it first
+    /// ([`muster::allocate::Options::work_limit`]).
+    pub work_limit: Option<u64>,
     /// Also serve local processes over iceoryx2 shared memory (default true).
     pub ipc: bool,
     /// Busy-poll iceoryx2 instead of waiting on its events: lowest latency, one core
@@ -57,6 +63,7 @@ impl Default for AllocatorConfig {
             initial_model: None,
             workers: 2,
             solve_threads: 2,
+            work_limit: None,
             ipc: true,
             busy_poll: false,
             status_interval_ms: 1000,
@@ -138,6 +145,8 @@ pub struct Allocator {
     cores: SpareCores,
     /// Threads one solve may use.
     solve_threads: usize,
+    /// The deterministic mode's work budget per solve.
+    work_limit: Option<u64>,
     /// Counters.
     pub counters: AllocatorCounters,
 }
@@ -156,6 +165,7 @@ impl Allocator {
             traffic: Mutex::default(),
             cores: SpareCores::of_machine(),
             solve_threads: cfg.solve_threads.max(1),
+            work_limit: cfg.work_limit.filter(|&n| n > 0),
             counters: AllocatorCounters::default(),
         })
     }
@@ -351,6 +361,7 @@ impl Allocator {
         let serving = Serving {
             threads: self.solve_threads,
             cores: Some(self.cores.clone()),
+            work_limit: self.work_limit,
             ..serving.clone()
         };
         muster::serve::answer(&req, model.as_deref(), &serving)

@@ -116,6 +116,7 @@ pub fn search(p: &NormProblem, opts: &Options, deadline: &Deadline) -> Result<So
                 socp_time = socp_time.max(now.elapsed());
                 r
             } else {
+                deadline.note_timed_out(); // a decision by the clock
                 None
             };
             let (xhat, mu, lambda) = match relaxed {
