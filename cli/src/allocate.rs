@@ -30,8 +30,8 @@ pub struct Args {
     /// Deterministic mode: each solve shares this many work units among its phases
     /// instead of the time, on one thread, so that the same request gets the same reply
     /// on any machine and under any load (as long as the request's time limit does not
-    /// end it first; a warning says so). About 10⁶ units take a second at S ≤ 60; see
-    /// docs/allocation.md.
+    /// end it first; a warning says so). A second holds 3.5–6·10⁵ units on the 2-core
+    /// dev machine; see docs/allocation.md.
     #[arg(long, env = "MUSTER_WORK_LIMIT", value_parser = clap::value_parser!(u64).range(1..))]
     pub work_limit: Option<u64>,
 }

@@ -12,8 +12,8 @@
 //! then gives the same answer to the same problem on any machine and under any load, as
 //! long as the work budget and not the time limit ends it ([`super::Solution::timed_out`]
 //! says which). A unit is not a fixed amount of time: measured on the 2-core dev machine
-//! (`muster bench allocate --scale`), a second holds roughly 10⁶ units at S ≤ 60 and
-//! fewer on larger problems, whose checks are further apart.
+//! (`muster bench allocate --scale`, individual robots, release build), a second holds
+//! 3.5–6·10⁵ units from M = 5, S = 30 to M = 20, S = 1000.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
