@@ -248,7 +248,7 @@ pub fn run(e: Experiment) -> Result<()> {
                 folds,
                 train_lineups: train,
                 test_lineups: test,
-                top_k: top_k.unwrap_or_else(|| (1..=muster_paper::fifa::NUM_TRAITS).collect()),
+                top_k: top_k.unwrap_or_else(|| (1..=ds.num_traits()).collect()),
                 seed,
                 params: WeightParams::for_formula(formula),
                 formula_variants: !no_formula_variants,

@@ -1,6 +1,7 @@
 //! Reproductions of the paper's experiments: the numerical study ([`paper`]) and the
 //! FIFA 20 study ([`fifa`]), each writing `report.md`, `results.json` and SVG plots.
 
+pub mod classifier;
 pub mod fifa;
 pub mod paper;
 

@@ -52,10 +52,16 @@
 //! * **Validation**: `id` (a `u64`), `overall` (a `u32`) and `team_position` are checked on
 //!   every row, because the filter needs them; `name`, `club`, `nationality` and the 37 traits
 //!   are only read for kept players. Errors about a value name the column as it is spelt in the
-//!   file (e.g. `sofifa_id`). A trait must parse as a finite `f64`. A kept player whose
+//!   file (e.g. `sofifa_id`). A trait must parse as a finite `f64` or be empty: a trait
+//!   column empty for *every* kept player is left out of the data set (one warning names
+//!   it; [`Dataset::traits`] lists the traits used and [`Dataset::left_out`] the others),
+//!   as the FIFA 21 release of `players_20.csv` has `defending_marking` empty in every row;
+//!   a column empty for only some kept players is an error at the first such line. A
+//!   kept player whose
 //!   `team_position` is not one of the 27 codes listed under [`Position`] is an error.
-//! * **Traits**: the 37 columns of [`TRAIT_NAMES`], in that order (index `j` of
-//!   [`Player::traits`] is `TRAIT_NAMES[j]`). They are min-max normalised over the *kept*
+//! * **Traits**: the 37 columns of [`TRAIT_NAMES`], in that order, less any left out
+//!   (index `j` of [`Player::traits`] is [`Dataset::traits`]`[j]`, which is
+//!   `TRAIT_NAMES[j]` when none is). They are min-max normalised over the *kept*
 //!   players to `[0, 1]`: `(x - min) / (max - min)`. A trait that is constant over all kept
 //!   players (`max == min`) maps to `0.0` for everyone.
 //! * **Positions / tasks**: four tasks with indices `0..4`, see [`Position`]; a line-up has
@@ -172,9 +178,9 @@ pub struct Player {
     pub nationality: String,
     /// Task derived from `team_position` (or `club_position`).
     pub position: Position,
-    /// The 37 traits in [`TRAIT_NAMES`] order, min-max normalised over the kept players to
-    /// `[0, 1]` (a trait constant over all kept players is `0.0`).
-    pub traits: [f64; NUM_TRAITS],
+    /// The traits of [`Dataset::traits`], in that order, min-max normalised over the kept
+    /// players to `[0, 1]` (a trait constant over all kept players is `0.0`).
+    pub traits: Vec<f64>,
 }
 
 /// The kept players of `players_20.csv` (see the module docs for the filter), in file order.
@@ -184,6 +190,11 @@ pub struct Player {
 pub struct Dataset {
     /// Kept players, in file order, with normalised traits.
     pub players: Vec<Player>,
+    /// The traits used, in [`TRAIT_NAMES`] order: all 37 unless a column was empty for
+    /// every kept player.
+    pub traits: Vec<&'static str>,
+    /// The trait columns left out because they were empty for every kept player.
+    pub left_out: Vec<&'static str>,
 }
 
 impl Dataset {
@@ -194,6 +205,21 @@ impl Dataset {
             source,
         })?;
         Self::from_reader(std::io::BufReader::new(file)).map_err(|e| e.in_file(path))
+    }
+
+    /// A data set of `players` with every trait of [`TRAIT_NAMES`] (each player's
+    /// `traits` holds all 37).
+    pub fn with_all_traits(players: Vec<Player>) -> Dataset {
+        Dataset {
+            players,
+            traits: TRAIT_NAMES.to_vec(),
+            left_out: Vec::new(),
+        }
+    }
+
+    /// Number of traits used (the length of every player's `traits`).
+    pub fn num_traits(&self) -> usize {
+        self.traits.len()
     }
 
     /// Number of kept players.

@@ -151,6 +151,10 @@ impl Dataset {
 
         let mut players = Vec::new();
         let mut record = csv::StringRecord::new();
+        // Per trait: the first line of a kept player with the cell empty, and whether any
+        // kept player has it filled.
+        let mut empty: [Option<u64>; NUM_TRAITS] = [None; NUM_TRAITS];
+        let mut filled = [false; NUM_TRAITS];
         while reader.read_record(&mut record)? {
             let line = record.position().map_or(0, |p| p.line());
             let id_str = field(&record, cols.id.idx);
@@ -171,9 +175,16 @@ impl Dataset {
                     value: team_position.to_owned(),
                 }
             })?;
-            let mut traits = [0.0; NUM_TRAITS];
-            for (slot, col) in traits.iter_mut().zip(&cols.traits) {
+            let mut traits = vec![0.0; NUM_TRAITS];
+            for (j, (slot, col)) in traits.iter_mut().zip(&cols.traits).enumerate() {
                 let s = field(&record, col.idx);
+                if s.is_empty() {
+                    // Decided once every row is read: a column empty everywhere is left
+                    // out, one empty only here and there is an error at its first gap.
+                    empty[j].get_or_insert(line);
+                    continue;
+                }
+                filled[j] = true;
                 *slot = s
                     .parse::<f64>()
                     .ok()
@@ -191,14 +202,38 @@ impl Dataset {
                 traits,
             });
         }
-        normalise(&mut players);
-        Ok(Dataset { players })
+        let mut kept = Vec::with_capacity(NUM_TRAITS);
+        let mut left_out = Vec::new();
+        for (j, col) in cols.traits.iter().enumerate() {
+            match (empty[j], filled[j]) {
+                (Some(line), true) => return Err(bad_value(line, col.header, "", "finite number")),
+                (Some(_), false) => left_out.push(TRAIT_NAMES[j]),
+                (None, _) => kept.push(j),
+            }
+        }
+        if !left_out.is_empty() {
+            tracing::warn!(
+                traits = ?left_out,
+                "trait columns empty in every kept row are left out (the FIFA 21 release of \
+                 players_20.csv has defending_marking empty)"
+            );
+            for p in &mut players {
+                p.traits = kept.iter().map(|&j| p.traits[j]).collect();
+            }
+        }
+        normalise(&mut players, kept.len());
+        Ok(Dataset {
+            players,
+            traits: kept.iter().map(|&j| TRAIT_NAMES[j]).collect(),
+            left_out,
+        })
     }
 }
 
-/// Min-max normalises each trait over `players` in place (constant trait -> 0).
-fn normalise(players: &mut [Player]) {
-    for j in 0..NUM_TRAITS {
+/// Min-max normalises each of the `traits` traits over `players` in place (constant trait
+/// -> 0).
+fn normalise(players: &mut [Player], traits: usize) {
+    for j in 0..traits {
         let (lo, hi) = players
             .iter()
             .map(|p| p.traits[j])

@@ -360,6 +360,45 @@ fn bad_value_names_line_and_column() {
     ));
 }
 
+/// The FIFA 21 release of `players_20.csv`: `defending_marking` is empty in every row. The
+/// column is left out (36 traits, the others unchanged); a column empty in only some kept
+/// rows is still an error (`bad_value_names_line_and_column`, "age").
+#[test]
+fn a_trait_column_empty_for_every_kept_player_is_left_out() {
+    let (headers, mut rows) = fixture_table();
+    let full = fixture();
+    let j = col(&headers, "defending_marking");
+    for r in &mut rows {
+        r[j] = String::new();
+    }
+    let ds = Dataset::from_reader(&to_csv(&headers, &rows)[..]).unwrap();
+    assert_eq!(ds.left_out, vec!["defending_marking"]);
+    assert_eq!(ds.num_traits(), NUM_TRAITS - 1);
+    assert!(!ds.traits.contains(&"defending_marking"));
+    let gone = trait_index("defending_marking").unwrap();
+    assert_eq!(ds.len(), full.len());
+    for (p, q) in ds.players.iter().zip(&full.players) {
+        assert_eq!(p.traits.len(), NUM_TRAITS - 1);
+        let kept: Vec<f64> = (0..NUM_TRAITS)
+            .filter(|&t| t != gone)
+            .map(|t| q.traits[t])
+            .collect();
+        assert_eq!(p.traits, kept);
+    }
+    // Empty only where the row is filtered out (overall outside 60..=70, SUB, RES): the
+    // kept players have it, so nothing is left out.
+    let (headers, mut rows) = fixture_table();
+    let pos = col(&headers, "team_position");
+    for r in &mut rows {
+        if r[pos] == "SUB" {
+            r[j] = String::new();
+        }
+    }
+    let ds = Dataset::from_reader(&to_csv(&headers, &rows)[..]).unwrap();
+    assert!(ds.left_out.is_empty());
+    assert_eq!(ds, full);
+}
+
 #[test]
 fn unknown_position_of_kept_player_is_error() {
     let (headers, mut rows) = fixture_table();
@@ -461,7 +500,7 @@ fn folds_are_balanced_for_equal_groups() {
             ..base.clone()
         })
         .collect();
-    let ds = Dataset { players };
+    let ds = Dataset::with_all_traits(players);
     for seed in 0..10 {
         let sizes: Vec<usize> = ds.nationality_folds(4, seed).iter().map(Vec::len).collect();
         assert_eq!(sizes, vec![9; 4]);

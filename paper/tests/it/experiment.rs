@@ -271,4 +271,47 @@ fn fifa_study_places_most_players() {
     assert!(c.oracle_calls >= 4 * 200 && c.loss <= c.loss_bound + 1e-12);
     assert_eq!(r.cost["inverse_online"].oracle_calls, 4 * 200);
     assert!(report.contains("## Inverse optimisation"));
+    // The per-player classifiers: scored on the same line-ups, far above random placement
+    // (LDA and logistic regression reach about 9.6 of 11 on the full study), tested
+    // against preference, the scaled formula and both inverse learners.
+    let cls: Vec<&str> = r.classifiers.iter().map(|v| v.name.as_str()).collect();
+    assert_eq!(cls, ["classifier:lda", "classifier:logistic"]);
+    for v in &r.classifiers {
+        assert_eq!(v.scores.len(), 20);
+        assert_eq!(v.optimal, 20);
+        assert!(v.mean_score > 0.6, "{}: {}", v.name, v.mean_score);
+    }
+    assert_eq!(r.classifier_tests.len(), 2 * 4);
+    assert!(r.cost["classifiers"].seconds > 0.0);
+    assert!(report.contains("## Per-player classifiers"));
+    assert!(report.contains("Traits used: 37 of 37."));
+    assert_eq!(r.traits.len(), 37);
+    assert!(r.left_out.is_empty());
+}
+
+/// The full study's figures (about 50 s in release): `cargo test -p muster-paper --release
+/// -- --ignored fifa_full --nocapture`.
+#[test]
+#[ignore]
+fn fifa_full_study_figures() {
+    let path =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/fifa20/players_20.csv");
+    let ds = muster_paper::fifa::Dataset::load(&path).unwrap();
+    let seed: u64 = std::env::var("FIFA_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(20);
+    let cfg = fifa::Config {
+        seed,
+        top_k: vec![37],
+        formula_variants: false,
+        ..fifa::Config::default()
+    };
+    let r = fifa::run(&ds, &cfg, |_, _| {}).unwrap();
+    for v in r.methods.iter().chain(&r.inverse).chain(&r.classifiers) {
+        println!("{:<24} {:.2}", v.name, v.mean_correct);
+    }
+    for (name, c) in &r.cost {
+        println!("cost {name}: {:.2} s", c.seconds);
+    }
 }

@@ -90,7 +90,7 @@ fn fingerprint(ds: &Dataset) -> u64 {
         eat(&[0]);
         eat(p.nationality.as_bytes());
         eat(&[0, p.position.index() as u8]);
-        for t in p.traits {
+        for &t in &p.traits {
             eat(&t.to_bits().to_le_bytes());
         }
     }

@@ -20,6 +20,12 @@
 //!   squared objective; scored like the others, tested against `preference` and
 //!   `no_preference` (Mann-Whitney U, two-sided), with their cost (time, oracle calls)
 //!   next to the CV formulas'.
+//! * Per-player classifiers ([`CLASSIFIERS`], [`super::classifier`]): linear
+//!   discriminant analysis and multinomial logistic regression (ridge
+//!   [`CLASSIFIER_RIDGE`]) fitted per fold on the players of the training line-ups (each
+//!   once, labelled with his demonstrated position), each test line-up placed under its
+//!   1/4/4/2 sizes by the allocator so that the total score is highest; the strongest
+//!   simple baselines, tested against every other variant like the inverse learners.
 //! * Formulas side by side ([`FORMULA_VARIANTS`]): `preference` and
 //!   `no_inherent_diversity` under the paper's formula, the scaled formula, and the
 //!   authors' FIFA variant (scaled, `cos(2o − 0.5)`, no normalisation, `n = 1` for the
@@ -27,6 +33,7 @@
 //!   for all (the authors' Frobenius-norm baseline has the minimisers of the squared
 //!   objective with W ≡ 1).
 
+use super::classifier::{place, Lda, Scorer, Softmax};
 use super::{compare, mean, method_name, Comparison, METHODS};
 use crate::fifa::{self, Dataset, LINEUP, LINEUP_SIZE, NUM_POSITIONS, NUM_TRAITS};
 use muster::allocate::{AllocationOptions, Objective, Team};
@@ -39,7 +46,6 @@ use nalgebra::DMatrix;
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use serde::Serialize;
-use std::path::Path;
 use std::time::Instant;
 
 /// Settings of the study.
@@ -182,6 +188,10 @@ pub struct Results {
     pub config: Config,
     /// Players used.
     pub players: usize,
+    /// The traits used, in order (all 37 unless a column of the data was empty).
+    pub traits: Vec<String>,
+    /// Trait columns left out because the data has them empty for every kept player.
+    pub left_out: Vec<String>,
     /// The three methods.
     pub methods: Vec<Variant>,
     /// Top-k pruning of the preference weights.
@@ -198,6 +208,11 @@ pub struct Results {
     /// Mann-Whitney U (two-sided) of `preference` and `no_preference` against each inverse
     /// variant: (a, b, U, p).
     pub inverse_tests: Vec<(String, String, f64, f64)>,
+    /// The per-player classifiers of [`CLASSIFIERS`], placed under the line-up sizes.
+    pub classifiers: Vec<Variant>,
+    /// Mann-Whitney U (two-sided) of each classifier against `preference`, the scaled
+    /// formula's `preference` and each inverse variant: (classifier, other, U, p).
+    pub classifier_tests: Vec<(String, String, f64, f64)>,
     /// Cost of each learner over all folds: `formulas`, `inverse`, `inverse_online`.
     pub cost: std::collections::BTreeMap<String, Cost>,
 }
@@ -205,7 +220,7 @@ pub struct Results {
 /// The demonstration of one line-up: each player a species of one agent, placed at his
 /// true position.
 pub fn lineup_demo(ds: &Dataset, lineup: &[usize; LINEUP_SIZE]) -> Result<Demonstration> {
-    let q = DMatrix::from_fn(LINEUP_SIZE, NUM_TRAITS, |i, u| {
+    let q = DMatrix::from_fn(LINEUP_SIZE, ds.num_traits(), |i, u| {
         ds.players[lineup[i]].traits[u]
     });
     let x = DMatrix::from_fn(NUM_POSITIONS, LINEUP_SIZE, |m, i| {
@@ -216,7 +231,7 @@ pub fn lineup_demo(ds: &Dataset, lineup: &[usize; LINEUP_SIZE]) -> Result<Demons
 
 /// The line-up as a team: each player a species with one agent.
 fn team(ds: &Dataset, lineup: &[usize; LINEUP_SIZE]) -> Result<Team> {
-    let q = DMatrix::from_fn(LINEUP_SIZE, NUM_TRAITS, |i, u| {
+    let q = DMatrix::from_fn(LINEUP_SIZE, ds.num_traits(), |i, u| {
         ds.players[lineup[i]].traits[u]
     });
     Team::new(q, vec![1; LINEUP_SIZE])
@@ -289,9 +304,10 @@ pub fn run(ds: &Dataset, cfg: &Config, mut progress: impl FnMut(usize, usize)) -
             "the FIFA study needs at least 2 folds".into(),
         ));
     }
-    if let Some(&k) = cfg.top_k.iter().find(|&&k| k == 0 || k > NUM_TRAITS) {
+    let traits = ds.num_traits();
+    if let Some(&k) = cfg.top_k.iter().find(|&&k| k == 0 || k > traits) {
         return Err(Error::Invalid(format!(
-            "top_k value {k} is out of 1..={NUM_TRAITS}"
+            "top_k value {k} is out of 1..={traits} (the traits of this data set)"
         )));
     }
     let folds = ds.nationality_folds(cfg.folds, cfg.seed);
@@ -308,11 +324,11 @@ pub fn run(ds: &Dataset, cfg: &Config, mut progress: impl FnMut(usize, usize)) -
             .collect();
         let train_parts = ds.partition_by_position(&train);
         let test_parts = ds.partition_by_position(test);
-        let (model, inverse_models) = study.learn_fold(f, &train_parts, &mut rng)?;
+        let learned = study.learn_fold(f, &train_parts, &mut rng)?;
         for _ in 0..cfg.test_lineups {
             let lineup = fifa::sample_lineup_from_partition(&test_parts, &mut rng)
                 .ok_or_else(|| Error::Invalid(format!("fold {f}: too few test players")))?;
-            study.evaluate_lineup(&model, &inverse_models, &lineup)?;
+            study.evaluate_lineup(&learned, &lineup)?;
             done += 1;
             progress(done, total);
         }
@@ -355,6 +371,8 @@ struct Study<'a> {
     formulas: Vec<Tally>,
     /// Per learner of [`INVERSE_VARIANTS`].
     inverse: Vec<Tally>,
+    /// Per classifier of [`CLASSIFIERS`].
+    classifiers: Vec<Tally>,
     /// The learned weights divided by the folds, summed (their mean, 4×37).
     weight_sum: Vec<Vec<f64>>,
     /// Per learner, over the folds.
@@ -372,8 +390,9 @@ impl<'a> Study<'a> {
             top_k: cfg.top_k.iter().map(|_| Tally::default()).collect(),
             formulas: variants.iter().map(|_| Tally::default()).collect(),
             inverse: INVERSE_VARIANTS.iter().map(|_| Tally::default()).collect(),
+            classifiers: CLASSIFIERS.iter().map(|_| Tally::default()).collect(),
             variants,
-            weight_sum: vec![vec![0.0; NUM_TRAITS]; NUM_POSITIONS],
+            weight_sum: vec![vec![0.0; ds.num_traits()]; NUM_POSITIONS],
             cost: std::collections::BTreeMap::new(),
         }
     }
@@ -386,14 +405,17 @@ impl<'a> Study<'a> {
         f: usize,
         train_parts: &[Vec<usize>; NUM_POSITIONS],
         rng: &mut StdRng,
-    ) -> Result<(Model, Vec<Model>)> {
+    ) -> Result<Learned> {
         let (ds, cfg) = (self.ds, self.cfg);
         let mut demos = Vec::with_capacity(cfg.train_lineups);
+        let mut seen = std::collections::BTreeSet::new();
         for _ in 0..cfg.train_lineups {
             let lineup = fifa::sample_lineup_from_partition(train_parts, rng)
                 .ok_or_else(|| Error::Invalid(format!("fold {f}: too few training players")))?;
             demos.push(lineup_demo(ds, &lineup)?);
+            seen.extend(lineup);
         }
+        let classifiers = learn_classifiers(ds, &seen, &mut self.cost)?;
         let t = Instant::now();
         let mut acc = Accumulator::new();
         for d in &demos {
@@ -411,7 +433,7 @@ impl<'a> Study<'a> {
             "midfield".into(),
             "attack".into(),
         ]);
-        let traits = Some(fifa::TRAIT_NAMES.iter().map(|s| s.to_string()).collect());
+        let traits = Some(ds.traits.iter().map(|s| s.to_string()).collect());
         let model =
             Model::from_statistics(&st, cfg.params, 1 + f as u64).with_names(names, traits)?;
         for (m, row) in model.weights.iter().enumerate() {
@@ -419,22 +441,22 @@ impl<'a> Study<'a> {
                 self.weight_sum[m][u] += w / cfg.folds as f64;
             }
         }
-        let inverse_models = match &cfg.inverse {
+        let inverse = match &cfg.inverse {
             Some(inv) => learn_inverse(&demos, &st, cfg, inv, &mut self.cost)?,
             None => Vec::new(),
         };
-        Ok((model, inverse_models))
+        Ok(Learned {
+            model,
+            inverse,
+            classifiers,
+        })
     }
 
     /// Place one test line-up with every variant: the methods, top-k, the formula
     /// variants and the inverse models.
-    fn evaluate_lineup(
-        &mut self,
-        model: &Model,
-        inverse_models: &[Model],
-        lineup: &[usize; LINEUP_SIZE],
-    ) -> Result<()> {
+    fn evaluate_lineup(&mut self, learned: &Learned, lineup: &[usize; LINEUP_SIZE]) -> Result<()> {
         let (ds, cfg) = (self.ds, self.cfg);
+        let (model, inverse_models) = (&learned.model, &learned.inverse);
         let req = |method, k| options(method, k, cfg.time_limit_ms);
         for (i, &method) in METHODS.iter().enumerate() {
             evaluate(model, lineup, req(method, None), ds, &mut self.methods[i])?;
@@ -450,6 +472,9 @@ impl<'a> Study<'a> {
         for (i, m) in inverse_models.iter().enumerate() {
             let r = req(Method::Preference, None);
             evaluate(m, lineup, r, ds, &mut self.inverse[i])?;
+        }
+        for (i, c) in learned.classifiers.iter().enumerate() {
+            classify(c.as_ref(), lineup, ds, &mut self.classifiers[i])?;
         }
         Ok(())
     }
@@ -470,7 +495,7 @@ impl<'a> Study<'a> {
             .zip(&self.top_k)
             .map(|(k, t)| t.variant(format!("top_k={k}"), baseline))
             .collect();
-        let formulas = self
+        let formulas: Vec<Variant> = self
             .variants
             .into_iter()
             .map(|(n, ..)| n)
@@ -486,7 +511,27 @@ impl<'a> Study<'a> {
         } else {
             Vec::new()
         };
-        let inverse_tests = inverse_tests(&methods[..2], &inverse);
+        // Each inverse variant against preference and no_preference.
+        let inverse_tests = mann_whitney(
+            inverse
+                .iter()
+                .flat_map(|v| methods[..2].iter().map(move |b| (b, v)))
+                .collect(),
+        );
+        let classifiers: Vec<Variant> = CLASSIFIERS
+            .iter()
+            .zip(&self.classifiers)
+            .map(|(n, t)| t.variant(n.to_string(), baseline))
+            .collect();
+        let mut others: Vec<&Variant> = vec![&methods[0]];
+        others.extend(formulas_named(&formulas, "scaled:preference"));
+        others.extend(&inverse);
+        let classifier_tests = mann_whitney(
+            classifiers
+                .iter()
+                .flat_map(|c| others.iter().map(move |&o| (c, o)))
+                .collect(),
+        );
         for c in self.cost.values_mut() {
             c.start_loss /= cfg.folds as f64;
             c.loss /= cfg.folds as f64;
@@ -497,10 +542,14 @@ impl<'a> Study<'a> {
         Results {
             inverse,
             inverse_tests,
+            classifiers,
+            classifier_tests,
             cost: self.cost,
             formulas,
             config: cfg.clone(),
             players: self.ds.len(),
+            traits: self.ds.traits.iter().map(|t| t.to_string()).collect(),
+            left_out: self.ds.left_out.iter().map(|t| t.to_string()).collect(),
             comparison: compare(&names, &samples),
             methods,
             top_k,
@@ -509,24 +558,90 @@ impl<'a> Study<'a> {
     }
 }
 
-/// Mann-Whitney U (two-sided) of each of `bases` against each inverse variant, inverse
-/// variant by inverse variant: (base, inverse, U, p); an undefined test reports p = 1.
-fn inverse_tests(bases: &[Variant], inverse: &[Variant]) -> Vec<(String, String, f64, f64)> {
-    let mut tests = Vec::new();
-    for v in inverse {
-        for base in bases {
-            let (u, p) = match crate::stats::mann_whitney_u(&base.scores, &v.scores) {
+/// Mann-Whitney U (two-sided) of each pair of variants: (a, b, U, p); an undefined test
+/// reports p = 1.
+fn mann_whitney(pairs: Vec<(&Variant, &Variant)>) -> Vec<(String, String, f64, f64)> {
+    pairs
+        .into_iter()
+        .map(|(a, b)| {
+            let (u, p) = match crate::stats::mann_whitney_u(&a.scores, &b.scores) {
                 Ok(r) => (r.statistic, r.pvalue),
                 Err(_) => (f64::NAN, 1.0),
             };
-            tests.push((base.name.clone(), v.name.clone(), u, p));
-        }
-    }
-    tests
+            (a.name.clone(), b.name.clone(), u, p)
+        })
+        .collect()
 }
 
 /// The inverse learners compared.
 pub const INVERSE_VARIANTS: [&str; 2] = ["inverse", "inverse_online"];
+
+/// The per-player classifiers compared ([`super::classifier`]).
+pub const CLASSIFIERS: [&str; 2] = ["classifier:lda", "classifier:logistic"];
+
+/// The ridge λ of the logistic regression on the trait weights (traits in [0, 1], a few
+/// thousand training players), fixed: not tuned on any test line-up.
+pub const CLASSIFIER_RIDGE: f64 = 1.0;
+
+/// What one fold learned: the CV model, the inverse models (in [`INVERSE_VARIANTS`]
+/// order) and the classifiers (in [`CLASSIFIERS`] order).
+struct Learned {
+    model: Model,
+    inverse: Vec<Model>,
+    classifiers: Vec<Box<dyn Scorer>>,
+}
+
+/// The classifiers of one fold, fitted on the `players` of its training line-ups
+/// (each labelled with his position); their time added to `cost` as `classifiers`.
+fn learn_classifiers(
+    ds: &Dataset,
+    players: &std::collections::BTreeSet<usize>,
+    cost: &mut std::collections::BTreeMap<String, Cost>,
+) -> Result<Vec<Box<dyn Scorer>>> {
+    let t = Instant::now();
+    let rows: Vec<usize> = players.iter().copied().collect();
+    let x = DMatrix::from_fn(rows.len(), ds.num_traits(), |i, u| {
+        ds.players[rows[i]].traits[u]
+    });
+    let labels: Vec<usize> = rows
+        .iter()
+        .map(|&i| ds.players[i].position.index())
+        .collect();
+    let lda = Lda::fit(&x, &labels, NUM_POSITIONS)?;
+    let logistic = Softmax::fit(&x, &labels, NUM_POSITIONS, CLASSIFIER_RIDGE)?;
+    cost.entry("classifiers".into()).or_default().seconds += t.elapsed().as_secs_f64();
+    Ok(vec![Box::new(lda), Box::new(logistic)])
+}
+
+/// Place `lineup` by `scorer`'s scores under the 1/4/4/2 sizes and tally it like
+/// [`evaluate`] (the placement is always proven optimal; its time is the solve's).
+fn classify(
+    scorer: &dyn Scorer,
+    lineup: &[usize; LINEUP_SIZE],
+    ds: &Dataset,
+    tally: &mut Tally,
+) -> Result<()> {
+    let scores: Vec<Vec<f64>> = lineup
+        .iter()
+        .map(|&p| scorer.scores(&ds.players[p].traits))
+        .collect();
+    let t = Instant::now();
+    let placed = place(&scores, &LINEUP)?;
+    let correct = lineup
+        .iter()
+        .zip(&placed)
+        .filter(|&(&p, &k)| ds.players[p].position.index() == k)
+        .count();
+    tally.scores.push(correct as f64 / LINEUP_SIZE as f64);
+    tally.solve_ms.push(t.elapsed().as_secs_f64() * 1e3);
+    tally.optimal += 1;
+    Ok(())
+}
+
+/// The variants of `formulas` named `name`.
+fn formulas_named<'a>(formulas: &'a [Variant], name: &str) -> Vec<&'a Variant> {
+    formulas.iter().filter(|v| v.name == name).collect()
+}
 
 /// The FIFA oracle's feasible set: every player placed, each position filled to the size
 /// it has in the line-up.
@@ -582,168 +697,5 @@ fn learn_inverse(
     Ok(vec![batch_model, of.model(st, cfg.params, 1)])
 }
 
-/// One row of a report table: name, correct of 11, score, vs no_preference, solve ms,
-/// proven optimal.
-fn variant_row(v: &Variant) -> String {
-    format!(
-        "| {} | {:.2} | {:.1}% | {:.3} | {:.2} | {}/{} |\n",
-        v.name,
-        v.mean_correct,
-        100.0 * v.mean_score,
-        v.normalized_score,
-        v.mean_solve_ms,
-        v.optimal,
-        v.scores.len()
-    )
-}
-
-/// Write `report.md`, `results.json` and the plots into `dir` (created if needed).
-pub fn write(results: &Results, dir: &Path) -> Result<()> {
-    std::fs::create_dir_all(dir)
-        .map_err(|e| Error::io(format!("creating {}", dir.display()), e))?;
-    let json = serde_json::to_string_pretty(results).expect("results serialize");
-    let path = dir.join("results.json");
-    std::fs::write(&path, json).map_err(|e| Error::io(format!("writing {}", path.display()), e))?;
-    let plot_err = |e: crate::plot::PlotError| Error::Invalid(format!("plot: {e}"));
-    let ks: Vec<(f64, &Variant)> = results
-        .config
-        .top_k
-        .iter()
-        .map(|&k| k as f64)
-        .zip(&results.top_k)
-        .collect();
-    if !ks.is_empty() {
-        crate::plot::line_plot(
-            &dir.join("topk_score.svg"),
-            "FIFA 20: score of top-k pruning, normalised by no_preference",
-            "k (traits kept)",
-            "score / no_preference score",
-            &[
-                (
-                    "top-k preference".to_string(),
-                    ks.iter().map(|(k, v)| (*k, v.normalized_score)).collect(),
-                ),
-                (
-                    "no_preference".to_string(),
-                    ks.iter().map(|(k, _)| (*k, 1.0)).collect(),
-                ),
-            ],
-            None,
-        )
-        .map_err(plot_err)?;
-        crate::plot::line_plot(
-            &dir.join("topk_time.svg"),
-            "FIFA 20: solve time of top-k pruning, normalised by no_preference",
-            "k (traits kept)",
-            "time / no_preference time",
-            &[(
-                "top-k preference".to_string(),
-                ks.iter().map(|(k, v)| (*k, v.normalized_time)).collect(),
-            )],
-            None,
-        )
-        .map_err(plot_err)?;
-    }
-    crate::plot::box_plots(
-        &dir.join("scores.svg"),
-        "FIFA 20: share of players at their true position",
-        "share correct per line-up",
-        &[crate::plot::BoxGroup {
-            label: "all folds".to_string(),
-            series: results
-                .methods
-                .iter()
-                .map(|v| (v.name.clone(), v.scores.clone()))
-                .collect(),
-        }],
-        &results
-            .comparison
-            .pairs
-            .iter()
-            .enumerate()
-            .map(|(i, p)| crate::plot::Significance {
-                group: 0,
-                a: [0, 0, 1][i],
-                b: [1, 2, 2][i],
-                pvalue: p.3,
-            })
-            .collect::<Vec<_>>(),
-    )
-    .map_err(plot_err)?;
-
-    let mut md = String::new();
-    let c = &results.config;
-    md.push_str("# FIFA 20 study\n\n");
-    md.push_str(&format!(
-        "{} players, {}-fold cross-validation grouped by nationality, {} training and {} test line-ups per fold (seed {}).\n\n",
-        results.players, c.folds, c.train_lineups, c.test_lineups, c.seed
-    ));
-    md.push_str(&format!(
-        "Main comparison and top-k under the **{}** formula (α={}, β={}, τ={}, c={}, rows normalised: {}).\n\n",
-        c.params.formula, c.params.alpha, c.params.beta, c.params.tau, c.params.c, c.params.normalize
-    ));
-    md.push_str("| method | correct of 11 | score | vs no_preference | solve ms | proven optimal |\n|---|---|---|---|---|---|\n");
-    for v in &results.methods {
-        md.push_str(&variant_row(v));
-    }
-    md.push_str(&format!(
-        "\nKruskal-Wallis across methods: H = {:.3}, p = {}.\n\n| pair | U | p |\n|---|---|---|\n",
-        results.comparison.kruskal_h,
-        super::fmt_p(results.comparison.kruskal_p)
-    ));
-    for (a, b, u, p) in &results.comparison.pairs {
-        md.push_str(&format!("| {a} vs {b} | {u:.1} | {} |\n", super::fmt_p(*p)));
-    }
-    if !results.formulas.is_empty() {
-        md.push_str("\n## Formulas side by side\n\n`paper`: the paper's text (raw CVs, β = 0.5), squared objective. `scaled`: the authors' numerical-study formula (CVs scaled by their maximum, β = 0, rows normalised), squared objective. `authors_fifa`: the authors' FIFA code (scaled, β = −0.5, no normalisation, n = 1 for no_inherent_diversity), task-norm objective. The paper reports 7.49 of 11 with preferences and 7.20 without.\n\n| variant | correct of 11 | score | vs no_preference | solve ms | proven optimal |\n|---|---|---|---|---|---|\n");
-        for v in &results.formulas {
-            md.push_str(&variant_row(v));
-        }
-        if let Some(b) = results.methods.iter().find(|v| v.name == "no_preference") {
-            md.push_str(&format!(
-                "| no_preference (all variants) | {:.2} | {:.1}% | 1.000 | {:.2} | {}/{} |\n",
-                b.mean_correct,
-                100.0 * b.mean_score,
-                b.mean_solve_ms,
-                b.optimal,
-                b.scores.len()
-            ));
-        }
-    }
-    if !results.inverse.is_empty() {
-        md.push_str("\n## Inverse optimisation\n\n`inverse`: the batch learner per fold on the training line-ups; `inverse_online`: one pass of the online learner. Both allocate with the squared objective.\n\n| variant | correct of 11 | score | vs no_preference | solve ms | proven optimal |\n|---|---|---|---|---|---|\n");
-        for v in &results.inverse {
-            md.push_str(&variant_row(v));
-        }
-        md.push_str("\n| pair | U | p (two-sided) |\n|---|---|---|\n");
-        for (a, b, u, p) in &results.inverse_tests {
-            md.push_str(&format!("| {a} vs {b} | {u:.1} | {} |\n", super::fmt_p(*p)));
-        }
-        md.push_str("\nCost over all folds (the loss is the mean over folds: batch from its start point to the learned point, ≤ its certified bound; online over its last window):\n\n| learner | seconds | oracle calls | passes | loss |\n|---|---|---|---|---|\n");
-        for (name, c) in &results.cost {
-            md.push_str(&format!(
-                "| {name} | {:.3} | {} | {} | {:.3e} → {:.3e} ≤ {:.3e} |\n",
-                c.seconds, c.oracle_calls, c.passes, c.start_loss, c.loss, c.loss_bound
-            ));
-        }
-    }
-    if !results.top_k.is_empty() {
-        md.push_str("\n## Top-k trait pruning (preference weights)\n\nThe authors' column is their published per-trait-count result (`no_natural_score_<k>traits.json` in their repository: mean of 11 over their 40 line-ups; their baseline 7.20).\n\n| k | correct of 11 | score / baseline | time / baseline | solve ms | authors' correct of 11 |\n|---|---|---|---|---|---|\n");
-        for v in &results.top_k {
-            let k: usize = v.name.trim_start_matches("top_k=").parse().unwrap_or(0);
-            let authors = AUTHORS_TOPK
-                .get(k.wrapping_sub(1))
-                .map(|a| format!("{a:.2}"))
-                .unwrap_or_default();
-            md.push_str(&format!(
-                "| {k} | {:.2} | {:.3} | {:.3} | {:.2} | {authors} |\n",
-                v.mean_correct, v.normalized_score, v.normalized_time, v.mean_solve_ms
-            ));
-        }
-        md.push_str("\n![score](topk_score.svg)\n![time](topk_time.svg)\n");
-    }
-    md.push_str("\n![scores](scores.svg)\n\nFor reference, the authors' shipped results: 7.20 of 11 (65.5%) for the baseline, 7.49 of 11 (68.1%) at best, about 1.5 s per allocation (CPLEX).\n");
-    let path = dir.join("report.md");
-    std::fs::write(&path, md).map_err(|e| Error::io(format!("writing {}", path.display()), e))?;
-    Ok(())
-}
+mod report;
+pub use report::write;
