@@ -137,6 +137,11 @@ pub enum Experiment {
         /// units of their objective (0: the allocator's own relative gap of 1e-9).
         #[arg(long, default_value_t = 0.0)]
         inverse_oracle_tolerance: f64,
+        /// Candidates of the margin of the inverse batch learner's structured hinge: one
+        /// value is used as given (0: the plain suboptimality loss); with several, each
+        /// fold chooses by cross-validation over its own training line-ups.
+        #[arg(long, value_delimiter = ',', default_values_t = [0.1, 0.3, 1.0])]
+        inverse_margins: Vec<f64>,
     },
 }
 
@@ -241,6 +246,7 @@ pub fn run(e: Experiment) -> Result<()> {
             inverse_batch,
             inverse_pool_steps,
             inverse_oracle_tolerance,
+            inverse_margins,
         } => {
             let ds = muster_paper::fifa::Dataset::load(&data)
                 .with_context(|| format!("loading {}", data.display()))?;
@@ -257,6 +263,7 @@ pub fn run(e: Experiment) -> Result<()> {
                     batch: inverse_batch,
                     pool_steps: inverse_pool_steps,
                     oracle_tolerance: inverse_oracle_tolerance,
+                    margins: inverse_margins,
                     ..fifa::InverseSettings::default()
                 }),
                 ..fifa::Config::default()

@@ -301,17 +301,34 @@ fn fifa_full_study_figures() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(20);
+    let margins: Vec<f64> = std::env::var("FIFA_MARGINS")
+        .ok()
+        .map(|s| s.split(',').filter_map(|v| v.parse().ok()).collect())
+        .unwrap_or_else(|| fifa::InverseSettings::default().margins);
     let cfg = fifa::Config {
         seed,
         top_k: vec![37],
         formula_variants: false,
+        inverse: Some(fifa::InverseSettings {
+            margins,
+            ..fifa::InverseSettings::default()
+        }),
         ..fifa::Config::default()
     };
     let r = fifa::run(&ds, &cfg, |_, _| {}).unwrap();
     for v in r.methods.iter().chain(&r.inverse).chain(&r.classifiers) {
         println!("{:<24} {:.2}", v.name, v.mean_correct);
     }
+    for m in &r.margins {
+        println!(
+            "margin {} from {:?} in {:.1} s",
+            m.margin, m.agreement, m.seconds
+        );
+    }
     for (name, c) in &r.cost {
-        println!("cost {name}: {:.2} s", c.seconds);
+        println!(
+            "cost {name}: {:.2} s, {} passes, {} oracle calls, loss {:.3e} -> {:.3e}",
+            c.seconds, c.passes, c.oracle_calls, c.start_loss, c.loss
+        );
     }
 }

@@ -48,6 +48,10 @@ pub struct BatchConfig {
     /// call (default 0: none). The loss reported and the best iterate kept are always
     /// those of oracle passes.
     pub pool_steps: usize,
+    /// The margin γ of a structured hinge ([`OracleOptions::margin`], default 0: the
+    /// plain suboptimality loss). With γ > 0 the loss and its bound are the hinge's, and
+    /// every demonstration must have individual agents (`a_s ≤ 1`).
+    pub margin: f64,
 }
 
 impl Default for BatchConfig {
@@ -64,6 +68,7 @@ impl Default for BatchConfig {
             oracle_tolerance: 0.0,
             threads: 0,
             pool_steps: 0,
+            margin: 0.0,
         }
     }
 }
@@ -72,6 +77,7 @@ impl BatchConfig {
     fn oracle(&self) -> OracleOptions {
         OracleOptions::new(self.fast, self.oracle_time_limit_ms)
             .with_tolerance(self.oracle_tolerance)
+            .with_margin(self.margin)
     }
 
     fn threads(&self) -> usize {
@@ -177,11 +183,11 @@ pub(crate) fn evaluate(
 
 /// The pool's answers for every prepared demonstration at θ (no solve; see
 /// [`Prepared::ask_pool`]).
-fn evaluate_pool(demos: &[Prepared], theta: &Theta) -> Sums {
+fn evaluate_pool(demos: &[Prepared], theta: &Theta, margin: f64) -> Sums {
     let cells = theta.weights.len() * theta.weights.first().map_or(0, Vec::len);
     let mut s = Sums::new(cells);
     for p in demos {
-        s.add(&p.z, &p.ask_pool(theta));
+        s.add(&p.z, &p.ask_pool(theta, margin));
     }
     s.calls = 0;
     s
@@ -264,10 +270,11 @@ pub fn fit_from(
     let valid = cfg.max_passes > 0
         && positive(cfg.step_cap)
         && non_negative(cfg.tolerance)
-        && non_negative(cfg.oracle_tolerance);
+        && non_negative(cfg.oracle_tolerance)
+        && non_negative(cfg.margin);
     if !valid {
         return Err(Error::Invalid(
-            "inverse learner: need max_passes ≥ 1, step_cap > 0, tolerance ≥ 0 and oracle_tolerance ≥ 0".into(),
+            "inverse learner: need max_passes ≥ 1, step_cap > 0, tolerance ≥ 0, oracle_tolerance ≥ 0 and margin ≥ 0".into(),
         ));
     }
     let (m_n, u_n) = scaling.shape();
@@ -316,7 +323,7 @@ pub fn fit_from(
             sums.step_mean(&mut theta, &scaling, b, cap);
             steps += 1;
             for _ in 0..cfg.pool_steps {
-                let model = evaluate_pool(part, &theta);
+                let model = evaluate_pool(part, &theta, cfg.margin);
                 if model.loss <= 0.0 {
                     break;
                 }

@@ -35,12 +35,14 @@ mod batch;
 mod online;
 mod oracle;
 pub mod project;
+mod select;
 mod task_norms;
 mod theta;
 
 pub use batch::{fit, fit_from, BatchConfig};
 pub use online::{Online, OnlineConfig, OnlineStep};
 pub use oracle::{Constraints, OracleOptions, TaskSizes};
+pub use select::{agreement, select_margin, MarginChoice, MarginSearch};
 pub use task_norms::{refine_task_norms, NormConfig, NormFit};
 pub use theta::{AllocationTerms, Scaling, Theta};
 

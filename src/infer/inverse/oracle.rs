@@ -51,6 +51,17 @@ pub struct OracleOptions {
     /// near the floor on most traits) otherwise grow large search trees for differences
     /// far below what the loss resolves.
     pub tolerance: f64,
+    /// The margin γ ≥ 0 of a structured hinge, in the units of `f_θ` (default 0: the
+    /// plain suboptimality). With γ > 0 the oracle minimises the loss-augmented
+    /// `f_θ(X) − γ·Δ(X, X_i)`, where `Δ = ½ Σ_ms |X_ms − X_i,ms|` counts the agents placed
+    /// elsewhere than in the demonstration, so a demonstration's loss term becomes
+    /// `f_θ(X_i) − min_X [f_θ(X) − γΔ(X, X_i)] ≥ 0`: zero only when the demonstration
+    /// beats every other team by γ per agent moved. Needs individual agents (`a_s ≤ 1`,
+    /// where Δ is linear in X): each species gets one more trait, its unit vector, with
+    /// weight `k·γ` and target `(3/2 − X_i,ms)/2` per task, whose squared term is
+    /// `const + k·γ·(X_i,ms − ½)·x_ms` for binary x (`k` the allocation terms' scale), so
+    /// the allocator solves the augmented problem exactly.
+    pub margin: f64,
 }
 
 impl OracleOptions {
@@ -61,12 +72,19 @@ impl OracleOptions {
             exact: !fast,
             time_limit: Duration::from_millis(time_limit_ms),
             tolerance: 0.0,
+            margin: 0.0,
         }
     }
 
     /// The same with an absolute tolerance τ (see [`OracleOptions::tolerance`]).
     pub fn with_tolerance(mut self, tolerance: f64) -> OracleOptions {
         self.tolerance = tolerance;
+        self
+    }
+
+    /// The same with the margin γ of a structured hinge (see [`OracleOptions::margin`]).
+    pub fn with_margin(mut self, margin: f64) -> OracleOptions {
+        self.margin = margin;
         self
     }
 }
@@ -77,6 +95,7 @@ impl Default for OracleOptions {
             exact: true,
             time_limit: Duration::from_secs(1),
             tolerance: 0.0,
+            margin: 0.0,
         }
     }
 }
@@ -89,6 +108,17 @@ pub(crate) const POOL_SIZE: usize = 8;
 struct Candidate {
     x: DMatrix<u32>,
     z: Vec<f64>,
+    /// Δ(x, X_i): agents placed elsewhere than in the demonstration.
+    moved: f64,
+}
+
+/// `Δ(x, d) = ½ Σ |x − d|`: the agents team `x` places elsewhere than team `d`.
+pub(crate) fn moved(x: &DMatrix<u32>, d: &DMatrix<u32>) -> f64 {
+    0.5 * x
+        .iter()
+        .zip(d.iter())
+        .map(|(&a, &b)| a.abs_diff(b) as f64)
+        .sum::<f64>()
 }
 
 /// A demonstration made ready for the oracle: its team, feasible set and features, and a
@@ -156,6 +186,59 @@ pub(crate) fn feasible_set(
 }
 
 impl Prepared {
+    /// The loss-augmented problem under margin γ (see [`OracleOptions::margin`]) and the
+    /// constant its objective adds to `scale·(f_θ − γΔ + offset)`.
+    fn augmented(&self, terms: &AllocationTerms, margin: f64) -> Result<(Problem, f64)> {
+        if self.available.iter().any(|&a| a > 1) {
+            return Err(crate::error::Error::Invalid(
+                "a margin needs individual agents (every species available at most once)".into(),
+            ));
+        }
+        let (s_n, u_n) = self.q.shape();
+        let m_n = terms.target.nrows();
+        let q = DMatrix::from_fn(s_n, u_n + s_n, |s, u| {
+            if u < u_n {
+                self.q[(s, u)]
+            } else {
+                (u - u_n == s) as u8 as f64
+            }
+        });
+        let omega = terms.scale * margin;
+        let mark = |m: usize, s: usize| (1.5 - self.x[(m, s)].min(1) as f64) / 2.0;
+        let target = DMatrix::from_fn(m_n, u_n + s_n, |m, u| {
+            if u < u_n {
+                terms.target[(m, u)]
+            } else {
+                mark(m, u - u_n)
+            }
+        });
+        let weights = DMatrix::from_fn(m_n, u_n + s_n, |m, u| {
+            if u < u_n {
+                terms.weights[(m, u)]
+            } else {
+                omega
+            }
+        });
+        // Σ_ms ω(t_ms − x_ms)² = Σ ω t² + ω Σ (X_i − ½) x = Σ ω t² + ω(n_i/2 − Δ) for binary
+        // x, with n_i the agents the demonstration placed.
+        let placed: f64 = self.x.iter().map(|&v| v as f64).sum();
+        let mut constant = omega * placed / 2.0;
+        for m in 0..m_n {
+            for s in 0..s_n {
+                constant += omega * mark(m, s).powi(2);
+            }
+        }
+        let p = Problem::new(
+            &q,
+            self.available.clone(),
+            self.assign_all,
+            self.task_size.clone(),
+            &target,
+            &weights,
+        )?;
+        Ok((p, constant))
+    }
+
     pub fn new(d: &Demonstration, scaling: &Scaling, c: &Constraints) -> Prepared {
         let (available, task_size) = feasible_set(d, c);
         let mut z = Vec::new();
@@ -171,11 +254,12 @@ impl Prepared {
         }
     }
 
-    /// The best of the demonstration and the pool under θ: its value, features and team.
-    fn best_known(&self, theta: &Theta) -> (f64, &[f64], &DMatrix<u32>) {
+    /// The best of the demonstration and the pool under θ with margin γ (`f_θ − γΔ`): its
+    /// value, features and team.
+    fn best_known(&self, theta: &Theta, margin: f64) -> (f64, &[f64], &DMatrix<u32>) {
         let mut best = (theta.value(&self.z), self.z.as_slice(), &self.x);
         for c in &self.pool {
-            let v = theta.value(&c.z);
+            let v = theta.value(&c.z) - margin * c.moved;
             if v < best.0 {
                 best = (v, &c.z, &c.x);
             }
@@ -186,8 +270,8 @@ impl Prepared {
     /// Answer from the pool alone at θ (no solve): the best of the demonstration and the
     /// teams found before. Its `best` is at least the true minimum, so the loss it gives
     /// is at most the true loss (a cutting-plane model of it).
-    pub fn ask_pool(&self, theta: &Theta) -> Answer {
-        let (best, z, _) = self.best_known(theta);
+    pub fn ask_pool(&self, theta: &Theta, margin: f64) -> Answer {
+        let (best, z, _) = self.best_known(theta, margin);
         Answer {
             demo: theta.value(&self.z),
             best,
@@ -206,20 +290,27 @@ impl Prepared {
         scaling: &Scaling,
         opts: &OracleOptions,
     ) -> Result<Answer> {
-        let p = Problem::new(
-            &self.q,
-            self.available.clone(),
-            self.assign_all,
-            self.task_size.clone(),
-            &terms.target,
-            &terms.weights,
-        )?;
-        let (known, known_z, known_x) = self.best_known(theta);
+        let margin = opts.margin;
+        let (p, augmented) = if margin > 0.0 {
+            self.augmented(terms, margin)?
+        } else {
+            let p = Problem::new(
+                &self.q,
+                self.available.clone(),
+                self.assign_all,
+                self.task_size.clone(),
+                &terms.target,
+                &terms.weights,
+            )?;
+            (p, 0.0)
+        };
+        let (known, known_z, known_x) = self.best_known(theta, margin);
         let (known_z, known_x) = (known_z.to_vec(), known_x.clone());
-        // The allocator's objective is `scale·(f_θ + offset)` and its gap relative to the
-        // incumbent: a relative gap of τ/(f_θ(known) + offset) is at most τ in f_θ.
+        // The allocator's objective is `scale·(f_θ − γΔ + offset) + augmented` and its gap
+        // relative to the incumbent: a relative gap of τ/(that at the incumbent, over the
+        // scale) is at most τ in f_θ.
         let default_gap = Options::default().gap;
-        let gap = match known + terms.offset {
+        let gap = match known + terms.offset + augmented / terms.scale {
             d if opts.tolerance > 0.0 && d > 0.0 => (opts.tolerance / d).max(default_gap),
             _ => default_gap,
         };
@@ -236,15 +327,15 @@ impl Prepared {
         let y = sol.x.map(|v| v as f64) * &self.q;
         let mut z = Vec::with_capacity(self.z.len());
         scaling.features(&y, &mut z);
-        let found = theta.value(&z);
+        let moved_now = moved(&sol.x, &self.x);
+        let found = theta.value(&z) - margin * moved_now;
         let demo = theta.value(&self.z);
         if !self.pool.iter().any(|c| c.x == sol.x) && sol.x != self.x {
             if self.pool.len() >= POOL_SIZE {
                 let worst = (0..self.pool.len())
                     .max_by(|&a, &b| {
-                        theta
-                            .value(&self.pool[a].z)
-                            .total_cmp(&theta.value(&self.pool[b].z))
+                        let v = |c: &Candidate| theta.value(&c.z) - margin * c.moved;
+                        v(&self.pool[a]).total_cmp(&v(&self.pool[b]))
                     })
                     .expect("the pool is full");
                 self.pool.swap_remove(worst);
@@ -252,6 +343,7 @@ impl Prepared {
             self.pool.push(Candidate {
                 x: sol.x.clone(),
                 z: z.clone(),
+                moved: moved_now,
             });
         }
         let (best, z_best) = if found < known {
@@ -259,7 +351,7 @@ impl Prepared {
         } else {
             (known, known_z)
         };
-        let lower = (sol.lower_bound / terms.scale - terms.offset).min(best);
+        let lower = ((sol.lower_bound - augmented) / terms.scale - terms.offset).min(best);
         Ok(Answer {
             demo,
             best,

@@ -352,3 +352,151 @@ fn task_norm_refinement_fits_a_task_norm_expert_better() {
         assert_eq!(top, [1, 0][m], "task {m}: {:?}", model.weights[m]);
     }
 }
+
+/// Every assignment of `n` individual agents to 2 tasks of 2 each (assign_all), by
+/// enumeration.
+fn two_by_two(n: usize) -> Vec<DMatrix<u32>> {
+    (0u32..1 << n)
+        .filter(|mask| mask.count_ones() as usize == n / 2)
+        .map(|mask| DMatrix::from_fn(2, n, |m, s| ((mask >> s & 1) == m as u32) as u32))
+        .collect()
+}
+
+/// The loss-augmented oracle: with margin γ its best value is
+/// `min_X f_θ(X) − γ·Δ(X, X_i)` over every feasible team (found here by enumeration,
+/// f_θ by `Theta::value` of each team's features), its lower bound is below that, and
+/// the loss term `f_θ(X_i) − best` is the structured hinge (≥ 0, and ≥ γ·Δ of the
+/// enumerated argmin minus its f_θ advantage).
+#[test]
+fn the_loss_augmented_oracle_minimises_f_minus_the_margin_times_the_agents_moved() {
+    let mut rng = StdRng::seed_from_u64(4);
+    let n = 4;
+    let demos: Vec<Demonstration> = (0..6)
+        .map(|_| {
+            let q = DMatrix::from_fn(n, 3, |_, _| rng.random_range(0.5..5.0));
+            let x = two_by_two(n)[rng.random_range(0..6)].clone();
+            Demonstration::new(q, x, Some(vec![1; n])).unwrap()
+        })
+        .collect();
+    let st = statistics(&demos);
+    let scaling = Scaling::from_statistics(&st).unwrap();
+    let theta = Theta {
+        weights: vec![vec![0.5, 0.3, 0.2], vec![0.2, 0.2, 0.6]],
+        shift: vec![vec![0.05, -0.02, 0.0], vec![0.0, 0.03, -0.04]],
+    };
+    let terms = theta.allocation(&scaling);
+    let c = Constraints {
+        assign_all: true,
+        task_sizes: TaskSizes::AsDemonstrated,
+    };
+    for gamma in [0.0, 0.05, 0.5, 5.0] {
+        let opts = OracleOptions::default().with_margin(gamma);
+        for d in &demos {
+            let mut p = oracle::Prepared::new(d, &scaling, &c);
+            let a = p.ask(&theta, &terms, &scaling, &opts).unwrap();
+            let mut z = Vec::new();
+            let best = two_by_two(n)
+                .iter()
+                .map(|x| {
+                    scaling.features(&(x.map(|v| v as f64) * d.q()), &mut z);
+                    theta.value(&z) - gamma * oracle::moved(x, d.x())
+                })
+                .fold(f64::INFINITY, f64::min);
+            let tol = 1e-9 * (1.0 + best.abs());
+            assert!(
+                (a.best - best).abs() <= tol,
+                "γ {gamma}: {} vs {best}",
+                a.best
+            );
+            assert!(a.lower <= a.best + tol && a.lower >= best - 1e-6 * (1.0 + best.abs()));
+            assert!(a.demo - a.best >= -tol);
+        }
+    }
+    // Species available more than once: refused with a clear error.
+    let q = DMatrix::from_element(2, 3, 1.0);
+    let d = Demonstration::new(
+        q,
+        DMatrix::from_row_slice(2, 2, &[2, 0, 0, 1]),
+        Some(vec![2, 1]),
+    )
+    .unwrap();
+    let mut p = oracle::Prepared::new(&d, &scaling, &Constraints::default());
+    let e = p.ask(
+        &theta,
+        &terms,
+        &scaling,
+        &OracleOptions::default().with_margin(0.1),
+    );
+    assert!(e.unwrap_err().to_string().contains("individual agents"));
+}
+
+/// The margin search: fits only on the demonstrations it is given, returns one of its
+/// candidates with the agreement of each (a share in [0, 1]), and refuses bad settings.
+#[test]
+fn the_margin_is_chosen_by_cross_validation_among_the_candidates() {
+    let mut rng = StdRng::seed_from_u64(9);
+    // Individual agents of 3 traits; the "expert" puts the 2 agents of highest trait 0
+    // on task 0 and the other 2 on task 1.
+    let demos: Vec<Demonstration> = (0..24)
+        .map(|_| {
+            let q: DMatrix<f64> = DMatrix::from_fn(4, 3, |_, _| rng.random_range(0.5..5.0));
+            let mut order: Vec<usize> = (0..4).collect();
+            order.sort_by(|&a, &b| q[(b, 0)].total_cmp(&q[(a, 0)]));
+            let x = DMatrix::from_fn(2, 4, |m, s| {
+                let rank = order.iter().position(|&o| o == s).unwrap();
+                ((rank < 2) == (m == 0)) as u32
+            });
+            Demonstration::new(q, x, Some(vec![1; 4])).unwrap()
+        })
+        .collect();
+    let cfg = BatchConfig {
+        constraints: Constraints {
+            assign_all: true,
+            task_sizes: TaskSizes::AsDemonstrated,
+        },
+        max_passes: 5,
+        threads: 1,
+        ..BatchConfig::default()
+    };
+    let search = MarginSearch {
+        candidates: vec![0.0, 0.3],
+        folds: 3,
+        seed: 1,
+        max_passes: 5,
+    };
+    let choice = select_margin(&demos, &cfg, &search).unwrap();
+    assert!(search.candidates.contains(&choice.margin));
+    assert_eq!(choice.agreement.len(), 2);
+    for &(g, a) in &choice.agreement {
+        assert!((0.0..=1.0).contains(&a), "γ {g}: {a}");
+    }
+    let best = choice.agreement.iter().map(|p| p.1).fold(0.0, f64::max);
+    assert_eq!(
+        choice.agreement.iter().find(|p| p.1 == best).unwrap().0,
+        choice.margin
+    );
+    // A fitted model agrees with its own demonstrations better than chance (a random
+    // split of 4 agents into 2 and 2 places each agent right with probability ½).
+    let fitted = fit(
+        &demos,
+        &BatchConfig {
+            margin: 0.3,
+            ..cfg.clone()
+        },
+    )
+    .unwrap();
+    assert!(agreement(&fitted, &demos, &cfg).unwrap() > 0.6);
+    let bad = |s: MarginSearch| select_margin(&demos, &cfg, &s).is_err();
+    assert!(bad(MarginSearch {
+        folds: 1,
+        ..search.clone()
+    }));
+    assert!(bad(MarginSearch {
+        candidates: vec![],
+        ..search.clone()
+    }));
+    assert!(bad(MarginSearch {
+        candidates: vec![-1.0],
+        ..search.clone()
+    }));
+}

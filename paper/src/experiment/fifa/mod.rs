@@ -15,7 +15,9 @@
 //!   normalised by the `no_preference` baseline.
 //! * Inverse optimisation ([`muster::infer::inverse`], when [`Config::inverse`] is set):
 //!   per fold the batch learner on the training line-ups (oracle: the same exact
-//!   allocator with every player assigned and the line-up's 1/4/4/2 shape) and one pass of
+//!   allocator with every player assigned and the line-up's 1/4/4/2 shape; structured
+//!   hinge whose margin each fold chooses by cross-validation over its own training
+//!   line-ups, [`InverseSettings::margins`]) and one pass of
 //!   the online learner (scaling fixed after its warm-up line-ups); both allocate with the
 //!   squared objective; scored like the others, tested against `preference` and
 //!   `no_preference` (Mann-Whitney U, two-sided), with their cost (time, oracle calls)
@@ -39,7 +41,9 @@ use crate::fifa::{self, Dataset, LINEUP, LINEUP_SIZE, NUM_POSITIONS, NUM_TRAITS}
 use muster::allocate::{AllocationOptions, Objective, Team};
 use muster::demo::Demonstration;
 use muster::error::{Error, Result};
-use muster::infer::inverse::{self, BatchConfig, Constraints, Online, OnlineConfig, TaskSizes};
+use muster::infer::inverse::{
+    self, BatchConfig, Constraints, MarginChoice, MarginSearch, Online, OnlineConfig, TaskSizes,
+};
 use muster::infer::{Accumulator, Method, WeightParams};
 use muster::model::Model;
 use nalgebra::DMatrix;
@@ -87,6 +91,17 @@ pub struct InverseSettings {
     /// ([`muster::infer::inverse::BatchConfig::oracle_tolerance`], default 0: the
     /// allocator's own gap).
     pub oracle_tolerance: f64,
+    /// Candidates of the margin γ of the batch learner's structured hinge
+    /// ([`muster::infer::inverse::BatchConfig::margin`]): one value is used as it is;
+    /// with several, each fold chooses by cross-validation over its own training line-ups
+    /// ([`muster::infer::inverse::select_margin`], [`InverseSettings::margin_folds`]
+    /// parts, fits capped at [`InverseSettings::margin_passes`] passes). Default 0.1, 0.3
+    /// and 1; `[0.0]` is the plain suboptimality loss.
+    pub margins: Vec<f64>,
+    /// Parts of the margin's cross-validation (default 2).
+    pub margin_folds: usize,
+    /// Cap on the passes of each fit of the margin's cross-validation (default 10).
+    pub margin_passes: usize,
 }
 
 impl Default for InverseSettings {
@@ -97,6 +112,9 @@ impl Default for InverseSettings {
             warmup: 100,
             pool_steps: 0,
             oracle_tolerance: 0.0,
+            margins: vec![0.1, 0.3, 1.0],
+            margin_folds: 2,
+            margin_passes: 10,
         }
     }
 }
@@ -208,6 +226,9 @@ pub struct Results {
     /// Mann-Whitney U (two-sided) of `preference` and `no_preference` against each inverse
     /// variant: (a, b, U, p).
     pub inverse_tests: Vec<(String, String, f64, f64)>,
+    /// The margin of the batch learner chosen in each fold by cross-validation over its
+    /// training line-ups (empty when the margin is given).
+    pub margins: Vec<MarginChoice>,
     /// The per-player classifiers of [`CLASSIFIERS`], placed under the line-up sizes.
     pub classifiers: Vec<Variant>,
     /// Mann-Whitney U (two-sided) of each classifier against `preference`, the scaled
@@ -373,6 +394,8 @@ struct Study<'a> {
     inverse: Vec<Tally>,
     /// Per classifier of [`CLASSIFIERS`].
     classifiers: Vec<Tally>,
+    /// The margin each fold chose (when it chose by cross-validation).
+    margins: Vec<MarginChoice>,
     /// The learned weights divided by the folds, summed (their mean, 4×37).
     weight_sum: Vec<Vec<f64>>,
     /// Per learner, over the folds.
@@ -391,6 +414,7 @@ impl<'a> Study<'a> {
             formulas: variants.iter().map(|_| Tally::default()).collect(),
             inverse: INVERSE_VARIANTS.iter().map(|_| Tally::default()).collect(),
             classifiers: CLASSIFIERS.iter().map(|_| Tally::default()).collect(),
+            margins: Vec::new(),
             variants,
             weight_sum: vec![vec![0.0; ds.num_traits()]; NUM_POSITIONS],
             cost: std::collections::BTreeMap::new(),
@@ -442,7 +466,7 @@ impl<'a> Study<'a> {
             }
         }
         let inverse = match &cfg.inverse {
-            Some(inv) => learn_inverse(&demos, &st, cfg, inv, &mut self.cost)?,
+            Some(inv) => learn_inverse(&demos, &st, cfg, inv, &mut self.cost, &mut self.margins)?,
             None => Vec::new(),
         };
         Ok(Learned {
@@ -544,6 +568,7 @@ impl<'a> Study<'a> {
             inverse_tests,
             classifiers,
             classifier_tests,
+            margins: self.margins,
             cost: self.cost,
             formulas,
             config: cfg.clone(),
@@ -660,6 +685,7 @@ fn learn_inverse(
     cfg: &Config,
     inv: &InverseSettings,
     cost: &mut std::collections::BTreeMap<String, Cost>,
+    margins: &mut Vec<MarginChoice>,
 ) -> Result<Vec<Model>> {
     let batch = BatchConfig {
         constraints: lineup_constraints(),
@@ -670,9 +696,28 @@ fn learn_inverse(
         oracle_time_limit_ms: cfg.time_limit_ms,
         ..BatchConfig::default()
     };
+    // The margin: the one given, or chosen on this fold's training line-ups alone.
+    let (margin, search_seconds) = match inv.margins.as_slice() {
+        [] => (0.0, 0.0),
+        [one] => (*one, 0.0),
+        several => {
+            let search = MarginSearch {
+                candidates: several.to_vec(),
+                folds: inv.margin_folds,
+                seed: cfg.seed,
+                max_passes: inv.margin_passes,
+            };
+            let choice = inverse::select_margin(demos, &batch, &search)?;
+            let seconds = choice.seconds;
+            let margin = choice.margin;
+            margins.push(choice);
+            (margin, seconds)
+        }
+    };
+    let batch = BatchConfig { margin, ..batch };
     let fit = inverse::fit(demos, &batch)?;
     let c = cost.entry("inverse".into()).or_default();
-    c.seconds += fit.seconds;
+    c.seconds += fit.seconds + search_seconds;
     c.oracle_calls += fit.oracle_calls;
     c.passes += fit.passes;
     c.start_loss += fit.history.first().copied().unwrap_or(fit.loss);

@@ -154,6 +154,22 @@ pub fn write(results: &Results, dir: &Path) -> Result<()> {
         for v in &results.inverse {
             md.push_str(&variant_row(v));
         }
+        if !results.margins.is_empty() {
+            md.push_str("\nThe batch learner's margin γ, chosen in each fold by cross-validation over that fold's training line-ups (mean held-out share of players placed as demonstrated per candidate):\n\n| fold | γ | agreement per candidate | search s |\n|---|---|---|---|\n");
+            for (f, m) in results.margins.iter().enumerate() {
+                let per: Vec<String> = m
+                    .agreement
+                    .iter()
+                    .map(|(g, a)| format!("{g}: {a:.4}"))
+                    .collect();
+                md.push_str(&format!(
+                    "| {f} | {} | {} | {:.1} |\n",
+                    m.margin,
+                    per.join(", "),
+                    m.seconds
+                ));
+            }
+        }
         md.push_str("\n| pair | U | p (two-sided) |\n|---|---|---|\n");
         for (a, b, u, p) in &results.inverse_tests {
             md.push_str(&format!(

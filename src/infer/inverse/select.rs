@@ -1,0 +1,159 @@
+//! Choosing the margin γ of the structured hinge ([`BatchConfig::margin`]) by k-fold
+//! cross-validation over the demonstrations given, so that nothing outside them (a test
+//! split) takes part.
+//!
+//! The demonstrations are shuffled (seeded) and cut into `folds` parts. For each candidate
+//! γ and each part, the batch learner is fitted on the other parts and scored on the held-out
+//! part by its **agreement**: the allocator's team for each held-out demonstration's team
+//! under the fitted point (argmin `f_θ` over the same feasible set, no margin), and the
+//! share of its agents placed as the demonstration placed them, `1 − Δ(X̂, X_i)/n_i`
+//! (Δ the agents placed elsewhere, `n_i` those the demonstration placed). The candidate of
+//! highest mean agreement wins (the first listed on a tie).
+
+use super::oracle::{feasible_set, moved};
+use super::{fit, BatchConfig, Fit};
+use crate::allocate::{self, Options, Problem};
+use crate::demo::Demonstration;
+use crate::error::{Error, Result};
+use rand::rngs::StdRng;
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// How [`select_margin`] searches.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MarginSearch {
+    /// The candidates γ ≥ 0, in order of preference on a tie.
+    pub candidates: Vec<f64>,
+    /// Parts of the cross-validation (≥ 2).
+    pub folds: usize,
+    /// Seed of the shuffle.
+    pub seed: u64,
+    /// Cap on the passes of each fit of the search (the final fit keeps its own).
+    pub max_passes: usize,
+}
+
+impl Default for MarginSearch {
+    fn default() -> Self {
+        MarginSearch {
+            candidates: vec![0.1, 0.3, 1.0],
+            folds: 2,
+            seed: 0,
+            max_passes: 10,
+        }
+    }
+}
+
+/// What [`select_margin`] found.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MarginChoice {
+    /// The chosen γ.
+    pub margin: f64,
+    /// Per candidate: (γ, mean held-out agreement).
+    pub agreement: Vec<(f64, f64)>,
+    /// Wall-clock time of the search, s.
+    pub seconds: f64,
+}
+
+/// The held-out agreement of `fit` on `demos` (see the module documentation).
+pub fn agreement(fit: &Fit, demos: &[Demonstration], cfg: &BatchConfig) -> Result<f64> {
+    let terms = fit.theta.allocation(&fit.scaling);
+    let mut total = 0.0;
+    for d in demos {
+        let (available, task_size) = feasible_set(d, &cfg.constraints);
+        let p = Problem::new(
+            d.q(),
+            available,
+            cfg.constraints.assign_all,
+            task_size,
+            &terms.target,
+            &terms.weights,
+        )?;
+        let opts = Options {
+            exact: !cfg.fast,
+            time_limit: std::time::Duration::from_millis(cfg.oracle_time_limit_ms),
+            ..Options::default()
+        };
+        let x = allocate::solve(&p, &opts)?.x;
+        let placed: f64 = d.x().iter().map(|&v| v as f64).sum();
+        total += if placed > 0.0 {
+            1.0 - moved(&x, d.x()) / placed
+        } else {
+            1.0
+        };
+    }
+    Ok(total / demos.len().max(1) as f64)
+}
+
+/// Choose γ among `search.candidates` by cross-validation over `demos` with the batch
+/// learner's settings `cfg` (its `margin` is replaced by each candidate and its
+/// `max_passes` capped by the search's).
+pub fn select_margin(
+    demos: &[Demonstration],
+    cfg: &BatchConfig,
+    search: &MarginSearch,
+) -> Result<MarginChoice> {
+    let start = Instant::now();
+    if search.folds < 2 || demos.len() < search.folds {
+        return Err(Error::Invalid(format!(
+            "a margin search needs at least 2 folds and a demonstration per fold ({} folds, {} demonstrations)",
+            search.folds,
+            demos.len()
+        )));
+    }
+    if search.candidates.is_empty()
+        || search
+            .candidates
+            .iter()
+            .any(|g| !(*g >= 0.0 && g.is_finite()))
+    {
+        return Err(Error::Invalid(format!(
+            "margin candidates must be finite and ≥ 0, at least one: {:?}",
+            search.candidates
+        )));
+    }
+    let mut order: Vec<usize> = (0..demos.len()).collect();
+    order.shuffle(&mut StdRng::seed_from_u64(search.seed));
+    let part = |f: usize| -> (Vec<Demonstration>, Vec<Demonstration>) {
+        let (mut train, mut held) = (Vec::new(), Vec::new());
+        for (k, &i) in order.iter().enumerate() {
+            if k % search.folds == f {
+                held.push(demos[i].clone());
+            } else {
+                train.push(demos[i].clone());
+            }
+        }
+        (train, held)
+    };
+    let mut scores = Vec::with_capacity(search.candidates.len());
+    for &gamma in &search.candidates {
+        let inner = BatchConfig {
+            margin: gamma,
+            max_passes: cfg.max_passes.min(search.max_passes.max(1)),
+            ..cfg.clone()
+        };
+        let mut sum = 0.0;
+        for f in 0..search.folds {
+            let (train, held) = part(f);
+            let fitted = fit(&train, &inner)?;
+            sum += agreement(&fitted, &held, cfg)?;
+        }
+        scores.push((gamma, sum / search.folds as f64));
+    }
+    let margin = scores
+        .iter()
+        .fold(None::<(f64, f64)>, |best, &(g, a)| match best {
+            Some((_, b)) if b >= a => best,
+            _ => Some((g, a)),
+        })
+        .map(|(g, _)| g)
+        .expect("at least one candidate");
+    Ok(MarginChoice {
+        margin,
+        agreement: scores,
+        seconds: start.elapsed().as_secs_f64(),
+    })
+}
