@@ -284,6 +284,14 @@ fn fifa_study_places_most_players() {
     assert_eq!(r.classifier_tests.len(), 2 * 4);
     assert!(r.cost["classifiers"].seconds > 0.0);
     assert!(report.contains("## Per-player classifiers"));
+    // The batch learner's margin, chosen in each fold among the default candidates on
+    // that fold's training line-ups.
+    assert_eq!(r.margins.len(), 4);
+    for m in &r.margins {
+        assert!([0.1, 0.3, 1.0].contains(&m.margin), "{m:?}");
+        assert_eq!(m.agreement.len(), 3);
+    }
+    assert!(report.contains("chosen in each fold by cross-validation"));
     assert!(report.contains("Traits used: 37 of 37."));
     assert_eq!(r.traits.len(), 37);
     assert!(r.left_out.is_empty());
