@@ -20,6 +20,64 @@ fn variant_row(v: &Variant) -> String {
     )
 }
 
+/// The report's sections on the inverse learners and the per-player classifiers.
+fn learners_section(md: &mut String, results: &Results) {
+    if !results.inverse.is_empty() {
+        md.push_str("\n## Inverse optimisation\n\n`inverse`: the batch learner per fold on the training line-ups; `inverse_online`: one pass of the online learner. Both allocate with the squared objective.\n\n| variant | correct of 11 | score | vs no_preference | solve ms | proven optimal |\n|---|---|---|---|---|---|\n");
+        for v in &results.inverse {
+            md.push_str(&variant_row(v));
+        }
+        if !results.margins.is_empty() {
+            md.push_str("\nThe batch learner's margin γ, chosen in each fold by cross-validation over that fold's training line-ups (mean held-out share of players placed as demonstrated per candidate):\n\n| fold | γ | agreement per candidate | search s |\n|---|---|---|---|\n");
+            for (f, m) in results.margins.iter().enumerate() {
+                let per: Vec<String> = m
+                    .agreement
+                    .iter()
+                    .map(|(g, a)| format!("{g}: {a:.4}"))
+                    .collect();
+                md.push_str(&format!(
+                    "| {f} | {} | {} | {:.1} |\n",
+                    m.margin,
+                    per.join(", "),
+                    m.seconds
+                ));
+            }
+        }
+        push_tests(md, &results.inverse_tests);
+        md.push_str("\nCost over all folds (the loss is the mean over folds: batch from its start point to the learned point, ≤ its certified bound; online over its last window):\n\n| learner | seconds | oracle calls | passes | loss |\n|---|---|---|---|---|\n");
+        for (name, c) in &results.cost {
+            md.push_str(&format!(
+                "| {name} | {:.3} | {} | {} | {:.3e} → {:.3e} ≤ {:.3e} |\n",
+                c.seconds, c.oracle_calls, c.passes, c.start_loss, c.loss, c.loss_bound
+            ));
+        }
+    }
+    if !results.classifiers.is_empty() {
+        md.push_str(&format!("\n## Per-player classifiers\n\nThe strongest simple baselines: a linear rule per player and position, learned from the players of the training line-ups (each once, labelled with his demonstrated position), each test line-up then placed under its 1/4/4/2 sizes so that the total score is highest (solved exactly by the allocator). `classifier:lda`: linear discriminant analysis (pooled covariance); `classifier:logistic`: multinomial logistic regression (ridge λ = {}, Newton's method). Fitted on training folds only; nothing tuned on test line-ups.\n\n| variant | correct of 11 | score | vs no_preference | placement ms | proven optimal |\n|---|---|---|---|---|---|\n", super::CLASSIFIER_RIDGE));
+        for v in &results.classifiers {
+            md.push_str(&variant_row(v));
+        }
+        push_tests(md, &results.classifier_tests);
+        if let Some(c) = results.cost.get("classifiers") {
+            md.push_str(&format!(
+                "\nFitting both over all folds: {:.3} s.\n",
+                c.seconds
+            ));
+        }
+    }
+}
+
+/// A table of two-sided Mann-Whitney tests `(a, b, U, p)`.
+fn push_tests(md: &mut String, tests: &[(String, String, f64, f64)]) {
+    md.push_str("\n| pair | U | p (two-sided) |\n|---|---|---|\n");
+    for (a, b, u, p) in tests {
+        md.push_str(&format!(
+            "| {a} vs {b} | {u:.1} | {} |\n",
+            crate::experiment::fmt_p(*p)
+        ));
+    }
+}
+
 /// Write `report.md`, `results.json` and the plots into `dir` (created if needed).
 pub fn write(results: &Results, dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir)
@@ -149,61 +207,7 @@ pub fn write(results: &Results, dir: &Path) -> Result<()> {
             ));
         }
     }
-    if !results.inverse.is_empty() {
-        md.push_str("\n## Inverse optimisation\n\n`inverse`: the batch learner per fold on the training line-ups; `inverse_online`: one pass of the online learner. Both allocate with the squared objective.\n\n| variant | correct of 11 | score | vs no_preference | solve ms | proven optimal |\n|---|---|---|---|---|---|\n");
-        for v in &results.inverse {
-            md.push_str(&variant_row(v));
-        }
-        if !results.margins.is_empty() {
-            md.push_str("\nThe batch learner's margin γ, chosen in each fold by cross-validation over that fold's training line-ups (mean held-out share of players placed as demonstrated per candidate):\n\n| fold | γ | agreement per candidate | search s |\n|---|---|---|---|\n");
-            for (f, m) in results.margins.iter().enumerate() {
-                let per: Vec<String> = m
-                    .agreement
-                    .iter()
-                    .map(|(g, a)| format!("{g}: {a:.4}"))
-                    .collect();
-                md.push_str(&format!(
-                    "| {f} | {} | {} | {:.1} |\n",
-                    m.margin,
-                    per.join(", "),
-                    m.seconds
-                ));
-            }
-        }
-        md.push_str("\n| pair | U | p (two-sided) |\n|---|---|---|\n");
-        for (a, b, u, p) in &results.inverse_tests {
-            md.push_str(&format!(
-                "| {a} vs {b} | {u:.1} | {} |\n",
-                crate::experiment::fmt_p(*p)
-            ));
-        }
-        md.push_str("\nCost over all folds (the loss is the mean over folds: batch from its start point to the learned point, ≤ its certified bound; online over its last window):\n\n| learner | seconds | oracle calls | passes | loss |\n|---|---|---|---|---|\n");
-        for (name, c) in &results.cost {
-            md.push_str(&format!(
-                "| {name} | {:.3} | {} | {} | {:.3e} → {:.3e} ≤ {:.3e} |\n",
-                c.seconds, c.oracle_calls, c.passes, c.start_loss, c.loss, c.loss_bound
-            ));
-        }
-    }
-    if !results.classifiers.is_empty() {
-        md.push_str(&format!("\n## Per-player classifiers\n\nThe strongest simple baselines: a linear rule per player and position, learned from the players of the training line-ups (each once, labelled with his demonstrated position), each test line-up then placed under its 1/4/4/2 sizes so that the total score is highest (solved exactly by the allocator). `classifier:lda`: linear discriminant analysis (pooled covariance); `classifier:logistic`: multinomial logistic regression (ridge λ = {}, Newton's method). Fitted on training folds only; nothing tuned on test line-ups.\n\n| variant | correct of 11 | score | vs no_preference | placement ms | proven optimal |\n|---|---|---|---|---|---|\n", super::CLASSIFIER_RIDGE));
-        for v in &results.classifiers {
-            md.push_str(&variant_row(v));
-        }
-        md.push_str("\n| pair | U | p (two-sided) |\n|---|---|---|\n");
-        for (a, b, u, p) in &results.classifier_tests {
-            md.push_str(&format!(
-                "| {a} vs {b} | {u:.1} | {} |\n",
-                crate::experiment::fmt_p(*p)
-            ));
-        }
-        if let Some(c) = results.cost.get("classifiers") {
-            md.push_str(&format!(
-                "\nFitting both over all folds: {:.3} s.\n",
-                c.seconds
-            ));
-        }
-    }
+    learners_section(&mut md, results);
     if !results.top_k.is_empty() {
         md.push_str("\n## Top-k trait pruning (preference weights)\n\nThe authors' column is their published per-trait-count result (`no_natural_score_<k>traits.json` in their repository: mean of 11 over their 40 line-ups; their baseline 7.20).\n\n| k | correct of 11 | score / baseline | time / baseline | solve ms | authors' correct of 11 |\n|---|---|---|---|---|---|\n");
         for v in &results.top_k {
