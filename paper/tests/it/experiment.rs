@@ -297,8 +297,10 @@ fn fifa_study_places_most_players() {
     assert!(r.left_out.is_empty());
 }
 
-/// The full study's figures (about 50 s in release): `cargo test -p muster-paper --release
-/// -- --ignored fifa_full --nocapture`.
+/// The full study's inverse learners and classifiers (about 3 min in the test profile):
+/// `cargo test --workspace --all-features --test it -- --ignored fifa_full --nocapture`,
+/// with `FIFA_SEED`, `FIFA_MARGINS` (comma-separated candidates) and `FIFA_PASSES` to vary
+/// the seed, the margin search and the batch learner's pass cap.
 #[test]
 #[ignore]
 fn fifa_full_study_figures() {
@@ -319,6 +321,10 @@ fn fifa_full_study_figures() {
         formula_variants: false,
         inverse: Some(fifa::InverseSettings {
             margins,
+            max_passes: std::env::var("FIFA_PASSES")
+                .ok()
+                .and_then(|s| s.parse().ok())
+                .unwrap_or(40),
             ..fifa::InverseSettings::default()
         }),
         ..fifa::Config::default()
