@@ -142,6 +142,10 @@ pub enum Experiment {
         /// fold chooses by cross-validation over its own training line-ups.
         #[arg(long, value_delimiter = ',', default_values_t = [0.1, 0.3, 1.0])]
         inverse_margins: Vec<f64>,
+        /// Candidates of the target box κ of the inverse batch learner (each learned
+        /// target within (1 ± κ) times its cell's mean), searched with the margins.
+        #[arg(long, value_delimiter = ',', default_values_t = [1.0])]
+        inverse_target_boxes: Vec<f64>,
     },
 }
 
@@ -247,6 +251,7 @@ pub fn run(e: Experiment) -> Result<()> {
             inverse_pool_steps,
             inverse_oracle_tolerance,
             inverse_margins,
+            inverse_target_boxes,
         } => {
             let ds = muster_paper::fifa::Dataset::load(&data)
                 .with_context(|| format!("loading {}", data.display()))?;
@@ -264,6 +269,7 @@ pub fn run(e: Experiment) -> Result<()> {
                     pool_steps: inverse_pool_steps,
                     oracle_tolerance: inverse_oracle_tolerance,
                     margins: inverse_margins,
+                    target_boxes: inverse_target_boxes,
                     ..fifa::InverseSettings::default()
                 }),
                 ..fifa::Config::default()

@@ -290,6 +290,7 @@ fn fifa_study_places_most_players() {
     for m in &r.margins {
         assert!([0.1, 0.3, 1.0].contains(&m.margin), "{m:?}");
         assert_eq!(m.agreement.len(), 3);
+        assert_eq!(m.target_box, 1.0);
     }
     assert!(report.contains("chosen in each fold by cross-validation"));
     assert!(report.contains("Traits used: 37 of 37."));
@@ -299,7 +300,8 @@ fn fifa_study_places_most_players() {
 
 /// The full study's inverse learners and classifiers (about 3 min in the test profile):
 /// `cargo test --workspace --all-features --test it -- --ignored fifa_full --nocapture`,
-/// with `FIFA_SEED`, `FIFA_MARGINS` (comma-separated candidates) and `FIFA_PASSES` to vary
+/// with `FIFA_SEED`, `FIFA_MARGINS` and `FIFA_BOXES` (comma-separated candidates) and
+/// `FIFA_PASSES` to vary
 /// the seed, the margin search and the batch learner's pass cap.
 #[test]
 #[ignore]
@@ -321,6 +323,10 @@ fn fifa_full_study_figures() {
         formula_variants: false,
         inverse: Some(fifa::InverseSettings {
             margins,
+            target_boxes: std::env::var("FIFA_BOXES")
+                .ok()
+                .map(|s| s.split(',').filter_map(|v| v.parse().ok()).collect())
+                .unwrap_or_else(|| vec![1.0]),
             max_passes: std::env::var("FIFA_PASSES")
                 .ok()
                 .and_then(|s| s.parse().ok())
@@ -335,8 +341,8 @@ fn fifa_full_study_figures() {
     }
     for m in &r.margins {
         println!(
-            "margin {} from {:?} in {:.1} s",
-            m.margin, m.agreement, m.seconds
+            "margin {} box {} from {:?} in {:.1} s",
+            m.margin, m.target_box, m.agreement, m.seconds
         );
     }
     for (name, c) in &r.cost {

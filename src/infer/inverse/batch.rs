@@ -52,6 +52,11 @@ pub struct BatchConfig {
     /// plain suboptimality loss). With γ > 0 the loss and its bound are the hinge's, and
     /// every demonstration must have individual agents (`a_s ≤ 1`).
     pub margin: f64,
+    /// κ of the feasible set: each learned target stays within `(1 ± κ)` times its cell's
+    /// demonstrated mean (default [`super::project::TARGET_BOX`] = 1). A wider box lets
+    /// the linear term of `f_θ` outweigh its quadratic term (the per-player scores of a
+    /// linear classifier are its limit).
+    pub target_box: f64,
 }
 
 impl Default for BatchConfig {
@@ -69,6 +74,7 @@ impl Default for BatchConfig {
             threads: 0,
             pool_steps: 0,
             margin: 0.0,
+            target_box: super::project::TARGET_BOX,
         }
     }
 }
@@ -123,10 +129,10 @@ impl Sums {
     }
 
     /// One projected step ([`step`]) from the mean of these sums over `b` demonstrations.
-    fn step_mean(&self, theta: &mut Theta, scaling: &Scaling, b: f64, cap: f64) {
+    fn step_mean(&self, theta: &mut Theta, scaling: &Scaling, b: f64, (cap, kappa): (f64, f64)) {
         let gw: Vec<f64> = self.grad_w.iter().map(|g| g / b).collect();
         let gs: Vec<f64> = self.grad_s.iter().map(|g| g / b).collect();
-        step(theta, scaling, self.loss / b, &gw, &gs, cap);
+        step(theta, scaling, self.loss / b, (&gw, &gs), (cap, kappa));
     }
 
     fn merge(&mut self, o: Sums) {
@@ -195,14 +201,14 @@ fn evaluate_pool(demos: &[Prepared], theta: &Theta, margin: f64) -> Sums {
 
 /// One projected subgradient step from θ with the mean loss `loss` and mean subgradient
 /// `(gw, gs)`: the Polyak step `η = loss/‖g‖²` (its target, the optimal loss, is 0),
-/// its length capped at `cap`; then the projection onto the feasible set.
+/// its length capped at `cap`; then the projection onto the feasible set of target box
+/// `kappa`.
 pub(crate) fn step(
     theta: &mut Theta,
     scaling: &Scaling,
     loss: f64,
-    gw: &[f64],
-    gs: &[f64],
-    cap: f64,
+    (gw, gs): (&[f64], &[f64]),
+    (cap, kappa): (f64, f64),
 ) {
     let norm2: f64 = gw.iter().chain(gs).map(|g| g * g).sum();
     if norm2 <= 0.0 || loss <= 0.0 {
@@ -222,7 +228,7 @@ pub(crate) fn step(
     }
     let u_n = scaling.shape().1;
     *theta = Theta::from_flat(&w, &s, u_n);
-    theta.project(scaling);
+    theta.project(scaling, kappa);
 }
 
 /// Learn θ from stored demonstrations by projected subgradient descent on the mean
@@ -271,10 +277,11 @@ pub fn fit_from(
         && positive(cfg.step_cap)
         && non_negative(cfg.tolerance)
         && non_negative(cfg.oracle_tolerance)
-        && non_negative(cfg.margin);
+        && non_negative(cfg.margin)
+        && positive(cfg.target_box);
     if !valid {
         return Err(Error::Invalid(
-            "inverse learner: need max_passes ≥ 1, step_cap > 0, tolerance ≥ 0, oracle_tolerance ≥ 0 and margin ≥ 0".into(),
+            "inverse learner: need max_passes ≥ 1, step_cap > 0, tolerance ≥ 0, oracle_tolerance ≥ 0, margin ≥ 0 and target_box > 0".into(),
         ));
     }
     let (m_n, u_n) = scaling.shape();
@@ -320,14 +327,14 @@ pub fn fit_from(
             pass_bound += sums.bound;
             let b = part.len() as f64;
             let cap = cfg.step_cap / (1.0 + steps as f64 / 20.0).sqrt();
-            sums.step_mean(&mut theta, &scaling, b, cap);
+            sums.step_mean(&mut theta, &scaling, b, (cap, cfg.target_box));
             steps += 1;
             for _ in 0..cfg.pool_steps {
                 let model = evaluate_pool(part, &theta, cfg.margin);
                 if model.loss <= 0.0 {
                     break;
                 }
-                model.step_mean(&mut theta, &scaling, b, cap);
+                model.step_mean(&mut theta, &scaling, b, (cap, cfg.target_box));
             }
         }
         let (loss, bound) = (pass_loss / n, pass_bound / n);

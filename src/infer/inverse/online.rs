@@ -183,9 +183,8 @@ impl Online {
             &mut self.theta,
             &self.scaling,
             sums.loss,
-            &sums.grad_w,
-            &sums.grad_s,
-            self.cfg.aggressiveness,
+            (&sums.grad_w, &sums.grad_s),
+            (self.cfg.aggressiveness, super::project::TARGET_BOX),
         );
         let moved = {
             let (bw, bs) = before.flat();

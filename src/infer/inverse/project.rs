@@ -13,7 +13,8 @@
 /// every target `Ŷ* = ŝ(1 − cU/W)` finite.
 pub const WEIGHT_FLOOR: f64 = 1e-6;
 
-/// κ: the learned target of a cell stays within `(1 ± κ)` times its demonstrated mean.
+/// κ by default: the learned target of a cell stays within `(1 ± κ)` times its
+/// demonstrated mean (`BatchConfig::target_box` sets another for the batch learner).
 pub const TARGET_BOX: f64 = 1.0;
 
 /// Euclidean projection of `v` onto `{w : w ≥ floor, Σ w = 1}` in place (sort-based,
@@ -46,16 +47,23 @@ pub fn project_simplex(v: &mut [f64], floor: f64) {
 }
 
 /// Map `(weights, shift)` (row-major M×U) onto the feasible set: each task's weights onto
-/// its floored simplex, then each shift into `|c·U| ≤ κ·W`; where `active[k]` is false
-/// (a cell whose demonstrated mean is zero, so its feature is always 0) the shift is 0.
-pub fn project(weights: &mut [f64], shift: &mut [f64], traits: usize, c: f64, active: &[bool]) {
+/// its floored simplex, then each shift into `|c·U| ≤ κ·W` (κ = `target_box`); where
+/// `active[k]` is false (a cell whose demonstrated mean is zero, so its feature is always
+/// 0) the shift is 0.
+pub fn project(
+    weights: &mut [f64],
+    shift: &mut [f64],
+    traits: usize,
+    (c, target_box): (f64, f64),
+    active: &[bool],
+) {
     for (wm, um) in weights
         .chunks_exact_mut(traits)
         .zip(shift.chunks_exact_mut(traits))
     {
         project_simplex(wm, WEIGHT_FLOOR);
         for (w, s) in wm.iter().zip(um.iter_mut()) {
-            let bound = TARGET_BOX * w / c;
+            let bound = target_box * w / c;
             *s = s.clamp(-bound, bound);
         }
     }
@@ -111,11 +119,17 @@ mod tests {
         // c = 0.5, κ = 1: |U| ≤ 2W. Weights already feasible.
         let mut w = [0.25, 0.75];
         let mut s = [1.0, -0.5];
-        project(&mut w, &mut s, 2, 0.5, &[true, true]);
+        project(&mut w, &mut s, 2, (0.5, TARGET_BOX), &[true, true]);
         assert!((s[0] - 0.5).abs() < 1e-12, "clipped to 2·0.25");
         assert_eq!(s[1], -0.5, "inside its box");
         let mut s = [1.0, -0.5];
-        project(&mut w, &mut s, 2, 0.5, &[true, false]);
+        project(&mut w, &mut s, 2, (0.5, TARGET_BOX), &[true, false]);
         assert_eq!(s[1], 0.0, "inactive cell");
+        // κ = 10: |U| ≤ 20W, so 1.0 (≤ 5) stays and 8.0 is clipped to 5.
+        let mut s = [1.0, 8.0];
+        let mut w = [0.75, 0.25];
+        project(&mut w, &mut s, 2, (0.5, 10.0), &[true, true]);
+        assert_eq!(s[0], 1.0);
+        assert!((s[1] - 5.0).abs() < 1e-12, "{}", s[1]);
     }
 }

@@ -1,14 +1,14 @@
-//! Choosing the margin γ of the structured hinge ([`BatchConfig::margin`]) by k-fold
-//! cross-validation over the demonstrations given, so that nothing outside them (a test
-//! split) takes part.
+//! Choosing the margin γ of the structured hinge ([`BatchConfig::margin`]), and with it
+//! the target box κ ([`BatchConfig::target_box`]), by k-fold cross-validation over the
+//! demonstrations given, so that nothing outside them (a test split) takes part.
 //!
 //! The demonstrations are shuffled (seeded) and cut into `folds` parts. For each candidate
-//! γ and each part, the batch learner is fitted on the other parts and scored on the held-out
+//! pair (γ, κ) of the grid and each part, the batch learner is fitted on the other parts and scored on the held-out
 //! part by its **agreement**: the allocator's team for each held-out demonstration's team
 //! under the fitted point (argmin `f_θ` over the same feasible set, no margin), and the
 //! share of its agents placed as the demonstration placed them, `1 − Δ(X̂, X_i)/n_i`
-//! (Δ the agents placed elsewhere, `n_i` those the demonstration placed). The candidate of
-//! highest mean agreement wins (the first listed on a tie).
+//! (Δ the agents placed elsewhere, `n_i` those the demonstration placed). The pair of
+//! highest mean agreement wins (the first in the grid's order, γ outer, on a tie).
 
 use super::oracle::{feasible_set, moved};
 use super::{fit, BatchConfig, Fit};
@@ -27,6 +27,9 @@ use std::time::Instant;
 pub struct MarginSearch {
     /// The candidates γ ≥ 0, in order of preference on a tie.
     pub candidates: Vec<f64>,
+    /// The candidates κ > 0 of the target box (default: the batch learner's own).
+    #[serde(default)]
+    pub target_boxes: Vec<f64>,
     /// Parts of the cross-validation (≥ 2).
     pub folds: usize,
     /// Seed of the shuffle.
@@ -39,6 +42,7 @@ impl Default for MarginSearch {
     fn default() -> Self {
         MarginSearch {
             candidates: vec![0.1, 0.3, 1.0],
+            target_boxes: Vec::new(),
             folds: 2,
             seed: 0,
             max_passes: 10,
@@ -52,8 +56,10 @@ impl Default for MarginSearch {
 pub struct MarginChoice {
     /// The chosen γ.
     pub margin: f64,
-    /// Per candidate: (γ, mean held-out agreement).
-    pub agreement: Vec<(f64, f64)>,
+    /// The chosen κ.
+    pub target_box: f64,
+    /// Per candidate pair: (γ, κ, mean held-out agreement).
+    pub agreement: Vec<(f64, f64, f64)>,
     /// Wall-clock time of the search, s.
     pub seconds: f64,
 }
@@ -115,6 +121,21 @@ pub fn select_margin(
             search.candidates
         )));
     }
+    if search
+        .target_boxes
+        .iter()
+        .any(|k| !(*k > 0.0 && k.is_finite()))
+    {
+        return Err(Error::Invalid(format!(
+            "target box candidates must be finite and > 0: {:?}",
+            search.target_boxes
+        )));
+    }
+    let boxes = if search.target_boxes.is_empty() {
+        vec![cfg.target_box]
+    } else {
+        search.target_boxes.clone()
+    };
     let mut order: Vec<usize> = (0..demos.len()).collect();
     order.shuffle(&mut StdRng::seed_from_u64(search.seed));
     let part = |f: usize| -> (Vec<Demonstration>, Vec<Demonstration>) {
@@ -128,10 +149,15 @@ pub fn select_margin(
         }
         (train, held)
     };
-    let mut scores = Vec::with_capacity(search.candidates.len());
-    for &gamma in &search.candidates {
+    let mut scores = Vec::with_capacity(search.candidates.len() * boxes.len());
+    let grid = search
+        .candidates
+        .iter()
+        .flat_map(|&g| boxes.iter().map(move |&k| (g, k)));
+    for (gamma, kappa) in grid {
         let inner = BatchConfig {
             margin: gamma,
+            target_box: kappa,
             max_passes: cfg.max_passes.min(search.max_passes.max(1)),
             ..cfg.clone()
         };
@@ -141,18 +167,19 @@ pub fn select_margin(
             let fitted = fit(&train, &inner)?;
             sum += agreement(&fitted, &held, cfg)?;
         }
-        scores.push((gamma, sum / search.folds as f64));
+        scores.push((gamma, kappa, sum / search.folds as f64));
     }
-    let margin = scores
+    let (margin, target_box, _) = scores
         .iter()
-        .fold(None::<(f64, f64)>, |best, &(g, a)| match best {
-            Some((_, b)) if b >= a => best,
-            _ => Some((g, a)),
+        .copied()
+        .fold(None::<(f64, f64, f64)>, |best, c| match best {
+            Some(b) if b.2 >= c.2 => best,
+            _ => Some(c),
         })
-        .map(|(g, _)| g)
         .expect("at least one candidate");
     Ok(MarginChoice {
         margin,
+        target_box,
         agreement: scores,
         seconds: start.elapsed().as_secs_f64(),
     })

@@ -460,21 +460,23 @@ fn the_margin_is_chosen_by_cross_validation_among_the_candidates() {
     };
     let search = MarginSearch {
         candidates: vec![0.0, 0.3],
+        target_boxes: vec![1.0, 10.0],
         folds: 3,
         seed: 1,
         max_passes: 5,
     };
     let choice = select_margin(&demos, &cfg, &search).unwrap();
     assert!(search.candidates.contains(&choice.margin));
-    assert_eq!(choice.agreement.len(), 2);
-    for &(g, a) in &choice.agreement {
-        assert!((0.0..=1.0).contains(&a), "γ {g}: {a}");
+    assert!(search.target_boxes.contains(&choice.target_box));
+    // The grid, γ outer: (0, 1), (0, 10), (0.3, 1), (0.3, 10).
+    let pairs: Vec<(f64, f64)> = choice.agreement.iter().map(|p| (p.0, p.1)).collect();
+    assert_eq!(pairs, [(0.0, 1.0), (0.0, 10.0), (0.3, 1.0), (0.3, 10.0)]);
+    for &(g, k, a) in &choice.agreement {
+        assert!((0.0..=1.0).contains(&a), "γ {g}, κ {k}: {a}");
     }
-    let best = choice.agreement.iter().map(|p| p.1).fold(0.0, f64::max);
-    assert_eq!(
-        choice.agreement.iter().find(|p| p.1 == best).unwrap().0,
-        choice.margin
-    );
+    let best = choice.agreement.iter().map(|p| p.2).fold(0.0, f64::max);
+    let first = choice.agreement.iter().find(|p| p.2 == best).unwrap();
+    assert_eq!((first.0, first.1), (choice.margin, choice.target_box));
     // A fitted model agrees with its own demonstrations better than chance (a random
     // split of 4 agents into 2 and 2 places each agent right with probability ½).
     let fitted = fit(
@@ -499,4 +501,14 @@ fn the_margin_is_chosen_by_cross_validation_among_the_candidates() {
         candidates: vec![-1.0],
         ..search.clone()
     }));
+    assert!(bad(MarginSearch {
+        target_boxes: vec![0.0],
+        ..search.clone()
+    }));
+    // A target box out of range is refused by the learner too.
+    let zero_box = BatchConfig {
+        target_box: 0.0,
+        ..cfg.clone()
+    };
+    assert!(fit(&demos, &zero_box).is_err());
 }

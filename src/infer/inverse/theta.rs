@@ -223,11 +223,12 @@ impl Theta {
         Ok(())
     }
 
-    /// Map onto the feasible set ([`project::project`]).
-    pub(crate) fn project(&mut self, scaling: &Scaling) {
+    /// Map onto the feasible set with target box κ = `target_box` ([`project::project`]).
+    pub(crate) fn project(&mut self, scaling: &Scaling, target_box: f64) {
         let u_n = scaling.shape().1;
         let (mut w, mut s) = self.flat();
-        project::project(&mut w, &mut s, u_n, scaling.spread, &scaling.active());
+        let box_ = (scaling.spread, target_box);
+        project::project(&mut w, &mut s, u_n, box_, &scaling.active());
         *self = Theta::from_flat(&w, &s, u_n);
     }
 }

@@ -98,6 +98,11 @@ pub struct InverseSettings {
     /// parts, fits capped at [`InverseSettings::margin_passes`] passes). Default 0.1, 0.3
     /// and 1; `[0.0]` is the plain suboptimality loss.
     pub margins: Vec<f64>,
+    /// Candidates of the batch learner's target box κ
+    /// ([`muster::infer::inverse::BatchConfig::target_box`]), searched with the margins
+    /// (the grid γ × κ) when there are several margins or several boxes; one value is used
+    /// as it is. Default `[1]`, the learner's own.
+    pub target_boxes: Vec<f64>,
     /// Parts of the margin's cross-validation (default 2).
     pub margin_folds: usize,
     /// Cap on the passes of each fit of the margin's cross-validation (default 10).
@@ -113,6 +118,7 @@ impl Default for InverseSettings {
             pool_steps: 0,
             oracle_tolerance: 0.0,
             margins: vec![0.1, 0.3, 1.0],
+            target_boxes: vec![muster::infer::inverse::project::TARGET_BOX],
             margin_folds: 2,
             margin_passes: 10,
         }
@@ -696,25 +702,32 @@ fn learn_inverse(
         oracle_time_limit_ms: cfg.time_limit_ms,
         ..BatchConfig::default()
     };
-    // The margin: the one given, or chosen on this fold's training line-ups alone.
-    let (margin, search_seconds) = match inv.margins.as_slice() {
-        [] => (0.0, 0.0),
-        [one] => (*one, 0.0),
-        several => {
-            let search = MarginSearch {
-                candidates: several.to_vec(),
-                folds: inv.margin_folds,
-                seed: cfg.seed,
-                max_passes: inv.margin_passes,
-            };
-            let choice = inverse::select_margin(demos, &batch, &search)?;
-            let seconds = choice.seconds;
-            let margin = choice.margin;
-            margins.push(choice);
-            (margin, seconds)
-        }
+    // The margin and target box: the ones given, or chosen on this fold's training
+    // line-ups alone.
+    let (margin, target_box, search_seconds) =
+        match (inv.margins.as_slice(), inv.target_boxes.as_slice()) {
+            ([], _) => (0.0, batch.target_box, 0.0),
+            ([g], []) => (*g, batch.target_box, 0.0),
+            ([g], [k]) => (*g, *k, 0.0),
+            (several, boxes) => {
+                let search = MarginSearch {
+                    candidates: several.to_vec(),
+                    target_boxes: boxes.to_vec(),
+                    folds: inv.margin_folds,
+                    seed: cfg.seed,
+                    max_passes: inv.margin_passes,
+                };
+                let choice = inverse::select_margin(demos, &batch, &search)?;
+                let found = (choice.margin, choice.target_box, choice.seconds);
+                margins.push(choice);
+                found
+            }
+        };
+    let batch = BatchConfig {
+        margin,
+        target_box,
+        ..batch
     };
-    let batch = BatchConfig { margin, ..batch };
     let fit = inverse::fit(demos, &batch)?;
     let c = cost.entry("inverse".into()).or_default();
     c.seconds += fit.seconds + search_seconds;

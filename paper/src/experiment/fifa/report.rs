@@ -28,16 +28,17 @@ fn learners_section(md: &mut String, results: &Results) {
             md.push_str(&variant_row(v));
         }
         if !results.margins.is_empty() {
-            md.push_str("\nThe batch learner's margin γ, chosen in each fold by cross-validation over that fold's training line-ups (mean held-out share of players placed as demonstrated per candidate):\n\n| fold | γ | agreement per candidate | search s |\n|---|---|---|---|\n");
+            md.push_str("\nThe batch learner's margin γ and target box κ, chosen in each fold by cross-validation over that fold's training line-ups (mean held-out share of players placed as demonstrated per candidate γ/κ):\n\n| fold | γ | κ | agreement per candidate | search s |\n|---|---|---|---|---|\n");
             for (f, m) in results.margins.iter().enumerate() {
                 let per: Vec<String> = m
                     .agreement
                     .iter()
-                    .map(|(g, a)| format!("{g}: {a:.4}"))
+                    .map(|(g, k, a)| format!("{g}/{k}: {a:.4}"))
                     .collect();
                 md.push_str(&format!(
-                    "| {f} | {} | {} | {:.1} |\n",
+                    "| {f} | {} | {} | {} | {:.1} |\n",
                     m.margin,
+                    m.target_box,
                     per.join(", "),
                     m.seconds
                 ));
