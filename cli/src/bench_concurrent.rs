@@ -4,7 +4,7 @@
 //! its second thread only while one is idle, so two requests on two cores run one thread
 //! each: the table shows that neither overruns its limit and what each gives up.
 
-use crate::bench_scale::{robots_fleet, Fleet};
+use crate::bench_scale::{geomean, median, robots_fleet, Fleet};
 use anyhow::Result;
 use muster::message::allocation::AllocateRequest;
 use muster::serve::Serving;
@@ -46,8 +46,6 @@ pub fn run(limit_ms: u64, n: usize) -> Result<()> {
         "M", "S", "U", "alone", "alone worst", "together", "together worst", "f together"
     );
     let allocator = Allocator::new(&AllocatorConfig::default())?;
-    let geomean =
-        |v: &[f64]| (v.iter().map(|x| x.max(1e-300).ln()).sum::<f64>() / v.len() as f64).exp();
     let worst = |v: &[f64]| v.iter().cloned().fold(0.0, f64::max) / limit_ms as f64;
     for (m, s, u) in [(10, 60, 12), (20, 200, 20), (20, 1000, 20)] {
         let mut rng = StdRng::seed_from_u64(23 + (m * s) as u64);
@@ -70,9 +68,9 @@ pub fn run(limit_ms: u64, n: usize) -> Result<()> {
         }
         println!(
             "{m:<4} {s:<6} {u:<4} {:>9.0} ms {:>13.3}x {:>9.0} ms {:>13.3}x {:>11.4}x",
-            crate::bench_scale::median(alone_ms.clone()),
+            median(alone_ms.clone()),
             worst(&alone_ms),
-            crate::bench_scale::median(both_ms.clone()),
+            median(both_ms.clone()),
             worst(&both_ms),
             geomean(&both) / geomean(&alone),
         );

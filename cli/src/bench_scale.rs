@@ -18,7 +18,9 @@
 //! through one allocator service ([`crate::bench_concurrent`]).
 
 use anyhow::Result;
-use muster::allocate::{allocate_team, round, AllocationOptions, Deadline, Problem, Team};
+use muster::allocate::{
+    allocate_team, round, Allocation, AllocationOptions, Deadline, Problem, Team,
+};
 use nalgebra::DMatrix;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -62,6 +64,12 @@ fn reset_peak_rss() {
     let _ = std::fs::write("/proc/self/clear_refs", "5");
 }
 
+/// The geometric mean (1 for none). Objectives differ by instance; their geometric mean
+/// compares runs of the same instances (the same seeds) under other settings.
+pub fn geomean(v: &[f64]) -> f64 {
+    (v.iter().map(|x| x.max(1e-300).ln()).sum::<f64>() / v.len().max(1) as f64).exp()
+}
+
 pub fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
     v[v.len() / 2]
@@ -97,15 +105,19 @@ struct Row {
 
 /// One allocation as a service runs it: its objective, lower bound and wall time (ms).
 fn allocate_timed(f: &Fleet, limit: Duration, how: (usize, bool)) -> Result<(f64, f64, f64)> {
+    let mut opts = AllocationOptions::new().time_limit(limit).threads(how.0);
+    opts.neighbourhoods = how.1;
+    let (a, ms) = allocate_as_served(f, opts)?;
+    Ok((a.objective, a.lower_bound, ms))
+}
+
+/// Allocate `f` under `opts` as a service does, the clock started before the set-up: the
+/// allocation and its wall time (ms).
+fn allocate_as_served(f: &Fleet, opts: AllocationOptions) -> Result<(Allocation, f64)> {
     let t = Instant::now();
     let team = Team::new(f.q.clone(), f.available.clone())?;
-    let mut opts = AllocationOptions::new()
-        .time_limit(limit)
-        .started(t)
-        .threads(how.0);
-    opts.neighbourhoods = how.1;
-    let a = allocate_team(&team, &f.y, &f.w, &opts)?;
-    Ok((a.objective, a.lower_bound, t.elapsed().as_secs_f64() * 1e3))
+    let a = allocate_team(&team, &f.y, &f.w, &opts.started(t))?;
+    Ok((a, t.elapsed().as_secs_f64() * 1e3))
 }
 
 fn relative_gap(f: f64, lb: f64) -> f64 {
@@ -209,11 +221,6 @@ fn robots(cfg: &Settings) -> Result<()> {
             behind.push((f1 - best) / best.max(1e-12));
         }
         let worst = |v: &[f64]| v.iter().cloned().fold(0.0, f64::max);
-        // Objectives differ by instance; their geometric mean compares runs of the same
-        // instances (the same seeds) under other settings.
-        let geomean = |v: &[f64]| {
-            (v.iter().map(|x| x.max(1e-300).ln()).sum::<f64>() / v.len().max(1) as f64).exp()
-        };
         println!(
             "{m:<4} {s:<6} {u:<4} {:>6.0} ms {:>12.3}x {:>9.2}% {:>10.2}% {:>15.2}% {:>11.2}% \
              {:>12.4e} {:>12.4e}",
@@ -233,20 +240,9 @@ fn robots(cfg: &Settings) -> Result<()> {
 /// One metered allocation (the deterministic mode) within `limit` and `work` units: its
 /// objective, the units spent, whether the limit cut it, and its wall time (ms).
 fn allocate_metered(f: &Fleet, limit: Duration, work: u64) -> Result<(f64, u64, bool, f64)> {
-    let t = Instant::now();
-    let team = Team::new(f.q.clone(), f.available.clone())?;
-    let opts = AllocationOptions::new()
-        .time_limit(limit)
-        .started(t)
-        .work_limit(work);
-    let a = allocate_team(&team, &f.y, &f.w, &opts)?;
-    let spent = a.work.unwrap_or(0);
-    Ok((
-        a.objective,
-        spent,
-        a.timed_out,
-        t.elapsed().as_secs_f64() * 1e3,
-    ))
+    let opts = AllocationOptions::new().time_limit(limit).work_limit(work);
+    let (a, ms) = allocate_as_served(f, opts)?;
+    Ok((a.objective, a.work.unwrap_or(0), a.timed_out, ms))
 }
 
 /// Print the deterministic mode's table: per individual-robot shape (first instance of

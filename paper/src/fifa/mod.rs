@@ -217,6 +217,14 @@ impl Dataset {
         }
     }
 
+    /// The traits of `players` (indices into [`Dataset::players`]), one row each
+    /// (players × [`Dataset::num_traits`]).
+    pub fn trait_matrix(&self, players: &[usize]) -> nalgebra::DMatrix<f64> {
+        nalgebra::DMatrix::from_fn(players.len(), self.num_traits(), |i, u| {
+            self.players[players[i]].traits[u]
+        })
+    }
+
     /// Number of traits used (the length of every player's `traits`).
     pub fn num_traits(&self) -> usize {
         self.traits.len()

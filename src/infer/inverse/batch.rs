@@ -80,7 +80,7 @@ impl Default for BatchConfig {
 }
 
 impl BatchConfig {
-    fn oracle(&self) -> OracleOptions {
+    pub(crate) fn oracle(&self) -> OracleOptions {
         OracleOptions::new(self.fast, self.oracle_time_limit_ms)
             .with_tolerance(self.oracle_tolerance)
             .with_margin(self.margin)

@@ -112,6 +112,13 @@ struct Candidate {
     moved: f64,
 }
 
+impl Candidate {
+    /// `f_θ − γΔ` of this team.
+    fn value(&self, theta: &Theta, margin: f64) -> f64 {
+        theta.value(&self.z) - margin * self.moved
+    }
+}
+
 /// `Δ(x, d) = ½ Σ |x − d|`: the agents team `x` places elsewhere than team `d`.
 pub(crate) fn moved(x: &DMatrix<u32>, d: &DMatrix<u32>) -> f64 {
     0.5 * x
@@ -186,6 +193,19 @@ pub(crate) fn feasible_set(
 }
 
 impl Prepared {
+    /// The allocation problem of this demonstration's team and feasible set under the
+    /// allocation terms of a point θ (no margin).
+    pub(crate) fn problem(&self, terms: &AllocationTerms) -> Result<Problem> {
+        Problem::new(
+            &self.q,
+            self.available.clone(),
+            self.assign_all,
+            self.task_size.clone(),
+            &terms.target,
+            &terms.weights,
+        )
+    }
+
     /// The loss-augmented problem under margin γ (see [`OracleOptions::margin`]) and the
     /// constant its objective adds to `scale·(f_θ − γΔ + offset)`.
     fn augmented(&self, terms: &AllocationTerms, margin: f64) -> Result<(Problem, f64)> {
@@ -259,7 +279,7 @@ impl Prepared {
     fn best_known(&self, theta: &Theta, margin: f64) -> (f64, &[f64], &DMatrix<u32>) {
         let mut best = (theta.value(&self.z), self.z.as_slice(), &self.x);
         for c in &self.pool {
-            let v = theta.value(&c.z) - margin * c.moved;
+            let v = c.value(theta, margin);
             if v < best.0 {
                 best = (v, &c.z, &c.x);
             }
@@ -294,15 +314,7 @@ impl Prepared {
         let (p, augmented) = if margin > 0.0 {
             self.augmented(terms, margin)?
         } else {
-            let p = Problem::new(
-                &self.q,
-                self.available.clone(),
-                self.assign_all,
-                self.task_size.clone(),
-                &terms.target,
-                &terms.weights,
-            )?;
-            (p, 0.0)
+            (self.problem(terms)?, 0.0)
         };
         let (known, known_z, known_x) = self.best_known(theta, margin);
         let (known_z, known_x) = (known_z.to_vec(), known_x.clone());
@@ -334,7 +346,7 @@ impl Prepared {
             if self.pool.len() >= POOL_SIZE {
                 let worst = (0..self.pool.len())
                     .max_by(|&a, &b| {
-                        let v = |c: &Candidate| theta.value(&c.z) - margin * c.moved;
+                        let v = |c: &Candidate| c.value(theta, margin);
                         v(&self.pool[a]).total_cmp(&v(&self.pool[b]))
                     })
                     .expect("the pool is full");

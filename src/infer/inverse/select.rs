@@ -10,9 +10,9 @@
 //! (Δ the agents placed elsewhere, `n_i` those the demonstration placed). The pair of
 //! highest mean agreement wins (the first in the grid's order, γ outer, on a tie).
 
-use super::oracle::{feasible_set, moved};
+use super::oracle::{moved, Prepared};
 use super::{fit, BatchConfig, Fit};
-use crate::allocate::{self, Options, Problem};
+use crate::allocate::{self, Options};
 use crate::demo::Demonstration;
 use crate::error::{Error, Result};
 use rand::rngs::StdRng;
@@ -68,21 +68,14 @@ pub struct MarginChoice {
 pub fn agreement(fit: &Fit, demos: &[Demonstration], cfg: &BatchConfig) -> Result<f64> {
     let terms = fit.theta.allocation(&fit.scaling);
     let mut total = 0.0;
+    let oracle = cfg.oracle();
+    let opts = Options {
+        exact: oracle.exact,
+        time_limit: oracle.time_limit,
+        ..Options::default()
+    };
     for d in demos {
-        let (available, task_size) = feasible_set(d, &cfg.constraints);
-        let p = Problem::new(
-            d.q(),
-            available,
-            cfg.constraints.assign_all,
-            task_size,
-            &terms.target,
-            &terms.weights,
-        )?;
-        let opts = Options {
-            exact: !cfg.fast,
-            time_limit: std::time::Duration::from_millis(cfg.oracle_time_limit_ms),
-            ..Options::default()
-        };
+        let p = Prepared::new(d, &fit.scaling, &cfg.constraints).problem(&terms)?;
         let x = allocate::solve(&p, &opts)?.x;
         let placed: f64 = d.x().iter().map(|&v| v as f64).sum();
         total += if placed > 0.0 {

@@ -247,9 +247,7 @@ pub struct Results {
 /// The demonstration of one line-up: each player a species of one agent, placed at his
 /// true position.
 pub fn lineup_demo(ds: &Dataset, lineup: &[usize; LINEUP_SIZE]) -> Result<Demonstration> {
-    let q = DMatrix::from_fn(LINEUP_SIZE, ds.num_traits(), |i, u| {
-        ds.players[lineup[i]].traits[u]
-    });
+    let q = ds.trait_matrix(lineup);
     let x = DMatrix::from_fn(NUM_POSITIONS, LINEUP_SIZE, |m, i| {
         (ds.players[lineup[i]].position.index() == m) as u32
     });
@@ -258,10 +256,7 @@ pub fn lineup_demo(ds: &Dataset, lineup: &[usize; LINEUP_SIZE]) -> Result<Demons
 
 /// The line-up as a team: each player a species with one agent.
 fn team(ds: &Dataset, lineup: &[usize; LINEUP_SIZE]) -> Result<Team> {
-    let q = DMatrix::from_fn(LINEUP_SIZE, ds.num_traits(), |i, u| {
-        ds.players[lineup[i]].traits[u]
-    });
-    Team::new(q, vec![1; LINEUP_SIZE])
+    Team::new(ds.trait_matrix(lineup), vec![1; LINEUP_SIZE])
 }
 
 /// Every player placed, 1/4/4/2 per position, exact.
@@ -631,9 +626,7 @@ fn learn_classifiers(
 ) -> Result<Vec<Box<dyn Scorer>>> {
     let t = Instant::now();
     let rows: Vec<usize> = players.iter().copied().collect();
-    let x = DMatrix::from_fn(rows.len(), ds.num_traits(), |i, u| {
-        ds.players[rows[i]].traits[u]
-    });
+    let x = ds.trait_matrix(&rows);
     let labels: Vec<usize> = rows
         .iter()
         .map(|&i| ds.players[i].position.index())
