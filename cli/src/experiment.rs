@@ -144,8 +144,17 @@ pub enum Experiment {
         inverse_margins: Vec<f64>,
         /// Candidates of the target box κ of the inverse batch learner (each learned
         /// target within (1 ± κ) times its cell's mean), searched with the margins.
-        #[arg(long, value_delimiter = ',', default_values_t = [1.0])]
+        #[arg(long, value_delimiter = ',', default_values_t = [1.0, 100.0])]
         inverse_target_boxes: Vec<f64>,
+        /// Splits of the margin's cross-validation: each fits on line-ups of all training
+        /// folds' players but one and scores on line-ups of that fold's (unseen
+        /// nationalities), at most folds − 1.
+        #[arg(long, default_value_t = 2)]
+        inverse_margin_folds: usize,
+        /// Cap on the passes of each fit of the margin's cross-validation (0: the same as
+        /// the final fit's, --inverse-passes).
+        #[arg(long, default_value_t = 0)]
+        inverse_margin_passes: usize,
     },
 }
 
@@ -252,6 +261,8 @@ pub fn run(e: Experiment) -> Result<()> {
             inverse_oracle_tolerance,
             inverse_margins,
             inverse_target_boxes,
+            inverse_margin_folds,
+            inverse_margin_passes,
         } => {
             let ds = muster_paper::fifa::Dataset::load(&data)
                 .with_context(|| format!("loading {}", data.display()))?;
@@ -270,6 +281,8 @@ pub fn run(e: Experiment) -> Result<()> {
                     oracle_tolerance: inverse_oracle_tolerance,
                     margins: inverse_margins,
                     target_boxes: inverse_target_boxes,
+                    margin_folds: inverse_margin_folds,
+                    margin_passes: inverse_margin_passes,
                     ..fifa::InverseSettings::default()
                 }),
                 ..fifa::Config::default()

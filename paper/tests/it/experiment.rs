@@ -326,7 +326,7 @@ fn fifa_full_study_figures() {
             target_boxes: std::env::var("FIFA_BOXES")
                 .ok()
                 .map(|s| s.split(',').filter_map(|v| v.parse().ok()).collect())
-                .unwrap_or_else(|| vec![1.0]),
+                .unwrap_or_else(|| fifa::InverseSettings::default().target_boxes),
             max_passes: std::env::var("FIFA_PASSES")
                 .ok()
                 .and_then(|s| s.parse().ok())

@@ -34,7 +34,8 @@ pub struct MarginSearch {
     pub folds: usize,
     /// Seed of the shuffle.
     pub seed: u64,
-    /// Cap on the passes of each fit of the search (the final fit keeps its own).
+    /// Cap on the passes of each fit of the search (0: the learner's own `max_passes`, as
+    /// the final fit; the final fit always keeps its own).
     pub max_passes: usize,
 }
 
@@ -87,20 +88,69 @@ pub fn agreement(fit: &Fit, demos: &[Demonstration], cfg: &BatchConfig) -> Resul
     Ok(total / demos.len().max(1) as f64)
 }
 
-/// Choose γ among `search.candidates` by cross-validation over `demos` with the batch
-/// learner's settings `cfg` (its `margin` is replaced by each candidate and its
-/// `max_passes` capped by the search's).
+/// Choose γ among `search.candidates` (and κ among `search.target_boxes`) by k-fold
+/// cross-validation over `demos` with the batch learner's settings `cfg` (its `margin` and
+/// `target_box` are replaced by each candidate pair and its `max_passes` capped by the
+/// search's).
 pub fn select_margin(
     demos: &[Demonstration],
     cfg: &BatchConfig,
     search: &MarginSearch,
 ) -> Result<MarginChoice> {
-    let start = Instant::now();
     if search.folds < 2 || demos.len() < search.folds {
         return Err(Error::Invalid(format!(
             "a margin search needs at least 2 folds and a demonstration per fold ({} folds, {} demonstrations)",
             search.folds,
             demos.len()
+        )));
+    }
+    let mut order: Vec<usize> = (0..demos.len()).collect();
+    order.shuffle(&mut StdRng::seed_from_u64(search.seed));
+    let splits: Vec<Split> = (0..search.folds)
+        .map(|f| {
+            let (mut train, mut held) = (Vec::new(), Vec::new());
+            for (k, &i) in order.iter().enumerate() {
+                if k % search.folds == f {
+                    held.push(demos[i].clone());
+                } else {
+                    train.push(demos[i].clone());
+                }
+            }
+            Split { train, held }
+        })
+        .collect();
+    select_margin_on(&splits, cfg, search)
+}
+
+/// One part of a cross-validation: fit on `train`, score on `held`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Split {
+    /// The demonstrations the candidate is fitted on.
+    pub train: Vec<Demonstration>,
+    /// The demonstrations its agreement is measured on.
+    pub held: Vec<Demonstration>,
+}
+
+/// [`select_margin`] over splits the caller made (`search.folds` and `search.seed` are not
+/// used). For demonstrations that share agents, a random split of the demonstrations puts
+/// the same agents on both sides and rewards fitting those agents; splits by a grouping of
+/// the agents (the FIFA study draws each side's line-ups from players of disjoint
+/// nationalities) measure what the score is meant to: the agreement on agents not seen.
+/// The score of a pair is the mean over the splits of the held-out agreement.
+pub fn select_margin_on(
+    splits: &[Split],
+    cfg: &BatchConfig,
+    search: &MarginSearch,
+) -> Result<MarginChoice> {
+    let start = Instant::now();
+    if splits.is_empty()
+        || splits
+            .iter()
+            .any(|s| s.train.is_empty() || s.held.is_empty())
+    {
+        return Err(Error::Invalid(format!(
+            "a margin search needs at least one split, each with demonstrations on both sides ({} splits)",
+            splits.len()
         )));
     }
     if search.candidates.is_empty()
@@ -129,18 +179,9 @@ pub fn select_margin(
     } else {
         search.target_boxes.clone()
     };
-    let mut order: Vec<usize> = (0..demos.len()).collect();
-    order.shuffle(&mut StdRng::seed_from_u64(search.seed));
-    let part = |f: usize| -> (Vec<Demonstration>, Vec<Demonstration>) {
-        let (mut train, mut held) = (Vec::new(), Vec::new());
-        for (k, &i) in order.iter().enumerate() {
-            if k % search.folds == f {
-                held.push(demos[i].clone());
-            } else {
-                train.push(demos[i].clone());
-            }
-        }
-        (train, held)
+    let passes = match search.max_passes {
+        0 => cfg.max_passes,
+        cap => cfg.max_passes.min(cap),
     };
     let mut scores = Vec::with_capacity(search.candidates.len() * boxes.len());
     let grid = search
@@ -151,16 +192,15 @@ pub fn select_margin(
         let inner = BatchConfig {
             margin: gamma,
             target_box: kappa,
-            max_passes: cfg.max_passes.min(search.max_passes.max(1)),
+            max_passes: passes,
             ..cfg.clone()
         };
         let mut sum = 0.0;
-        for f in 0..search.folds {
-            let (train, held) = part(f);
-            let fitted = fit(&train, &inner)?;
-            sum += agreement(&fitted, &held, cfg)?;
+        for split in splits {
+            let fitted = fit(&split.train, &inner)?;
+            sum += agreement(&fitted, &split.held, cfg)?;
         }
-        scores.push((gamma, kappa, sum / search.folds as f64));
+        scores.push((gamma, kappa, sum / splits.len() as f64));
     }
     let (margin, target_box, _) = scores
         .iter()

@@ -505,6 +505,49 @@ fn the_margin_is_chosen_by_cross_validation_among_the_candidates() {
         target_boxes: vec![0.0],
         ..search.clone()
     }));
+    // Splits given by the caller: the same grid, scored on each split's held side only.
+    let splits = vec![
+        Split {
+            train: demos[..16].to_vec(),
+            held: demos[16..].to_vec(),
+        },
+        Split {
+            train: demos[8..].to_vec(),
+            held: demos[..8].to_vec(),
+        },
+    ];
+    let on = select_margin_on(&splits, &cfg, &search).unwrap();
+    assert_eq!(on.agreement.len(), 4);
+    for &(g, k, a) in &on.agreement {
+        let inner = BatchConfig {
+            margin: g,
+            target_box: k,
+            ..cfg.clone()
+        };
+        let by_hand = (agreement(
+            &fit(&splits[0].train, &inner).unwrap(),
+            &splits[0].held,
+            &cfg,
+        )
+        .unwrap()
+            + agreement(
+                &fit(&splits[1].train, &inner).unwrap(),
+                &splits[1].held,
+                &cfg,
+            )
+            .unwrap())
+            / 2.0;
+        assert!(
+            (a - by_hand).abs() < 1e-12,
+            "γ {g}, κ {k}: {a} vs {by_hand}"
+        );
+    }
+    let empty = vec![Split {
+        train: demos.clone(),
+        held: Vec::new(),
+    }];
+    assert!(select_margin_on(&empty, &cfg, &search).is_err());
+    assert!(select_margin_on(&[], &cfg, &search).is_err());
     // A target box out of range is refused by the learner too.
     let zero_box = BatchConfig {
         target_box: 0.0,

@@ -16,8 +16,9 @@
 //! * Inverse optimisation ([`muster::infer::inverse`], when [`Config::inverse`] is set):
 //!   per fold the batch learner on the training line-ups (oracle: the same exact
 //!   allocator with every player assigned and the line-up's 1/4/4/2 shape; structured
-//!   hinge whose margin each fold chooses by cross-validation over its own training
-//!   line-ups, [`InverseSettings::margins`]) and one pass of
+//!   hinge whose margin γ and target box κ each fold chooses by cross-validation over its
+//!   own training players, split by nationality, [`InverseSettings::margins`] and
+//!   [`InverseSettings::margin_folds`]) and one pass of
 //!   the online learner (scaling fixed after its warm-up line-ups); both allocate with the
 //!   squared objective; scored like the others, tested against `preference` and
 //!   `no_preference` (Mann-Whitney U, two-sided), with their cost (time, oracle calls)
@@ -94,18 +95,28 @@ pub struct InverseSettings {
     /// Candidates of the margin γ of the batch learner's structured hinge
     /// ([`muster::infer::inverse::BatchConfig::margin`]): one value is used as it is;
     /// with several, each fold chooses by cross-validation over its own training line-ups
-    /// ([`muster::infer::inverse::select_margin`], [`InverseSettings::margin_folds`]
+    /// ([`muster::infer::inverse::select_margin_on`], [`InverseSettings::margin_folds`]
     /// parts, fits capped at [`InverseSettings::margin_passes`] passes). Default 0.1, 0.3
     /// and 1; `[0.0]` is the plain suboptimality loss.
     pub margins: Vec<f64>,
     /// Candidates of the batch learner's target box κ
     /// ([`muster::infer::inverse::BatchConfig::target_box`]), searched with the margins
     /// (the grid γ × κ) when there are several margins or several boxes; one value is used
-    /// as it is. Default `[1]`, the learner's own.
+    /// as it is. Default `[1, 100]`: the learner's own box, and one wide enough for the
+    /// linear term to outweigh the quadratic one (the per-player linear scores of a
+    /// classifier are the limit of a wide box).
     pub target_boxes: Vec<f64>,
-    /// Parts of the margin's cross-validation (default 2).
+    /// Splits of the margin's cross-validation (default 2): split `g` fits on line-ups of
+    /// the players of every training fold but the `g`-th and scores on line-ups of the
+    /// `g`-th fold's players, so that, as on the test fold, the players scored on are of
+    /// nationalities the fit never saw. At most the training folds (`folds − 1`). Each
+    /// split fits on half as many line-ups as the final fit ([`Config::train_lineups`])
+    /// and scores on a fifth as many, drawn with a generator of their own so that the
+    /// study's other draws stay as they are.
     pub margin_folds: usize,
-    /// Cap on the passes of each fit of the margin's cross-validation (default 10).
+    /// Cap on the passes of each fit of the margin's cross-validation (default 0: the
+    /// final fit's own, [`InverseSettings::max_passes`]; shorter fits rank the target
+    /// boxes differently from the final fit).
     pub margin_passes: usize,
 }
 
@@ -118,9 +129,9 @@ impl Default for InverseSettings {
             pool_steps: 0,
             oracle_tolerance: 0.0,
             margins: vec![0.1, 0.3, 1.0],
-            target_boxes: vec![muster::infer::inverse::project::TARGET_BOX],
+            target_boxes: vec![1.0, 100.0],
             margin_folds: 2,
-            margin_passes: 10,
+            margin_passes: 0,
         }
     }
 }
@@ -346,7 +357,13 @@ pub fn run(ds: &Dataset, cfg: &Config, mut progress: impl FnMut(usize, usize)) -
             .collect();
         let train_parts = ds.partition_by_position(&train);
         let test_parts = ds.partition_by_position(test);
-        let learned = study.learn_fold(f, &train_parts, &mut rng)?;
+        let others: Vec<&[usize]> = folds
+            .iter()
+            .enumerate()
+            .filter(|&(g, _)| g != f)
+            .map(|(_, v)| v.as_slice())
+            .collect();
+        let learned = study.learn_fold(f, &train_parts, &others, &mut rng)?;
         for _ in 0..cfg.test_lineups {
             let lineup = fifa::sample_lineup_from_partition(&test_parts, &mut rng)
                 .ok_or_else(|| Error::Invalid(format!("fold {f}: too few test players")))?;
@@ -429,6 +446,7 @@ impl<'a> Study<'a> {
         &mut self,
         f: usize,
         train_parts: &[Vec<usize>; NUM_POSITIONS],
+        train_folds: &[&[usize]],
         rng: &mut StdRng,
     ) -> Result<Learned> {
         let (ds, cfg) = (self.ds, self.cfg);
@@ -467,7 +485,14 @@ impl<'a> Study<'a> {
             }
         }
         let inverse = match &cfg.inverse {
-            Some(inv) => learn_inverse(&demos, &st, cfg, inv, &mut self.cost, &mut self.margins)?,
+            Some(inv) => {
+                let fold = Fold {
+                    index: f,
+                    demos: &demos,
+                    train_folds,
+                };
+                learn_inverse(ds, &fold, &st, cfg, inv, &mut self.cost, &mut self.margins)?
+            }
             None => Vec::new(),
         };
         Ok(Learned {
@@ -676,10 +701,72 @@ pub fn lineup_constraints() -> Constraints {
     }
 }
 
+/// One outer fold's training data, as the inverse learners see it.
+struct Fold<'a> {
+    /// The fold's number (seeds its margin search).
+    index: usize,
+    /// The training line-ups.
+    demos: &'a [Demonstration],
+    /// The players of each training fold (nationality groups).
+    train_folds: &'a [&'a [usize]],
+}
+
+/// The splits of the margin's cross-validation on one fold's training players (see
+/// [`InverseSettings::margin_folds`]).
+fn margin_splits(
+    ds: &Dataset,
+    fold: &Fold,
+    cfg: &Config,
+    inv: &InverseSettings,
+) -> Result<Vec<inverse::Split>> {
+    let n = fold.train_folds.len();
+    if inv.margin_folds == 0 || inv.margin_folds > n {
+        return Err(Error::Invalid(format!(
+            "margin_folds must be in 1..={n} (the training folds), not {}",
+            inv.margin_folds
+        )));
+    }
+    let mut rng = StdRng::seed_from_u64(cfg.seed ^ 0x6d61_7267_696e ^ (fold.index as u64) << 32);
+    let draw = |players: &[usize], count: usize, rng: &mut StdRng| -> Result<Vec<Demonstration>> {
+        let parts = ds.partition_by_position(players);
+        (0..count)
+            .map(|_| {
+                let lineup = fifa::sample_lineup_from_partition(&parts, rng).ok_or_else(|| {
+                    Error::Invalid(format!(
+                        "fold {}: too few players for the margin search",
+                        fold.index
+                    ))
+                })?;
+                lineup_demo(ds, &lineup)
+            })
+            .collect()
+    };
+    (0..inv.margin_folds)
+        .map(|g| {
+            let train: Vec<usize> = fold
+                .train_folds
+                .iter()
+                .enumerate()
+                .filter(|&(h, _)| h != g)
+                .flat_map(|(_, v)| v.iter().copied())
+                .collect();
+            Ok(inverse::Split {
+                train: draw(&train, (cfg.train_lineups / 2).max(1), &mut rng)?,
+                held: draw(
+                    fold.train_folds[g],
+                    (cfg.train_lineups / 5).max(1),
+                    &mut rng,
+                )?,
+            })
+        })
+        .collect()
+}
+
 /// The batch and online inverse models of one fold (in [`INVERSE_VARIANTS`] order), their
 /// cost added to `cost`.
 fn learn_inverse(
-    demos: &[Demonstration],
+    ds: &Dataset,
+    fold: &Fold,
     st: &muster::infer::Statistics,
     cfg: &Config,
     inv: &InverseSettings,
@@ -706,11 +793,11 @@ fn learn_inverse(
                 let search = MarginSearch {
                     candidates: several.to_vec(),
                     target_boxes: boxes.to_vec(),
-                    folds: inv.margin_folds,
-                    seed: cfg.seed,
                     max_passes: inv.margin_passes,
+                    ..MarginSearch::default()
                 };
-                let choice = inverse::select_margin(demos, &batch, &search)?;
+                let splits = margin_splits(ds, fold, cfg, inv)?;
+                let choice = inverse::select_margin_on(&splits, &batch, &search)?;
                 let found = (choice.margin, choice.target_box, choice.seconds);
                 margins.push(choice);
                 found
@@ -721,6 +808,7 @@ fn learn_inverse(
         target_box,
         ..batch
     };
+    let demos = fold.demos;
     let fit = inverse::fit(demos, &batch)?;
     let c = cost.entry("inverse".into()).or_default();
     c.seconds += fit.seconds + search_seconds;
