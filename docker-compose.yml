@@ -1,26 +1,42 @@
-# muster across hosts, here as containers on one Docker host, secure by default: zenoh's
-# router, one learner with durable state, two allocator replicas of the same fleet and a
-# demonstration feeder. Every service is a zenoh client of the router over mutual TLS with
-# a user and password, and the router's access control decides what each identity may do
-# (configs/zenoh/secure/router/, docs/security.md). The router's port is TLS only.
+# muster across hosts, here as containers on one Docker host, secure by default: two
+# zenoh routers meshed with each other, one learner with durable state, two allocator
+# replicas of the same fleet and a demonstration feeder. Every service is a zenoh client
+# of the routers (either one) over mutual TLS with a user and password, and each router's
+# access control decides what each identity may do (configs/zenoh/secure/router/,
+# docs/security.md). The routers' ports are TLS only.
 #
 #   scripts/build-images.sh        # the image muster:local, FROM scratch (no registry)
 #   docker-compose up -d           # start; `docker-compose ps` shows health
 #   docker-compose down -v         # stop and remove everything, the certificates too
 #
-# On first start the `certs` service makes the fleet's CA and one key and certificate per
-# identity (`muster certs`) into the volume `certs`, and keeps them on later starts. A
-# remote client takes its files from there (docs/deploy.md):
+# On first start the `certs` service makes the fleet's CA and one key, certificate and
+# random password per identity (`muster certs`) into the volume `certs`, and keeps them on
+# later starts: nothing secret comes from the repository. A remote client takes its files
+# (ca.pem, client.pem, client.key, client.password) from there (docs/deploy.md):
 #
 #   docker cp "$(docker-compose ps -q certs)":/certs ./certs
 #
 # Environment: MUSTER_IMAGE (muster:local), MUSTER_FLEET (fleet), MUSTER_ROUTER_PUBLISH
-# (where the router's port 7447 is published on the Docker host: 127.0.0.1:7447; set
-# "127.0.0.1:" for any free port, 0.0.0.0:7447 for other hosts), MUSTER_ROUTER_NAME (an
-# extra name or address in the router's certificate, for clients on other hosts).
+# and MUSTER_ROUTER_B_PUBLISH (where router-a's and router-b's port 7447 are published on
+# the Docker host: 127.0.0.1:7447 and 127.0.0.1:7448; set "127.0.0.1:" for any free port,
+# 0.0.0.0:7447 for other hosts), MUSTER_ROUTER_NAME (an extra name or address in the
+# certificates, for clients on other hosts), MUSTER_MEM_LIMIT (1g per container).
 # docker-compose.plain.yml is the same stack in plain TCP, for a local trial only.
 
+# Every container: a read-only root file system (the writable places are the volumes and
+# a small /tmp in memory), no new privileges, no capabilities at all, and memory and
+# process limits (MUSTER_MEM_LIMIT; 256 processes). cli/tests/it/compose.rs checks
+# each running container for them (`docker inspect`).
+x-hardening: &hardening
+  read_only: true
+  security_opt: ["no-new-privileges:true"]
+  cap_drop: [ALL]
+  mem_limit: ${MUSTER_MEM_LIMIT:-1g}
+  pids_limit: 256 # an integer: compose 1.29 takes no variable here
+  tmpfs: ["/tmp:size=64m,mode=1777"]
+
 x-service: &service
+  <<: *hardening
   image: ${MUSTER_IMAGE:-muster:local}
   restart: unless-stopped
   networks: [bus]
@@ -42,20 +58,43 @@ x-health: &health
 
 services:
   certs:
+    <<: *hardening
     image: ${MUSTER_IMAGE:-muster:local}
-    # Once: the CA and learner, allocator, producer, client and router (each certificate
-    # names localhost, 127.0.0.1 and its identity, so the router is `router` on the
-    # network); existing files are kept.
+    # Once: the CA, and a key, certificate and random password per identity (learner,
+    # allocator, producer, client, dashboard, ros2, router, router-a, router-b; each
+    # certificate names localhost, 127.0.0.1 and its identity, so the routers are
+    # `router-a` and `router-b` on the network) with the routers' password dictionary;
+    # existing files are kept.
     command: ["/bin/muster", "certs", "-o", "/certs", "-n", "${MUSTER_ROUTER_NAME:-localhost}"]
     restart: "no"
     volumes:
       - certs:/certs
 
-  router:
+  # Two routers meshed with each other (zenoh's router-to-router links, mutual TLS,
+  # passwords and access control on both, each with its own certificate): every service
+  # lists both, so either may go while the other carries the fleet. On separate hosts,
+  # run the same commands with router-a's address (docs/deploy.md).
+  router-a:
     <<: *service
-    command: ["/bin/muster", "serve", "router", "-c", "/configs/zenoh/secure/router/router.json5"]
+    # router-b connects to router-a (one link per pair: zenoh refuses a second), and
+    # keeps trying to while router-a is away, so the mesh heals whichever one restarts.
+    command: ["/bin/muster", "serve", "router", "-c", "/configs/zenoh/secure/router/router.json5",
+              "--identity", "router-a"]
     ports:
       - "${MUSTER_ROUTER_PUBLISH:-127.0.0.1:7447}:7447"
+    depends_on:
+      certs: { condition: service_completed_successfully }
+    healthcheck:
+      <<: *health
+      test: ["CMD", "/bin/muster", "health", "--role", "router",
+             "-c", "/configs/zenoh/secure/router/client.json5", "-e", "tls/127.0.0.1:7447"]
+
+  router-b:
+    <<: *service
+    command: ["/bin/muster", "serve", "router", "-c", "/configs/zenoh/secure/router/router.json5",
+              "--identity", "router-b", "-e", "tls/router-a:7447"]
+    ports:
+      - "${MUSTER_ROUTER_B_PUBLISH:-127.0.0.1:7448}:7447"
     depends_on:
       certs: { condition: service_completed_successfully }
     healthcheck:
@@ -77,7 +116,8 @@ services:
       - certs:/certs:ro
       - learner-state:/var/lib/muster
     depends_on:
-      router: { condition: service_healthy }
+      router-a: { condition: service_healthy }
+      router-b: { condition: service_healthy }
     healthcheck:
       <<: *health
       test: ["CMD", "/bin/muster", "health", "--role", "learner", "--id", "learner"]
@@ -89,7 +129,8 @@ services:
       <<: *environment
       MUSTER_ZENOH_CONFIG: /configs/zenoh/secure/router/allocator.json5
     depends_on:
-      router: { condition: service_healthy }
+      router-a: { condition: service_healthy }
+      router-b: { condition: service_healthy }
     healthcheck:
       <<: *health
       test: ["CMD", "/bin/muster", "health", "--role", "allocator", "--id", "allocator-a"]
@@ -101,7 +142,8 @@ services:
       <<: *environment
       MUSTER_ZENOH_CONFIG: /configs/zenoh/secure/router/allocator.json5
     depends_on:
-      router: { condition: service_healthy }
+      router-a: { condition: service_healthy }
+      router-b: { condition: service_healthy }
     healthcheck:
       <<: *health
       test: ["CMD", "/bin/muster", "health", "--role", "allocator", "--id", "allocator-b"]
@@ -121,6 +163,7 @@ services:
   # on the host's loopback (ROS_AUTOMATIC_DISCOVERY_RANGE, default LOCALHOST), and the node
   # reaches the router through its published port with the `ros2` identity.
   ros2:
+    <<: *hardening
     image: ${MUSTER_IMAGE:-muster:local}
     profiles: ["ros2"]
     restart: unless-stopped
@@ -128,7 +171,7 @@ services:
     working_dir: /
     volumes:
       - certs:/certs:ro
-    command: ["/bin/muster", "ros2", "-e", "tls/127.0.0.1:7447"]
+    command: ["/bin/muster", "ros2", "-e", "tls/127.0.0.1:7447", "-e", "tls/127.0.0.1:7448"]
     environment:
       MUSTER_FLEET: ${MUSTER_FLEET:-fleet}
       MUSTER_LOG: ${MUSTER_LOG:-info}
@@ -136,7 +179,8 @@ services:
       ROS_DOMAIN_ID: ${ROS_DOMAIN_ID:-0}
       ROS_AUTOMATIC_DISCOVERY_RANGE: ${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}
     depends_on:
-      router: { condition: service_healthy }
+      router-a: { condition: service_healthy }
+      router-b: { condition: service_healthy }
 
 networks:
   bus: {}

@@ -1,13 +1,15 @@
 #!/usr/bin/env bash
 # Generate the certificates of muster's secure zenoh profile (configs/zenoh/secure/):
-# a certificate authority and one key and certificate per identity, with OpenSSL (3.x).
+# a certificate authority and one key, certificate and random password per identity,
+# with OpenSSL (3.x); the same files as `muster certs`.
 #
 #   scripts/gen-certs.sh [-o DIR] [-i NAME]... [-s SAN]... [--days N] [--force]
 #
 #   -o DIR     output directory (default: certs)
 #   -i NAME    an identity to issue, used as the certificate's common name, which is
-#              what zenoh's access control matches (repeatable; default: learner
-#              allocator producer client router)
+#              what zenoh's access control matches, and its zenoh user name
+#              (repeatable; default: learner allocator producer client dashboard ros2
+#              router router-a router-b)
 #   -s SAN     an extra subjectAltName of every certificate issued by this run:
 #              DNS:name, IP:address, or a bare host name or IP address (repeatable).
 #              Every certificate already names localhost, 127.0.0.1, ::1 and its
@@ -20,6 +22,9 @@
 #   DIR/ca.pem             the CA certificate: root_ca_certificate of every profile
 #   DIR/ca.key             the CA key: only needed to issue certificates, keep it offline
 #   DIR/NAME.pem DIR/NAME.key   one certificate and key per identity
+#   DIR/NAME.password      a random password per identity (32 letters and digits, 0600;
+#                          kept unless --force), which the profiles read
+#   DIR/credentials.txt    the routers' dictionary: NAME:PASSWORD per NAME.password (0600)
 #
 # Leaf certificates carry serverAuth and clientAuth (every zenoh peer both accepts and
 # opens TLS links), a subjectAltName matching how peers connect (zenoh verifies it with
@@ -56,7 +61,7 @@ done
 
 command -v openssl >/dev/null || die "openssl not found"
 [[ "$days" =~ ^[1-9][0-9]*$ ]] || die "--days must be a positive number, not '$days'"
-[ ${#ids[@]} -gt 0 ] || ids=(learner allocator producer client dashboard ros2 router)
+[ ${#ids[@]} -gt 0 ] || ids=(learner allocator producer client dashboard ros2 router router-a router-b)
 for id in "${ids[@]}"; do
     [[ "$id" =~ ^[A-Za-z0-9][A-Za-z0-9._-]*$ ]] || die "bad identity name '$id'"
     [ "$id" != ca ] || die "'ca' is the name of the authority, not an identity"
@@ -141,3 +146,24 @@ EOF
 done
 # Certificates are public; keys stay readable by their owner only (umask above).
 chmod 644 "$out"/*.pem
+
+# Passwords: 32 characters of [A-Za-z0-9] from OpenSSL's generator, kept unless --force;
+# then the dictionary from every password file.
+for id in "${ids[@]}"; do
+    if [ "$force" = 0 ] && [ -s "$out/$id.password" ]; then
+        continue
+    fi
+    pw=""
+    while [ ${#pw} -lt 32 ]; do
+        pw="$pw$(openssl rand -base64 48 | tr -dc 'A-Za-z0-9')"
+    done
+    printf '%s\n' "${pw:0:32}" >"$out/$id.password"
+    chmod 600 "$out/$id.password"
+    echo "password: $out/$id.password"
+done
+: >"$out/credentials.txt"
+chmod 600 "$out/credentials.txt"
+for f in "$out"/*.password; do
+    printf '%s:%s\n' "$(basename "$f" .password)" "$(head -n1 "$f")"
+done | sort >"$out/credentials.txt"
+echo "dictionary: $out/credentials.txt"

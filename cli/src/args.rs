@@ -33,6 +33,16 @@ pub struct ZenohArgs {
     /// Disable multicast scouting (discovery of peers on the LAN).
     #[arg(long)]
     pub no_multicast_scouting: bool,
+    /// Take identity NAME instead of the profile's: its zenoh user name and its TLS and
+    /// password files NAME.key, NAME.pem, NAME.password beside the profile's (e.g.
+    /// router-a with the router profile).
+    #[arg(long, value_name = "NAME", env = "MUSTER_ZENOH_IDENTITY")]
+    pub identity: Option<String>,
+    /// The file holding the zenoh password of a profile that names a user (default: the
+    /// file the profile's password names, "file:certs/USER.password" in the shipped
+    /// profiles, as `muster certs` writes it).
+    #[arg(long, value_name = "FILE", env = "MUSTER_ZENOH_PASSWORD_FILE")]
+    pub password_file: Option<PathBuf>,
 }
 
 impl ZenohArgs {
@@ -45,6 +55,8 @@ impl ZenohArgs {
             mode: self.mode.clone(),
             no_multicast_scouting: self.no_multicast_scouting,
             no_listen: false,
+            identity: self.identity.clone(),
+            password_file: self.password_file.clone(),
         }
     }
 }

@@ -58,10 +58,13 @@ fn measure(
         "{scheme}/127.0.0.1:{}",
         muster_services::transport::net::free_port()?
     );
-    let mut rc = zenoh::Config::from_file(workdir.join(router_cfg))
-        .map_err(|e| anyhow::anyhow!("{router_cfg}: {e}"))?;
-    rc.insert_json5("listen/endpoints", &format!("[{endpoint:?}]"))
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let rc = ZenohConfig {
+        config: Some(workdir.join(router_cfg)),
+        listen: vec![endpoint.clone()],
+        ..Default::default()
+    }
+    .config()
+    .map_err(|e| anyhow::anyhow!("{router_cfg}: {e}"))?;
     let router = zenoh::open(rc)
         .wait()
         .map_err(|e| anyhow::anyhow!("router: {e}"))?;

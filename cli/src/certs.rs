@@ -11,10 +11,15 @@ use std::path::PathBuf;
   DIR/ca.pem, DIR/ca.key       the CA: root_ca_certificate of every profile; keep ca.key offline
   DIR/NAME.pem, DIR/NAME.key   one per identity, CN = NAME (what zenoh's access control matches),
                                serverAuth + clientAuth, names localhost 127.0.0.1 ::1 NAME and --name
-Files that exist are kept unless --force: a later run issues new identities from the same CA.
+  DIR/NAME.password            one per identity: 32 random letters and digits, mode 0600; the
+                               secure profiles read it (zenoh user NAME)
+  DIR/credentials.txt          the routers' dictionary, NAME:PASSWORD per NAME.password, mode 0600
+Files that exist are kept unless --force: a later run issues new identities from the same CA
+(and rewrites the dictionary with them).
 
 Examples:
-  muster certs                                   # certs/ for learner allocator producer client router
+  muster certs                                   # certs/ for learner allocator producer client
+                                                 # dashboard ros2 router router-a router-b
   muster certs -n router.example.org -n 192.0.2.10
   muster certs -i producer-2                     # one more identity from the same CA"
 )]
@@ -22,8 +27,9 @@ pub struct Args {
     /// Output directory.
     #[arg(short, long, default_value = "certs", env = "MUSTER_CERTS_DIR")]
     out: PathBuf,
-    /// An identity to issue, its certificate's common name (repeatable; default: learner
-    /// allocator producer client router).
+    /// An identity to issue, its certificate's common name and zenoh user name
+    /// (repeatable; default: learner allocator producer client dashboard ros2 router
+    /// router-a router-b).
     #[arg(short, long = "identity", value_name = "NAME")]
     identities: Vec<String>,
     /// An extra subjectAltName of every certificate issued by this run: a host name or an

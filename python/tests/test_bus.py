@@ -123,3 +123,44 @@ def test_two_threads_share_a_client(fleet):
         t.join()
     assert len(results) == 2 and all(r == results[0] for r in results)
     assert all(x == results[0][0] for x in results[0])
+
+
+def test_a_profile_s_password_is_read_from_the_file_it_names(tmp_path):
+    """The secure profiles hold no password but "file:certs/USER.password" (which `muster
+    certs` writes): it is read from there, or from the file given; a missing or malformed
+    file is a clear error."""
+    import json
+
+    import zenoh
+
+    from muster.bus import _fill_password
+
+    certs = tmp_path / "certs"
+    certs.mkdir()
+    (certs / "client.password").write_text("Abcdefghijklmnop0123456789XYZabc\n")
+
+    def conf():
+        return zenoh.Config.from_json5(json.dumps({
+            "mode": "client",
+            "transport": {
+                "link": {"tls": {"connect_certificate": str(certs / "client.pem")}},
+                "auth": {"usrpwd": {"user": "client",
+                                    "password": f"file:{certs / 'client.password'}"}},
+            },
+        }))
+
+    c = conf()
+    _fill_password(c, None)
+    assert json.loads(c.get_json("transport/auth/usrpwd/password")) == \
+        "Abcdefghijklmnop0123456789XYZabc"
+    given = tmp_path / "given"
+    given.write_text("0123456789abcdefghij\n")
+    c = conf()
+    _fill_password(c, str(given))
+    assert json.loads(c.get_json("transport/auth/usrpwd/password")) == "0123456789abcdefghij"
+    (certs / "client.password").write_text("short\n")
+    with pytest.raises(muster.InvalidInputError, match="client.password"):
+        _fill_password(conf(), None)
+    (certs / "client.password").unlink()
+    with pytest.raises(muster.InvalidInputError, match="muster certs writes it"):
+        _fill_password(conf(), None)

@@ -11,8 +11,12 @@
 //!   localhost, 127.0.0.1, ::1, NAME (a container's service name) and the extra names and
 //!   addresses asked for, since zenoh checks the name it connects to.
 //!
-//! Keys are ECDSA P-256 in PKCS#8 PEM, written with mode 0600. Files that exist are kept
-//! unless `force` is set, so a later run issues new identities from the same CA.
+//! * `DIR/NAME.password` per identity and the router's dictionary `DIR/credentials.txt`
+//!   ([`crate::credentials`]): a random password per identity, made with the certificates.
+//!
+//! Keys and passwords are written with mode 0600; keys are ECDSA P-256 in PKCS#8 PEM.
+//! Files that exist are kept unless `force` is set, so a later run issues new identities
+//! from the same CA.
 
 use muster::error::{Error, Result};
 use rcgen::{
@@ -23,7 +27,7 @@ use std::path::{Path, PathBuf};
 use time::{Duration, OffsetDateTime};
 
 /// The identities of a fleet when none are named.
-pub const DEFAULT_IDENTITIES: [&str; 7] = [
+pub const DEFAULT_IDENTITIES: [&str; 9] = [
     "learner",
     "allocator",
     "producer",
@@ -31,6 +35,8 @@ pub const DEFAULT_IDENTITIES: [&str; 7] = [
     "dashboard",
     "ros2",
     "router",
+    "router-a",
+    "router-b",
 ];
 
 /// What to issue.
@@ -111,16 +117,11 @@ fn san(name: &str) -> Result<String> {
 }
 
 fn write(path: &Path, text: &str, private: bool) -> Result<()> {
+    if private {
+        return crate::credentials::write_private(path, text);
+    }
     let tmp = path.with_extension("tmp");
     std::fs::write(&tmp, text).map_err(|e| Error::io(format!("writing {}", tmp.display()), e))?;
-    #[cfg(unix)]
-    if private {
-        use std::os::unix::fs::PermissionsExt;
-        std::fs::set_permissions(&tmp, std::fs::Permissions::from_mode(0o600))
-            .map_err(|e| Error::io(format!("restricting {}", tmp.display()), e))?;
-    }
-    #[cfg(not(unix))]
-    let _ = private;
     std::fs::rename(&tmp, path).map_err(|e| Error::io(format!("writing {}", path.display()), e))
 }
 
@@ -245,6 +246,13 @@ pub fn issue(plan: &Plan) -> Result<Vec<Issued>> {
             written: true,
         });
     }
+    // The passwords of the same identities, and the router's dictionary.
+    for w in crate::credentials::ensure(&plan.out, &ids, plan.force)? {
+        done.push(Issued {
+            path: w.path,
+            written: w.written,
+        });
+    }
     Ok(done)
 }
 
@@ -285,7 +293,11 @@ mod tests {
         plan.names = vec!["DNS:fleet.example.org".into(), "IP:192.0.2.10".into()];
         let first = issue(&plan).unwrap();
         assert!(first.iter().all(|f| f.written));
-        assert_eq!(first.len(), 6);
+        // CA, two keys and certificates, two passwords and the dictionary.
+        assert_eq!(first.len(), 9);
+        let dict = std::fs::read_to_string(dir.path().join("credentials.txt")).unwrap();
+        let users: Vec<&str> = dict.lines().map(|l| l.split(':').next().unwrap()).collect();
+        assert_eq!(users, ["client", "learner"]);
         let (cn, _, ca) = subject_and_names(&dir.path().join("ca.pem"));
         assert_eq!((cn.as_str(), ca), ("muster fleet CA", true));
         let (cn, names, ca) = subject_and_names(&dir.path().join("learner.pem"));
@@ -328,9 +340,14 @@ mod tests {
             written,
             vec![
                 dir.path().join("producer-2.pem"),
-                dir.path().join("producer-2.key")
+                dir.path().join("producer-2.key"),
+                dir.path().join("producer-2.password"),
+                // The dictionary is rewritten from every password file: now three users.
+                dir.path().join("credentials.txt"),
             ]
         );
+        let dict = std::fs::read_to_string(dir.path().join("credentials.txt")).unwrap();
+        assert_eq!(dict.lines().count(), 3);
         assert_eq!(std::fs::read(dir.path().join("ca.pem")).unwrap(), ca_before);
         // The new identity is signed by the kept CA: its issuer is the CA's subject.
         let text = std::fs::read(dir.path().join("producer-2.pem")).unwrap();

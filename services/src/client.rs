@@ -147,18 +147,14 @@ impl Client {
         body: Option<Vec<u8>>,
         timeout: Duration,
     ) -> (Result<T>, Option<String>) {
+        let started = std::time::Instant::now();
         let replies = match self.get(key, body, timeout, QueryTarget::BestMatching) {
             Ok(r) => r,
             Err(e) => return (Err(e), None),
         };
         match replies.recv() {
             Ok(reply) => self.decode_reply(&reply, kind),
-            Err(_) => (
-                Err(Error::Timeout(format!(
-                    "no service answered {key} within {timeout:?}"
-                ))),
-                None,
-            ),
+            Err(_) => (Err(no_answer(key, timeout, started.elapsed())), None),
         }
     }
 
@@ -310,4 +306,17 @@ impl Client {
 /// ([`ErrorReply::into_error`]).
 pub fn remote_error(e: ErrorReply) -> Error {
     e.into_error()
+}
+
+/// The error of a query that got no reply: a time-out, whose message says whether the
+/// limit ran out or the query ended at once (zenoh knew no service of the key to route it
+/// to, e.g. while the sessions move to another router).
+fn no_answer(key: &str, timeout: Duration, waited: Duration) -> Error {
+    if waited < timeout / 2 {
+        Error::Timeout(format!(
+            "no service answered {key}: none was reachable (the query ended after {waited:.0?} of its {timeout:?})"
+        ))
+    } else {
+        Error::Timeout(format!("no service answered {key} within {timeout:?}"))
+    }
 }

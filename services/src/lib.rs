@@ -3,7 +3,7 @@
 //! muster's deployment: the learner and allocator services ([`service`]), their transports
 //! ([`transport`]: zenoh across hosts, iceoryx2 shared memory on one host) and the Rust
 //! client ([`client`]). [`certs`] makes the fleet's certificates for the secure profiles
-//! (`muster certs`).
+//! (`muster certs`), and [`credentials`] the passwords made with them.
 //!
 //! The library takes typed configurations ([`transport::net::ZenohConfig`],
 //! [`service::learner::LearnerConfig`], [`service::allocator::AllocatorConfig`]); the
@@ -14,5 +14,6 @@
 
 pub mod certs;
 pub mod client;
+pub mod credentials;
 pub mod service;
 pub mod transport;

@@ -87,12 +87,14 @@ impl Pki {
                 Path::new(REPO).join(format!("configs/zenoh/secure/{dir_of}{file}.json5"));
             let text = std::fs::read_to_string(&shipped).unwrap();
             // The profiles' paths are relative to the working directory (the repository
-            // root): point them at the temporary certificates and the shipped dictionary.
+            // root): point them at the temporary certificates (with the passwords and the
+            // dictionary made with them).
             let certs = format!("\"{}/", dir.path().join("certs").display());
             let configs = format!("\"{REPO}/configs/");
             assert!(text.contains("\"certs/"), "{role}: no certs/ path");
             let copy = text
                 .replace("\"certs/", &certs)
+                .replace("\"file:certs/", &certs.replacen('"', "\"file:", 1))
                 .replace("\"configs/", &configs);
             std::fs::write(dir.path().join(format!("{role}.json5")), copy).unwrap();
         }
@@ -521,12 +523,14 @@ impl Peers {
     fn unauthorised_identities_are_dropped(&self, forged: &[u8], rogue_demos: &[u8]) {
         let pki = &self.pki;
         let no_acl = || vec![("access_control/enabled", "false".to_string())];
+        // The producer's generated password, read from its file as a thief would.
+        let stolen = muster_services::credentials::read_password(
+            &pki.dir.path().join("certs/producer.password"),
+        )
+        .unwrap();
         let producer_password = vec![
             ("transport/auth/usrpwd/user", "\"producer\"".to_string()),
-            (
-                "transport/auth/usrpwd/password",
-                "\"change-me-producer-password\"".to_string(),
-            ),
+            ("transport/auth/usrpwd/password", format!("{stolen:?}")),
         ];
         // In client mode, a session goes through the node it connects to, which routes
         // for it: the learner must not pass anything on to the allocator.

@@ -61,6 +61,9 @@ fn docker(args: &[&str]) -> String {
 /// One compose project, torn down (containers, network, volume) when dropped.
 struct Stack {
     project: String,
+    /// The loopback ports router-a's and router-b's 7447 are published on (fixed, so that
+    /// a restarted router is reached where it was).
+    ports: [u16; 2],
 }
 
 impl Stack {
@@ -69,8 +72,15 @@ impl Stack {
             Command::new("docker-compose")
                 .args(["-f", COMPOSE_FILE, "-p", &self.project])
                 .args(args)
-                // The router's port on any free host port of loopback; a brisk feeder.
-                .env("MUSTER_ROUTER_PUBLISH", "127.0.0.1:")
+                // The routers' ports on free host ports of loopback; a brisk feeder.
+                .env(
+                    "MUSTER_ROUTER_PUBLISH",
+                    format!("127.0.0.1:{}", self.ports[0]),
+                )
+                .env(
+                    "MUSTER_ROUTER_B_PUBLISH",
+                    format!("127.0.0.1:{}", self.ports[1]),
+                )
                 .env("MUSTER_FLEET", FLEET)
                 .env("MUSTER_FEED_RATE", "100")
                 .env("MUSTER_LOG", "info"),
@@ -78,9 +88,12 @@ impl Stack {
     }
 
     fn up() -> Stack {
+        let free = || muster_services::transport::net::free_port().expect("a free port");
         let stack = Stack {
             project: format!("mustertest{}", std::process::id()),
+            ports: [free(), free()],
         };
+        assert_ne!(stack.ports[0], stack.ports[1]);
         stack
             .compose(&["up", "-d"])
             .unwrap_or_else(|e| panic!("compose up: {e}"));
@@ -121,28 +134,49 @@ impl Stack {
         }
     }
 
-    fn router_endpoint(&self) -> String {
-        let p = self
-            .compose(&["port", "router", "7447"])
-            .unwrap_or_else(|e| panic!("{e}"));
-        format!("tls/{p}")
+    /// The endpoints of router-a and router-b, as a client on the Docker host reaches them.
+    fn router_endpoints(&self) -> Vec<String> {
+        self.ports
+            .iter()
+            .map(|p| format!("tls/127.0.0.1:{p}"))
+            .collect()
     }
 
     /// What a remote client is given (docs/deploy.md): the stack's certificates, copied
     /// out of the `certs` volume, and the router profiles of the client and the producer
     /// with their paths made absolute.
+    /// The passwords were made by this deployment: one per identity, random, and the
+    /// routers' dictionary holds exactly them.
     fn identities(&self, dir: &Path) {
         docker(&[
             "cp",
             &format!("{}:/certs", self.container("certs")),
             &dir.join("certs").display().to_string(),
         ]);
+        let certs = dir.join("certs");
+        let dict = std::fs::read_to_string(certs.join("credentials.txt")).unwrap();
+        let mut seen = std::collections::BTreeSet::new();
+        for id in muster_services::certs::DEFAULT_IDENTITIES {
+            let pw =
+                muster_services::credentials::read_password(&certs.join(format!("{id}.password")))
+                    .unwrap_or_else(|e| panic!("{id}: {e}"));
+            assert_eq!(pw.len(), muster_services::credentials::PASSWORD_LEN, "{id}");
+            assert!(
+                dict.lines().any(|l| l == format!("{id}:{pw}")),
+                "{id} not in the dictionary"
+            );
+            assert!(seen.insert(pw), "{id}: a password repeated");
+        }
+        assert_eq!(dict.lines().count(), seen.len(), "{dict}");
         for role in ["client", "producer"] {
             let text = std::fs::read_to_string(
                 Path::new(REPO).join(format!("configs/zenoh/secure/router/{role}.json5")),
             )
             .unwrap();
-            let text = text.replace("\"certs/", &format!("\"{}/", dir.join("certs").display()));
+            let certs = dir.join("certs").display().to_string();
+            let text = text
+                .replace("\"certs/", &format!("\"{certs}/"))
+                .replace("\"file:certs/", &format!("\"file:{certs}/"));
             std::fs::write(dir.join(format!("{role}.json5")), text).unwrap();
         }
     }
@@ -187,18 +221,19 @@ fn profile(dir: &Path, role: &str) -> PathBuf {
     dir.join(format!("{role}.json5"))
 }
 
-/// A client session through the router with the identity `role`.
-fn client_as(dir: &Path, role: &str, endpoint: &str) -> Client {
+/// A client session through the routers at `endpoints` with the identity `role` (its
+/// password found beside its certificate, as `muster certs` left it).
+fn client_as(dir: &Path, role: &str, endpoints: &[String]) -> Client {
     let z = ZenohConfig {
         config: Some(profile(dir, role)),
-        connect: vec![endpoint.to_string()],
+        connect: endpoints.to_vec(),
         ..Default::default()
     };
     Client::connect(&z, FLEET).expect("a client session through the router")
 }
 
-fn client(dir: &Path, endpoint: &str) -> Client {
-    client_as(dir, "client", endpoint)
+fn client(dir: &Path, endpoints: &[String]) -> Client {
+    client_as(dir, "client", endpoints)
 }
 
 fn request(seed: u64) -> AllocateRequest {
@@ -235,20 +270,23 @@ fn versions(c: &Client, req: &AllocateRequest) -> Vec<(String, Option<u64>)> {
 /// One request's outcome in the background load.
 struct Outcome {
     sent: Instant,
+    done: Instant,
     by: Option<String>,
     ok: bool,
+    /// The error of a failed request.
+    err: Option<String>,
 }
 
 /// Requests sent back to back from a thread until `stop`; `last_by` is the replica
 /// that answered the latest one.
 fn load(
     dir: PathBuf,
-    endpoint: String,
+    endpoints: Vec<String>,
     stop: Arc<AtomicBool>,
     last_by: Arc<Mutex<Option<String>>>,
 ) -> std::thread::JoinHandle<Vec<Outcome>> {
     std::thread::spawn(move || {
-        let c = client(&dir, &endpoint);
+        let c = client(&dir, &endpoints);
         let req = request(99);
         let mut out = Vec::new();
         while !stop.load(Ordering::Relaxed) {
@@ -259,8 +297,10 @@ fn load(
             }
             out.push(Outcome {
                 sent,
+                done: Instant::now(),
                 by,
                 ok: r.is_ok(),
+                err: r.err().map(|e| e.to_string()),
             });
             std::thread::sleep(Duration::from_millis(5));
         }
@@ -268,10 +308,12 @@ fn load(
     })
 }
 
-/// The stack under test, and this test as its remote client: the router's endpoint, the
-/// identities taken out of the stack and a session of the client identity.
+/// The stack under test, and this test as its remote client: the routers' endpoints
+/// (`endpoint` is router-a's, for the checks of one router's port), the identities taken
+/// out of the stack and a session of the client identity through either router.
 struct Remote {
     stack: Stack,
+    endpoints: Vec<String>,
     endpoint: String,
     ids: tempfile::TempDir,
     c: Client,
@@ -283,16 +325,24 @@ impl Remote {
     fn up() -> Remote {
         let stack = Stack::up();
         stack.wait_healthy(
-            &["router", "learner", "allocator-a", "allocator-b"],
+            &[
+                "router-a",
+                "router-b",
+                "learner",
+                "allocator-a",
+                "allocator-b",
+            ],
             Duration::from_secs(120),
         );
-        let endpoint = stack.router_endpoint();
+        let endpoints = stack.router_endpoints();
+        let endpoint = endpoints[0].clone();
         let ids = tempfile::tempdir().unwrap();
         stack.identities(ids.path());
-        let c = client(ids.path(), &endpoint);
+        let c = client(ids.path(), &endpoints);
         let req = request(1);
         Remote {
             stack,
+            endpoints,
             endpoint,
             ids,
             c,
@@ -437,7 +487,7 @@ impl Remote {
         let last_by = Arc::new(Mutex::new(None));
         let worker = load(
             self.ids.path().to_path_buf(),
-            self.endpoint.clone(),
+            self.endpoints.clone(),
             stop.clone(),
             last_by.clone(),
         );
@@ -520,7 +570,7 @@ impl Remote {
         });
         let mut submitter = Submitter {
             producer: format!("compose-test-{}", std::process::id()),
-            client: client_as(self.ids.path(), "producer", &self.endpoint),
+            client: client_as(self.ids.path(), "producer", &self.endpoints),
             rng: rand::rngs::StdRng::seed_from_u64(5),
             expert: muster_paper::sim::Expert::paper(&"unique".parse().unwrap()).unwrap(),
         };
@@ -528,9 +578,9 @@ impl Remote {
         // (one second apart), and has it started again; this thread keeps submitting, each
         // batch retried until acknowledged.
         let killer = {
-            let project = self.stack.project.clone();
+            let (project, ports) = (self.stack.project.clone(), self.stack.ports);
             std::thread::spawn(move || {
-                let stack = Stack { project };
+                let stack = Stack { project, ports };
                 let mut kills = Vec::new();
                 for pause in [700u64, 1300] {
                     std::thread::sleep(Duration::from_millis(pause));
@@ -542,7 +592,7 @@ impl Remote {
                 kills
             })
         };
-        let submitted = submitter.submit_until(&killer);
+        let submitted = submitter.submit_until(30, || killer.is_finished());
         let kills = killer.join().unwrap();
         // From each kill to the next acknowledgement: the learner's restart as a producer sees it.
         let restart_times: Vec<Duration> = kills
@@ -575,6 +625,407 @@ impl Remote {
         assert!(after.version > before.version);
     }
 
+    /// Every container of the stack runs hardened (docker-compose.yml's `x-hardening`):
+    /// a read-only root file system, no new privileges, every capability dropped, memory
+    /// and process limits, an unprivileged user. The `certs` container, exited, included.
+    fn runs_hardened(&self) {
+        for service in [
+            "certs",
+            "router-a",
+            "router-b",
+            "learner",
+            "allocator-a",
+            "allocator-b",
+            "feeder",
+        ] {
+            let out = docker(&[
+                "inspect",
+                "-f",
+                "{{.HostConfig.ReadonlyRootfs}}|{{json .HostConfig.SecurityOpt}}|{{json .HostConfig.CapDrop}}|{{.HostConfig.Memory}}|{{.HostConfig.PidsLimit}}|{{.Config.User}}",
+                &self.stack.container(service),
+            ]);
+            let f: Vec<&str> = out.split('|').collect();
+            assert_eq!(f.len(), 6, "{service}: {out}");
+            assert_eq!(f[0], "true", "{service}: root file system writable");
+            assert!(f[1].contains("no-new-privileges"), "{service}: {}", f[1]);
+            assert_eq!(f[2], "[\"ALL\"]", "{service}: capabilities {}", f[2]);
+            let memory: u64 = f[3].parse().unwrap_or(0);
+            let pids: i64 = f[4].parse().unwrap_or(0);
+            assert!(memory > 0, "{service}: no memory limit");
+            assert!(pids > 0, "{service}: no pids limit");
+            assert!(
+                !f[5].is_empty() && !f[5].starts_with("0"),
+                "{service}: user {:?}",
+                f[5]
+            );
+            println!(
+                "hardened: {service}: read-only root, no-new-privileges, cap_drop ALL, memory {} MiB, pids {pids}, user {}",
+                memory >> 20,
+                f[5]
+            );
+        }
+    }
+
+    /// Router loss, `trials` times, router-a and router-b in turn: while a client
+    /// allocates in a loop and a producer submits acknowledged batches (the feeder
+    /// stopped), SIGKILL one router; allocations resume through the other after an
+    /// interruption, both replicas move to newer model versions, and once the router is
+    /// started again a session through it alone reaches both replicas (the mesh healed).
+    /// At the end the learner holds exactly the demonstrations acknowledged.
+    fn survives_router_loss(&self, trials: usize) {
+        self.stack
+            .compose(&["stop", "-t", "10", "feeder"])
+            .unwrap_or_else(|e| panic!("{e}"));
+        let before = eventually("the learner's model", Duration::from_secs(30), || {
+            self.c.model(Duration::from_secs(3)).ok()
+        });
+        let stop = Arc::new(AtomicBool::new(false));
+        let submitter = {
+            let (dir, endpoints, stop) = (
+                self.ids.path().to_path_buf(),
+                self.endpoints.clone(),
+                stop.clone(),
+            );
+            std::thread::spawn(move || {
+                let mut s = Submitter {
+                    producer: format!("router-loss-{}", std::process::id()),
+                    client: client_as(&dir, "producer", &endpoints),
+                    rng: rand::rngs::StdRng::seed_from_u64(7),
+                    expert: muster_paper::sim::Expert::paper(&"unique".parse().unwrap()).unwrap(),
+                };
+                s.submit_until(0, || stop.load(Ordering::Relaxed))
+            })
+        };
+        let (mut interruptions, mut heals) = (Vec::new(), Vec::new());
+        let mut failed = 0usize;
+        let mut total = 0usize;
+        for trial in 0..trials {
+            let (victim, v_index) = if trial % 2 == 0 {
+                ("router-a", 0)
+            } else {
+                ("router-b", 1)
+            };
+            let load_stop = Arc::new(AtomicBool::new(false));
+            let worker = load(
+                self.ids.path().to_path_buf(),
+                self.endpoints.clone(),
+                load_stop.clone(),
+                Arc::new(Mutex::new(None)),
+            );
+            std::thread::sleep(Duration::from_millis(1500));
+            let v_before = versions(&self.c, &self.req)
+                .iter()
+                .filter_map(|(_, v)| *v)
+                .max()
+                .unwrap_or(0);
+            let killed_at = Instant::now();
+            self.stack.kill(victim);
+            // Allocations come back through the other router (this test's own session
+            // moves too); then a little more load.
+            eventually(
+                "allocations through the other router",
+                Duration::from_secs(60),
+                || self.c.allocate(&self.req, Duration::from_secs(2)).ok(),
+            );
+            std::thread::sleep(Duration::from_secs(1));
+            load_stop.store(true, Ordering::Relaxed);
+            let outcomes = worker.join().unwrap();
+            // The interruption: from the kill to the first answer after the last failure
+            // (failures may come in bursts while the sessions and the replicas'
+            // queryables move to the other router); none before the kill, and every
+            // request answered for the last second of the load.
+            let fails: Vec<&Outcome> = outcomes.iter().filter(|o| !o.ok).collect();
+            let timeline = || {
+                fails
+                    .iter()
+                    .take(12)
+                    .map(|o| {
+                        format!(
+                            "{:+.0}..{:+.0} ms {}",
+                            ms_from(o.sent, killed_at),
+                            ms_from(o.done, killed_at),
+                            o.err.as_deref().unwrap_or("")
+                        )
+                    })
+                    .collect::<Vec<_>>()
+            };
+            let last_fail = fails.iter().map(|o| o.done).max();
+            let resumed = outcomes
+                .iter()
+                .filter(|o| o.ok && o.sent >= killed_at && last_fail.is_none_or(|f| o.sent >= f))
+                .map(|o| o.done)
+                .min()
+                .unwrap_or_else(|| {
+                    panic!(
+                        "trial {trial}: no answer after the last failure {:?}",
+                        timeline()
+                    )
+                });
+            let interruption = resumed.saturating_duration_since(killed_at);
+            let not_ok = fails.len();
+            let after_ok = outcomes.iter().filter(|o| o.ok && o.done > resumed).count();
+            assert!(
+                fails.iter().all(|o| o.done >= killed_at),
+                "trial {trial}: a request failed before the kill: {:?}",
+                timeline()
+            );
+            assert!(
+                after_ok > 0,
+                "trial {trial}: no answers after the interruption ({:?})",
+                timeline()
+            );
+            failed += not_ok;
+            total += outcomes.len();
+            // Both replicas still get new models (the producer keeps submitting).
+            eventually(
+                "both replicas on a newer model",
+                Duration::from_secs(60),
+                || {
+                    let v = versions(&self.c, &self.req);
+                    (v.len() == 2 && v.iter().all(|(_, v)| *v > Some(v_before))).then_some(())
+                },
+            );
+            // Start it again; a session through it alone reaches both replicas.
+            let restarted_at = Instant::now();
+            self.stack.start(victim);
+            let only = vec![self.endpoints[v_index].clone()];
+            eventually("the mesh healed", Duration::from_secs(60), || {
+                let z = ZenohConfig {
+                    config: Some(self.client_profile()),
+                    connect: only.clone(),
+                    ..Default::default()
+                };
+                let c = Client::connect(&z, FLEET).ok()?;
+                (versions(&c, &self.req).len() == 2).then_some(())
+            });
+            let heal = restarted_at.elapsed();
+            self.stack.wait_healthy(&[victim], Duration::from_secs(60));
+            let span = fails.first().zip(fails.last()).map(|(f, l)| {
+                format!(
+                    "from {:+.0} to {:+.0} ms",
+                    ms_from(f.sent, killed_at),
+                    ms_from(l.done, killed_at)
+                )
+            });
+            let mut kinds: Vec<&str> = fails
+                .iter()
+                .filter_map(|o| o.err.as_deref()?.split(':').next())
+                .collect();
+            kinds.dedup();
+            println!(
+                "router loss {trial}: {victim} killed: allocations back after {} ms ({not_ok} of {} requests failed {}, {kinds:?}; {after_ok} answered after); healed {} ms after its start",
+                interruption.as_millis(),
+                outcomes.len(),
+                span.unwrap_or_default(),
+                heal.as_millis()
+            );
+            interruptions.push(interruption);
+            heals.push(heal);
+        }
+        stop.store(true, Ordering::Relaxed);
+        let submitted = submitter.join().unwrap();
+        let after = eventually("the learner's model", Duration::from_secs(30), || {
+            self.c.model(Duration::from_secs(3)).ok()
+        });
+        let ms = |v: &mut Vec<Duration>| {
+            v.sort();
+            (v[v.len() / 2].as_millis(), v[v.len() - 1].as_millis())
+        };
+        let (i_med, i_worst) = ms(&mut interruptions);
+        let (h_med, h_worst) = ms(&mut heals);
+        println!(
+            "figure: router loss over {trials} trials: allocation interruption median {i_med} ms, worst {i_worst} ms; mesh healed median {h_med} ms, worst {h_worst} ms after the restart; {failed} of {total} requests failed; {} batches ({} demonstrations) acknowledged with {} retries, N {} -> {}",
+            submitted.seq,
+            submitted.acked,
+            submitted.retries,
+            before.demonstrations,
+            after.demonstrations
+        );
+        assert_eq!(submitted.acked, 10 * submitted.seq);
+        assert_eq!(
+            after.demonstrations,
+            before.demonstrations + submitted.acked,
+            "acknowledged demonstrations lost or applied twice"
+        );
+        self.stack
+            .compose(&["start", "feeder"])
+            .unwrap_or_else(|e| panic!("{e}"));
+    }
+
+    /// Memory in use of each running container of the stack, MiB (`docker stats`).
+    fn memory(&self) -> Vec<(String, f64)> {
+        let label = format!("label=com.docker.compose.project={}", self.stack.project);
+        let ids = docker(&["ps", "-q", "--filter", &label]);
+        let ids: Vec<&str> = ids.split_whitespace().collect();
+        let mut args = vec![
+            "stats",
+            "--no-stream",
+            "--format",
+            "{{.Name}} {{.MemUsage}}",
+        ];
+        args.extend(ids);
+        let mut out: Vec<(String, f64)> = docker(&args)
+            .lines()
+            .filter_map(|l| {
+                let mut f = l.split_whitespace();
+                let name = f.next()?.to_string();
+                let used = f.next()?;
+                let (num, unit) = used.split_at(used.find(|c: char| c.is_ascii_alphabetic())?);
+                let v: f64 = num.parse().ok()?;
+                let mib = match unit {
+                    "B" => v / 1048576.0,
+                    "KiB" | "kB" => v / 1024.0,
+                    "MiB" | "MB" => v,
+                    "GiB" | "GB" => v * 1024.0,
+                    _ => return None,
+                };
+                Some((name, mib))
+            })
+            .collect();
+        out.sort_by(|a, b| a.0.cmp(&b.0));
+        out
+    }
+
+    /// The soak: for `secs` seconds, `clients` remote clients allocate at a sustained pace
+    /// through the routers and a producer submits acknowledged batches (the feeder
+    /// stopped); a third of the way in router-a is SIGKILLed and started 5 s later, two
+    /// thirds in the replica allocator-a. Every request is answered or refused with an
+    /// error kind within its time limit plus a failover bound; the learner's N grows by
+    /// exactly the demonstrations acknowledged; the memory of every container that was
+    /// not restarted stays within a loose bound (start and end are printed).
+    fn soaks(&self, secs: u64, clients: usize) {
+        const LIMIT: Duration = Duration::from_secs(2);
+        const FAILOVER_BOUND: Duration = Duration::from_secs(5);
+        const PACE: Duration = Duration::from_millis(50); // 20 requests/s per client
+        self.stack
+            .compose(&["stop", "-t", "10", "feeder"])
+            .unwrap_or_else(|e| panic!("{e}"));
+        let before = eventually("the learner's model", Duration::from_secs(30), || {
+            self.c.model(Duration::from_secs(3)).ok()
+        });
+        let mem_start = self.memory();
+        let stop = Arc::new(AtomicBool::new(false));
+        let started = Instant::now();
+        let workers: Vec<_> = (0..clients)
+            .map(|k| {
+                let (dir, endpoints, stop) = (
+                    self.ids.path().to_path_buf(),
+                    self.endpoints.clone(),
+                    stop.clone(),
+                );
+                std::thread::spawn(move || {
+                    let c = client(&dir, &endpoints);
+                    let req = request(100 + k as u64);
+                    let mut kinds: std::collections::BTreeMap<&'static str, u64> =
+                        Default::default();
+                    let mut worst = Duration::ZERO;
+                    while !stop.load(Ordering::Relaxed) {
+                        let t = Instant::now();
+                        let r = c.allocate(&req, LIMIT);
+                        let took = t.elapsed();
+                        worst = worst.max(took);
+                        *kinds.entry(r.err().map_or("ok", |e| e.kind())).or_default() += 1;
+                        if let Some(rest) = PACE.checked_sub(took) {
+                            std::thread::sleep(rest);
+                        }
+                    }
+                    (kinds, worst)
+                })
+            })
+            .collect();
+        let producer = {
+            let (dir, endpoints, stop) = (
+                self.ids.path().to_path_buf(),
+                self.endpoints.clone(),
+                stop.clone(),
+            );
+            std::thread::spawn(move || {
+                let mut s = Submitter {
+                    producer: format!("soak-{}", std::process::id()),
+                    client: client_as(&dir, "producer", &endpoints),
+                    rng: rand::rngs::StdRng::seed_from_u64(11),
+                    expert: muster_paper::sim::Expert::paper(&"unique".parse().unwrap()).unwrap(),
+                };
+                s.submit_until(0, || stop.load(Ordering::Relaxed))
+            })
+        };
+        let at = |f: f64| Duration::from_secs_f64(secs as f64 * f);
+        let sleep_until = |t: Duration| {
+            if let Some(rest) = t.checked_sub(started.elapsed()) {
+                std::thread::sleep(rest);
+            }
+        };
+        for (when, service) in [(at(1.0 / 3.0), "router-a"), (at(2.0 / 3.0), "allocator-a")] {
+            sleep_until(when);
+            self.stack.kill(service);
+            std::thread::sleep(Duration::from_secs(5));
+            self.stack.start(service);
+            println!(
+                "soak: {service} killed at {:.0} s and started again",
+                when.as_secs_f64()
+            );
+        }
+        sleep_until(Duration::from_secs(secs));
+        stop.store(true, Ordering::Relaxed);
+        let elapsed = started.elapsed().as_secs_f64();
+        let mut kinds: std::collections::BTreeMap<&'static str, u64> = Default::default();
+        let mut worst = Duration::ZERO;
+        for w in workers {
+            let (k, wst) = w.join().unwrap();
+            for (kind, n) in k {
+                *kinds.entry(kind).or_default() += n;
+            }
+            worst = worst.max(wst);
+        }
+        let submitted = producer.join().unwrap();
+        self.stack
+            .wait_healthy(&["router-a", "allocator-a"], Duration::from_secs(60));
+        let after = eventually("the learner's model", Duration::from_secs(30), || {
+            self.c.model(Duration::from_secs(3)).ok()
+        });
+        let mem_end = self.memory();
+        let total: u64 = kinds.values().sum();
+        println!(
+            "figure: soak {elapsed:.0} s, {clients} clients: {total} requests ({:.1}/s), outcomes {kinds:?}, slowest {} ms (limit {} ms); {} batches ({} demonstrations) acknowledged with {} retries, N {} -> {}",
+            total as f64 / elapsed,
+            worst.as_millis(),
+            LIMIT.as_millis(),
+            submitted.seq,
+            submitted.acked,
+            submitted.retries,
+            before.demonstrations,
+            after.demonstrations
+        );
+        for (name, start) in &mem_start {
+            let end = mem_end.iter().find(|(n, _)| n == name).map(|p| p.1);
+            println!("figure: soak memory {name}: {start:.1} MiB -> {end:.1?} MiB");
+            let restarted = name.contains("router-a") || name.contains("allocator-a");
+            if let (Some(end), false) = (end, restarted) {
+                assert!(
+                    end <= 2.0 * start + 64.0,
+                    "{name}: memory grew from {start:.1} to {end:.1} MiB"
+                );
+            }
+        }
+        assert!(
+            worst <= LIMIT + FAILOVER_BOUND,
+            "a request took {worst:?}, past its limit {LIMIT:?} and the failover bound"
+        );
+        assert!(
+            kinds.get("ok").copied().unwrap_or(0) > total / 2,
+            "{kinds:?}"
+        );
+        assert_eq!(submitted.acked, 10 * submitted.seq);
+        assert_eq!(
+            after.demonstrations,
+            before.demonstrations + submitted.acked,
+            "acknowledged demonstrations lost or applied twice"
+        );
+        self.stack
+            .compose(&["start", "feeder"])
+            .unwrap_or_else(|e| panic!("{e}"));
+    }
+
     /// Tear down and check that nothing of the project is left.
     fn tear_down(self) {
         let Remote { stack, .. } = self;
@@ -588,6 +1039,15 @@ impl Remote {
         ];
         assert!(left.iter().all(|s| s.is_empty()), "left behind: {left:?}");
         println!("figure: torn down, nothing of {project} left");
+    }
+}
+
+/// Milliseconds from `origin` to `t`, negative when `t` is earlier.
+fn ms_from(t: Instant, origin: Instant) -> f64 {
+    if t >= origin {
+        t.duration_since(origin).as_secs_f64() * 1e3
+    } else {
+        -(origin.duration_since(t).as_secs_f64() * 1e3)
     }
 }
 
@@ -622,22 +1082,34 @@ fn only_the_failover_window_fails(
         lost,
         after_ok
     );
-    // Only the request in flight when the replica died, and those sent in the failover
-    // window before the survivor first answered (while the router still routes to the
-    // dead replica: one or two at this client's pace, three in a clean-clone CI run with
-    // a 17 ms window), may fail: none before the kill, none after the takeover.
+    // Only the request in flight when the replica died, and those of the failover window
+    // may fail: none before the kill, and none once the dead replica's queryable is gone
+    // from the routers (a query may still be routed to it until its session's close
+    // reaches every router of the mesh, so failures may interleave with the survivor's
+    // first answers; 5 s bounds that).
     let in_flight = outcomes
         .iter()
         .filter(|o| o.sent < killed_at)
         .map(|o| o.sent)
         .max()
         .expect("requests before the kill");
+    let window = Duration::from_secs(5);
+    let last_failure = outcomes
+        .iter()
+        .filter(|o| !o.ok)
+        .map(|o| ms_from(o.done, killed_at))
+        .fold(f64::NEG_INFINITY, f64::max);
     for o in outcomes.iter().filter(|o| !o.ok) {
         assert!(
-            o.sent >= in_flight && o.sent < first_survivor.sent,
-            "a request failed outside the failover window ({lost} failed, failover {} ms)",
-            failover.as_millis()
+            o.sent >= in_flight && o.done <= killed_at + window,
+            "a request failed outside the failover window ({lost} failed, failover {} ms): sent {:+.0} ms, {}",
+            failover.as_millis(),
+            ms_from(o.sent, killed_at),
+            o.err.as_deref().unwrap_or("")
         );
+    }
+    if lost > 0 {
+        println!("figure: the last failed request ended {last_failure:.0} ms after the kill");
     }
 }
 
@@ -663,15 +1135,16 @@ struct Submitter {
 }
 
 impl Submitter {
-    /// Batches of 10 demonstrations, each retried until acknowledged, at least 30 and
-    /// until `killer` is finished.
-    fn submit_until(&mut self, killer: &std::thread::JoinHandle<Vec<Instant>>) -> Submitted {
+    /// Batches of 10 demonstrations, each retried until acknowledged (each retry of a
+    /// batch under its number, so that the learner applies it once), at least `least`
+    /// and until `done()`.
+    fn submit_until(&mut self, least: u64, done: impl Fn() -> bool) -> Submitted {
         let (mut acked, mut retries) = (0u64, 0u64);
         let mut acks: Vec<Instant> = Vec::new();
-        let started = Instant::now();
         let mut seq = 0u64;
-        while seq < 30 || !killer.is_finished() {
+        while seq < least || !done() {
             seq += 1;
+            let started = Instant::now();
             let demos: Vec<_> = (0..10)
                 .map(|_| self.expert.demonstrate(&mut self.rng).unwrap())
                 .collect();
@@ -691,7 +1164,7 @@ impl Submitter {
                         retries += 1;
                         assert!(
                             started.elapsed() < Duration::from_secs(120),
-                            "the learner did not come back"
+                            "batch {seq} not acknowledged within 120 s"
                         );
                         std::thread::sleep(Duration::from_millis(50));
                     }
@@ -717,6 +1190,17 @@ fn compose_stack_survives_node_loss_and_partitions() {
     remote.drops_a_forged_update();
     println!("security: plain TCP and certificate-less sessions refused, forged update dropped");
     remote.python_client_works();
+    remote.runs_hardened();
+    let trials = std::env::var("MUSTER_ROUTER_TRIALS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(10);
+    remote.survives_router_loss(trials);
+    let soak_secs = std::env::var("MUSTER_SOAK_SECS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(60);
+    remote.soaks(soak_secs, 3);
     remote.fails_over();
     remote.survives_a_partition();
     remote.learner_restarts_lose_nothing();

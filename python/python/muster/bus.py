@@ -17,6 +17,7 @@ services reply with are raised as the ``MusterError`` subclass of their kind.
 from __future__ import annotations
 
 import json
+import os
 import threading
 import time
 from dataclasses import dataclass
@@ -61,14 +62,51 @@ def _demo_doc(d: Any) -> dict:
     return {"q": _rows(q, float, "q"), "x": _rows(x, int, "x")}
 
 
+def _fill_password(conf: "zenoh.Config", password_file: Optional[str]) -> None:
+    """Read the password of a profile that names a user (transport.auth.usrpwd.user) from
+    ``password_file`` (or MUSTER_ZENOH_PASSWORD_FILE), or from PATH where the profile's
+    password is ``"file:PATH"``, as the shipped secure profiles have it (``muster certs``
+    writes the file). The same rule as the Rust services' (muster_services::transport::net)."""
+    def get(key: str) -> Optional[str]:
+        v = json.loads(conf.get_json(key))
+        return v if isinstance(v, str) else None
+
+    password_file = password_file or os.environ.get("MUSTER_ZENOH_PASSWORD_FILE")
+    user = get("transport/auth/usrpwd/user")
+    if password_file and user is None:
+        raise _muster.InvalidInputError(
+            f"a password file ({password_file}) was given but the zenoh profile names no user")
+    if not password_file:
+        given = get("transport/auth/usrpwd/password")
+        if given is None or not given.startswith("file:"):
+            return
+        password_file = given[len("file:"):]
+    try:
+        with open(password_file, encoding="ascii") as f:
+            password = (f.readline() or "").strip()
+    except (OSError, UnicodeDecodeError) as e:
+        raise _muster.InvalidInputError(
+            f"the password of zenoh user {user!r}: reading {password_file}: {e} "
+            "(muster certs writes it beside the certificates)") from e
+    if len(password) < 16 or ":" in password or any(not c.isprintable() or c.isspace()
+                                                    for c in password):
+        raise _muster.InvalidInputError(
+            f"the password file {password_file} holds no valid password "
+            "(at least 16 printable characters, no ':' or spaces)")
+    conf.insert_json5("transport/auth/usrpwd/password", json.dumps(password))
+
+
 class Client:
     """A zenoh session to a fleet. ``mode="peer"`` talks to the services directly (their
     endpoints in ``connect``), ``mode="client"`` through a router; ``config`` is a zenoh
     JSON5 profile (e.g. configs/zenoh/secure/router/client.json5), whose mode it keeps and
-    whose endpoints ``connect`` replaces. Multicast scouting is off."""
+    whose endpoints ``connect`` replaces (give every router's, the session moves to another
+    when its router goes). A profile's password ``"file:PATH"`` is read from PATH (the
+    shipped profiles name ``certs/USER.password``, which ``muster certs`` writes), or from
+    ``password_file`` / MUSTER_ZENOH_PASSWORD_FILE when given. Multicast scouting is off."""
 
     def __init__(self, connect: Sequence[str], fleet: str = "default", mode: str = "peer",
-                 config: Optional[str] = None):
+                 config: Optional[str] = None, password_file: Optional[str] = None):
         if mode not in ("peer", "client"):
             raise _muster.InvalidInputError(f"mode must be peer or client, not {mode!r}")
         if not fleet or any(c in fleet for c in "/*$?# "):
@@ -78,6 +116,7 @@ class Client:
             conf.insert_json5("mode", json.dumps(mode))
         conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
         conf.insert_json5("scouting/multicast/enabled", "false")
+        _fill_password(conf, password_file)
         self.fleet = fleet
         self._base = f"muster/{fleet}"
         self._session = zenoh.open(conf)
