@@ -42,9 +42,7 @@ use crate::fifa::{self, Dataset, LINEUP, LINEUP_SIZE, NUM_POSITIONS, NUM_TRAITS}
 use muster::allocate::{AllocationOptions, Objective, Team};
 use muster::demo::Demonstration;
 use muster::error::{Error, Result};
-use muster::infer::inverse::{
-    self, BatchConfig, Constraints, MarginChoice, MarginSearch, Online, OnlineConfig, TaskSizes,
-};
+use muster::infer::inverse::{Constraints, MarginChoice, TaskSizes};
 use muster::infer::{Accumulator, Method, WeightParams};
 use muster::model::Model;
 use nalgebra::DMatrix;
@@ -701,140 +699,7 @@ pub fn lineup_constraints() -> Constraints {
     }
 }
 
-/// One outer fold's training data, as the inverse learners see it.
-struct Fold<'a> {
-    /// The fold's number (seeds its margin search).
-    index: usize,
-    /// The training line-ups.
-    demos: &'a [Demonstration],
-    /// The players of each training fold (nationality groups).
-    train_folds: &'a [&'a [usize]],
-}
-
-/// The splits of the margin's cross-validation on one fold's training players (see
-/// [`InverseSettings::margin_folds`]).
-fn margin_splits(
-    ds: &Dataset,
-    fold: &Fold,
-    cfg: &Config,
-    inv: &InverseSettings,
-) -> Result<Vec<inverse::Split>> {
-    let n = fold.train_folds.len();
-    if inv.margin_folds == 0 || inv.margin_folds > n {
-        return Err(Error::Invalid(format!(
-            "margin_folds must be in 1..={n} (the training folds), not {}",
-            inv.margin_folds
-        )));
-    }
-    let mut rng = StdRng::seed_from_u64(cfg.seed ^ 0x6d61_7267_696e ^ (fold.index as u64) << 32);
-    let draw = |players: &[usize], count: usize, rng: &mut StdRng| -> Result<Vec<Demonstration>> {
-        let parts = ds.partition_by_position(players);
-        (0..count)
-            .map(|_| {
-                let lineup = fifa::sample_lineup_from_partition(&parts, rng).ok_or_else(|| {
-                    Error::Invalid(format!(
-                        "fold {}: too few players for the margin search",
-                        fold.index
-                    ))
-                })?;
-                lineup_demo(ds, &lineup)
-            })
-            .collect()
-    };
-    (0..inv.margin_folds)
-        .map(|g| {
-            let train: Vec<usize> = fold
-                .train_folds
-                .iter()
-                .enumerate()
-                .filter(|&(h, _)| h != g)
-                .flat_map(|(_, v)| v.iter().copied())
-                .collect();
-            Ok(inverse::Split {
-                train: draw(&train, (cfg.train_lineups / 2).max(1), &mut rng)?,
-                held: draw(
-                    fold.train_folds[g],
-                    (cfg.train_lineups / 5).max(1),
-                    &mut rng,
-                )?,
-            })
-        })
-        .collect()
-}
-
-/// The batch and online inverse models of one fold (in [`INVERSE_VARIANTS`] order), their
-/// cost added to `cost`.
-fn learn_inverse(
-    ds: &Dataset,
-    fold: &Fold,
-    st: &muster::infer::Statistics,
-    cfg: &Config,
-    inv: &InverseSettings,
-    cost: &mut std::collections::BTreeMap<String, Cost>,
-    margins: &mut Vec<MarginChoice>,
-) -> Result<Vec<Model>> {
-    let batch = BatchConfig {
-        constraints: lineup_constraints(),
-        max_passes: inv.max_passes,
-        batch: inv.batch,
-        pool_steps: inv.pool_steps,
-        oracle_tolerance: inv.oracle_tolerance,
-        oracle_time_limit_ms: cfg.time_limit_ms,
-        ..BatchConfig::default()
-    };
-    // The margin and target box: the ones given, or chosen on this fold's training
-    // line-ups alone.
-    let (margin, target_box, search_seconds) =
-        match (inv.margins.as_slice(), inv.target_boxes.as_slice()) {
-            ([], _) => (0.0, batch.target_box, 0.0),
-            ([g], []) => (*g, batch.target_box, 0.0),
-            ([g], [k]) => (*g, *k, 0.0),
-            (several, boxes) => {
-                let search = MarginSearch {
-                    candidates: several.to_vec(),
-                    target_boxes: boxes.to_vec(),
-                    max_passes: inv.margin_passes,
-                    ..MarginSearch::default()
-                };
-                let splits = margin_splits(ds, fold, cfg, inv)?;
-                let choice = inverse::select_margin_on(&splits, &batch, &search)?;
-                let found = (choice.margin, choice.target_box, choice.seconds);
-                margins.push(choice);
-                found
-            }
-        };
-    let batch = BatchConfig {
-        margin,
-        target_box,
-        ..batch
-    };
-    let demos = fold.demos;
-    let fit = inverse::fit(demos, &batch)?;
-    let c = cost.entry("inverse".into()).or_default();
-    c.seconds += fit.seconds + search_seconds;
-    c.oracle_calls += fit.oracle_calls;
-    c.passes += fit.passes;
-    c.start_loss += fit.history.first().copied().unwrap_or(fit.loss);
-    c.loss += fit.loss;
-    c.loss_bound += fit.loss_bound;
-    let batch_model = fit.model(st, cfg.params, 1);
-    let t = Instant::now();
-    let online_cfg = OnlineConfig {
-        constraints: lineup_constraints(),
-        oracle_time_limit_ms: cfg.time_limit_ms,
-        oracle_tolerance: inv.oracle_tolerance,
-        ..OnlineConfig::default()
-    };
-    let online = Online::one_pass(demos, inv.warmup, online_cfg)?;
-    let of = online.fit();
-    let c = cost.entry("inverse_online".into()).or_default();
-    c.seconds += t.elapsed().as_secs_f64();
-    c.oracle_calls += of.oracle_calls;
-    c.passes += 1;
-    c.loss += of.loss;
-    c.loss_bound += of.loss_bound;
-    Ok(vec![batch_model, of.model(st, cfg.params, 1)])
-}
-
+mod inverse_fit;
 mod report;
+use inverse_fit::{learn_inverse, Fold};
 pub use report::write;
