@@ -284,13 +284,21 @@ fn fifa_study_places_most_players() {
     assert_eq!(r.classifier_tests.len(), 2 * 4);
     assert!(r.cost["classifiers"].seconds > 0.0);
     assert!(report.contains("## Per-player classifiers"));
-    // The batch learner's margin, chosen in each fold among the default candidates on
-    // that fold's training line-ups.
+    // The batch learner's margin and target box, chosen in each fold on the grid of the
+    // default candidates (γ outer) by splits of that fold's training players.
     assert_eq!(r.margins.len(), 4);
+    let grid: Vec<(f64, f64)> = [0.1, 0.3, 1.0]
+        .iter()
+        .flat_map(|&g| [1.0, 100.0].map(|k| (g, k)))
+        .collect();
     for m in &r.margins {
-        assert!([0.1, 0.3, 1.0].contains(&m.margin), "{m:?}");
-        assert_eq!(m.agreement.len(), 3);
-        assert_eq!(m.target_box, 1.0);
+        let pairs: Vec<(f64, f64)> = m.agreement.iter().map(|p| (p.0, p.1)).collect();
+        assert_eq!(pairs, grid, "{m:?}");
+        assert!(grid.contains(&(m.margin, m.target_box)), "{m:?}");
+        assert!(
+            m.agreement.iter().all(|p| (0.0..=1.0).contains(&p.2)),
+            "{m:?}"
+        );
     }
     assert!(report.contains("chosen in each fold by cross-validation"));
     assert!(report.contains("Traits used: 37 of 37."));

@@ -26,6 +26,13 @@ pub(super) struct Trial {
     requests: usize,
 }
 
+/// The time limit of each soak request.
+const LIMIT: Duration = Duration::from_secs(2);
+/// How long past its limit a soak request may take while the sessions fail over.
+const FAILOVER_BOUND: Duration = Duration::from_secs(5);
+/// The pace of each soak client: 20 requests/s.
+const PACE: Duration = Duration::from_millis(50);
+
 impl Remote {
     /// Every container of the stack runs hardened (docker-compose.yml's `x-hardening`):
     /// a read-only root file system, no new privileges, every capability dropped, memory
@@ -82,22 +89,7 @@ impl Remote {
             self.c.model(Duration::from_secs(3)).ok()
         });
         let stop = Arc::new(AtomicBool::new(false));
-        let submitter = {
-            let (dir, endpoints, stop) = (
-                self.ids.path().to_path_buf(),
-                self.endpoints.clone(),
-                stop.clone(),
-            );
-            std::thread::spawn(move || {
-                let mut s = Submitter {
-                    producer: format!("router-loss-{}", std::process::id()),
-                    client: client_as(&dir, "producer", &endpoints),
-                    rng: rand::rngs::StdRng::seed_from_u64(7),
-                    expert: muster_paper::sim::Expert::paper(&"unique".parse().unwrap()).unwrap(),
-                };
-                s.submit_until(0, || stop.load(Ordering::Relaxed))
-            })
-        };
+        let submitter = self.producer("router-loss", 7, &stop);
         let (mut interruptions, mut outages, mut heals) = (Vec::new(), Vec::new(), Vec::new());
         let mut failed = 0usize;
         let mut total = 0usize;
@@ -273,6 +265,31 @@ impl Remote {
         }
     }
 
+    /// A producer in the background (identity `producer`, its own name and seed)
+    /// submitting acknowledged batches of the `unique` expert until `stop`.
+    fn producer(
+        &self,
+        name: &str,
+        seed: u64,
+        stop: &Arc<AtomicBool>,
+    ) -> std::thread::JoinHandle<super::Submitted> {
+        let (dir, endpoints, stop) = (
+            self.ids.path().to_path_buf(),
+            self.endpoints.clone(),
+            stop.clone(),
+        );
+        let producer = format!("{name}-{}", std::process::id());
+        std::thread::spawn(move || {
+            let mut s = Submitter {
+                producer,
+                client: client_as(&dir, "producer", &endpoints),
+                rng: rand::rngs::StdRng::seed_from_u64(seed),
+                expert: muster_paper::sim::Expert::paper(&"unique".parse().unwrap()).unwrap(),
+            };
+            s.submit_until(0, || stop.load(Ordering::Relaxed))
+        })
+    }
+
     /// Memory in use of each running container of the stack, MiB (`docker stats`).
     fn memory(&self) -> Vec<(String, f64)> {
         let label = format!("label=com.docker.compose.project={}", self.stack.project);
@@ -316,9 +333,6 @@ impl Remote {
     /// exactly the demonstrations acknowledged; the memory of every container that was
     /// not restarted stays within a loose bound (start and end are printed).
     pub(super) fn soaks(&self, secs: u64, clients: usize) {
-        const LIMIT: Duration = Duration::from_secs(2);
-        const FAILOVER_BOUND: Duration = Duration::from_secs(5);
-        const PACE: Duration = Duration::from_millis(50); // 20 requests/s per client
         self.stack
             .compose(&["stop", "-t", "10", "feeder"])
             .unwrap_or_else(|e| panic!("{e}"));
@@ -335,64 +349,10 @@ impl Remote {
                     self.endpoints.clone(),
                     stop.clone(),
                 );
-                std::thread::spawn(move || {
-                    let c = client(&dir, &endpoints);
-                    let req = request(100 + k as u64);
-                    let mut kinds: std::collections::BTreeMap<&'static str, u64> =
-                        Default::default();
-                    let mut worst = Duration::ZERO;
-                    // Runs of failures: (first sent, last ended, count), seconds into the soak.
-                    let mut runs: Vec<(f64, f64, u64)> = Vec::new();
-                    let mut in_run = false;
-                    while !stop.load(Ordering::Relaxed) {
-                        let t = Instant::now();
-                        let r = c.allocate(&req, LIMIT);
-                        let took = t.elapsed();
-                        worst = worst.max(took);
-                        let at = |i: Instant| i.duration_since(started).as_secs_f64();
-                        match &r {
-                            Ok(_) => in_run = false,
-                            Err(_) => {
-                                if !in_run {
-                                    runs.push((at(t), at(t), 0));
-                                    in_run = true;
-                                }
-                                let last = runs.last_mut().expect("a run");
-                                last.1 = at(Instant::now());
-                                last.2 += 1;
-                            }
-                        }
-                        *kinds.entry(r.err().map_or("ok", |e| e.kind())).or_default() += 1;
-                        if let Some(rest) = PACE.checked_sub(took) {
-                            std::thread::sleep(rest);
-                        }
-                    }
-                    println!(
-                        "soak client {k}: runs of failures (from s, to s, requests): {:?}",
-                        runs.iter()
-                            .map(|r| (format!("{:.1}", r.0), format!("{:.1}", r.1), r.2))
-                            .collect::<Vec<_>>()
-                    );
-                    (kinds, worst)
-                })
+                std::thread::spawn(move || soak_client(k, &dir, &endpoints, &stop, started))
             })
             .collect();
-        let producer = {
-            let (dir, endpoints, stop) = (
-                self.ids.path().to_path_buf(),
-                self.endpoints.clone(),
-                stop.clone(),
-            );
-            std::thread::spawn(move || {
-                let mut s = Submitter {
-                    producer: format!("soak-{}", std::process::id()),
-                    client: client_as(&dir, "producer", &endpoints),
-                    rng: rand::rngs::StdRng::seed_from_u64(11),
-                    expert: muster_paper::sim::Expert::paper(&"unique".parse().unwrap()).unwrap(),
-                };
-                s.submit_until(0, || stop.load(Ordering::Relaxed))
-            })
-        };
+        let producer = self.producer("soak", 11, &stop);
         let at = |f: f64| Duration::from_secs_f64(secs as f64 * f);
         let sleep_until = |t: Duration| {
             if let Some(rest) = t.checked_sub(started.elapsed()) {
@@ -491,4 +451,55 @@ impl Remote {
             .compose(&["start", "feeder"])
             .unwrap_or_else(|e| panic!("{e}"));
     }
+}
+
+/// Kinds of outcome (by error kind, "ok") of one soak client.
+type Outcomes = std::collections::BTreeMap<&'static str, u64>;
+
+/// One client of the soak ([`Remote::soaks`]): allocation requests at a steady pace until
+/// `stop`; its outcomes by kind and its slowest request, its runs of failures printed.
+fn soak_client(
+    k: usize,
+    dir: &std::path::Path,
+    endpoints: &[String],
+    stop: &AtomicBool,
+    started: Instant,
+) -> (Outcomes, Duration) {
+    let c = client(dir, endpoints);
+    let req = request(100 + k as u64);
+    let mut kinds = Outcomes::new();
+    let mut worst = Duration::ZERO;
+    // Runs of failures: (first sent, last ended, count), seconds into the soak.
+    let mut runs: Vec<(f64, f64, u64)> = Vec::new();
+    let mut in_run = false;
+    while !stop.load(Ordering::Relaxed) {
+        let t = Instant::now();
+        let r = c.allocate(&req, LIMIT);
+        let took = t.elapsed();
+        worst = worst.max(took);
+        let at = |i: Instant| i.duration_since(started).as_secs_f64();
+        match &r {
+            Ok(_) => in_run = false,
+            Err(_) => {
+                if !in_run {
+                    runs.push((at(t), at(t), 0));
+                    in_run = true;
+                }
+                let last = runs.last_mut().expect("a run");
+                last.1 = at(Instant::now());
+                last.2 += 1;
+            }
+        }
+        *kinds.entry(r.err().map_or("ok", |e| e.kind())).or_default() += 1;
+        if let Some(rest) = PACE.checked_sub(took) {
+            std::thread::sleep(rest);
+        }
+    }
+    println!(
+        "soak client {k}: runs of failures (from s, to s, requests): {:?}",
+        runs.iter()
+            .map(|r| (format!("{:.1}", r.0), format!("{:.1}", r.1), r.2))
+            .collect::<Vec<_>>()
+    );
+    (kinds, worst)
 }
