@@ -566,12 +566,7 @@ impl Remote {
     /// Kill and restart the learner while this test submits (the feeder stopped):
     /// nothing acknowledged is lost.
     fn learner_restarts_lose_nothing(&self) {
-        self.stack
-            .compose(&["stop", "-t", "10", "feeder"])
-            .unwrap_or_else(|e| panic!("{e}"));
-        let before = eventually("the learner's model", Duration::from_secs(30), || {
-            self.c.model(Duration::from_secs(3)).ok()
-        });
+        let before = self.pause_feeder();
         let mut submitter = Submitter {
             producer: format!("compose-test-{}", std::process::id()),
             client: client_as(self.ids.path(), "producer", &self.endpoints),

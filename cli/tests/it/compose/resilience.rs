@@ -3,8 +3,9 @@
 
 use super::{
     client, client_as, docker, eventually, load, ms_from, request, versions, Outcome, Remote,
-    Submitter, FLEET,
+    Submitted, Submitter, FLEET,
 };
+use muster::model::Model;
 use muster_services::client::Client;
 use muster_services::transport::net::ZenohConfig;
 use rand::SeedableRng;
@@ -82,12 +83,7 @@ impl Remote {
     /// started again a session through it alone reaches both replicas (the mesh healed).
     /// At the end the learner holds exactly the demonstrations acknowledged.
     pub(super) fn survives_router_loss(&self, trials: usize) {
-        self.stack
-            .compose(&["stop", "-t", "10", "feeder"])
-            .unwrap_or_else(|e| panic!("{e}"));
-        let before = eventually("the learner's model", Duration::from_secs(30), || {
-            self.c.model(Duration::from_secs(3)).ok()
-        });
+        let before = self.pause_feeder();
         let stop = Arc::new(AtomicBool::new(false));
         let submitter = self.producer("router-loss", 7, &stop);
         let (mut interruptions, mut outages, mut heals) = (Vec::new(), Vec::new(), Vec::new());
@@ -103,9 +99,7 @@ impl Remote {
         }
         stop.store(true, Ordering::Relaxed);
         let submitted = submitter.join().unwrap();
-        let after = eventually("the learner's model", Duration::from_secs(30), || {
-            self.c.model(Duration::from_secs(3)).ok()
-        });
+        let after = self.learner_model();
         let ms = |v: &mut Vec<Duration>| {
             v.sort();
             (v[v.len() / 2].as_millis(), v[v.len() - 1].as_millis())
@@ -121,15 +115,7 @@ impl Remote {
             before.demonstrations,
             after.demonstrations
         );
-        assert_eq!(submitted.acked, 10 * submitted.seq);
-        assert_eq!(
-            after.demonstrations,
-            before.demonstrations + submitted.acked,
-            "acknowledged demonstrations lost or applied twice"
-        );
-        self.stack
-            .compose(&["start", "feeder"])
-            .unwrap_or_else(|e| panic!("{e}"));
+        self.exactly_acknowledged_then_resume(&before, &after, &submitted);
     }
 
     /// One router loss of [`Remote::survives_router_loss`]: router-a on even trials,
@@ -265,6 +251,41 @@ impl Remote {
         }
     }
 
+    /// Stop the feeder (so that the learner's N counts this test's batches only) and
+    /// return the learner's model.
+    pub(super) fn pause_feeder(&self) -> Model {
+        self.stack
+            .compose(&["stop", "-t", "10", "feeder"])
+            .unwrap_or_else(|e| panic!("{e}"));
+        self.learner_model()
+    }
+
+    /// The learner's model, waiting for its answer.
+    fn learner_model(&self) -> Model {
+        eventually("the learner's model", Duration::from_secs(30), || {
+            self.c.model(Duration::from_secs(3)).ok()
+        })
+    }
+
+    /// Every batch `submitted` was acknowledged and the learner's N grew from `before`
+    /// to `after` by exactly the demonstrations acknowledged; then the feeder again.
+    fn exactly_acknowledged_then_resume(
+        &self,
+        before: &Model,
+        after: &Model,
+        submitted: &Submitted,
+    ) {
+        assert_eq!(submitted.acked, 10 * submitted.seq);
+        assert_eq!(
+            after.demonstrations,
+            before.demonstrations + submitted.acked,
+            "acknowledged demonstrations lost or applied twice"
+        );
+        self.stack
+            .compose(&["start", "feeder"])
+            .unwrap_or_else(|e| panic!("{e}"));
+    }
+
     /// A producer in the background (identity `producer`, its own name and seed)
     /// submitting acknowledged batches of the `unique` expert until `stop`.
     fn producer(
@@ -272,7 +293,7 @@ impl Remote {
         name: &str,
         seed: u64,
         stop: &Arc<AtomicBool>,
-    ) -> std::thread::JoinHandle<super::Submitted> {
+    ) -> std::thread::JoinHandle<Submitted> {
         let (dir, endpoints, stop) = (
             self.ids.path().to_path_buf(),
             self.endpoints.clone(),
@@ -333,12 +354,7 @@ impl Remote {
     /// exactly the demonstrations acknowledged; the memory of every container that was
     /// not restarted stays within a loose bound (start and end are printed).
     pub(super) fn soaks(&self, secs: u64, clients: usize) {
-        self.stack
-            .compose(&["stop", "-t", "10", "feeder"])
-            .unwrap_or_else(|e| panic!("{e}"));
-        let before = eventually("the learner's model", Duration::from_secs(30), || {
-            self.c.model(Duration::from_secs(3)).ok()
-        });
+        let before = self.pause_feeder();
         let mem_start = self.memory();
         let stop = Arc::new(AtomicBool::new(false));
         let started = Instant::now();
@@ -394,9 +410,7 @@ impl Remote {
         let submitted = producer.join().unwrap();
         self.stack
             .wait_healthy(&["router-a", "allocator-a"], Duration::from_secs(60));
-        let after = eventually("the learner's model", Duration::from_secs(30), || {
-            self.c.model(Duration::from_secs(3)).ok()
-        });
+        let after = self.learner_model();
         let mem_end = self.memory();
         // Which replicas a session through each router alone reaches now.
         for (r, ep) in ["router-a", "router-b"].iter().zip(&self.endpoints) {
@@ -441,15 +455,7 @@ impl Remote {
             kinds.get("ok").copied().unwrap_or(0) > total / 2,
             "{kinds:?}"
         );
-        assert_eq!(submitted.acked, 10 * submitted.seq);
-        assert_eq!(
-            after.demonstrations,
-            before.demonstrations + submitted.acked,
-            "acknowledged demonstrations lost or applied twice"
-        );
-        self.stack
-            .compose(&["start", "feeder"])
-            .unwrap_or_else(|e| panic!("{e}"));
+        self.exactly_acknowledged_then_resume(&before, &after, &submitted);
     }
 }
 
