@@ -140,7 +140,7 @@ pub enum Experiment {
         /// Candidates of the margin of the inverse batch learner's structured hinge: one
         /// value is used as given (0: the plain suboptimality loss); with several, each
         /// fold chooses by cross-validation over its own training line-ups.
-        #[arg(long, value_delimiter = ',', default_values_t = [0.1, 0.3, 1.0])]
+        #[arg(long, value_delimiter = ',', default_values_t = [0.3, 1.0, 3.0])]
         inverse_margins: Vec<f64>,
         /// Candidates of the target box κ of the inverse batch learner (each learned
         /// target within (1 ± κ) times its cell's mean), searched with the margins.
@@ -155,6 +155,16 @@ pub enum Experiment {
         /// the final fit's, --inverse-passes).
         #[arg(long, default_value_t = 0)]
         inverse_margin_passes: usize,
+        /// Where the inverse batch learner starts: `logistic` (the per-player scores of
+        /// the logistic regression fitted on the same training players) or `uniform`
+        /// (no preference).
+        #[arg(long, default_value_t = fifa::Start::Logistic)]
+        inverse_start: fifa::Start,
+        /// Candidates of the inverse batch learner's pass cap, searched with the margins
+        /// (0 keeps the start, 40 refines it for up to 40 passes); one value caps every fit
+        /// at it.
+        #[arg(long, value_delimiter = ',', default_values_t = [0usize, 40])]
+        inverse_pass_candidates: Vec<usize>,
     },
 }
 
@@ -263,6 +273,8 @@ pub fn run(e: Experiment) -> Result<()> {
             inverse_target_boxes,
             inverse_margin_folds,
             inverse_margin_passes,
+            inverse_start,
+            inverse_pass_candidates,
         } => {
             let ds = muster_paper::fifa::Dataset::load(&data)
                 .with_context(|| format!("loading {}", data.display()))?;
@@ -283,6 +295,8 @@ pub fn run(e: Experiment) -> Result<()> {
                     target_boxes: inverse_target_boxes,
                     margin_folds: inverse_margin_folds,
                     margin_passes: inverse_margin_passes,
+                    start: inverse_start,
+                    pass_candidates: inverse_pass_candidates,
                     ..fifa::InverseSettings::default()
                 }),
                 ..fifa::Config::default()

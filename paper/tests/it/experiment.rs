@@ -231,6 +231,7 @@ fn fifa_study_places_most_players() {
             max_passes: 3,
             batch: 50,
             warmup: 50,
+            pass_candidates: vec![0, 3],
             ..fifa::InverseSettings::default()
         }),
         ..fifa::Config::default()
@@ -284,23 +285,39 @@ fn fifa_study_places_most_players() {
     assert_eq!(r.classifier_tests.len(), 2 * 4);
     assert!(r.cost["classifiers"].seconds > 0.0);
     assert!(report.contains("## Per-player classifiers"));
-    // The batch learner's margin and target box, chosen in each fold on the grid of the
-    // default candidates (γ outer) by splits of that fold's training players.
+    // The batch learner's margin, target box and pass cap, chosen in each fold on the
+    // grid of the default candidates (γ outer) by splits of that fold's training players.
     assert_eq!(r.margins.len(), 4);
-    let grid: Vec<(f64, f64)> = [0.1, 0.3, 1.0]
+    let grid: Vec<(f64, f64, usize)> = [0.3, 1.0, 3.0]
         .iter()
         .flat_map(|&g| [1.0, 100.0].map(|k| (g, k)))
+        .flat_map(|(g, k)| [0, 3].map(|p| (g, k, p)))
         .collect();
     for m in &r.margins {
-        let pairs: Vec<(f64, f64)> = m.agreement.iter().map(|p| (p.0, p.1)).collect();
-        assert_eq!(pairs, grid, "{m:?}");
-        assert!(grid.contains(&(m.margin, m.target_box)), "{m:?}");
+        let tried: Vec<(f64, f64, usize)> = m
+            .agreement
+            .iter()
+            .map(|c| (c.margin, c.target_box, c.passes))
+            .collect();
+        assert_eq!(tried, grid, "{m:?}");
+        assert!(grid.contains(&(m.margin, m.target_box, m.passes)), "{m:?}");
         assert!(
-            m.agreement.iter().all(|p| (0.0..=1.0).contains(&p.2)),
+            m.agreement
+                .iter()
+                .all(|c| (0.0..=1.0).contains(&c.agreement)),
             "{m:?}"
         );
     }
     assert!(report.contains("chosen in each fold by cross-validation"));
+    // It starts from the logistic regression's scores by default: at least as good as
+    // that classifier's placements less a few players on 20 line-ups.
+    assert!(report.contains("starting from the per-player scores of the logistic"));
+    assert!(
+        r.inverse[0].mean_score > r.classifiers[1].mean_score - 0.1,
+        "{} vs {}",
+        r.inverse[0].mean_score,
+        r.classifiers[1].mean_score
+    );
     assert!(report.contains("Traits used: 37 of 37."));
     assert_eq!(r.traits.len(), 37);
     assert!(r.left_out.is_empty());
@@ -309,8 +326,8 @@ fn fifa_study_places_most_players() {
 /// The full study's inverse learners and classifiers (about 3 min in the test profile):
 /// `cargo test --workspace --all-features --test it -- --ignored fifa_full --nocapture`,
 /// with `FIFA_SEED`, `FIFA_MARGINS` and `FIFA_BOXES` (comma-separated candidates) and
-/// `FIFA_PASSES` to vary
-/// the seed, the margin search and the batch learner's pass cap.
+/// `FIFA_PASSES` and `FIFA_PASS_CANDIDATES` to vary the seed, the margin search and the
+/// batch learner's pass cap.
 #[test]
 #[ignore]
 fn fifa_full_study_figures() {
@@ -339,6 +356,10 @@ fn fifa_full_study_figures() {
                 .ok()
                 .and_then(|s| s.parse().ok())
                 .unwrap_or(40),
+            pass_candidates: std::env::var("FIFA_PASS_CANDIDATES")
+                .ok()
+                .map(|s| s.split(',').filter_map(|v| v.parse().ok()).collect())
+                .unwrap_or_else(|| fifa::InverseSettings::default().pass_candidates),
             ..fifa::InverseSettings::default()
         }),
         ..fifa::Config::default()

@@ -15,7 +15,9 @@ use std::time::Instant;
 pub struct BatchConfig {
     /// The feasible set the expert chose from.
     pub constraints: Constraints,
-    /// Cap on full passes (default 150).
+    /// Cap on full passes (default 150; 0: none, the start itself is returned with its
+    /// loss measured, which is what a start from [`BatchConfig::start_scores`] alone
+    /// gives).
     pub max_passes: usize,
     /// Demonstrations per step (default 0: all of them, one step per pass, the
     /// deterministic full subgradient). With `b > 0` each pass takes `⌈N/b⌉` steps on
@@ -57,6 +59,13 @@ pub struct BatchConfig {
     /// the linear term of `f_θ` outweigh its quadratic term (the per-player scores of a
     /// linear classifier are its limit).
     pub target_box: f64,
+    /// Start from linear per-agent scores instead of [`Theta::uniform`] (default none): β,
+    /// M×U, the score of an agent with traits `q` at task `m` being `Σ_u β_mu q_u`, higher
+    /// better, mapped by [`Theta::from_scores`] at this config's target box (centred when
+    /// [`Constraints::assign_all`] holds). A per-agent classifier fitted on the same
+    /// demonstrations' agents is the usual source; the loss is convex, so the start
+    /// changes only how far a capped number of passes gets.
+    pub start_scores: Option<Vec<Vec<f64>>>,
 }
 
 impl Default for BatchConfig {
@@ -75,6 +84,7 @@ impl Default for BatchConfig {
             pool_steps: 0,
             margin: 0.0,
             target_box: super::project::TARGET_BOX,
+            start_scores: None,
         }
     }
 }
@@ -234,7 +244,8 @@ pub(crate) fn step(
 /// Learn θ from stored demonstrations by projected subgradient descent on the mean
 /// suboptimality loss `L(θ) = (1/N) Σ_i [f_θ(X_i) − min_X f_θ(X; Q_i)]`.
 ///
-/// * Start: uniform weights, no shift ([`Theta::uniform`]); the scaling from the
+/// * Start: uniform weights, no shift ([`Theta::uniform`]), or the point of
+///   [`BatchConfig::start_scores`]; the scaling from the
 ///   demonstrations' statistics ([`Scaling::from_statistics`]).
 /// * Each pass asks the oracle once per demonstration (warm-started: the demonstration
 ///   itself and its previous minimiser are candidates besides the allocator's team), then
@@ -253,8 +264,91 @@ pub fn fit(demos: &[Demonstration], cfg: &BatchConfig) -> Result<Fit> {
     acc.add_batch(demos)?;
     let st = acc.statistics().expect("demonstrations seen");
     let scaling = Scaling::from_statistics(&st)?;
-    let theta = Theta::uniform(first.tasks(), first.traits());
-    fit_from(demos, scaling, theta, cfg, start)
+    let uniform = Theta::uniform(first.tasks(), first.traits());
+    let (theta, search_calls) = match &cfg.start_scores {
+        None => (uniform, 0),
+        Some(beta) => {
+            let every = cfg.constraints.assign_all;
+            let widest = Theta::from_scores(&scaling, beta, cfg.target_box, every)?;
+            scaled_start(demos, &scaling, &uniform, &widest, cfg)?
+        }
+    };
+    let mut fit = fit_from(demos, scaling, theta, cfg, start)?;
+    fit.oracle_calls += search_calls;
+    Ok(fit)
+}
+
+/// Evaluations of the loss in [`scaled_start`]'s search.
+const START_SEARCH_STEPS: usize = 10;
+
+/// The point of least loss on the segment from `uniform` to `widest` (the start of
+/// [`BatchConfig::start_scores`], whose linear term is as large as the box allows), and
+/// the oracle calls it took.
+///
+/// The scores fix the direction of the linear term, not its size, and the hinge is not
+/// scale-free: at the widest point every misplaced agent costs far more than the margin.
+/// The feasible set is convex, so the segment `θ(t) = (1 − t)·uniform + t·widest` stays in
+/// it, and the loss, convex in θ, is convex in t, hence unimodal in `log₂ t`: a golden-section
+/// search over `log₂ t ∈ [−12, 0]` with [`START_SEARCH_STEPS`] full-loss evaluations,
+/// then the best of the points evaluated and the uniform point itself.
+fn scaled_start(
+    demos: &[Demonstration],
+    scaling: &Scaling,
+    uniform: &Theta,
+    widest: &Theta,
+    cfg: &BatchConfig,
+) -> Result<(Theta, u64)> {
+    let mut prepared: Vec<Prepared> = demos
+        .iter()
+        .map(|d| Prepared::new(d, scaling, &cfg.constraints))
+        .collect();
+    let oracle = cfg.oracle();
+    let threads = cfg.threads();
+    let (wu, su) = uniform.flat();
+    let (ww, sw) = widest.flat();
+    let u_n = scaling.shape().1;
+    let at = |t: f64| {
+        let mix = |a: &[f64], b: &[f64]| -> Vec<f64> {
+            a.iter()
+                .zip(b)
+                .map(|(a, b)| (1.0 - t) * a + t * b)
+                .collect()
+        };
+        Theta::from_flat(&mix(&wu, &ww), &mix(&su, &sw), u_n)
+    };
+    let mut calls = 0u64;
+    let mut loss = |theta: &Theta| -> Result<f64> {
+        let sums = evaluate(&mut prepared, theta, scaling, &oracle, threads)?;
+        calls += sums.calls;
+        Ok(sums.loss)
+    };
+    let mut best = (loss(uniform)?, uniform.clone());
+    let golden = (5f64.sqrt() - 1.0) / 2.0;
+    let (mut lo, mut hi) = (-12.0f64, 0.0f64);
+    let mut probe = |x: f64, best: &mut (f64, Theta)| -> Result<f64> {
+        let theta = at(x.exp2());
+        let l = loss(&theta)?;
+        if l < best.0 {
+            *best = (l, theta);
+        }
+        Ok(l)
+    };
+    let mut x1 = hi - golden * (hi - lo);
+    let mut x2 = lo + golden * (hi - lo);
+    let mut f1 = probe(x1, &mut best)?;
+    let mut f2 = probe(x2, &mut best)?;
+    for _ in 2..START_SEARCH_STEPS {
+        if f1 <= f2 {
+            (hi, x2, f2) = (x2, x1, f1);
+            x1 = hi - golden * (hi - lo);
+            f1 = probe(x1, &mut best)?;
+        } else {
+            (lo, x1, f1) = (x1, x2, f2);
+            x2 = lo + golden * (hi - lo);
+            f2 = probe(x2, &mut best)?;
+        }
+    }
+    Ok((best.1, calls))
 }
 
 /// [`fit`] from a given scaling and starting point (the live learner refits this way,
@@ -273,15 +367,14 @@ pub fn fit_from(
     }
     let positive = |v: f64| v.is_finite() && v > 0.0;
     let non_negative = |v: f64| v.is_finite() && v >= 0.0;
-    let valid = cfg.max_passes > 0
-        && positive(cfg.step_cap)
+    let valid = positive(cfg.step_cap)
         && non_negative(cfg.tolerance)
         && non_negative(cfg.oracle_tolerance)
         && non_negative(cfg.margin)
         && positive(cfg.target_box);
     if !valid {
         return Err(Error::Invalid(
-            "inverse learner: need max_passes ≥ 1, step_cap > 0, tolerance ≥ 0, oracle_tolerance ≥ 0, margin ≥ 0 and target_box > 0".into(),
+            "inverse learner: need step_cap > 0, tolerance ≥ 0, oracle_tolerance ≥ 0, margin ≥ 0 and target_box > 0".into(),
         ));
     }
     let (m_n, u_n) = scaling.shape();
@@ -356,7 +449,8 @@ pub fn fit_from(
             break;
         }
     }
-    let (_, _, theta) = best.expect("at least one pass");
+    // No pass at all (`max_passes` 0): the start itself.
+    let theta = best.map_or(theta, |(_, _, kept)| kept);
     // The certified loss of the returned point: one full pass at it.
     let sums = evaluate(&mut prepared, &theta, &scaling, &oracle, threads)?;
     calls += sums.calls;

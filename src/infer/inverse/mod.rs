@@ -42,7 +42,9 @@ mod theta;
 pub use batch::{fit, fit_from, BatchConfig};
 pub use online::{Online, OnlineConfig, OnlineStep};
 pub use oracle::{Constraints, OracleOptions, TaskSizes};
-pub use select::{agreement, select_margin, select_margin_on, MarginChoice, MarginSearch, Split};
+pub use select::{
+    agreement, select_margin, select_margin_on, Candidate, MarginChoice, MarginSearch, Split,
+};
 pub use task_norms::{refine_task_norms, NormConfig, NormFit};
 pub use theta::{AllocationTerms, Scaling, Theta};
 

@@ -8,7 +8,10 @@
 //! under the fitted point (argmin `f_θ` over the same feasible set, no margin), and the
 //! share of its agents placed as the demonstration placed them, `1 − Δ(X̂, X_i)/n_i`
 //! (Δ the agents placed elsewhere, `n_i` those the demonstration placed). The pair of
-//! highest mean agreement wins (the first in the grid's order, γ outer, on a tie).
+//! highest mean agreement wins (the first in the grid's order, γ outer, then κ, then the
+//! passes, on a tie). The pass cap can be searched too ([`MarginSearch::passes`]): from
+//! a good start ([`BatchConfig::start_scores`]) fewer passes are early stopping, and 0
+//! keeps the start itself.
 
 use super::oracle::{moved, Prepared};
 use super::{fit, BatchConfig, Fit};
@@ -35,8 +38,14 @@ pub struct MarginSearch {
     /// Seed of the shuffle.
     pub seed: u64,
     /// Cap on the passes of each fit of the search (0: the learner's own `max_passes`, as
-    /// the final fit; the final fit always keeps its own).
+    /// the final fit; the final fit always keeps its own). Not used with
+    /// [`MarginSearch::passes`].
     pub max_passes: usize,
+    /// Candidates of the pass cap itself (default none: not searched), each fit of the
+    /// search capped at its candidate's; the choice is [`MarginChoice::passes`], which the
+    /// caller gives its final fit.
+    #[serde(default)]
+    pub passes: Vec<usize>,
 }
 
 impl Default for MarginSearch {
@@ -47,6 +56,7 @@ impl Default for MarginSearch {
             folds: 2,
             seed: 0,
             max_passes: 10,
+            passes: Vec::new(),
         }
     }
 }
@@ -59,10 +69,26 @@ pub struct MarginChoice {
     pub margin: f64,
     /// The chosen κ.
     pub target_box: f64,
-    /// Per candidate pair: (γ, κ, mean held-out agreement).
-    pub agreement: Vec<(f64, f64, f64)>,
+    /// The chosen pass cap (the learner's own where [`MarginSearch::passes`] is empty).
+    pub passes: usize,
+    /// Per candidate of the grid, in its order.
+    pub agreement: Vec<Candidate>,
     /// Wall-clock time of the search, s.
     pub seconds: f64,
+}
+
+/// One point of the search's grid and its score.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Candidate {
+    /// γ.
+    pub margin: f64,
+    /// κ.
+    pub target_box: f64,
+    /// The pass cap of its fits.
+    pub passes: usize,
+    /// The mean held-out agreement over the splits.
+    pub agreement: f64,
 }
 
 /// The held-out agreement of `fit` on `demos` (see the module documentation).
@@ -116,7 +142,11 @@ pub fn select_margin(
                     train.push(demos[i].clone());
                 }
             }
-            Split { train, held }
+            Split {
+                train,
+                held,
+                start_scores: None,
+            }
         })
         .collect();
     select_margin_on(&splits, cfg, search)
@@ -129,6 +159,10 @@ pub struct Split {
     pub train: Vec<Demonstration>,
     /// The demonstrations its agreement is measured on.
     pub held: Vec<Demonstration>,
+    /// The start of its fits ([`BatchConfig::start_scores`]), fitted on `train` alone: a
+    /// start learned from more than `train` would let the held-out side leak into the
+    /// score. `None` starts at the uniform point whatever `cfg` says.
+    pub start_scores: Option<Vec<Vec<f64>>>,
 }
 
 /// [`select_margin`] over splits the caller made (`search.folds` and `search.seed` are not
@@ -179,16 +213,22 @@ pub fn select_margin_on(
     } else {
         search.target_boxes.clone()
     };
-    let passes = match search.max_passes {
-        0 => cfg.max_passes,
-        cap => cfg.max_passes.min(cap),
+    let pass_caps = if search.passes.is_empty() {
+        vec![match search.max_passes {
+            0 => cfg.max_passes,
+            cap => cfg.max_passes.min(cap),
+        }]
+    } else {
+        search.passes.clone()
     };
-    let mut scores = Vec::with_capacity(search.candidates.len() * boxes.len());
-    let grid = search
-        .candidates
-        .iter()
-        .flat_map(|&g| boxes.iter().map(move |&k| (g, k)));
-    for (gamma, kappa) in grid {
+    let mut scores = Vec::new();
+    let grid = search.candidates.iter().flat_map(|&g| {
+        let caps = &pass_caps;
+        boxes
+            .iter()
+            .flat_map(move |&k| caps.iter().map(move |&p| (g, k, p)))
+    });
+    for (gamma, kappa, passes) in grid {
         let inner = BatchConfig {
             margin: gamma,
             target_box: kappa,
@@ -197,22 +237,36 @@ pub fn select_margin_on(
         };
         let mut sum = 0.0;
         for split in splits {
+            let inner = BatchConfig {
+                start_scores: split.start_scores.clone(),
+                ..inner.clone()
+            };
             let fitted = fit(&split.train, &inner)?;
             sum += agreement(&fitted, &split.held, cfg)?;
         }
-        scores.push((gamma, kappa, sum / splits.len() as f64));
+        scores.push(Candidate {
+            margin: gamma,
+            target_box: kappa,
+            passes,
+            agreement: sum / splits.len() as f64,
+        });
     }
-    let (margin, target_box, _) = scores
+    let best = scores
         .iter()
         .copied()
-        .fold(None::<(f64, f64, f64)>, |best, c| match best {
-            Some(b) if b.2 >= c.2 => best,
+        .fold(None::<Candidate>, |best, c| match best {
+            Some(b) if b.agreement >= c.agreement => best,
             _ => Some(c),
         })
         .expect("at least one candidate");
     Ok(MarginChoice {
-        margin,
-        target_box,
+        margin: best.margin,
+        target_box: best.target_box,
+        passes: if search.passes.is_empty() {
+            cfg.max_passes
+        } else {
+            best.passes
+        },
         agreement: scores,
         seconds: start.elapsed().as_secs_f64(),
     })

@@ -210,10 +210,21 @@ fn bad_input_is_refused_with_clear_errors() {
     let err = fit(&demos, &BatchConfig::default()).unwrap_err();
     assert!(err.to_string().contains("3"), "{err}");
     let bad = BatchConfig {
-        max_passes: 0,
+        step_cap: 0.0,
         ..BatchConfig::default()
     };
     assert!(fit(&demos[..3], &bad).is_err());
+    // No pass: the start itself, its loss measured.
+    let none = fit(
+        &demos[..3],
+        &BatchConfig {
+            max_passes: 0,
+            ..BatchConfig::default()
+        },
+    )
+    .unwrap();
+    assert_eq!((none.passes, none.theta.clone()), (0, Theta::uniform(2, 3)));
+    assert!(none.history.is_empty() && none.loss > 0.0);
     let sc = Scaling::from_statistics(&statistics(&demos[..3])).unwrap();
     let mut online =
         Online::new(sc.clone(), Theta::uniform(2, 3), OnlineConfig::default()).unwrap();
@@ -430,14 +441,12 @@ fn the_loss_augmented_oracle_minimises_f_minus_the_margin_times_the_agents_moved
     assert!(e.unwrap_err().to_string().contains("individual agents"));
 }
 
-/// The margin search: fits only on the demonstrations it is given, returns one of its
-/// candidates with the agreement of each (a share in [0, 1]), and refuses bad settings.
-#[test]
-fn the_margin_is_chosen_by_cross_validation_among_the_candidates() {
-    let mut rng = StdRng::seed_from_u64(9);
-    // Individual agents of 3 traits; the "expert" puts the 2 agents of highest trait 0
-    // on task 0 and the other 2 on task 1.
-    let demos: Vec<Demonstration> = (0..24)
+/// Individual agents of 3 traits; the "expert" puts the 2 agents of highest trait 0 on
+/// task 0 and the other 2 on task 1 (the placement of the per-agent scores
+/// `β = [[1, 0, 0], [0, 0, 0]]`).
+fn ranked_by_trait_0(n: usize, seed: u64) -> Vec<Demonstration> {
+    let mut rng = StdRng::seed_from_u64(seed);
+    (0..n)
         .map(|_| {
             let q: DMatrix<f64> = DMatrix::from_fn(4, 3, |_, _| rng.random_range(0.5..5.0));
             let mut order: Vec<usize> = (0..4).collect();
@@ -448,7 +457,68 @@ fn the_margin_is_chosen_by_cross_validation_among_the_candidates() {
             });
             Demonstration::new(q, x, Some(vec![1; 4])).unwrap()
         })
-        .collect();
+        .collect()
+}
+
+/// A start from per-agent scores: the scaled point is at least as good as the uniform
+/// one on the training loss, scores that express the expert place fresh teams as it
+/// does, and scores of the wrong shape are refused.
+#[test]
+fn a_start_from_scores_is_scaled_to_the_least_loss_on_its_segment() {
+    let demos = ranked_by_trait_0(24, 9);
+    let cfg = BatchConfig {
+        constraints: Constraints {
+            assign_all: true,
+            task_sizes: TaskSizes::AsDemonstrated,
+        },
+        max_passes: 1,
+        threads: 1,
+        margin: 0.3,
+        target_box: 10.0,
+        ..BatchConfig::default()
+    };
+    let plain = fit(&demos, &cfg).unwrap();
+    let started = fit(
+        &demos,
+        &BatchConfig {
+            start_scores: Some(vec![vec![1.0, 0.0, 0.0], vec![0.0; 3]]),
+            ..cfg.clone()
+        },
+    )
+    .unwrap();
+    assert!(started.history[0] <= plain.history[0] + 1e-12);
+    assert!(
+        started.oracle_calls > plain.oracle_calls,
+        "the search asks the oracle"
+    );
+    let fresh = ranked_by_trait_0(40, 10);
+    assert_eq!(agreement(&started, &fresh, &cfg).unwrap(), 1.0);
+    // Scores pointing the other way start no better than uniform: the search keeps the
+    // uniform point or one near it.
+    let wrong = fit(
+        &demos,
+        &BatchConfig {
+            start_scores: Some(vec![vec![-1.0, 0.0, 0.0], vec![0.0; 3]]),
+            ..cfg.clone()
+        },
+    )
+    .unwrap();
+    assert!(wrong.history[0] <= plain.history[0] + 1e-12);
+    let e = fit(
+        &demos,
+        &BatchConfig {
+            start_scores: Some(vec![vec![1.0, 0.0, 0.0]]),
+            ..cfg.clone()
+        },
+    );
+    assert!(matches!(e, Err(crate::error::Error::Dimension(_))), "{e:?}");
+}
+
+/// The margin search: fits only on the demonstrations it is given, returns one of its
+/// candidates with the agreement of each (a share in [0, 1]), and refuses bad settings.
+#[test]
+fn the_margin_is_chosen_by_cross_validation_among_the_candidates() {
+    let demos = ranked_by_trait_0(24, 9);
     let cfg = BatchConfig {
         constraints: Constraints {
             assign_all: true,
@@ -464,19 +534,55 @@ fn the_margin_is_chosen_by_cross_validation_among_the_candidates() {
         folds: 3,
         seed: 1,
         max_passes: 5,
+        passes: Vec::new(),
     };
     let choice = select_margin(&demos, &cfg, &search).unwrap();
+    assert_eq!(
+        choice.passes, cfg.max_passes,
+        "not searched: the learner's own"
+    );
     assert!(search.candidates.contains(&choice.margin));
     assert!(search.target_boxes.contains(&choice.target_box));
     // The grid, γ outer: (0, 1), (0, 10), (0.3, 1), (0.3, 10).
-    let pairs: Vec<(f64, f64)> = choice.agreement.iter().map(|p| (p.0, p.1)).collect();
+    let pairs: Vec<(f64, f64)> = choice
+        .agreement
+        .iter()
+        .map(|p| (p.margin, p.target_box))
+        .collect();
     assert_eq!(pairs, [(0.0, 1.0), (0.0, 10.0), (0.3, 1.0), (0.3, 10.0)]);
-    for &(g, k, a) in &choice.agreement {
-        assert!((0.0..=1.0).contains(&a), "γ {g}, κ {k}: {a}");
+    for c in &choice.agreement {
+        assert!((0.0..=1.0).contains(&c.agreement), "{c:?}");
+        assert_eq!(c.passes, 5, "capped by the search's max_passes");
     }
-    let best = choice.agreement.iter().map(|p| p.2).fold(0.0, f64::max);
-    let first = choice.agreement.iter().find(|p| p.2 == best).unwrap();
-    assert_eq!((first.0, first.1), (choice.margin, choice.target_box));
+    let best = choice
+        .agreement
+        .iter()
+        .map(|p| p.agreement)
+        .fold(0.0, f64::max);
+    let first = choice
+        .agreement
+        .iter()
+        .find(|p| p.agreement == best)
+        .unwrap();
+    assert_eq!(
+        (first.margin, first.target_box),
+        (choice.margin, choice.target_box)
+    );
+    // The pass cap searched too: the innermost dimension of the grid.
+    let with_passes = select_margin(
+        &demos,
+        &cfg,
+        &MarginSearch {
+            candidates: vec![0.3],
+            target_boxes: vec![10.0],
+            passes: vec![0, 3],
+            ..search.clone()
+        },
+    )
+    .unwrap();
+    let tried: Vec<usize> = with_passes.agreement.iter().map(|c| c.passes).collect();
+    assert_eq!(tried, [0, 3]);
+    assert!(tried.contains(&with_passes.passes));
     // A fitted model agrees with its own demonstrations better than chance (a random
     // split of 4 agents into 2 and 2 places each agent right with probability ½).
     let fitted = fit(
@@ -510,15 +616,23 @@ fn the_margin_is_chosen_by_cross_validation_among_the_candidates() {
         Split {
             train: demos[..16].to_vec(),
             held: demos[16..].to_vec(),
+            start_scores: None,
         },
         Split {
             train: demos[8..].to_vec(),
             held: demos[..8].to_vec(),
+            start_scores: None,
         },
     ];
     let on = select_margin_on(&splits, &cfg, &search).unwrap();
     assert_eq!(on.agreement.len(), 4);
-    for &(g, k, a) in &on.agreement {
+    for &Candidate {
+        margin: g,
+        target_box: k,
+        agreement: a,
+        ..
+    } in &on.agreement
+    {
         let inner = BatchConfig {
             margin: g,
             target_box: k,
@@ -545,6 +659,7 @@ fn the_margin_is_chosen_by_cross_validation_among_the_candidates() {
     let empty = vec![Split {
         train: demos.clone(),
         held: Vec::new(),
+        start_scores: None,
     }];
     assert!(select_margin_on(&empty, &cfg, &search).is_err());
     assert!(select_margin_on(&[], &cfg, &search).is_err());

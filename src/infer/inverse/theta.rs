@@ -147,6 +147,87 @@ impl Theta {
         }
     }
 
+    /// The point whose linear term ranks agents as linear per-agent scores do: a warm
+    /// start from a per-agent classifier (score `Σ_u β_mu q_u` of an agent with traits `q`
+    /// at task `m`, higher better; `scores` is β, M×U, in the traits' own units).
+    ///
+    /// The linear term of `f_θ` adds `2 U_mu q_u / (c ŝ_mu)` per agent at task `m`, so
+    /// `U_mu = −λ β_mu c ŝ_mu / 2` makes minimising it maximise the total score, with one
+    /// λ > 0 for every task so that tasks stay comparable. The box `|c U_mu| ≤ κ W_mu`
+    /// needs `W_mu ≥ λ c² ŝ_mu |β_mu| / (2κ)`: λ is the largest for which those weights
+    /// fit in every task's simplex (leaving each trait at least twice the floor), and the
+    /// rest of a task's mass is spread evenly over its traits. The quadratic term left is
+    /// then of relative size `c|z|/(2κ)` against the linear one: a wide box (κ ≫ 1) gives
+    /// the classifier's placements. Cells with `ŝ = 0` get no shift.
+    ///
+    /// * Per-task constants (a classifier's biases) change nothing when the task sizes are
+    ///   fixed, and are not taken.
+    /// * With `every_agent_placed` (each agent at exactly one task), adding the same `v_u`
+    ///   to every task's score changes nothing either; β is first centred by the
+    ///   `ŝ`-weighted median over tasks of each trait, which minimises the weights the
+    ///   linear term needs and so maximises λ.
+    /// * Scores all zero (after centring) give [`Theta::uniform`].
+    pub fn from_scores(
+        scaling: &Scaling,
+        scores: &[Vec<f64>],
+        target_box: f64,
+        every_agent_placed: bool,
+    ) -> Result<Theta> {
+        let (m_n, u_n) = scaling.shape();
+        if scores.len() != m_n || scores.iter().any(|r| r.len() != u_n) {
+            return Err(Error::Dimension(format!(
+                "start scores are not {m_n}×{u_n} (tasks × traits)"
+            )));
+        }
+        if scores.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(Error::Invalid("a start score is not finite".into()));
+        }
+        if !(target_box > 0.0 && target_box.is_finite()) {
+            return Err(Error::Invalid(format!(
+                "target box {target_box} is not finite and > 0"
+            )));
+        }
+        let mut beta = scores.to_vec();
+        if every_agent_placed {
+            for u in 0..u_n {
+                let column: Vec<(f64, f64)> =
+                    (0..m_n).map(|m| (beta[m][u], scaling.mean[m][u])).collect();
+                let v = weighted_median(column);
+                beta.iter_mut().for_each(|row| row[u] -= v);
+            }
+        }
+        let c = scaling.spread;
+        // need[m][u]: the weight the linear term needs per unit λ.
+        let need: Vec<Vec<f64>> = (0..m_n)
+            .map(|m| {
+                (0..u_n)
+                    .map(|u| c * c * scaling.mean[m][u] * beta[m][u].abs() / (2.0 * target_box))
+                    .collect()
+            })
+            .collect();
+        let room = 1.0 - 2.0 * project::WEIGHT_FLOOR * u_n as f64;
+        let lambda = need
+            .iter()
+            .map(|row| row.iter().sum::<f64>())
+            .filter(|&t| t > 0.0)
+            .map(|t| room / t)
+            .fold(f64::INFINITY, f64::min);
+        if !lambda.is_finite() {
+            return Ok(Theta::uniform(m_n, u_n));
+        }
+        let mut theta = Theta::uniform(m_n, u_n);
+        for m in 0..m_n {
+            let used: f64 = need[m].iter().sum::<f64>() * lambda;
+            let rest = (1.0 - used) / u_n as f64;
+            for u in 0..u_n {
+                theta.weights[m][u] = lambda * need[m][u] + rest;
+                theta.shift[m][u] = -lambda * beta[m][u] * c * scaling.mean[m][u] / 2.0;
+            }
+        }
+        theta.project(scaling, target_box);
+        Ok(theta)
+    }
+
     pub(crate) fn from_flat(w: &[f64], s: &[f64], traits: usize) -> Theta {
         Theta {
             weights: w.chunks_exact(traits).map(<[f64]>::to_vec).collect(),
@@ -233,6 +314,24 @@ impl Theta {
     }
 }
 
+/// The median of values weighted by non-negative weights (the lower one on a tie; 0 when
+/// every weight is 0).
+fn weighted_median(mut column: Vec<(f64, f64)>) -> f64 {
+    let total: f64 = column.iter().map(|&(_, w)| w).sum();
+    if total <= 0.0 {
+        return 0.0;
+    }
+    column.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut cum = 0.0;
+    for &(v, w) in &column {
+        cum += w;
+        if cum >= total / 2.0 {
+            return v;
+        }
+    }
+    column.last().map_or(0.0, |&(v, _)| v)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -285,6 +384,98 @@ mod tests {
                 .map(|(m, u)| t.weights[(m, u)] * (t.target[(m, u)] - y[(m, u)]).powi(2))
                 .sum();
             assert!((obj / t.scale - t.offset - f).abs() < 1e-12, "{f} vs {obj}");
+        }
+    }
+
+    #[test]
+    fn scores_map_to_a_linear_term_in_the_box() {
+        let sc = scaling();
+        // Traits: cell (0, 1) is inactive (ŝ = 0).
+        let beta = vec![vec![2.0, 5.0], vec![-1.0, 3.0]];
+        let th = Theta::from_scores(&sc, &beta, 10.0, false).unwrap();
+        th.validate(&sc).unwrap();
+        let c = sc.spread;
+        // Per-agent linear coefficient 2U/(cŝ) = −λβ with one λ > 0 on the active cells.
+        let lambda = -2.0 * th.shift[0][0] / (c * 10.0) / 2.0;
+        assert!(lambda > 0.0);
+        for (m, u) in [(1, 0), (1, 1)] {
+            let per_agent = 2.0 * th.shift[m][u] / (c * sc.mean[m][u]);
+            assert!((per_agent + lambda * beta[m][u]).abs() < 1e-12, "{m},{u}");
+        }
+        assert_eq!(th.shift[0][1], 0.0, "an inactive cell gets no shift");
+        for m in 0..2 {
+            for u in 0..2 {
+                assert!(c * th.shift[m][u].abs() <= 10.0 * th.weights[m][u] + 1e-12);
+            }
+        }
+        // λ is the largest that fits: the tighter task's linear weights take its room.
+        // need per λ: task 0: c²·10·2/(2·10) = 0.25; task 1: c²(4·1 + 2·3)/20 = 0.125.
+        assert!((lambda - (1.0 - 4e-6) / 0.25).abs() < 1e-9, "{lambda}");
+    }
+
+    #[test]
+    fn centring_by_the_weighted_median_when_every_agent_is_placed() {
+        assert_eq!(
+            weighted_median(vec![(3.0, 1.0), (1.0, 1.0), (2.0, 5.0)]),
+            2.0
+        );
+        assert_eq!(weighted_median(vec![(3.0, 1.0), (1.0, 1.0)]), 1.0);
+        assert_eq!(weighted_median(vec![(3.0, 0.0)]), 0.0);
+        let sc = Scaling {
+            mean: vec![vec![1.0], vec![3.0]],
+            spread: 1.0,
+        };
+        // Median of (4 weight 1, 6 weight 3) is 6: the centred scores are (−2, 0).
+        let th = Theta::from_scores(&sc, &[vec![4.0], vec![6.0]], 1.0, true).unwrap();
+        assert!(th.shift[0][0] > 0.0 && th.shift[1][0] == 0.0);
+        // Equal scores everywhere are no preference at all.
+        let flat = Theta::from_scores(&sc, &[vec![4.0], vec![4.0]], 1.0, true).unwrap();
+        assert_eq!(flat, Theta::uniform(2, 1));
+        assert!(Theta::from_scores(&sc, &[vec![4.0]], 1.0, true).is_err());
+        assert!(Theta::from_scores(&sc, &[vec![f64::NAN], vec![1.0]], 1.0, true).is_err());
+        assert!(Theta::from_scores(&sc, &[vec![1.0], vec![1.0]], 0.0, true).is_err());
+    }
+
+    /// Four agents into two tasks of two each, every agent placed: with a wide box the
+    /// minimiser of `f_θ` is the placement of highest total score, found by enumeration.
+    #[test]
+    fn a_wide_box_places_agents_as_the_scores_do() {
+        let q = DMatrix::from_row_slice(4, 2, &[0.9, 0.1, 0.2, 0.8, 0.6, 0.5, 0.3, 0.4]);
+        let sc = Scaling {
+            mean: vec![vec![0.8, 0.9], vec![1.2, 0.7]],
+            spread: 0.4,
+        };
+        let beta = vec![vec![1.0, -2.0], vec![-0.5, 1.5]];
+        let th = Theta::from_scores(&sc, &beta, 1e4, true).unwrap();
+        let score = |a: usize, m: usize| beta[m][0] * q[(a, 0)] + beta[m][1] * q[(a, 1)];
+        let placements: Vec<[usize; 4]> = (0..16u32)
+            .map(|b| std::array::from_fn(|a| ((b >> a) & 1) as usize))
+            .filter(|p: &[usize; 4]| p.iter().sum::<usize>() == 2)
+            .collect();
+        assert_eq!(placements.len(), 6);
+        let total = |p: &[usize; 4]| (0..4).map(|a| score(a, p[a])).sum::<f64>();
+        let f = |p: &[usize; 4]| {
+            let x = DMatrix::from_fn(2, 4, |m, a| (p[a] == m) as u8 as f64);
+            let mut z = Vec::new();
+            sc.features(&(x * &q), &mut z);
+            th.value(&z)
+        };
+        let by_score = placements
+            .iter()
+            .max_by(|a, b| total(a).total_cmp(&total(b)))
+            .unwrap();
+        let by_f = placements
+            .iter()
+            .min_by(|a, b| f(a).total_cmp(&f(b)))
+            .unwrap();
+        assert_eq!(by_score, by_f);
+        // And f orders every placement as the total score does.
+        for a in &placements {
+            for b in &placements {
+                if total(a) > total(b) + 1e-9 {
+                    assert!(f(a) < f(b), "{a:?} {b:?}");
+                }
+            }
         }
     }
 

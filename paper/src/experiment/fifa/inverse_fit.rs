@@ -1,7 +1,9 @@
 //! The inverse learners of one fold of the FIFA study: the margin's cross-validation on
 //! the fold's training players, split by nationality, then the batch and online fits.
 
-use super::{lineup_constraints, lineup_demo, Config, Cost, InverseSettings};
+use super::{lineup_constraints, lineup_demo, Config, Cost, InverseSettings, Start};
+use super::{CLASSIFIER_RIDGE, NUM_POSITIONS};
+use crate::experiment::classifier::Softmax;
 use crate::fifa::{self, Dataset};
 use muster::demo::Demonstration;
 use muster::error::{Error, Result};
@@ -9,6 +11,7 @@ use muster::infer::inverse::{self, BatchConfig, MarginChoice, MarginSearch, Onli
 use muster::model::Model;
 use rand::rngs::StdRng;
 use rand::SeedableRng;
+use std::collections::BTreeSet;
 use std::time::Instant;
 
 /// One outer fold's training data, as the inverse learners see it.
@@ -17,6 +20,8 @@ pub(super) struct Fold<'a> {
     pub(super) index: usize,
     /// The training line-ups.
     pub(super) demos: &'a [Demonstration],
+    /// Their players.
+    pub(super) players: &'a BTreeSet<usize>,
     /// The players of each training fold (nationality groups).
     pub(super) train_folds: &'a [&'a [usize]],
 }
@@ -37,9 +42,13 @@ fn margin_splits(
         )));
     }
     let mut rng = StdRng::seed_from_u64(cfg.seed ^ 0x6d61_7267_696e ^ (fold.index as u64) << 32);
-    let draw = |players: &[usize], count: usize, rng: &mut StdRng| -> Result<Vec<Demonstration>> {
+    let draw = |players: &[usize],
+                count: usize,
+                rng: &mut StdRng|
+     -> Result<(Vec<Demonstration>, BTreeSet<usize>)> {
         let parts = ds.partition_by_position(players);
-        (0..count)
+        let mut seen = BTreeSet::new();
+        let demos = (0..count)
             .map(|_| {
                 let lineup = fifa::sample_lineup_from_partition(&parts, rng).ok_or_else(|| {
                     Error::Invalid(format!(
@@ -47,9 +56,11 @@ fn margin_splits(
                         fold.index
                     ))
                 })?;
+                seen.extend(lineup);
                 lineup_demo(ds, &lineup)
             })
-            .collect()
+            .collect::<Result<_>>()?;
+        Ok((demos, seen))
     };
     (0..inv.margin_folds)
         .map(|g| {
@@ -60,16 +71,47 @@ fn margin_splits(
                 .filter(|&(h, _)| h != g)
                 .flat_map(|(_, v)| v.iter().copied())
                 .collect();
+            let (train, seen) = draw(&train, (cfg.train_lineups / 2).max(1), &mut rng)?;
+            let (held, _) = draw(
+                fold.train_folds[g],
+                (cfg.train_lineups / 5).max(1),
+                &mut rng,
+            )?;
             Ok(inverse::Split {
-                train: draw(&train, (cfg.train_lineups / 2).max(1), &mut rng)?,
-                held: draw(
-                    fold.train_folds[g],
-                    (cfg.train_lineups / 5).max(1),
-                    &mut rng,
-                )?,
+                train,
+                held,
+                start_scores: start_scores(ds, &seen, inv.start)?,
             })
         })
         .collect()
+}
+
+/// The batch learner's start ([`InverseSettings::start`]) from the line-ups of
+/// `players`: for [`Start::Logistic`] the trait weights of the logistic regression
+/// fitted on them (the per-player scores of `classifier:logistic`, biases left out).
+fn start_scores(
+    ds: &Dataset,
+    players: &BTreeSet<usize>,
+    start: Start,
+) -> Result<Option<Vec<Vec<f64>>>> {
+    match start {
+        Start::Uniform => Ok(None),
+        Start::Logistic => {
+            let rows: Vec<usize> = players.iter().copied().collect();
+            let x = ds.trait_matrix(&rows);
+            let labels: Vec<usize> = rows
+                .iter()
+                .map(|&i| ds.players[i].position.index())
+                .collect();
+            let fit = Softmax::fit(&x, &labels, NUM_POSITIONS, CLASSIFIER_RIDGE)?;
+            let b = &fit.coefficients;
+            Ok(Some(
+                (0..NUM_POSITIONS)
+                    .map(|m| (0..x.ncols()).map(|u| b[(m, u)]).collect())
+                    .collect(),
+            ))
+        }
+    }
 }
 
 /// The batch and online inverse models of one fold (in [`INVERSE_VARIANTS`] order), their
@@ -94,28 +136,40 @@ pub(super) fn learn_inverse(
     };
     // The margin and target box: the ones given, or chosen on this fold's training
     // line-ups alone.
-    let (margin, target_box, search_seconds) =
-        match (inv.margins.as_slice(), inv.target_boxes.as_slice()) {
-            ([], _) => (0.0, batch.target_box, 0.0),
-            ([g], []) => (*g, batch.target_box, 0.0),
-            ([g], [k]) => (*g, *k, 0.0),
-            (several, boxes) => {
-                let search = MarginSearch {
-                    candidates: several.to_vec(),
-                    target_boxes: boxes.to_vec(),
-                    max_passes: inv.margin_passes,
-                    ..MarginSearch::default()
-                };
-                let splits = margin_splits(ds, fold, cfg, inv)?;
-                let choice = inverse::select_margin_on(&splits, &batch, &search)?;
-                let found = (choice.margin, choice.target_box, choice.seconds);
-                margins.push(choice);
-                found
-            }
-        };
+    let fixed = |g: f64, k: f64| (g, k, inv.max_passes, 0.0);
+    let (margin, target_box, max_passes, search_seconds) = match (
+        inv.margins.as_slice(),
+        inv.target_boxes.as_slice(),
+        inv.pass_candidates.as_slice(),
+    ) {
+        ([], _, _) => fixed(0.0, batch.target_box),
+        ([g], [], [] | [_]) => fixed(*g, batch.target_box),
+        ([g], [k], [] | [_]) => fixed(*g, *k),
+        (several, boxes, passes) => {
+            let search = MarginSearch {
+                candidates: several.to_vec(),
+                target_boxes: boxes.to_vec(),
+                max_passes: inv.margin_passes,
+                passes: passes.to_vec(),
+                ..MarginSearch::default()
+            };
+            let splits = margin_splits(ds, fold, cfg, inv)?;
+            let choice = inverse::select_margin_on(&splits, &batch, &search)?;
+            let found = (
+                choice.margin,
+                choice.target_box,
+                choice.passes,
+                choice.seconds,
+            );
+            margins.push(choice);
+            found
+        }
+    };
     let batch = BatchConfig {
         margin,
         target_box,
+        max_passes,
+        start_scores: start_scores(ds, fold.players, inv.start)?,
         ..batch
     };
     let demos = fold.demos;

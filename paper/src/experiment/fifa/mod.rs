@@ -94,8 +94,10 @@ pub struct InverseSettings {
     /// ([`muster::infer::inverse::BatchConfig::margin`]): one value is used as it is;
     /// with several, each fold chooses by cross-validation over its own training line-ups
     /// ([`muster::infer::inverse::select_margin_on`], [`InverseSettings::margin_folds`]
-    /// parts, fits capped at [`InverseSettings::margin_passes`] passes). Default 0.1, 0.3
-    /// and 1; `[0.0]` is the plain suboptimality loss.
+    /// parts, fits capped at [`InverseSettings::margin_passes`] passes). Default 0.3, 1
+    /// and 3 (the larger margins ask for a larger scale of `f_θ`, where the linear term of a
+    /// start from a classifier outweighs the quadratic one); `[0.0]` is the plain
+    /// suboptimality loss.
     pub margins: Vec<f64>,
     /// Candidates of the batch learner's target box κ
     /// ([`muster::infer::inverse::BatchConfig::target_box`]), searched with the margins
@@ -116,6 +118,48 @@ pub struct InverseSettings {
     /// final fit's own, [`InverseSettings::max_passes`]; shorter fits rank the target
     /// boxes differently from the final fit).
     pub margin_passes: usize,
+    /// Where the batch learner starts (default [`Start::Logistic`]).
+    pub start: Start,
+    /// Candidates of the batch learner's pass cap, searched with the margins and boxes
+    /// ([`muster::infer::inverse::MarginSearch::passes`]; default `[0, 40]`: the start
+    /// itself, or refined for [`InverseSettings::max_passes`] passes). Empty: not
+    /// searched, every fit capped at `max_passes` (the search's fits at
+    /// [`InverseSettings::margin_passes`]).
+    pub pass_candidates: Vec<usize>,
+}
+
+/// The starting point of the FIFA study's batch inverse learner
+/// ([`muster::infer::inverse::BatchConfig::start_scores`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Start {
+    /// Uniform weights, no shift: no preference.
+    Uniform,
+    /// The per-player scores of the multinomial logistic regression
+    /// ([`super::classifier::Softmax`], ridge [`CLASSIFIER_RIDGE`]) fitted on the players of
+    /// the same training line-ups (and, in the margin's cross-validation, on each split's
+    /// own training side).
+    Logistic,
+}
+
+impl std::fmt::Display for Start {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Start::Uniform => "uniform",
+            Start::Logistic => "logistic",
+        })
+    }
+}
+
+impl std::str::FromStr for Start {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Start, String> {
+        match s {
+            "uniform" => Ok(Start::Uniform),
+            "logistic" => Ok(Start::Logistic),
+            _ => Err(format!("unknown start {s:?} (uniform or logistic)")),
+        }
+    }
 }
 
 impl Default for InverseSettings {
@@ -126,10 +170,12 @@ impl Default for InverseSettings {
             warmup: 100,
             pool_steps: 0,
             oracle_tolerance: 0.0,
-            margins: vec![0.1, 0.3, 1.0],
+            margins: vec![0.3, 1.0, 3.0],
             target_boxes: vec![1.0, 100.0],
             margin_folds: 2,
             margin_passes: 0,
+            start: Start::Logistic,
+            pass_candidates: vec![0, 40],
         }
     }
 }
@@ -487,6 +533,7 @@ impl<'a> Study<'a> {
                 let fold = Fold {
                     index: f,
                     demos: &demos,
+                    players: &seen,
                     train_folds,
                 };
                 learn_inverse(ds, &fold, &st, cfg, inv, &mut self.cost, &mut self.margins)?

@@ -23,22 +23,32 @@ fn variant_row(v: &Variant) -> String {
 /// The report's sections on the inverse learners and the per-player classifiers.
 fn learners_section(md: &mut String, results: &Results) {
     if !results.inverse.is_empty() {
-        md.push_str("\n## Inverse optimisation\n\n`inverse`: the batch learner per fold on the training line-ups; `inverse_online`: one pass of the online learner. Both allocate with the squared objective.\n\n| variant | correct of 11 | score | vs no_preference | solve ms | proven optimal |\n|---|---|---|---|---|---|\n");
+        let start = match results.config.inverse.as_ref().map(|i| i.start) {
+            Some(super::Start::Logistic) => ", starting from the per-player scores of the logistic regression fitted on the same training players (`classifier:logistic` below) and refined by the structured hinge",
+            _ => ", starting from uniform weights (no preference)",
+        };
+        md.push_str(&format!("\n## Inverse optimisation\n\n`inverse`: the batch learner per fold on the training line-ups{}; `inverse_online`: one pass of the online learner. Both allocate with the squared objective.\n\n| variant | correct of 11 | score | vs no_preference | solve ms | proven optimal |\n|---|---|---|---|---|---|\n", start));
         for v in &results.inverse {
             md.push_str(&variant_row(v));
         }
         if !results.margins.is_empty() {
-            md.push_str("\nThe batch learner's margin γ and target box κ, chosen in each fold by cross-validation over that fold's training line-ups (mean held-out share of players placed as demonstrated per candidate γ/κ):\n\n| fold | γ | κ | agreement per candidate | search s |\n|---|---|---|---|---|\n");
+            md.push_str("\nThe batch learner's margin γ, target box κ and pass cap, chosen in each fold by cross-validation over that fold's training line-ups (mean held-out share of players placed as demonstrated per candidate γ/κ/passes; 0 passes keeps the start):\n\n| fold | γ | κ | passes | agreement per candidate | search s |\n|---|---|---|---|---|---|\n");
             for (f, m) in results.margins.iter().enumerate() {
                 let per: Vec<String> = m
                     .agreement
                     .iter()
-                    .map(|(g, k, a)| format!("{g}/{k}: {a:.4}"))
+                    .map(|c| {
+                        format!(
+                            "{}/{}/{}: {:.4}",
+                            c.margin, c.target_box, c.passes, c.agreement
+                        )
+                    })
                     .collect();
                 md.push_str(&format!(
-                    "| {f} | {} | {} | {} | {:.1} |\n",
+                    "| {f} | {} | {} | {} | {} | {:.1} |\n",
                     m.margin,
                     m.target_box,
+                    m.passes,
                     per.join(", "),
                     m.seconds
                 ));
