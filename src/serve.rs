@@ -15,7 +15,7 @@
 //! [`Serving::arrived`] (a service passes the arrival of the request, so that waiting in
 //! its queue counts); [`Serving::cancel`] stops it early with the best team so far.
 
-use crate::allocate::{allocate_team, AllocationOptions, Cancel, SpareCores, Team};
+use crate::allocate::{allocate_team, Allocation, AllocationOptions, Cancel, SpareCores, Team};
 use crate::error::{Error, Result};
 use crate::infer::{Method, WeightParams};
 use crate::matrix;
@@ -47,9 +47,70 @@ pub fn answer(
     model: Option<&Model>,
     serving: &Serving,
 ) -> Result<AllocateReply> {
+    crate::message::bus::check_protocol(req.protocol)?;
+    let matrices = Matrices {
+        q: matrix::from_rows("q", &req.q)?,
+        y_star: req
+            .y_star
+            .as_ref()
+            .map(|y| matrix::from_rows("y_star", y))
+            .transpose()?,
+        weights: req
+            .weights
+            .as_ref()
+            .map(|w| matrix::from_rows("weights", w))
+            .transpose()?,
+    };
+    let a = answer_matrices(req, matrices, model, serving)?;
+    Ok(AllocateReply {
+        x: matrix::to_rows(&a.allocation.x),
+        objective: a.allocation.objective,
+        lower_bound: a.allocation.lower_bound,
+        optimal: a.allocation.optimal,
+        model_version: a.model_version,
+        traits_used: a.allocation.traits_used,
+        solve_micros: a.allocation.solve_time.as_micros() as u64,
+    })
+}
+
+/// The matrices of a request, already as matrices (row `i` of the wire's rows is row `i`
+/// here): the in-process front ends (the Python package) build them from their own arrays
+/// without the wire's nested lists.
+#[derive(Debug, Clone)]
+pub struct Matrices {
+    /// Q, S×U.
+    pub q: DMatrix<f64>,
+    /// Ŷ*, M×U, or none (the model's).
+    pub y_star: Option<DMatrix<f64>>,
+    /// W, M×U, or none (the model's, or ones for `no_preference`).
+    pub weights: Option<DMatrix<f64>>,
+}
+
+/// What [`answer_matrices`] gives: the allocation and the model version used, if any.
+#[derive(Debug, Clone)]
+pub struct Answer {
+    /// The team.
+    pub allocation: Allocation,
+    /// The model's version when anything was taken from it.
+    pub model_version: Option<u64>,
+}
+
+/// [`answer`] with the request's matrices given as [`Matrices`]: `req.q`, `req.y_star`
+/// and `req.weights` are not read (leave them empty); every other field, and every check,
+/// is [`answer`]'s.
+pub fn answer_matrices(
+    req: &AllocateRequest,
+    matrices: Matrices,
+    model: Option<&Model>,
+    serving: &Serving,
+) -> Result<Answer> {
     let arrived = serving.arrived.unwrap_or_else(Instant::now);
     crate::message::bus::check_protocol(req.protocol)?;
-    let q = matrix::from_rows("q", &req.q)?;
+    let Matrices {
+        q,
+        y_star,
+        weights: given_weights,
+    } = matrices;
     matrix::check_nonneg_finite("q", &q)?;
     let u_n = q.ncols();
     let method = req.method.unwrap_or_default();
@@ -59,8 +120,8 @@ pub fn answer(
             "the request gives no {what} and no model is loaded (give y_star and weights, or a model)"
         ))
     };
-    let y_star = match (&req.y_star, model) {
-        (Some(y), _) => matrix::from_rows("y_star", y)?,
+    let y_star = match (y_star, model) {
+        (Some(y), _) => y,
         (None, Some(m)) => {
             used_model = true;
             matrix::from_rows("y_star", &m.y_star)?
@@ -74,8 +135,8 @@ pub fn answer(
             y_star.ncols()
         )));
     }
-    let weights = match (&req.weights, method, model) {
-        (Some(w), _, _) => matrix::from_rows("weights", w)?,
+    let weights = match (given_weights, method, model) {
+        (Some(w), _, _) => w,
         (None, Method::NoPreference, _) => DMatrix::from_element(m_n, u_n, 1.0),
         (None, _, Some(m)) => {
             used_model = true;
@@ -125,18 +186,13 @@ pub fn answer(
             );
         }
     }
-    Ok(AllocateReply {
-        x: matrix::to_rows(&a.x),
-        objective: a.objective,
-        lower_bound: a.lower_bound,
-        optimal: a.optimal,
+    Ok(Answer {
+        allocation: a,
         model_version: if used_model {
             model.map(|m| m.version)
         } else {
             None
         },
-        traits_used: a.traits_used,
-        solve_micros: a.solve_time.as_micros() as u64,
     })
 }
 
@@ -169,5 +225,44 @@ mod tests {
         let (back, _): (AllocateReply, usize) =
             bincode::serde::decode_from_slice(&bytes, bincode_cfg).unwrap();
         assert_eq!(back, r);
+    }
+
+    /// The matrices given as matrices: the same answer as the same request in rows, the
+    /// request's own rows unread, and the same checks.
+    #[test]
+    fn matrices_given_directly_answer_as_the_rows_do() {
+        let req = AllocateRequest::from_json(
+            r#"{"q": [[1, 2], [2, 1]], "available": [3, 2], "y_star": [[4, 4], [3, 5]], "weights": [[1, 1], [2, 1]]}"#,
+        )
+        .unwrap();
+        let rows = answer(&req, None, &Serving::default()).unwrap();
+        let bare = AllocateRequest {
+            q: Vec::new(),
+            y_star: None,
+            weights: None,
+            ..req.clone()
+        };
+        let m = |r: &[Vec<f64>]| matrix::from_rows("m", r).unwrap();
+        let given = Matrices {
+            q: m(&req.q),
+            y_star: Some(m(req.y_star.as_ref().unwrap())),
+            weights: Some(m(req.weights.as_ref().unwrap())),
+        };
+        let a = answer_matrices(&bare, given.clone(), None, &Serving::default()).unwrap();
+        assert_eq!(matrix::to_rows(&a.allocation.x), rows.x);
+        assert_eq!(a.allocation.objective, rows.objective);
+        assert_eq!(a.model_version, None);
+        let negative = Matrices {
+            q: DMatrix::from_row_slice(2, 2, &[1.0, -2.0, 2.0, 1.0]),
+            ..given.clone()
+        };
+        let e = answer_matrices(&bare, negative, None, &Serving::default()).unwrap_err();
+        assert_eq!(e.kind(), "invalid_input", "{e}");
+        let short = Matrices {
+            weights: Some(DMatrix::from_element(1, 2, 1.0)),
+            ..given
+        };
+        let e = answer_matrices(&bare, short, None, &Serving::default()).unwrap_err();
+        assert_eq!(e.kind(), "dimension_mismatch", "{e}");
     }
 }

@@ -2,6 +2,7 @@
 on loopback: submit (acknowledged, exactly once), model, allocate (agreeing with the
 in-process allocation under the same model), watch, alive, and the services' errors."""
 
+import asyncio
 import os
 import random
 import socket
@@ -19,7 +20,7 @@ if os.environ.get("CI"):
 else:
     pytest.importorskip("zenoh")
 
-from muster.bus import Client  # noqa: E402
+from muster.bus import AsyncClient, Client  # noqa: E402
 
 from test_muster import muster_binary  # noqa: E402
 
@@ -38,7 +39,8 @@ def free_endpoint():
 
 
 @pytest.fixture
-def fleet():
+def services():
+    """A learner and an allocator (`muster serve`) on loopback: (fleet name, endpoints)."""
     binary = muster_binary()
     name = f"py-{os.getpid()}"
     learner_at, allocator_at = free_endpoint(), free_endpoint()
@@ -49,15 +51,21 @@ def fleet():
         subprocess.Popen([binary, "serve", "allocator", *common, "-e", learner_at, "-l", allocator_at], env=env),
     ]
     try:
-        with Client(connect=[learner_at, allocator_at], fleet=name) as c:
-            c.wait_for("learner")
-            c.wait_for("allocator")
-            yield c
+        yield name, [learner_at, allocator_at]
     finally:
         for p in procs:
             p.terminate()
         for p in procs:
             p.wait(timeout=10)
+
+
+@pytest.fixture
+def fleet(services):
+    name, endpoints = services
+    with Client(connect=endpoints, fleet=name) as c:
+        c.wait_for("learner")
+        c.wait_for("allocator")
+        yield c
 
 
 TEAM = np.array([[10.0, 5.0, 20.0], [5.0, 20.0, 10.0], [20.0, 10.0, 5.0]])
@@ -164,3 +172,60 @@ def test_a_profile_s_password_is_read_from_the_file_it_names(tmp_path):
     (certs / "client.password").unlink()
     with pytest.raises(muster.InvalidInputError, match="muster certs writes it"):
         _fill_password(conf(), None)
+
+
+def test_the_async_client_does_what_the_blocking_one_does(services):
+    """AsyncClient against the same real services: submit (acknowledged, exactly once),
+    model, allocate (many at once on one event loop), the services' errors, a timeout
+    that comes back as an error, alive, and watch as an async iterator that ends when
+    closed."""
+    name, endpoints = services
+
+    async def main():
+        async with AsyncClient(connect=endpoints, fleet=name) as fleet:
+            await fleet.wait_for("learner")
+            await fleet.wait_for("allocator")
+            updates = fleet.watch()
+            with pytest.raises(muster.NoModelError):
+                await fleet.model()
+            ack = await fleet.submit(demos(30, 4), producer="aio", seq=1)
+            assert (ack["accepted"], ack["demonstrations"], ack["duplicate"]) == (30, 30, False)
+            again = await fleet.submit(demos(30, 4), producer="aio", seq=1)
+            assert again["duplicate"] and again["accepted"] == 0
+            model = await fleet.model()
+            assert model.n == 30
+            first = await asyncio.wait_for(updates.__anext__(), 10)
+            assert 1 <= first.version <= model.version
+            deadline = time.monotonic() + 20
+            while True:
+                served = await fleet.allocate(TEAM, [15, 15, 15])
+                if served.model_version == model.version or time.monotonic() > deadline:
+                    break
+                await asyncio.sleep(0.05)
+            assert served.model_version == model.version
+            assert served.served_by and served.served_by.startswith("allocator")
+            np.testing.assert_array_equal(served.x, model.allocate(TEAM, [15, 15, 15]).x)
+            # Twenty requests in flight at once on one loop: one answer each, all alike.
+            many = await asyncio.gather(*[fleet.allocate(TEAM, [15, 15, 15]) for _ in range(20)])
+            assert len(many) == 20 and all((m.x == served.x).all() for m in many)
+            with pytest.raises(muster.DimensionMismatchError):
+                await fleet.allocate([[1.0, 2.0]], [3])
+            assert await fleet.alive("allocator") and await fleet.alive("learner")
+            await fleet.publish(demos(3, 5))
+            deadline = time.monotonic() + 10
+            while (await fleet.model()).n < 33 and time.monotonic() < deadline:
+                await asyncio.sleep(0.05)
+            assert (await fleet.model()).n == 33
+            updates.close()
+            rest = [m.version async for m in updates]
+            assert rest == sorted(rest)
+        # A fleet nobody serves: the query ends with zenoh's timeout, as an error.
+        async with AsyncClient(connect=endpoints, fleet=name + "-nobody") as empty:
+            t = time.monotonic()
+            with pytest.raises(muster.TimeoutError):
+                await empty.allocate(TEAM, [15, 15, 15], timeout=0.5)
+            assert time.monotonic() - t < 5
+        with pytest.raises(muster.InvalidInputError, match="not open"):
+            await AsyncClient(connect=endpoints, fleet=name).model()
+
+    asyncio.run(asyncio.wait_for(main(), 90))

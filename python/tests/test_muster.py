@@ -177,8 +177,9 @@ def test_the_benchmark_runs(capsys):
 
     bench.main(["-n", "12"])
     out = capsys.readouterr().out.splitlines()
-    assert len(out) == 4
-    assert all("calls/s" in line and "Python overhead median" in line for line in out)
+    assert len(out) == 16 and all("calls/s" in line for line in out)
+    assert sum("Python overhead median" in line for line in out) == 8
+    assert sum("teams in one call" in line for line in out) == 8
 
 
 def test_the_fifa_example_places_most_players(monkeypatch, capsys):
@@ -201,3 +202,119 @@ def test_the_fifa_example_places_most_players(monkeypatch, capsys):
     scores = fifa.main()
     assert "4104 players" in capsys.readouterr().out
     assert scores["preference"] > 0.5 and scores["no_preference"] > 0.5, scores
+
+
+def test_arrays_are_read_in_place_and_other_inputs_copied():
+    # The same team as float64 C-order (read in place), Fortran order, a strided view and
+    # nested lists (each copied once): the same answer; float32 is converted.
+    rng = np.random.default_rng(11)
+    m = muster.learn([{"q": rng.uniform(0, 10, size=(3, 3)), "x": rng.integers(0, 4, size=(2, 3))}
+                      for _ in range(30)])
+    q = rng.uniform(0, 10, size=(3, 3))
+    ref = m.allocate(q, [3, 4, 2])
+    wide = np.zeros((3, 6))
+    wide[:, ::2] = q
+    for form in (np.asfortranarray(q), wide[:, ::2], q.tolist()):
+        r = m.allocate(form, [3, 4, 2])
+        np.testing.assert_array_equal(r.x, ref.x)
+        assert r.objective == ref.objective
+    assert m.allocate(q.astype(np.float32), np.array([3, 4, 2])).x.shape == (2, 3)
+    # The model's matrices are arrays; undefined CVs are NaN.
+    assert isinstance(m.weights, np.ndarray) and m.weights.dtype == np.float64 and m.weights.shape == (2, 3)
+    flat = muster.learn([{"q": [[1.0, 0.0]], "x": [[1]]}, {"q": [[2.0, 0.0]], "x": [[1]]}])
+    assert np.isnan(flat.cv_obs[0, 1]) and np.isnan(flat.cv_div[1]) and flat.cv_div[0] > 0
+    # What cannot be read is refused with the package's errors, naming the argument.
+    with pytest.raises(muster.InvalidInputError, match="q must be 2-d"):
+        m.allocate(q[0], [3, 4, 2])
+    with pytest.raises(muster.InvalidInputError, match="q: not an array of numbers"):
+        m.allocate([[1.0, 2.0, 3.0], [1.0]], [3, 4])
+    with pytest.raises(muster.InvalidInputError):
+        m.allocate(q, [3, -4, 2])
+    with pytest.raises(muster.InvalidInputError):
+        m.allocate(q, ["three", 4, 2])
+    nan = q.copy()
+    nan[1, 1] = np.nan
+    with pytest.raises(muster.InvalidInputError):
+        m.allocate(nan, [3, 4, 2])
+    with pytest.raises(muster.DimensionMismatchError):
+        m.allocate(q, [3, 4])
+
+
+def test_a_batch_of_demonstrations_is_checked_whole():
+    qs = np.array([d["q"] for d in DEMOS])
+    xs = np.array([d["x"] for d in DEMOS])
+    acc = muster.Accumulator()
+    acc.add_batch(qs, xs)
+    assert acc.n == 2
+    bad = xs.copy()
+    bad[1, 0, 0] = -1
+    with pytest.raises(muster.InvalidInputError, match=r"xs\[1\]"):
+        acc.add_batch(qs, bad)
+    nan = qs.copy()
+    nan[1, 0, 0] = np.nan
+    with pytest.raises(muster.InvalidInputError, match="item 1"):
+        acc.add_batch(nan, xs)
+    with pytest.raises(muster.InvalidInputError, match="non-negative integers"):
+        acc.add_batch(qs, xs + 0.5)
+    assert acc.n == 2, "nothing of a refused batch is added"
+    np.testing.assert_allclose(acc.model().weights, muster.learn(DEMOS).weights, rtol=1e-12)
+
+
+def test_allocate_many_gives_what_allocate_gives_for_each_team():
+    rng = np.random.default_rng(12)
+    m = muster.learn([{"q": rng.uniform(0, 10, size=(3, 3)), "x": rng.integers(0, 4, size=(2, 3))}
+                      for _ in range(30)])
+    qs = rng.uniform(0, 10, size=(40, 3, 3))
+    one_by_one = [m.allocate(q, [3, 4, 2]) for q in qs]
+    for threads in (1, 2, 0):
+        for form in (qs, list(qs)):
+            many = m.allocate_many(form, [3, 4, 2], threads=threads)
+            assert len(many) == 40
+            for a, b in zip(many, one_by_one):
+                np.testing.assert_array_equal(a.x, b.x)
+                assert (a.objective, a.optimal, a.model_version) == (b.objective, b.optimal, b.model_version)
+    # Teams of different sizes, each with its availability.
+    teams = [rng.uniform(0, 10, size=(s, 3)) for s in (1, 2, 5)]
+    avail = [[4], [2, 2], [1, 1, 1, 1, 1]]
+    many = m.allocate_many(teams, avail, objective="task_norms")
+    for a, q, av in zip(many, teams, avail):
+        np.testing.assert_array_equal(a.x, m.allocate(q, av, objective="task_norms").x)
+        assert a.x.shape == (2, len(av))
+    # The first team that fails raises its kind, naming it.
+    bad = qs.copy()
+    bad[7, 0, 0] = -1.0
+    with pytest.raises(muster.InvalidInputError, match="team 7:"):
+        m.allocate_many(bad, [3, 4, 2])
+    with pytest.raises(muster.InfeasibleError, match="team 0:"):
+        m.allocate_many(qs[:3], [1, 1, 1], task_size=[[3, 3], [3, 3]])
+    with pytest.raises(muster.DimensionMismatchError):
+        m.allocate_many(qs[:3], [[3, 4, 2]] * 2)
+    with pytest.raises(muster.InvalidInputError, match="threads"):
+        m.allocate_many(qs[:3], [3, 4, 2], threads=-1)
+    assert m.allocate_many(qs[:0], [3, 4, 2]) == []
+
+
+def test_allocate_many_releases_the_gil_for_the_whole_batch():
+    rng = np.random.default_rng(13)
+    m_n, s_n, u_n = 30, 300, 30
+    qs = rng.uniform(0, 10, size=(2, s_n, u_n))
+    y = rng.uniform(50, 100, size=(m_n, u_n))
+    w = rng.uniform(0.1, 1, size=(m_n, u_n))
+    span = {}
+
+    def solve():
+        span["start"] = time.monotonic()
+        span["result"] = muster.allocate_many(qs, [3] * s_n, y_star=y, weights=w, time_limit_ms=400, threads=1)
+        span["end"] = time.monotonic()
+
+    t = threading.Thread(target=solve)
+    ticks = []
+    t.start()
+    while t.is_alive():
+        ticks.append(time.monotonic())
+        time.sleep(0.001)
+    t.join()
+    assert span["end"] - span["start"] > 0.5, "the batch ended too early to tell"
+    inside = [x for x in ticks if span["start"] + 0.1 < x < span["end"] - 0.1]
+    assert len(inside) > 20, f"only {len(inside)} ticks while solving: the GIL was held"
+    assert [a.x.shape for a in span["result"]] == [(m_n, s_n)] * 2

@@ -1,8 +1,11 @@
 """muster: learn which traits an expert cares about from demonstrations of task
 allocation, and allocate heterogeneous teams the way that expert would.
 
-numpy in and out; the work is done by the Rust core (the same code as the muster CLI
-and services), with the GIL released while allocating. Errors are ``MusterError``
+numpy in and out, read in place: float64 and int64 arrays of C layout go to the Rust core
+(the same code as the muster CLI and services) without conversion, anything else (lists,
+other dtypes, strided views) is copied once into that layout. The GIL is released while
+allocating, and ``allocate_many`` solves a whole batch of teams on several threads in one
+call. Errors are ``MusterError``
 subclasses whose ``kind`` is the wire's error kind (``invalid_input``,
 ``dimension_mismatch``, ``infeasible``, ``no_model``, ...), with the same messages.
 
@@ -15,13 +18,13 @@ subclasses whose ``kind`` is the wire's error kind (``invalid_input``,
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
-from typing import Any, Iterable, Mapping, Optional, Sequence, Union
+from typing import Any, Iterable, List, Mapping, Optional, Sequence, Union
 
 import numpy as np
 
 from . import _muster
 from ._muster import (  # noqa: F401  (re-exported)
+    Allocation,
     DimensionMismatchError,
     InfeasibleError,
     InvalidInputError,
@@ -41,6 +44,7 @@ __all__ = [
     "Allocation",
     "Model",
     "allocate",
+    "allocate_many",
     "learn",
     "load_model",
     "MusterError",
@@ -57,7 +61,8 @@ __all__ = [
 
 
 def _rows(a: Any, dtype: Any, what: str) -> list:
-    """A 2-d array-like as a list of rows of `dtype` (Q is float, X is unsigned int)."""
+    """A 2-d array-like as a list of rows of `dtype` (Q is float, X is unsigned int): the
+    wire's JSON form, for muster.bus."""
     arr = np.asarray(a)
     if arr.ndim != 2:
         raise InvalidInputError(f"{what} must be 2-d, got {arr.ndim}-d")
@@ -72,6 +77,46 @@ def _opt_rows(a: Any, what: str) -> Optional[list]:
     return None if a is None else _rows(a, float, what)
 
 
+_F64 = np.dtype(np.float64)
+_I64 = np.dtype(np.int64)
+
+
+def _f64(a: Any, ndim: int, what: str) -> np.ndarray:
+    """``a`` as a C-contiguous float64 array of ``ndim`` dimensions: the array itself when it
+    is one (read in place by the core), else one copy."""
+    if type(a) is not np.ndarray or a.dtype != _F64 or not a.flags.c_contiguous:
+        try:
+            a = np.ascontiguousarray(a, dtype=np.float64)
+        except (TypeError, ValueError) as e:
+            raise InvalidInputError(f"{what}: not an array of numbers ({e})") from None
+    if a.ndim != ndim:
+        raise InvalidInputError(f"{what} must be {ndim}-d, got {a.ndim}-d")
+    return a
+
+
+def _i64(a: Any, ndim: int, what: str) -> np.ndarray:
+    """Agent counts (X) as a C-contiguous int64 array of ``ndim`` dimensions: the array
+    itself when it is one, else one copy; floats must hold whole numbers (negative counts
+    are refused by the core, with their position)."""
+    if type(a) is not np.ndarray or a.dtype != _I64 or not a.flags.c_contiguous:
+        arr = np.asarray(a)
+        if arr.dtype.kind == "f":
+            if arr.size and (not np.all(np.isfinite(arr)) or np.any(arr != np.floor(arr))):
+                raise InvalidInputError(f"{what} must hold non-negative integers")
+        elif arr.dtype.kind not in "iub":
+            raise InvalidInputError(f"{what} must hold non-negative integers, not {arr.dtype}")
+        a = np.ascontiguousarray(arr, dtype=np.int64)
+    if a.ndim != ndim:
+        raise InvalidInputError(f"{what} must be {ndim}-d, got {a.ndim}-d")
+    return a
+
+
+def _arguments(e: Exception) -> InvalidInputError:
+    """An argument the core could not take (pyo3's TypeError or OverflowError naming it)
+    as the package's error."""
+    return InvalidInputError(str(e))
+
+
 class Model:
     """A learned model: target ``y_star`` (M x U), weights ``weights`` (M x U), the CVs
     they come from (``cv_obs`` M x U, ``cv_div`` U, NaN where undefined), ``n``
@@ -84,19 +129,19 @@ class Model:
 
     @property
     def y_star(self) -> np.ndarray:
-        return np.asarray(self._m.y_star, dtype=np.float64)
+        return self._m.y_star
 
     @property
     def weights(self) -> np.ndarray:
-        return np.asarray(self._m.weights, dtype=np.float64)
+        return self._m.weights
 
     @property
     def cv_obs(self) -> np.ndarray:
-        return np.asarray([[np.nan if v is None else v for v in r] for r in self._m.cv_obs], dtype=np.float64)
+        return self._m.cv_obs
 
     @property
     def cv_div(self) -> np.ndarray:
-        return np.asarray([np.nan if v is None else v for v in self._m.cv_div], dtype=np.float64)
+        return self._m.cv_div
 
     @property
     def n(self) -> int:
@@ -122,9 +167,13 @@ class Model:
     def from_json(text: str) -> "Model":
         return Model(_muster.Model.from_json(text))
 
-    def allocate(self, q: Any, available: Sequence[int], **kwargs: Any) -> "Allocation":
+    def allocate(self, q: Any, available: Sequence[int], **kwargs: Any) -> Allocation:
         """``muster.allocate(q, available, model=self, **kwargs)``."""
         return allocate(q, available, model=self, **kwargs)
+
+    def allocate_many(self, qs: Any, available: Any, **kwargs: Any) -> List[Allocation]:
+        """``muster.allocate_many(qs, available, model=self, **kwargs)``."""
+        return allocate_many(qs, available, model=self, **kwargs)
 
     def __repr__(self) -> str:
         return repr(self._m)
@@ -146,15 +195,16 @@ class Accumulator:
 
     def add(self, q: Any, x: Any, available: Optional[Sequence[int]] = None) -> None:
         """One demonstration: Q (S x U, traits >= 0), X (M x S agents per task and species)."""
-        self._a.add(_rows(q, float, "q"), _rows(x, int, "x"), None if available is None else [int(v) for v in available])
+        try:
+            self._a.add(_f64(q, 2, "q"), _i64(x, 2, "x"), None if available is None else list(available))
+        except (TypeError, OverflowError) as e:
+            raise _arguments(e) from None
 
     def add_batch(self, qs: Any, xs: Any) -> None:
-        """Demonstrations as 3-d arrays: ``qs`` N x S x U and ``xs`` N x M x S."""
-        qs, xs = np.asarray(qs), np.asarray(xs)
-        if qs.ndim != 3 or xs.ndim != 3 or len(qs) != len(xs):
-            raise InvalidInputError("add_batch needs qs of N x S x U and xs of N x M x S")
-        for q, x in zip(qs, xs):
-            self.add(q, x)
+        """Demonstrations as 3-d arrays: ``qs`` N x S x U and ``xs`` N x M x S, read in place
+        when they are float64 and int64 of C layout. The whole batch is checked before any
+        of it is added; the error names the first bad demonstration (``item i``)."""
+        self._a.add_batch(_f64(qs, 3, "qs"), _i64(xs, 3, "xs"))
 
     def add_jsonl(self, path: Union[str, os.PathLike]) -> int:
         """Demonstrations from a JSON Lines file (one ``{"q", "x"}`` per line); how many."""
@@ -193,22 +243,6 @@ def learn(demos: Union[str, os.PathLike, Iterable[Any], tuple], formula: str = "
     return acc.model()
 
 
-@dataclass(frozen=True)
-class Allocation:
-    """An allocated team: ``x`` (M x S agents per task and species), the ``objective``
-    under the weights used, a proven ``lower_bound``, whether it is ``optimal``, the
-    ``traits_used``, ``solve_micros``, and the ``model_version`` when a model gave the
-    target or weights."""
-
-    x: np.ndarray
-    objective: float
-    lower_bound: float
-    optimal: bool
-    traits_used: list
-    solve_micros: int
-    model_version: Optional[int]
-
-
 def allocate(q: Any, available: Sequence[int], *, y_star: Any = None, weights: Any = None, model: Optional[Model] = None,
              assign_all: bool = False, task_size: Any = None, top_k: Optional[int] = None, method: str = "preference",
              objective: str = "squared", exact: bool = True, time_limit_ms: int = 1000,
@@ -220,34 +254,79 @@ def allocate(q: Any, available: Sequence[int], *, y_star: Any = None, weights: A
     ``no_inherent_diversity``; ``objective``: ``squared`` (the paper's text) or
     ``task_norms`` (the authors' code); ``task_size``: M pairs ``[lo, hi]``; ``top_k``
     keeps the k traits of highest weight; ``exact=False`` stops after rounding and local
-    search. The same checks, defaults and errors as an allocator serving the request."""
-    r = _muster.allocate(
-        _rows(q, float, "q"),
-        [int(v) for v in available],
-        y_star=_opt_rows(y_star, "y_star"),
-        weights=_opt_rows(weights, "weights"),
-        model=None if model is None else model._m,
-        assign_all=bool(assign_all),
-        task_size=None if task_size is None else [[int(lo), int(hi)] for lo, hi in task_size],
-        top_k=top_k,
-        method=method,
-        objective=objective,
-        exact=bool(exact),
-        time_limit_ms=int(time_limit_ms),
-        formula=formula,
-    )
-    return _allocation(r, Allocation)
+    search. The same checks, defaults and errors as an allocator serving the request.
+    Returns an :class:`Allocation` (``x``: an int64 array, tasks x species)."""
+    try:
+        return _muster.allocate(
+            _f64(q, 2, "q"),
+            available,
+            y_star=None if y_star is None else _f64(y_star, 2, "y_star"),
+            weights=None if weights is None else _f64(weights, 2, "weights"),
+            model=None if model is None else model._m,
+            assign_all=assign_all,
+            task_size=task_size,
+            top_k=top_k,
+            method=method,
+            objective=objective,
+            exact=exact,
+            time_limit_ms=time_limit_ms,
+            formula=formula,
+        )
+    except (TypeError, OverflowError) as e:
+        raise _arguments(e) from None
+
+
+def allocate_many(qs: Any, available: Any, *, y_star: Any = None, weights: Any = None,
+                  model: Optional[Model] = None, assign_all: bool = False, task_size: Any = None,
+                  top_k: Optional[int] = None, method: str = "preference", objective: str = "squared",
+                  exact: bool = True, time_limit_ms: int = 1000, formula: Optional[str] = None,
+                  threads: int = 0) -> List[Allocation]:
+    """Allocate many teams in one call, under the settings of :func:`allocate` (shared by
+    every team): ``qs`` is a stacked N x S x U array or a list of S x U arrays (teams may
+    differ in size then), ``available`` one availability for every team or one per team.
+    The GIL is released for the whole batch and the teams are spread over ``threads``
+    threads (0: one per core). Returns the allocations in the teams' order, each the same
+    as :func:`allocate` gives for its team; the first team that fails raises its error,
+    its message starting ``team i:``."""
+    if isinstance(qs, np.ndarray) and qs.ndim == 3:
+        qs = _f64(qs, 3, "qs")
+    else:
+        qs = [_f64(q, 2, f"qs[{i}]") for i, q in enumerate(qs)]
+    if isinstance(available, np.ndarray):
+        available = available.tolist()
+    try:
+        return _muster.allocate_many(
+            qs,
+            available,
+            y_star=None if y_star is None else _f64(y_star, 2, "y_star"),
+            weights=None if weights is None else _f64(weights, 2, "weights"),
+            model=None if model is None else model._m,
+            assign_all=assign_all,
+            task_size=task_size,
+            top_k=top_k,
+            method=method,
+            objective=objective,
+            exact=exact,
+            time_limit_ms=time_limit_ms,
+            formula=formula,
+            threads=threads,
+        )
+    except (TypeError, OverflowError) as e:
+        raise _arguments(e) from None
 
 
 def _allocation(r: Mapping[str, Any], cls: type, **extra: Any) -> Any:
     """An allocation reply (the wire's fields, as a dict) as ``cls``."""
+    x = np.asarray(r["x"], dtype=np.int64)
+    if x.ndim != 2:
+        x = x.reshape(len(r["x"]), -1)
     return cls(
-        x=np.asarray(r["x"], dtype=np.int64),
-        objective=r["objective"],
-        lower_bound=r["lower_bound"],
-        optimal=r["optimal"],
+        x=x,
+        objective=float(r["objective"]),
+        lower_bound=float(r["lower_bound"]),
+        optimal=bool(r["optimal"]),
         traits_used=list(r["traits_used"]),
-        solve_micros=r["solve_micros"],
+        solve_micros=int(r["solve_micros"]),
         model_version=r.get("model_version"),
         **extra,
     )

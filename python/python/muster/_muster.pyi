@@ -1,5 +1,12 @@
 # Type stubs of the extension module (the Rust core); the documented API is muster/__init__.py.
-from typing import Optional
+# Arrays are read in place: float64 and int64 of C layout (muster/__init__.py copies others).
+from typing import Optional, Sequence, Union
+
+import numpy as np
+import numpy.typing as npt
+
+F64 = npt.NDArray[np.float64]
+I64 = npt.NDArray[np.int64]
 
 __version__: str
 
@@ -27,10 +34,10 @@ def weight_params(
 ) -> WeightParams: ...
 
 class Model:
-    y_star: list[list[float]]
-    weights: list[list[float]]
-    cv_obs: list[list[Optional[float]]]
-    cv_div: list[Optional[float]]
+    y_star: F64
+    weights: F64
+    cv_obs: F64
+    cv_div: F64
     n: int
     version: int
     tasks: int
@@ -46,26 +53,67 @@ class Model:
 class Accumulator:
     n: int
     def __init__(self, params: WeightParams, half_life: Optional[float] = None) -> None: ...
-    def add(self, q: list[list[float]], x: list[list[int]], available: Optional[list[int]] = None) -> None: ...
+    def add(self, q: F64, x: I64, available: Optional[Sequence[int]] = None) -> None: ...
+    def add_batch(self, qs: F64, xs: I64) -> None: ...
     def add_jsonl(self, path: str) -> int: ...
     def merge(self, other: Accumulator) -> None: ...
     def model(self) -> Model: ...
 
+class Allocation:
+    x: I64
+    objective: float
+    lower_bound: float
+    optimal: bool
+    traits_used: list[int]
+    solve_micros: int
+    core_micros: Optional[int]
+    model_version: Optional[int]
+    def __new__(
+        cls,
+        *,
+        x: I64,
+        objective: float,
+        lower_bound: float,
+        optimal: bool,
+        traits_used: list[int],
+        solve_micros: int,
+        model_version: Optional[int] = None,
+        core_micros: Optional[int] = None,
+    ) -> Allocation: ...
+
 def allocate(
-    q: list[list[float]],
-    available: list[int],
+    q: F64,
+    available: Sequence[int],
     *,
-    y_star: Optional[list[list[float]]] = None,
-    weights: Optional[list[list[float]]] = None,
+    y_star: Optional[F64] = None,
+    weights: Optional[F64] = None,
     model: Optional[Model] = None,
     assign_all: bool = False,
-    task_size: Optional[list[list[int]]] = None,
+    task_size: Optional[Sequence[Sequence[int]]] = None,
     top_k: Optional[int] = None,
     method: str = "preference",
     objective: str = "squared",
     exact: bool = True,
     time_limit_ms: int = 1000,
     formula: Optional[str] = None,
-) -> dict: ...
+) -> Allocation: ...
+
+def allocate_many(
+    qs: Union[F64, Sequence[F64]],
+    available: Union[Sequence[int], Sequence[Sequence[int]]],
+    *,
+    y_star: Optional[F64] = None,
+    weights: Optional[F64] = None,
+    model: Optional[Model] = None,
+    assign_all: bool = False,
+    task_size: Optional[Sequence[Sequence[int]]] = None,
+    top_k: Optional[int] = None,
+    method: str = "preference",
+    objective: str = "squared",
+    exact: bool = True,
+    time_limit_ms: int = 1000,
+    formula: Optional[str] = None,
+    threads: int = 0,
+) -> list[Allocation]: ...
 
 def error_of_kind(kind: str, message: str) -> MusterError: ...

@@ -4,7 +4,13 @@ a call over the Rust solve it wraps, on the settings of ``muster bench allocate`
 (11 players, 37 traits, positions of 1, 4, 4 and 2, every player assigned).
 
 The overhead is the median of (wall time of ``muster.allocate`` minus its
-``solve_micros``): argument conversion, the request's checks and set-up, the reply.
+``solve_micros``, the search): argument checks, reading the arrays, the request's and the
+problem's set-up, the reply. The second figure subtracts ``core_micros`` instead, all the
+Rust core's time on the call (its checks and the problem's set-up, which a Rust caller
+pays too): what is left is the binding's own cost, Python and pyo3.
+Each setting is measured with float64 arrays (read in place) and with the same problems
+as nested lists (copied once into arrays), then ``allocate_many`` over all of them in
+one call, on one thread and on every core.
 """
 
 from __future__ import annotations
@@ -40,23 +46,48 @@ def fifa(rng):
     )
 
 
-def run(name, make, n, objective):
+def run(name, make, n, objective, form="arrays"):
     rng = np.random.default_rng(42)
     problems = [make(rng) for _ in range(n)]
+    if form == "lists":
+        problems = [{k: v.tolist() if isinstance(v, np.ndarray) else v for k, v in p.items()} for p in problems]
     for p in problems[:10]:  # warm up
         muster.allocate(**p, objective=objective)
-    walls, solves = [], []
+    walls, solves, cores = [], [], []
     t_all = time.perf_counter()
     for p in problems:
         t = time.perf_counter()
         a = muster.allocate(**p, objective=objective)
         walls.append((time.perf_counter() - t) * 1e6)
         solves.append(a.solve_micros)
+        cores.append(a.core_micros)
     total = time.perf_counter() - t_all
-    over = [w - s for w, s in zip(walls, solves)]
+    over = statistics.median(w - s for w, s in zip(walls, solves))
+    binding = statistics.median(w - c for w, c in zip(walls, cores))
     print(
-        f"{name:<34} {objective:<10} {n / total:>9.0f} calls/s   call median {statistics.median(walls):>8.1f} µs"
-        f"   Rust solve median {statistics.median(solves):>7.1f} µs   Python overhead median {statistics.median(over):>6.1f} µs"
+        f"{name:<28} {form:<6} {objective:<10} {n / total:>9.0f} calls/s   call median {statistics.median(walls):>7.1f} µs"
+        f"   Rust solve median {statistics.median(solves):>6.1f} µs   Python overhead median {over:>5.1f} µs"
+        f" (binding alone {binding:>4.1f} µs)"
+    )
+
+
+def run_many(name, make, n, objective, threads):
+    """allocate_many over the teams of one setting in one call; its settings are shared,
+    so every team gets the first problem's target and weights."""
+    rng = np.random.default_rng(42)
+    problems = [make(rng) for _ in range(n)]
+    first = problems[0]
+    qs = np.stack([p["q"] for p in problems])
+    shared = {k: v for k, v in first.items() if k not in ("q",)}
+    muster.allocate_many(qs[:10], **shared, objective=objective, threads=threads)  # warm up
+    t = time.perf_counter()
+    out = muster.allocate_many(qs, **shared, objective=objective, threads=threads)
+    total = time.perf_counter() - t
+    solve = statistics.median(a.solve_micros for a in out)
+    label = "every core" if threads == 0 else f"{threads} thread"
+    print(
+        f"{name:<28} many   {objective:<10} {n / total:>9.0f} calls/s   ({label}; {n} teams in one call,"
+        f" {total * 1e6 / n:.1f} µs per team, Rust solve median {solve:.1f} µs)"
     )
 
 
@@ -65,8 +96,11 @@ def main(argv=None):
     ap.add_argument("-n", type=int, default=1000, help="problems per setting (default 1000)")
     a = ap.parse_args(argv)
     for objective in ("squared", "task_norms"):
-        run("(a) paper's setting", paper, a.n, objective)
-        run("(b) FIFA-like 4x11x37", fifa, a.n, objective)
+        for name, make in (("(a) paper's setting", paper), ("(b) FIFA-like 4x11x37", fifa)):
+            for form in ("arrays", "lists"):
+                run(name, make, a.n, objective, form)
+            for threads in (1, 0):
+                run_many(name, make, a.n, objective, threads)
 
 
 if __name__ == "__main__":
