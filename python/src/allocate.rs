@@ -154,8 +154,8 @@ fn shared<'a>(
     };
     Ok(Shared {
         req,
-        y_star: y_star.map(|y| matrix("y_star", &y)).transpose()?,
-        weights: weights.map(|w| matrix("weights", &w)).transpose()?,
+        y_star: y_star.map(|y| matrix(&y)),
+        weights: weights.map(|w| matrix(&w)),
         model: model.map(|m| &m.get().0),
     })
 }
@@ -198,7 +198,7 @@ pub(crate) fn allocate(
         time_limit_ms,
         formula,
     )?;
-    let q = matrix("q", &q)?;
+    let q = matrix(&q);
     let available = counts("available", &available)?;
     let a = py.detach(|| shared.answer(q, available)).map_err(py_err)?;
     AllocationPy::of(py, &a)
@@ -265,12 +265,8 @@ pub(crate) fn allocate_many(
         formula,
     )?;
     let qs = match &qs {
-        Teams::Stacked(a) => matrices("qs", a)?,
-        Teams::Listed(v) => v
-            .iter()
-            .enumerate()
-            .map(|(i, a)| matrix(&format!("qs[{i}]"), a))
-            .collect::<PyResult<_>>()?,
+        Teams::Stacked(a) => matrices(a),
+        Teams::Listed(v) => v.iter().map(matrix).collect(),
     };
     let availability: Vec<Vec<u32>> = match available {
         Availability::Shared(a) => vec![counts("available", &a)?; qs.len()],

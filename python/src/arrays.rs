@@ -1,10 +1,10 @@
 //! numpy arrays in and out of the extension, read in place.
 //!
-//! Inputs are C-contiguous arrays of the extension's dtypes: float64 for traits, targets
-//! and weights, int64 for agent counts. They are read through numpy's own buffer
-//! (rust-numpy's read-only borrow), never as nested lists. The pure-Python layer
-//! (python/muster/__init__.py) hands over arrays that already have that layout, and
-//! copies anything else once (`numpy.ascontiguousarray`: other dtypes, strided views,
+//! Inputs are arrays of the extension's dtypes: float64 for traits, targets and weights,
+//! int64 for agent counts, of any strides. They are read through numpy's own buffer
+//! (rust-numpy's read-only borrow), never as nested lists: a C-contiguous array in one
+//! copy of its buffer, another one element by element. The pure-Python layer
+//! (python/muster/__init__.py) converts anything else once (`numpy.asarray`: other dtypes,
 //! lists). Outputs are new arrays of row-major (C) layout.
 //!
 //! Convention: row `i` of an array is row `i` of the matrix (nalgebra stores columns
@@ -13,25 +13,19 @@
 
 use crate::errors::{dimension, invalid};
 use nalgebra::DMatrix;
-use numpy::{IntoPyArray, PyArray2, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
+use numpy::ndarray::ArrayView2;
+use numpy::{IntoPyArray, PyArray2, PyReadonlyArray2, PyReadonlyArray3};
 use pyo3::prelude::*;
 
-/// The numbers of a read-only array, or an error naming `what` if it is not contiguous.
-fn contiguous<'a, T: numpy::Element, D: numpy::ndarray::Dimension>(
-    what: &str,
-    a: &'a numpy::PyReadonlyArray<'_, T, D>,
-) -> PyResult<&'a [T]> {
-    a.as_slice().map_err(|_| {
-        invalid(format!(
-            "{what} must be a C-contiguous array (muster's Python layer copies other arrays)"
-        ))
-    })
-}
-
-/// A 2-d float64 array as a matrix.
-pub(crate) fn matrix(what: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<DMatrix<f64>> {
-    let (r, c) = (a.shape()[0], a.shape()[1]);
-    Ok(DMatrix::from_row_slice(r, c, contiguous(what, a)?))
+/// A 2-d float64 array as a matrix: one copy, straight from the array's buffer when it is
+/// C-contiguous, element by element through its strides otherwise.
+pub(crate) fn matrix(a: &PyReadonlyArray2<'_, f64>) -> DMatrix<f64> {
+    let v = a.as_array();
+    let (r, c) = v.dim();
+    match v.as_slice() {
+        Some(s) => DMatrix::from_row_slice(r, c, s),
+        None => DMatrix::from_fn(r, c, |i, j| v[[i, j]]),
+    }
 }
 
 /// Counts (agents, or agents per task and species) as `u32`, refusing negative values and
@@ -54,12 +48,13 @@ pub(crate) fn counts(what: &str, v: &[i64]) -> PyResult<Vec<u32>> {
         .collect()
 }
 
-/// Rows × columns of counts from a row-major slice.
-fn count_matrix(what: &str, r: usize, c: usize, data: &[i64]) -> PyResult<DMatrix<u32>> {
+/// A 2-d view of counts as a matrix of `u32`.
+fn count_view(what: &str, v: ArrayView2<'_, i64>) -> PyResult<DMatrix<u32>> {
+    let (r, c) = v.dim();
     let mut m = DMatrix::zeros(r, c);
     for i in 0..r {
         for j in 0..c {
-            m[(i, j)] = count(what, || format!("row {i}, column {j}"), data[i * c + j])?;
+            m[(i, j)] = count(what, || format!("row {i}, column {j}"), v[[i, j]])?;
         }
     }
     Ok(m)
@@ -67,18 +62,19 @@ fn count_matrix(what: &str, r: usize, c: usize, data: &[i64]) -> PyResult<DMatri
 
 /// A 2-d int64 array of counts (X) as a matrix.
 pub(crate) fn count_array(what: &str, a: &PyReadonlyArray2<'_, i64>) -> PyResult<DMatrix<u32>> {
-    let (r, c) = (a.shape()[0], a.shape()[1]);
-    count_matrix(what, r, c, contiguous(what, a)?)
+    count_view(what, a.as_array())
 }
 
 /// The matrices of a 3-d float64 array, one per index of its first axis.
-pub(crate) fn matrices(what: &str, a: &PyReadonlyArray3<'_, f64>) -> PyResult<Vec<DMatrix<f64>>> {
-    let sh = a.shape();
-    let (n, r, c) = (sh[0], sh[1], sh[2]);
-    let data = contiguous(what, a)?;
-    Ok((0..n)
-        .map(|k| DMatrix::from_row_slice(r, c, &data[k * r * c..(k + 1) * r * c]))
-        .collect())
+pub(crate) fn matrices(a: &PyReadonlyArray3<'_, f64>) -> Vec<DMatrix<f64>> {
+    let v = a.as_array();
+    let (_, r, c) = v.dim();
+    v.outer_iter()
+        .map(|m| match m.as_slice() {
+            Some(s) => DMatrix::from_row_slice(r, c, s),
+            None => DMatrix::from_fn(r, c, |i, j| m[[i, j]]),
+        })
+        .collect()
 }
 
 /// The count matrices of a 3-d int64 array, one per index of its first axis.
@@ -86,18 +82,10 @@ pub(crate) fn count_arrays(
     what: &str,
     a: &PyReadonlyArray3<'_, i64>,
 ) -> PyResult<Vec<DMatrix<u32>>> {
-    let sh = a.shape();
-    let (n, r, c) = (sh[0], sh[1], sh[2]);
-    let data = contiguous(what, a)?;
-    (0..n)
-        .map(|k| {
-            count_matrix(
-                &format!("{what}[{k}]"),
-                r,
-                c,
-                &data[k * r * c..(k + 1) * r * c],
-            )
-        })
+    a.as_array()
+        .outer_iter()
+        .enumerate()
+        .map(|(k, m)| count_view(&format!("{what}[{k}]"), m))
         .collect()
 }
 

@@ -79,7 +79,7 @@ impl AccumulatorPy {
         available: Option<Vec<i64>>,
     ) -> PyResult<()> {
         let available = available.map(|a| counts("available", &a)).transpose()?;
-        let d = Demonstration::new(matrix("q", &q)?, count_array("x", &x)?, available)
+        let d = Demonstration::new(matrix(&q), count_array("x", &x)?, available)
             .map_err(py_err)?;
         self.acc.add(&d).map_err(py_err)
     }
@@ -91,7 +91,7 @@ impl AccumulatorPy {
         qs: PyReadonlyArray3<'_, f64>,
         xs: PyReadonlyArray3<'_, i64>,
     ) -> PyResult<()> {
-        let qs = matrices("qs", &qs)?;
+        let qs = matrices(&qs);
         let xs = count_arrays("xs", &xs)?;
         if qs.len() != xs.len() {
             return Err(crate::errors::dimension(format!(

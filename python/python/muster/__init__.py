@@ -1,9 +1,9 @@
 """muster: learn which traits an expert cares about from demonstrations of task
 allocation, and allocate heterogeneous teams the way that expert would.
 
-numpy in and out, read in place: float64 and int64 arrays of C layout go to the Rust core
-(the same code as the muster CLI and services) without conversion, anything else (lists,
-other dtypes, strided views) is copied once into that layout. The GIL is released while
+numpy in and out, read in place: float64 and int64 arrays (any strides) go to the Rust
+core (the same code as the muster CLI and services) without conversion, anything else
+(lists, other dtypes) is converted once. The GIL is released while
 allocating, and ``allocate_many`` solves a whole batch of teams on several threads in one
 call. Errors are ``MusterError``
 subclasses whose ``kind`` is the wire's error kind (``invalid_input``,
@@ -77,16 +77,17 @@ def _opt_rows(a: Any, what: str) -> Optional[list]:
     return None if a is None else _rows(a, float, what)
 
 
+_ND = np.ndarray
 _F64 = np.dtype(np.float64)
 _I64 = np.dtype(np.int64)
 
 
 def _f64(a: Any, ndim: int, what: str) -> np.ndarray:
-    """``a`` as a C-contiguous float64 array of ``ndim`` dimensions: the array itself when it
-    is one (read in place by the core), else one copy."""
-    if type(a) is not np.ndarray or a.dtype != _F64 or not a.flags.c_contiguous:
+    """``a`` as a float64 array of ``ndim`` dimensions: the array itself when it is one
+    (read in place by the core, whatever its strides), else one copy."""
+    if type(a) is not _ND or a.dtype is not _F64:
         try:
-            a = np.ascontiguousarray(a, dtype=np.float64)
+            a = np.asarray(a, dtype=np.float64)
         except (TypeError, ValueError) as e:
             raise InvalidInputError(f"{what}: not an array of numbers ({e})") from None
     if a.ndim != ndim:
@@ -95,17 +96,17 @@ def _f64(a: Any, ndim: int, what: str) -> np.ndarray:
 
 
 def _i64(a: Any, ndim: int, what: str) -> np.ndarray:
-    """Agent counts (X) as a C-contiguous int64 array of ``ndim`` dimensions: the array
-    itself when it is one, else one copy; floats must hold whole numbers (negative counts
-    are refused by the core, with their position)."""
-    if type(a) is not np.ndarray or a.dtype != _I64 or not a.flags.c_contiguous:
+    """Agent counts (X) as an int64 array of ``ndim`` dimensions: the array itself when it
+    is one, else one copy; floats must hold whole numbers (negative counts are refused by
+    the core, with their position)."""
+    if type(a) is not _ND or a.dtype is not _I64:
         arr = np.asarray(a)
         if arr.dtype.kind == "f":
             if arr.size and (not np.all(np.isfinite(arr)) or np.any(arr != np.floor(arr))):
                 raise InvalidInputError(f"{what} must hold non-negative integers")
         elif arr.dtype.kind not in "iub":
             raise InvalidInputError(f"{what} must hold non-negative integers, not {arr.dtype}")
-        a = np.ascontiguousarray(arr, dtype=np.int64)
+        a = arr.astype(np.int64, copy=False)
     if a.ndim != ndim:
         raise InvalidInputError(f"{what} must be {ndim}-d, got {a.ndim}-d")
     return a
@@ -202,7 +203,7 @@ class Accumulator:
 
     def add_batch(self, qs: Any, xs: Any) -> None:
         """Demonstrations as 3-d arrays: ``qs`` N x S x U and ``xs`` N x M x S, read in place
-        when they are float64 and int64 of C layout. The whole batch is checked before any
+        when they are float64 and int64. The whole batch is checked before any
         of it is added; the error names the first bad demonstration (``item i``)."""
         self._a.add_batch(_f64(qs, 3, "qs"), _i64(xs, 3, "xs"))
 
@@ -256,12 +257,20 @@ def allocate(q: Any, available: Sequence[int], *, y_star: Any = None, weights: A
     keeps the k traits of highest weight; ``exact=False`` stops after rounding and local
     search. The same checks, defaults and errors as an allocator serving the request.
     Returns an :class:`Allocation` (``x``: an int64 array, tasks x species)."""
+    # The checks of _f64 inline for arrays that need no conversion (the common case: a
+    # call costs a few µs, and each Python call in it a fraction of one).
+    if type(q) is not _ND or q.dtype is not _F64 or q.ndim != 2:
+        q = _f64(q, 2, "q")
+    if y_star is not None and (type(y_star) is not _ND or y_star.dtype is not _F64 or y_star.ndim != 2):
+        y_star = _f64(y_star, 2, "y_star")
+    if weights is not None and (type(weights) is not _ND or weights.dtype is not _F64 or weights.ndim != 2):
+        weights = _f64(weights, 2, "weights")
     try:
         return _muster.allocate(
-            _f64(q, 2, "q"),
+            q,
             available,
-            y_star=None if y_star is None else _f64(y_star, 2, "y_star"),
-            weights=None if weights is None else _f64(weights, 2, "weights"),
+            y_star=y_star,
+            weights=weights,
             model=None if model is None else model._m,
             assign_all=assign_all,
             task_size=task_size,
