@@ -87,7 +87,12 @@ impl Stack {
                 )
                 .env("MUSTER_FLEET", FLEET)
                 .env("MUSTER_FEED_RATE", "100")
-                .env("MUSTER_LOG", "info"),
+                // The services' log filter: MUSTER_COMPOSE_LOG to diagnose (e.g.
+                // "info,zenoh::net::routing=debug" for the routers' routing decisions).
+                .env(
+                    "MUSTER_LOG",
+                    std::env::var("MUSTER_COMPOSE_LOG").unwrap_or_else(|_| "info".into()),
+                ),
         )
     }
 

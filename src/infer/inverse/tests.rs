@@ -514,6 +514,41 @@ fn a_start_from_scores_is_scaled_to_the_least_loss_on_its_segment() {
     assert!(matches!(e, Err(crate::error::Error::Dimension(_))), "{e:?}");
 }
 
+/// The pass cap searched with γ and κ: the innermost dimension of the grid, each fit of a
+/// candidate capped at its own, and the choice one of the candidates.
+#[test]
+fn the_pass_cap_is_searched_as_the_innermost_dimension() {
+    let demos = ranked_by_trait_0(24, 9);
+    let cfg = BatchConfig {
+        constraints: Constraints {
+            assign_all: true,
+            task_sizes: TaskSizes::AsDemonstrated,
+        },
+        max_passes: 5,
+        threads: 1,
+        ..BatchConfig::default()
+    };
+    let search = MarginSearch {
+        candidates: vec![0.3, 1.0],
+        target_boxes: vec![10.0],
+        folds: 3,
+        seed: 1,
+        max_passes: 5,
+        passes: vec![0, 3],
+    };
+    let with_passes = select_margin(&demos, &cfg, &search).unwrap();
+    let tried: Vec<(f64, usize)> = with_passes
+        .agreement
+        .iter()
+        .map(|c| (c.margin, c.passes))
+        .collect();
+    assert_eq!(tried, [(0.3, 0), (0.3, 3), (1.0, 0), (1.0, 3)]);
+    assert!(search.passes.contains(&with_passes.passes));
+    for c in &with_passes.agreement {
+        assert!((0.0..=1.0).contains(&c.agreement), "{c:?}");
+    }
+}
+
 /// The margin search: fits only on the demonstrations it is given, returns one of its
 /// candidates with the agreement of each (a share in [0, 1]), and refuses bad settings.
 #[test]
@@ -568,21 +603,6 @@ fn the_margin_is_chosen_by_cross_validation_among_the_candidates() {
         (first.margin, first.target_box),
         (choice.margin, choice.target_box)
     );
-    // The pass cap searched too: the innermost dimension of the grid.
-    let with_passes = select_margin(
-        &demos,
-        &cfg,
-        &MarginSearch {
-            candidates: vec![0.3],
-            target_boxes: vec![10.0],
-            passes: vec![0, 3],
-            ..search.clone()
-        },
-    )
-    .unwrap();
-    let tried: Vec<usize> = with_passes.agreement.iter().map(|c| c.passes).collect();
-    assert_eq!(tried, [0, 3]);
-    assert!(tried.contains(&with_passes.passes));
     // A fitted model agrees with its own demonstrations better than chance (a random
     // split of 4 agents into 2 and 2 places each agent right with probability ½).
     let fitted = fit(
