@@ -79,8 +79,7 @@ impl AccumulatorPy {
         available: Option<Vec<i64>>,
     ) -> PyResult<()> {
         let available = available.map(|a| counts("available", &a)).transpose()?;
-        let d = Demonstration::new(matrix(&q), count_array("x", &x)?, available)
-            .map_err(py_err)?;
+        let d = Demonstration::new(matrix(&q), count_array("x", &x)?, available).map_err(py_err)?;
         self.acc.add(&d).map_err(py_err)
     }
 
