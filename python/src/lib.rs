@@ -1,8 +1,8 @@
 //! `muster._muster`: the extension module behind the Python package `muster`. It wraps the
 //! root crate's method (learning from demonstrations, the model, allocation); numpy arrays
-//! go in and out as arrays, read in place ([`arrays`]). python/muster/__init__.py
+//! go in and out as arrays, read in place (module `arrays`). python/muster/__init__.py
 //! documents the API and converts other inputs. Errors are `MusterError` subclasses named
-//! for the wire's error kinds, with the same messages ([`errors`]).
+//! for the wire's error kinds, with the same messages (module `errors`).
 
 mod allocate;
 mod arrays;
