@@ -634,6 +634,10 @@ impl Remote {
         let Remote { stack, .. } = self;
         let project = stack.project.clone();
         drop(stack);
+        if std::env::var_os("MUSTER_COMPOSE_KEEP").is_some() {
+            println!("kept for inspection (MUSTER_COMPOSE_KEEP): {project}");
+            return;
+        }
         let label = format!("label=com.docker.compose.project={project}");
         let left = [
             docker(&["ps", "-aq", "--filter", &label]),
