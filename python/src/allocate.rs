@@ -3,14 +3,15 @@
 //! errors are an allocator's serving the same request ([`muster::serve::answer_matrices`]);
 //! only the matrices arrive as arrays instead of the wire's rows.
 
-use crate::arrays::{counts, counts_out, matrices, matrix};
+use crate::arrays::{count_list, counts, counts_out, f64_array, matrices, matrix};
 use crate::errors::{invalid, of_kind, py_err};
 use crate::learn::{wire_enum, ModelPy};
 use muster::message::allocation::AllocateRequest;
 use muster::serve::{answer_matrices, Answer, Matrices, Serving};
 use muster::Model;
 use nalgebra::DMatrix;
-use numpy::{PyArray2, PyReadonlyArray2, PyReadonlyArray3};
+use numpy::ndarray::{Ix2, Ix3};
+use numpy::{PyArray2, PyReadonlyArray2};
 use pyo3::prelude::*;
 
 /// An allocated team: `x` (M×S agents per task and species, int64), the `objective` under
@@ -160,8 +161,40 @@ fn shared<'a>(
     })
 }
 
-/// Allocate one team `q` (S×U float64) with `available` agents per species; the GIL is
-/// released while solving.
+/// The model argument: a `muster.Model` (its `_m`) or the extension's own, or None.
+fn model_of<'py>(m: Option<Bound<'py, PyAny>>) -> PyResult<Option<Bound<'py, ModelPy>>> {
+    let Some(m) = m else { return Ok(None) };
+    if let Ok(inner) = m.cast::<ModelPy>() {
+        return Ok(Some(inner.clone()));
+    }
+    match m.getattr("_m").map(|inner| inner.cast_into::<ModelPy>()) {
+        Ok(Ok(inner)) => Ok(Some(inner)),
+        _ => Err(invalid("model must be a muster.Model".into())),
+    }
+}
+
+/// The task sizes argument: M pairs `[lo, hi]`, or None.
+fn task_sizes(t: Option<Bound<'_, PyAny>>) -> PyResult<Option<Vec<[u32; 2]>>> {
+    t.map(|t| {
+        t.extract().map_err(|e| {
+            invalid(format!(
+                "task_size must be pairs [lo, hi] of non-negative integers ({e})"
+            ))
+        })
+    })
+    .transpose()
+}
+
+/// Allocate team `q` (S×U) with `available` agents per species to the tasks.
+///
+/// The target and weights come from `y_star`/`weights` (M×U) or else from `model`.
+/// `method`: `preference` (the model's weights), `no_preference` (all equal),
+/// `no_inherent_diversity`; `objective`: `squared` (the paper's text) or `task_norms`
+/// (the authors' code); `task_size`: M pairs `[lo, hi]`; `top_k` keeps the k traits of
+/// highest weight; `exact=False` stops after rounding and local search. The same
+/// checks, defaults and errors as an allocator serving the request. Float64 arrays are
+/// read in place (any strides), anything else is converted once by `numpy.asarray`. The
+/// GIL is released while solving. Returns an `Allocation` (`x`: int64, tasks × species).
 #[pyfunction]
 #[pyo3(signature = (
     q, available, *, y_star=None, weights=None, model=None, assign_all=false,
@@ -171,13 +204,13 @@ fn shared<'a>(
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn allocate(
     py: Python<'_>,
-    q: PyReadonlyArray2<'_, f64>,
-    available: Vec<i64>,
-    y_star: Option<PyReadonlyArray2<'_, f64>>,
-    weights: Option<PyReadonlyArray2<'_, f64>>,
-    model: Option<Bound<'_, ModelPy>>,
+    q: &Bound<'_, PyAny>,
+    available: &Bound<'_, PyAny>,
+    y_star: Option<Bound<'_, PyAny>>,
+    weights: Option<Bound<'_, PyAny>>,
+    model: Option<Bound<'_, PyAny>>,
     assign_all: bool,
-    task_size: Option<Vec<[u32; 2]>>,
+    task_size: Option<Bound<'_, PyAny>>,
     top_k: Option<usize>,
     method: &str,
     objective: &str,
@@ -185,12 +218,17 @@ pub(crate) fn allocate(
     time_limit_ms: u64,
     formula: Option<&str>,
 ) -> PyResult<AllocationPy> {
+    let q = matrix(&f64_array::<Ix2>(q, "q")?);
+    let available = count_list(available, "available")?;
+    let model = model_of(model)?;
     let shared = shared(
-        y_star,
-        weights,
+        y_star.map(|y| f64_array::<Ix2>(&y, "y_star")).transpose()?,
+        weights
+            .map(|w| f64_array::<Ix2>(&w, "weights"))
+            .transpose()?,
         model.as_ref(),
         assign_all,
-        task_size,
+        task_sizes(task_size)?,
         top_k,
         method,
         objective,
@@ -198,30 +236,53 @@ pub(crate) fn allocate(
         time_limit_ms,
         formula,
     )?;
-    let q = matrix(&q);
-    let available = counts("available", &available)?;
     let a = py.detach(|| shared.answer(q, available)).map_err(py_err)?;
     AllocationPy::of(py, &a)
 }
 
-/// The teams of `allocate_many`: a stacked N×S×U array or a list of S×U arrays.
-#[derive(FromPyObject)]
-pub(crate) enum Teams<'py> {
-    Stacked(PyReadonlyArray3<'py, f64>),
-    Listed(Vec<PyReadonlyArray2<'py, f64>>),
+/// The teams of `allocate_many`: a stacked N×S×U array (anything with `ndim` 3), or a
+/// sequence of S×U arrays.
+fn teams(qs: &Bound<'_, PyAny>) -> PyResult<Vec<DMatrix<f64>>> {
+    let ndim: Option<usize> = qs.getattr("ndim").ok().and_then(|n| n.extract().ok());
+    if ndim == Some(3) {
+        return Ok(matrices(&f64_array::<Ix3>(qs, "qs")?));
+    }
+    qs.try_iter()
+        .map_err(|_| invalid("qs must be an N×S×U array or a sequence of S×U arrays".into()))?
+        .enumerate()
+        .map(|(i, q)| Ok(matrix(&f64_array::<Ix2>(&q?, &format!("qs[{i}]"))?)))
+        .collect()
 }
 
 /// The availability of `allocate_many`: one for every team, or one per team.
-#[derive(FromPyObject)]
-pub(crate) enum Availability {
-    Shared(Vec<i64>),
-    PerTeam(Vec<Vec<i64>>),
+fn availabilities(a: &Bound<'_, PyAny>, n: usize) -> PyResult<Vec<Vec<u32>>> {
+    if let Ok(one) = a.extract::<Vec<i64>>() {
+        return Ok(vec![counts("available", &one)?; n]);
+    }
+    let per: Vec<Vec<i64>> = a.extract().map_err(|e| {
+        invalid(format!(
+            "available must be integers per species, or one such sequence per team ({e})"
+        ))
+    })?;
+    if per.len() != n {
+        return Err(crate::errors::dimension(format!(
+            "{n} teams but {} availabilities",
+            per.len()
+        )));
+    }
+    per.iter()
+        .enumerate()
+        .map(|(i, a)| counts(&format!("available[{i}]"), a))
+        .collect()
 }
 
-/// Allocate many teams under the same settings, the GIL released for the whole batch and
-/// the teams spread over `threads` threads (0: one per core); the answers are in the
-/// teams' order, each the same as `allocate` gives for its team. The first team that
-/// fails raises its error, its message prefixed with `team i:`.
+/// Allocate many teams in one call, under the settings of `allocate` (shared by every
+/// team): `qs` is a stacked N×S×U array or a list of S×U arrays (teams may differ in
+/// size then), `available` one availability for every team or one per team. The GIL is
+/// released for the whole batch and the teams are spread over `threads` threads (0: one
+/// per core). Returns the allocations in the teams' order, each the same as `allocate`
+/// gives for its team; the first team that fails raises its error, its message starting
+/// `team i:`.
 #[pyfunction]
 #[pyo3(signature = (
     qs, available, *, y_star=None, weights=None, model=None, assign_all=false,
@@ -231,13 +292,13 @@ pub(crate) enum Availability {
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn allocate_many(
     py: Python<'_>,
-    qs: Teams<'_>,
-    available: Availability,
-    y_star: Option<PyReadonlyArray2<'_, f64>>,
-    weights: Option<PyReadonlyArray2<'_, f64>>,
-    model: Option<Bound<'_, ModelPy>>,
+    qs: &Bound<'_, PyAny>,
+    available: &Bound<'_, PyAny>,
+    y_star: Option<Bound<'_, PyAny>>,
+    weights: Option<Bound<'_, PyAny>>,
+    model: Option<Bound<'_, PyAny>>,
     assign_all: bool,
-    task_size: Option<Vec<[u32; 2]>>,
+    task_size: Option<Bound<'_, PyAny>>,
     top_k: Option<usize>,
     method: &str,
     objective: &str,
@@ -251,12 +312,15 @@ pub(crate) fn allocate_many(
             "threads must be 0 (one per core) or more, got {threads}"
         ))
     })?;
+    let model = model_of(model)?;
     let shared = shared(
-        y_star,
-        weights,
+        y_star.map(|y| f64_array::<Ix2>(&y, "y_star")).transpose()?,
+        weights
+            .map(|w| f64_array::<Ix2>(&w, "weights"))
+            .transpose()?,
         model.as_ref(),
         assign_all,
-        task_size,
+        task_sizes(task_size)?,
         top_k,
         method,
         objective,
@@ -264,26 +328,8 @@ pub(crate) fn allocate_many(
         time_limit_ms,
         formula,
     )?;
-    let qs = match &qs {
-        Teams::Stacked(a) => matrices(a),
-        Teams::Listed(v) => v.iter().map(matrix).collect(),
-    };
-    let availability: Vec<Vec<u32>> = match available {
-        Availability::Shared(a) => vec![counts("available", &a)?; qs.len()],
-        Availability::PerTeam(per) => {
-            if per.len() != qs.len() {
-                return Err(crate::errors::dimension(format!(
-                    "{} teams but {} availabilities",
-                    qs.len(),
-                    per.len()
-                )));
-            }
-            per.iter()
-                .enumerate()
-                .map(|(i, a)| counts(&format!("available[{i}]"), a))
-                .collect::<PyResult<_>>()?
-        }
-    };
+    let qs = teams(qs)?;
+    let availability = availabilities(available, qs.len())?;
     let threads = match threads {
         0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
         t => t,

@@ -14,6 +14,7 @@
 use crate::errors::{dimension, invalid};
 use nalgebra::DMatrix;
 use numpy::ndarray::ArrayView2;
+use numpy::PyArrayMethods;
 use numpy::{IntoPyArray, PyArray2, PyReadonlyArray2, PyReadonlyArray3};
 use pyo3::prelude::*;
 
@@ -126,4 +127,45 @@ pub(crate) fn counts_out<'py>(
         .flat_map(|i| (0..c).map(move |j| i64::from(x[(i, j)])))
         .collect();
     shaped(py, r, c, flat)
+}
+
+/// `a` as a read-only float64 array of `D`'s dimensions: the array itself when it is one
+/// (read in place), else `numpy.asarray(a, dtype=float64)` once (lists, other dtypes, a
+/// foreign byte order). What numpy cannot convert, or an array of another number of
+/// dimensions, is an `InvalidInputError` naming `what`.
+pub(crate) fn f64_array<'py, D: numpy::ndarray::Dimension>(
+    a: &Bound<'py, PyAny>,
+    what: &str,
+) -> PyResult<numpy::PyReadonlyArray<'py, f64, D>> {
+    let borrowed = |arr: &Bound<'py, numpy::PyArray<f64, D>>| {
+        arr.try_readonly()
+            .map_err(|e| invalid(format!("{what}: the array is being written ({e})")))
+    };
+    if let Ok(arr) = a.cast::<numpy::PyArray<f64, D>>() {
+        return borrowed(arr);
+    }
+    let py = a.py();
+    let kwargs = pyo3::types::PyDict::new(py);
+    kwargs.set_item("dtype", "float64")?;
+    let converted = py
+        .import("numpy")?
+        .call_method("asarray", (a,), Some(&kwargs))
+        .map_err(|e| invalid(format!("{what}: not an array of numbers ({e})")))?;
+    match converted.cast::<numpy::PyArray<f64, D>>() {
+        Ok(arr) => borrowed(arr),
+        Err(_) => {
+            let ndim: usize = converted.getattr("ndim")?.extract()?;
+            let want = D::NDIM.unwrap_or(0);
+            Err(invalid(format!("{what} must be {want}-d, got {ndim}-d")))
+        }
+    }
+}
+
+/// A sequence of counts (availability) from any Python sequence of integers, refused with
+/// an `InvalidInputError` naming `what` when it is not one.
+pub(crate) fn count_list(a: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<u32>> {
+    let v: Vec<i64> = a
+        .extract()
+        .map_err(|e| invalid(format!("{what} must be a sequence of integers ({e})")))?;
+    counts(what, &v)
 }

@@ -170,11 +170,11 @@ class Model:
 
     def allocate(self, q: Any, available: Sequence[int], **kwargs: Any) -> Allocation:
         """``muster.allocate(q, available, model=self, **kwargs)``."""
-        return allocate(q, available, model=self, **kwargs)
+        return _muster.allocate(q, available, model=self._m, **kwargs)
 
     def allocate_many(self, qs: Any, available: Any, **kwargs: Any) -> List[Allocation]:
         """``muster.allocate_many(qs, available, model=self, **kwargs)``."""
-        return allocate_many(qs, available, model=self, **kwargs)
+        return _muster.allocate_many(qs, available, model=self._m, **kwargs)
 
     def __repr__(self) -> str:
         return repr(self._m)
@@ -244,84 +244,17 @@ def learn(demos: Union[str, os.PathLike, Iterable[Any], tuple], formula: str = "
     return acc.model()
 
 
-def allocate(q: Any, available: Sequence[int], *, y_star: Any = None, weights: Any = None, model: Optional[Model] = None,
-             assign_all: bool = False, task_size: Any = None, top_k: Optional[int] = None, method: str = "preference",
-             objective: str = "squared", exact: bool = True, time_limit_ms: int = 1000,
-             formula: Optional[str] = None) -> Allocation:
-    """Allocate team ``q`` (S x U) with ``available`` agents per species to the tasks.
-
-    The target and weights come from ``y_star``/``weights`` or else from ``model``.
-    ``method``: ``preference`` (the model's weights), ``no_preference`` (all equal),
-    ``no_inherent_diversity``; ``objective``: ``squared`` (the paper's text) or
-    ``task_norms`` (the authors' code); ``task_size``: M pairs ``[lo, hi]``; ``top_k``
-    keeps the k traits of highest weight; ``exact=False`` stops after rounding and local
-    search. The same checks, defaults and errors as an allocator serving the request.
-    Returns an :class:`Allocation` (``x``: an int64 array, tasks x species)."""
-    # The checks of _f64 inline for arrays that need no conversion (the common case: a
-    # call costs a few µs, and each Python call in it a fraction of one).
-    if type(q) is not _ND or q.dtype is not _F64 or q.ndim != 2:
-        q = _f64(q, 2, "q")
-    if y_star is not None and (type(y_star) is not _ND or y_star.dtype is not _F64 or y_star.ndim != 2):
-        y_star = _f64(y_star, 2, "y_star")
-    if weights is not None and (type(weights) is not _ND or weights.dtype is not _F64 or weights.ndim != 2):
-        weights = _f64(weights, 2, "weights")
-    try:
-        return _muster.allocate(
-            q,
-            available,
-            y_star=y_star,
-            weights=weights,
-            model=None if model is None else model._m,
-            assign_all=assign_all,
-            task_size=task_size,
-            top_k=top_k,
-            method=method,
-            objective=objective,
-            exact=exact,
-            time_limit_ms=time_limit_ms,
-            formula=formula,
-        )
-    except (TypeError, OverflowError) as e:
-        raise _arguments(e) from None
-
-
-def allocate_many(qs: Any, available: Any, *, y_star: Any = None, weights: Any = None,
-                  model: Optional[Model] = None, assign_all: bool = False, task_size: Any = None,
-                  top_k: Optional[int] = None, method: str = "preference", objective: str = "squared",
-                  exact: bool = True, time_limit_ms: int = 1000, formula: Optional[str] = None,
-                  threads: int = 0) -> List[Allocation]:
-    """Allocate many teams in one call, under the settings of :func:`allocate` (shared by
-    every team): ``qs`` is a stacked N x S x U array or a list of S x U arrays (teams may
-    differ in size then), ``available`` one availability for every team or one per team.
-    The GIL is released for the whole batch and the teams are spread over ``threads``
-    threads (0: one per core). Returns the allocations in the teams' order, each the same
-    as :func:`allocate` gives for its team; the first team that fails raises its error,
-    its message starting ``team i:``."""
-    if isinstance(qs, np.ndarray) and qs.ndim == 3:
-        qs = _f64(qs, 3, "qs")
-    else:
-        qs = [_f64(q, 2, f"qs[{i}]") for i, q in enumerate(qs)]
-    if isinstance(available, np.ndarray):
-        available = available.tolist()
-    try:
-        return _muster.allocate_many(
-            qs,
-            available,
-            y_star=None if y_star is None else _f64(y_star, 2, "y_star"),
-            weights=None if weights is None else _f64(weights, 2, "weights"),
-            model=None if model is None else model._m,
-            assign_all=assign_all,
-            task_size=task_size,
-            top_k=top_k,
-            method=method,
-            objective=objective,
-            exact=exact,
-            time_limit_ms=time_limit_ms,
-            formula=formula,
-            threads=threads,
-        )
-    except (TypeError, OverflowError) as e:
-        raise _arguments(e) from None
+# allocate(q, available, *, y_star=None, weights=None, model=None, assign_all=False,
+#          task_size=None, top_k=None, method="preference", objective="squared",
+#          exact=True, time_limit_ms=1000, formula=None) -> Allocation
+# allocate_many(qs, available, *, ...the same..., threads=0) -> list[Allocation]
+#
+# The extension's own functions (their docstrings say what they do; _muster.pyi types
+# them): the arguments are read and checked in Rust, with no Python call in between, as a
+# call costs a few µs in all. Arguments of a wrong Python type (a string for a number)
+# raise TypeError; values muster cannot take raise the MusterError subclass of their kind.
+allocate = _muster.allocate
+allocate_many = _muster.allocate_many
 
 
 def _allocation(r: Mapping[str, Any], cls: type, **extra: Any) -> Any:

@@ -82,12 +82,12 @@ class Allocation:
     ) -> Allocation: ...
 
 def allocate(
-    q: F64,
-    available: Sequence[int],
+    q: npt.ArrayLike,
+    available: npt.ArrayLike,
     *,
-    y_star: Optional[F64] = None,
-    weights: Optional[F64] = None,
-    model: Optional[Model] = None,
+    y_star: Optional[npt.ArrayLike] = None,
+    weights: Optional[npt.ArrayLike] = None,
+    model: Optional[object] = None  # a muster.Model or a _muster.Model,
     assign_all: bool = False,
     task_size: Optional[Sequence[Sequence[int]]] = None,
     top_k: Optional[int] = None,
@@ -99,12 +99,12 @@ def allocate(
 ) -> Allocation: ...
 
 def allocate_many(
-    qs: Union[F64, Sequence[F64]],
-    available: Union[Sequence[int], Sequence[Sequence[int]]],
+    qs: Union[npt.ArrayLike, Sequence[npt.ArrayLike]],
+    available: npt.ArrayLike,
     *,
-    y_star: Optional[F64] = None,
-    weights: Optional[F64] = None,
-    model: Optional[Model] = None,
+    y_star: Optional[npt.ArrayLike] = None,
+    weights: Optional[npt.ArrayLike] = None,
+    model: Optional[object] = None  # a muster.Model or a _muster.Model,
     assign_all: bool = False,
     task_size: Optional[Sequence[Sequence[int]]] = None,
     top_k: Optional[int] = None,
