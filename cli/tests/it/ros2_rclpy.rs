@@ -221,6 +221,29 @@ fn start_fleet(s: &Setup, a1_at: &str, a2_at: &str) -> Fleet {
         ]
         .concat(),
     );
+    // Both allocators alive as the node will see them (through the learner's endpoint)
+    // before the node starts: a request sent before they are routed ends at once with
+    // "none was reachable", which is not what the first request checks.
+    for id in ["a1", "a2"] {
+        let t0 = Instant::now();
+        loop {
+            let up = Command::new(MUSTER)
+                .args(["health", "--role", "allocator", "--id", id])
+                .args(z)
+                .args(["-e", &s.learner_at, "--timeout-ms", "2000"])
+                .stdin(Stdio::null())
+                .output()
+                .unwrap();
+            if up.status.success() {
+                break;
+            }
+            assert!(
+                t0.elapsed() < Duration::from_secs(30),
+                "allocator {id} never came up"
+            );
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
     Fleet {
         node: s.node(),
         a1,
