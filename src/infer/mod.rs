@@ -41,6 +41,7 @@ use crate::error::{Error, Result};
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
+pub mod confidence;
 pub mod inverse;
 mod weights;
 
