@@ -121,6 +121,27 @@ def test_errors_carry_the_wire_kinds():
     assert issubclass(muster.NoModelError, muster.MusterError)
 
 
+def ticks_while(solve):
+    """Run ``solve`` in a thread while this one records a tick every millisecond (it can
+    only while the solver does not hold the GIL): the solve's span (start, end, result)
+    and the ticks."""
+    span = {}
+
+    def run():
+        span["start"] = time.monotonic()
+        span["result"] = solve()
+        span["end"] = time.monotonic()
+
+    t = threading.Thread(target=run)
+    ticks = []
+    t.start()
+    while t.is_alive():
+        ticks.append(time.monotonic())
+        time.sleep(0.001)
+    t.join()
+    return span, ticks
+
+
 def test_the_gil_is_released_while_solving():
     # A large problem that runs to its time limit; while it solves in one thread, Python
     # code runs in the other (it could not while the solver held the GIL). At 20 tasks
@@ -132,20 +153,7 @@ def test_the_gil_is_released_while_solving():
     q = rng.uniform(0, 10, size=(s_n, u_n))
     y = rng.uniform(50, 100, size=(m_n, u_n))
     w = rng.uniform(0.1, 1, size=(m_n, u_n))
-    span = {}
-
-    def solve():
-        span["start"] = time.monotonic()
-        span["result"] = muster.allocate(q, [3] * s_n, y_star=y, weights=w, time_limit_ms=600)
-        span["end"] = time.monotonic()
-
-    t = threading.Thread(target=solve)
-    ticks = []
-    t.start()
-    while t.is_alive():
-        ticks.append(time.monotonic())
-        time.sleep(0.001)
-    t.join()
+    span, ticks = ticks_while(lambda: muster.allocate(q, [3] * s_n, y_star=y, weights=w, time_limit_ms=600))
     assert span["end"] - span["start"] > 0.3, "the solve ended too early to tell"
     inside = [x for x in ticks if span["start"] + 0.1 < x < span["end"] - 0.1]
     assert len(inside) > 10, f"only {len(inside)} ticks while solving: the GIL was held"
@@ -300,20 +308,8 @@ def test_allocate_many_releases_the_gil_for_the_whole_batch():
     qs = rng.uniform(0, 10, size=(2, s_n, u_n))
     y = rng.uniform(50, 100, size=(m_n, u_n))
     w = rng.uniform(0.1, 1, size=(m_n, u_n))
-    span = {}
-
-    def solve():
-        span["start"] = time.monotonic()
-        span["result"] = muster.allocate_many(qs, [3] * s_n, y_star=y, weights=w, time_limit_ms=400, threads=1)
-        span["end"] = time.monotonic()
-
-    t = threading.Thread(target=solve)
-    ticks = []
-    t.start()
-    while t.is_alive():
-        ticks.append(time.monotonic())
-        time.sleep(0.001)
-    t.join()
+    span, ticks = ticks_while(
+        lambda: muster.allocate_many(qs, [3] * s_n, y_star=y, weights=w, time_limit_ms=400, threads=1))
     assert span["end"] - span["start"] > 0.5, "the batch ended too early to tell"
     inside = [x for x in ticks if span["start"] + 0.1 < x < span["end"] - 0.1]
     assert len(inside) > 20, f"only {len(inside)} ticks while solving: the GIL was held"

@@ -514,11 +514,9 @@ fn a_start_from_scores_is_scaled_to_the_least_loss_on_its_segment() {
     assert!(matches!(e, Err(crate::error::Error::Dimension(_))), "{e:?}");
 }
 
-/// The pass cap searched with γ and κ: the innermost dimension of the grid, each fit of a
-/// candidate capped at its own, and the choice one of the candidates.
-#[test]
-fn the_pass_cap_is_searched_as_the_innermost_dimension() {
-    let demos = ranked_by_trait_0(24, 9);
+/// [`ranked_by_trait_0`]'s 24 demonstrations of seed 9, and a learner for them: every
+/// agent placed at the sizes demonstrated, 5 passes, one thread.
+fn ranked_setup() -> (Vec<Demonstration>, BatchConfig) {
     let cfg = BatchConfig {
         constraints: Constraints {
             assign_all: true,
@@ -528,6 +526,14 @@ fn the_pass_cap_is_searched_as_the_innermost_dimension() {
         threads: 1,
         ..BatchConfig::default()
     };
+    (ranked_by_trait_0(24, 9), cfg)
+}
+
+/// The pass cap searched with γ and κ: the innermost dimension of the grid, each fit of a
+/// candidate capped at its own, and the choice one of the candidates.
+#[test]
+fn the_pass_cap_is_searched_as_the_innermost_dimension() {
+    let (demos, cfg) = ranked_setup();
     let search = MarginSearch {
         candidates: vec![0.3, 1.0],
         target_boxes: vec![10.0],
@@ -553,16 +559,7 @@ fn the_pass_cap_is_searched_as_the_innermost_dimension() {
 /// candidates with the agreement of each (a share in [0, 1]), and refuses bad settings.
 #[test]
 fn the_margin_is_chosen_by_cross_validation_among_the_candidates() {
-    let demos = ranked_by_trait_0(24, 9);
-    let cfg = BatchConfig {
-        constraints: Constraints {
-            assign_all: true,
-            task_sizes: TaskSizes::AsDemonstrated,
-        },
-        max_passes: 5,
-        threads: 1,
-        ..BatchConfig::default()
-    };
+    let (demos, cfg) = ranked_setup();
     let search = MarginSearch {
         candidates: vec![0.0, 0.3],
         target_boxes: vec![1.0, 10.0],

@@ -97,12 +97,7 @@ fn start_scores(
     match start {
         Start::Uniform => Ok(None),
         Start::Logistic => {
-            let rows: Vec<usize> = players.iter().copied().collect();
-            let x = ds.trait_matrix(&rows);
-            let labels: Vec<usize> = rows
-                .iter()
-                .map(|&i| ds.players[i].position.index())
-                .collect();
+            let (x, labels) = super::labelled(ds, players);
             let fit = Softmax::fit(&x, &labels, NUM_POSITIONS, CLASSIFIER_RIDGE)?;
             let b = &fit.coefficients;
             Ok(Some(

@@ -687,6 +687,20 @@ struct Learned {
     classifiers: Vec<Box<dyn Scorer>>,
 }
 
+/// The trait matrix of `players` (one row each, in index order) and their positions'
+/// indices: what a per-player classifier is fitted on.
+pub(super) fn labelled(
+    ds: &Dataset,
+    players: &std::collections::BTreeSet<usize>,
+) -> (DMatrix<f64>, Vec<usize>) {
+    let rows: Vec<usize> = players.iter().copied().collect();
+    let labels = rows
+        .iter()
+        .map(|&i| ds.players[i].position.index())
+        .collect();
+    (ds.trait_matrix(&rows), labels)
+}
+
 /// The classifiers of one fold, fitted on the `players` of its training line-ups
 /// (each labelled with his position); their time added to `cost` as `classifiers`.
 fn learn_classifiers(
@@ -695,12 +709,7 @@ fn learn_classifiers(
     cost: &mut std::collections::BTreeMap<String, Cost>,
 ) -> Result<Vec<Box<dyn Scorer>>> {
     let t = Instant::now();
-    let rows: Vec<usize> = players.iter().copied().collect();
-    let x = ds.trait_matrix(&rows);
-    let labels: Vec<usize> = rows
-        .iter()
-        .map(|&i| ds.players[i].position.index())
-        .collect();
+    let (x, labels) = labelled(ds, players);
     let lda = Lda::fit(&x, &labels, NUM_POSITIONS)?;
     let logistic = Softmax::fit(&x, &labels, NUM_POSITIONS, CLASSIFIER_RIDGE)?;
     cost.entry("classifiers".into()).or_default().seconds += t.elapsed().as_secs_f64();
