@@ -11,7 +11,7 @@ use muster::serve::{answer_matrices, Answer, Matrices, Serving};
 use muster::Model;
 use nalgebra::DMatrix;
 use numpy::ndarray::{Ix2, Ix3};
-use numpy::{PyArray2, PyReadonlyArray2};
+use numpy::PyArray2;
 use pyo3::prelude::*;
 
 /// An allocated team: `x` (M×S agents per task and species, int64), the `objective` under
@@ -126,11 +126,11 @@ impl Shared<'_> {
 /// The settings of `allocate` and `allocate_many`, as their keyword arguments.
 #[allow(clippy::too_many_arguments)]
 fn shared<'a>(
-    y_star: Option<PyReadonlyArray2<'_, f64>>,
-    weights: Option<PyReadonlyArray2<'_, f64>>,
+    y_star: Option<Bound<'_, PyAny>>,
+    weights: Option<Bound<'_, PyAny>>,
     model: Option<&'a Bound<'_, ModelPy>>,
     assign_all: bool,
-    task_size: Option<Vec<[u32; 2]>>,
+    task_size: Option<Bound<'_, PyAny>>,
     top_k: Option<usize>,
     method: &str,
     objective: &str,
@@ -143,7 +143,7 @@ fn shared<'a>(
         q: Vec::new(),
         available: Vec::new(),
         assign_all,
-        task_size,
+        task_size: task_sizes(task_size)?,
         top_k,
         method: Some(wire_enum("method", method)?),
         exact: Some(exact),
@@ -155,8 +155,12 @@ fn shared<'a>(
     };
     Ok(Shared {
         req,
-        y_star: y_star.map(|y| matrix(&y)),
-        weights: weights.map(|w| matrix(&w)),
+        y_star: y_star
+            .map(|y| Ok::<_, PyErr>(matrix(&f64_array::<Ix2>(&y, "y_star")?)))
+            .transpose()?,
+        weights: weights
+            .map(|w| Ok::<_, PyErr>(matrix(&f64_array::<Ix2>(&w, "weights")?)))
+            .transpose()?,
         model: model.map(|m| &m.get().0),
     })
 }
@@ -222,13 +226,11 @@ pub(crate) fn allocate(
     let available = count_list(available, "available")?;
     let model = model_of(model)?;
     let shared = shared(
-        y_star.map(|y| f64_array::<Ix2>(&y, "y_star")).transpose()?,
-        weights
-            .map(|w| f64_array::<Ix2>(&w, "weights"))
-            .transpose()?,
+        y_star,
+        weights,
         model.as_ref(),
         assign_all,
-        task_sizes(task_size)?,
+        task_size,
         top_k,
         method,
         objective,
@@ -314,13 +316,11 @@ pub(crate) fn allocate_many(
     })?;
     let model = model_of(model)?;
     let shared = shared(
-        y_star.map(|y| f64_array::<Ix2>(&y, "y_star")).transpose()?,
-        weights
-            .map(|w| f64_array::<Ix2>(&w, "weights"))
-            .transpose()?,
+        y_star,
+        weights,
         model.as_ref(),
         assign_all,
-        task_sizes(task_size)?,
+        task_size,
         top_k,
         method,
         objective,
