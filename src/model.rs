@@ -1,7 +1,13 @@
 //! The learned model: target Ŷ*, weights W and the statistics behind them, in the
 //! `muster.model/2` JSON format written by `muster learn` and published by the learner.
 //!
-//! Format versions: `muster.model/3` (written by this build) adds `inverse`, the record of
+//! Format versions: `muster.model/4` is a `muster.model/3` document with `confidence`, the
+//! model's intervals and order probabilities ([`crate::infer::confidence::Intervals`]);
+//! it is written only for a model that has them, so a model without stays a
+//! `muster.model/3` document, byte for byte. The confidence lives in documents (files, the
+//! learner's `confidence` message and its model query with `confidence`), never in the
+//! serde form of [`Model`], so the bus's model messages (JSON and bincode) are unchanged
+//! and older readers are not affected. `muster.model/3` adds `inverse`, the record of
 //! the inverse-optimisation fit that made the weights and target (`null` for a model of
 //! the CV formulas). `muster.model/2` records the weight formula and all its parameters
 //! in `params` (`formula`, `alpha`, `beta`, `tau`, `c`, `normalize`, `no_inherent`) and is
@@ -16,6 +22,9 @@ use std::path::Path;
 
 /// Format tag of the model documents this build writes.
 pub const MODEL_FORMAT: &str = "muster.model/3";
+
+/// The format of a model document with its confidence ([`Model::confidence`]).
+pub const MODEL_FORMAT_CONFIDENCE: &str = "muster.model/4";
 
 /// The format before inverse optimisation, still read (a CV-formula model).
 pub const MODEL_FORMAT_V2: &str = "muster.model/2";
@@ -64,6 +73,27 @@ pub struct Model {
     /// when they come from the CV formulas under `params` ([`Model::kind`]).
     #[serde(default)]
     pub inverse: Option<infer::inverse::Fit>,
+    /// How sure the model is: per-cell intervals of the weights and Ŷ*, per-task order
+    /// probabilities. Carried by `muster.model/4` documents ([`Model::to_json_pretty`],
+    /// [`Model::from_json`]); never part of the serde form, so bus messages leave it out.
+    #[serde(skip)]
+    pub confidence: Option<infer::confidence::Intervals>,
+}
+
+/// A `muster.model/4` document: the model's fields in their order, then `confidence`.
+#[derive(Serialize)]
+struct Document<'a> {
+    #[serde(flatten)]
+    model: Model,
+    confidence: &'a infer::confidence::Intervals,
+}
+
+impl<'a> Document<'a> {
+    fn new(m: &Model, confidence: &'a infer::confidence::Intervals) -> Document<'a> {
+        let mut model = m.clone();
+        model.format = MODEL_FORMAT_CONFIDENCE.into();
+        Document { model, confidence }
+    }
 }
 
 /// Which method made a model's weights and target.
@@ -125,6 +155,7 @@ impl Model {
             trait_names: None,
             learner: None,
             inverse: None,
+            confidence: None,
         }
     }
 
@@ -207,7 +238,7 @@ impl Model {
                     "a {MODEL_FORMAT_V2:?} model cannot carry an inverse fit (write {MODEL_FORMAT:?})"
                 )));
             }
-        } else if self.format != MODEL_FORMAT {
+        } else if self.format != MODEL_FORMAT && self.format != MODEL_FORMAT_CONFIDENCE {
             return Err(Error::Invalid(format!(
                 "model format is {:?}, expected {MODEL_FORMAT:?} (or {MODEL_FORMAT_V2:?}, {MODEL_FORMAT_V1:?})",
                 self.format
@@ -275,6 +306,15 @@ impl Model {
                 return Err(Error::Invalid("model inverse loss is not finite".into()));
             }
         }
+        if let Some(c) = &self.confidence {
+            if self.format == MODEL_FORMAT_V1 || self.format == MODEL_FORMAT_V2 {
+                return Err(Error::Invalid(format!(
+                    "a {:?} model cannot carry a confidence (write {MODEL_FORMAT_CONFIDENCE:?})",
+                    self.format
+                )));
+            }
+            c.validate(m, u)?;
+        }
         if let Some(t) = &self.task_names {
             if t.len() != m {
                 return Err(Error::Dimension(
@@ -292,11 +332,39 @@ impl Model {
         Ok(())
     }
 
-    /// Parse and validate a model from JSON text.
+    /// Parse and validate a model from JSON text: a model document of any format read
+    /// (its `confidence`, in a `muster.model/4` document, into [`Model::confidence`]; the
+    /// model's `format` then reads [`MODEL_FORMAT`], its serde form's).
     pub fn from_json(text: &str) -> Result<Model> {
-        let m: Model = serde_json::from_str(text).map_err(crate::demo::json_error)?;
+        let mut doc: serde_json::Value =
+            serde_json::from_str(text).map_err(crate::demo::json_error)?;
+        let v4 = doc.get("format").and_then(|f| f.as_str()) == Some(MODEL_FORMAT_CONFIDENCE);
+        let confidence = match doc.as_object_mut().and_then(|o| o.remove("confidence")) {
+            None | Some(serde_json::Value::Null) => None,
+            Some(_) if !v4 => {
+                return Err(Error::Invalid(format!(
+                    "only a {MODEL_FORMAT_CONFIDENCE:?} document carries a confidence"
+                )));
+            }
+            Some(c) => Some(
+                serde_json::from_value(c)
+                    .map_err(|e| Error::Invalid(format!("model confidence: {e}")))?,
+            ),
+        };
+        let mut m: Model = serde_json::from_value(doc).map_err(crate::demo::json_error)?;
+        m.confidence = confidence;
         m.validate()?;
+        if v4 {
+            m.format = MODEL_FORMAT.to_string();
+        }
         Ok(m)
+    }
+
+    /// The model with its confidence, checked against its shape.
+    pub fn with_confidence(mut self, c: infer::confidence::Intervals) -> Result<Model> {
+        c.validate(self.tasks, self.traits)?;
+        self.confidence = Some(c);
+        Ok(self)
     }
 
     /// Read and validate a model file.
@@ -309,8 +377,23 @@ impl Model {
         })
     }
 
-    /// Pretty JSON text of the model.
+    /// The model's document as a JSON value: its serde form, or with a confidence a
+    /// `muster.model/4` document (the serde form, `format` set to
+    /// [`MODEL_FORMAT_CONFIDENCE`], then `confidence`).
+    pub fn to_document(&self) -> serde_json::Value {
+        match &self.confidence {
+            None => serde_json::to_value(self),
+            Some(c) => serde_json::to_value(Document::new(self, c)),
+        }
+        .expect("model serializes")
+    }
+
+    /// Pretty JSON text of the model's document ([`Model::to_document`]).
     pub fn to_json_pretty(&self) -> String {
-        serde_json::to_string_pretty(self).expect("model serializes")
+        match &self.confidence {
+            None => serde_json::to_string_pretty(self),
+            Some(c) => serde_json::to_string_pretty(&Document::new(self, c)),
+        }
+        .expect("model serializes")
     }
 }

@@ -129,6 +129,10 @@ pub struct LearnerArgs {
     /// default) or `inverse` (inverse optimisation, settings in `[inverse]`).
     #[arg(long = "model-kind", env = "MUSTER_MODEL_KIND")]
     pub model_kind: Option<muster::model::ModelKind>,
+    /// Bootstrap replicates behind each model's confidence (`[confidence] replicates`,
+    /// default 200); 0 publishes models without, and ingests fastest.
+    #[arg(long, env = "MUSTER_CONFIDENCE_REPLICATES")]
+    pub confidence_replicates: Option<usize>,
 }
 
 impl LearnerArgs {
@@ -157,6 +161,9 @@ impl LearnerArgs {
         }
         if let Some(k) = self.model_kind {
             c.model = k;
+        }
+        if let Some(b) = self.confidence_replicates {
+            c.confidence.replicates = b;
         }
         c.params.validate()?;
         c.inverse.validate()?;

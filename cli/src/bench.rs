@@ -136,6 +136,20 @@ pub enum Bench {
         #[arg(long, default_value_t = 2000)]
         bus_demos: usize,
     },
+    /// What a model's confidence costs: the intervals of one published model from B
+    /// bootstrap replicates, and the bootstrap's accumulation per demonstration beside the
+    /// point model's, at the paper's size (3×3×3) and a fleet's (M=10, S=50, U=40).
+    Confidence {
+        /// Paper-size demonstrations (the fleet gets a tenth as many).
+        #[arg(long, default_value_t = 2000)]
+        demos: usize,
+        /// Bootstrap replicates B.
+        #[arg(long, default_value_t = 200)]
+        replicates: usize,
+        /// Repeats; the median is reported.
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+    },
     /// (internal) The echo server of `bench bus`.
     #[command(hide = true)]
     EchoServer {
@@ -186,6 +200,11 @@ pub fn run(b: Bench) -> Result<()> {
             ..
         } => allocate(instances, large, time_limit_ms),
         Bench::Router { iters } => crate::bench_router::run(iters),
+        Bench::Confidence {
+            demos,
+            replicates,
+            repeats,
+        } => crate::bench_confidence::run(demos, replicates, repeats),
         Bench::Ros2 {
             env,
             python_bus,

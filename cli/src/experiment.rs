@@ -4,8 +4,8 @@ use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use muster::allocate::Objective;
 use muster::infer::{Formula, WeightParams};
-use muster_paper::experiment::fifa;
 use muster_paper::experiment::paper::{self, Construction};
+use muster_paper::experiment::{calibration, fifa};
 use muster_paper::sim::Noise;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -166,6 +166,44 @@ pub enum Experiment {
         #[arg(long, value_delimiter = ',', default_values_t = [0usize, 40])]
         inverse_pass_candidates: Vec<usize>,
     },
+    /// The calibration of the formula models' confidence: over many repetitions of a
+    /// simulated expert, how often the bootstrap's intervals cover the formula's limit and
+    /// the expert's own weights, and a reliability table of the order probability
+    /// (docs/confidence.md).
+    Calibration {
+        /// `paper` (the paper's text: one stream per repetition) or `authors` (their
+        /// nearest-team pool, built afresh per repetition and N).
+        #[arg(long, default_value = "paper")]
+        construction: Construction,
+        /// Weight formula: `scaled` (rows normalised, comparable with W*) or `paper`.
+        #[arg(long, default_value_t = Formula::Scaled)]
+        formula: Formula,
+        /// Scenarios (comma separated); default equal_perm for the authors' construction
+        /// and single,unique,equal,close for the paper's.
+        #[arg(long, value_delimiter = ';')]
+        scenarios: Option<Vec<String>>,
+        /// Repetitions per scenario and N.
+        #[arg(long, default_value_t = 200)]
+        repetitions: usize,
+        /// The N at which the intervals are checked (comma separated, ascending).
+        #[arg(long, value_delimiter = ',', default_values_t = [50usize, 200, 1000])]
+        sizes: Vec<usize>,
+        /// Bootstrap replicates per model.
+        #[arg(long, default_value_t = 200)]
+        replicates: usize,
+        /// Nominal level of the intervals, in (0, 1).
+        #[arg(long, default_value_t = 0.9)]
+        level: f64,
+        /// Demonstrations of the model that stands for the formula's limit.
+        #[arg(long, default_value_t = 20_000)]
+        reference: usize,
+        /// Base seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output directory.
+        #[arg(long, default_value = "out/calibration")]
+        out: PathBuf,
+    },
 }
 
 /// Split a `--scenarios` value on commas outside JSON brackets
@@ -204,7 +242,7 @@ pub fn progress_bar(total: u64, what: &str) -> ProgressBar {
     b
 }
 
-/// Run `muster experiment paper|fifa`: the study, its report, and a summary on stdout.
+/// Run `muster experiment paper|fifa|calibration`: the study, its report, and a summary on stdout.
 pub fn run(e: Experiment) -> Result<()> {
     match e {
         Experiment::Paper {
@@ -303,7 +341,63 @@ pub fn run(e: Experiment) -> Result<()> {
             };
             run_fifa(&ds, &cfg, &out)
         }
+        Experiment::Calibration {
+            construction,
+            formula,
+            scenarios,
+            repetitions,
+            sizes,
+            replicates,
+            level,
+            reference,
+            seed,
+            out,
+        } => {
+            let cfg = calibration::Config {
+                construction,
+                params: WeightParams::for_formula(formula),
+                scenarios: paper_scenarios(scenarios, construction),
+                repetitions,
+                sizes,
+                replicates,
+                level,
+                reference,
+                seed,
+            };
+            run_calibration(&cfg, &out)
+        }
     }
+}
+
+/// The calibration study: run it with a progress bar, write its report into `out` and
+/// print the coverage per scenario and N.
+fn run_calibration(cfg: &calibration::Config, out: &Path) -> Result<()> {
+    calibration::validate(cfg)?;
+    let bar = progress_bar(calibration::work(cfg) as u64, "demonstrations");
+    let t = std::time::Instant::now();
+    let results = calibration::run(cfg, &|| bar.inc(1))?;
+    bar.finish_and_clear();
+    calibration::write(&results, out)?;
+    for s in &results.scenarios {
+        for c in &s.coverage {
+            println!(
+                "{:<10} N {:>5}: W∞ {:.1}%, W* {}, Ŷ∞ {:.1}% covered; {:.0} µs per model",
+                s.scenario,
+                c.n,
+                100.0 * c.weights_limit,
+                c.weights_truth
+                    .map_or("—".into(), |v| format!("{:.1}%", 100.0 * v)),
+                100.0 * c.target_limit,
+                c.interval_micros
+            );
+        }
+    }
+    println!(
+        "{:.0} s; report: {}",
+        t.elapsed().as_secs_f64(),
+        out.join("report.md").display()
+    );
+    Ok(())
 }
 
 /// The scenarios of `--scenarios`, split ([`split_scenarios`]), or the construction's

@@ -4,7 +4,8 @@
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use muster::demo::JsonLines;
-use muster::infer::Formula;
+use muster::infer::confidence::Bootstrap;
+use muster::infer::{Formula, Method};
 use muster::{Accumulator, Model, WeightParams};
 use std::fs::File;
 use std::io::{BufRead, BufReader, IsTerminal, Write};
@@ -13,8 +14,11 @@ use std::path::PathBuf;
 /// Learn a model from demonstrations.
 ///
 /// Reads one demonstration per line, `{"q": S×U traits, "x": M×S counts, "available": [S]?}`,
-/// in constant memory, and prints the model (`muster.model/2` JSON) to stdout or to `-o`.
-/// Any bad line stops the run with an error naming the line.
+/// in constant memory, and prints the model to stdout or to `-o`: a `muster.model/4` JSON
+/// document with its confidence (90 % bootstrap intervals of every weight and target cell,
+/// and per task the probability that its order of traits is settled), or a
+/// `muster.model/3` one with `--confidence 0`. Any bad line stops the run with an error
+/// naming the line.
 ///
 /// The weight formula is `scaled` by default (the authors' code: CVs scaled by their
 /// maximum over traits, β = 0, rows normalised), under which learned preferences change
@@ -60,6 +64,55 @@ pub struct Args {
     /// Model version to stamp on the output.
     #[arg(long, default_value_t = 1)]
     pub version: u64,
+    /// Bootstrap replicates of the model's confidence (per-cell intervals of W and Ŷ*,
+    /// per-task order probabilities, in a `muster.model/4` document); 0 writes a
+    /// `muster.model/3` document without. Default 200, or 0 with --half-life (the
+    /// bootstrap assumes independent, equally weighted demonstrations). Costs about one
+    /// accumulation per replicate and demonstration.
+    #[arg(long)]
+    pub confidence: Option<usize>,
+    /// Nominal level of the intervals, in (0, 1).
+    #[arg(long, default_value_t = 0.9)]
+    pub level: f64,
+    /// Seed of the bootstrap's draws (the same seed and input give the same intervals).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+/// The accumulator `muster learn` feeds: the point model alone, or with its bootstrap.
+enum Learning {
+    Point(Accumulator),
+    Bootstrap(Box<Bootstrap>),
+}
+
+impl Learning {
+    fn new(a: &Args) -> Result<Learning> {
+        if !(a.level > 0.0 && a.level < 1.0) {
+            anyhow::bail!("--level must be in (0, 1), got {}", a.level);
+        }
+        Ok(match (a.half_life, a.confidence) {
+            (Some(_), Some(b)) if b > 0 => anyhow::bail!(
+                "--confidence needs equally weighted demonstrations: drop --half-life or use --confidence 0"
+            ),
+            (Some(h), _) => Learning::Point(Accumulator::with_half_life(h)?),
+            (None, Some(0)) => Learning::Point(Accumulator::new()),
+            (None, b) => Learning::Bootstrap(Box::new(Bootstrap::new(b.unwrap_or(200), a.seed)?)),
+        })
+    }
+
+    fn add(&mut self, d: &muster::Demonstration) -> muster::error::Result<()> {
+        match self {
+            Learning::Point(acc) => acc.add(d),
+            Learning::Bootstrap(b) => b.add(d),
+        }
+    }
+
+    fn point(&self) -> &Accumulator {
+        match self {
+            Learning::Point(acc) => acc,
+            Learning::Bootstrap(b) => b.point(),
+        }
+    }
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -74,10 +127,7 @@ pub fn run(a: Args) -> Result<()> {
         no_inherent: a.no_inherent.unwrap_or(d.no_inherent),
     };
     params.validate()?;
-    let mut acc = match a.half_life {
-        Some(h) => Accumulator::with_half_life(h)?,
-        None => Accumulator::new(),
-    };
+    let mut acc = Learning::new(&a)?;
 
     let (reader, len): (Box<dyn BufRead>, Option<u64>) = if a.demos.as_os_str() == "-" {
         (Box::new(std::io::stdin().lock()), None)
@@ -95,10 +145,11 @@ pub fn run(a: Args) -> Result<()> {
         acc.add(&d)
             .with_context(|| format!("in {name}: line {line}"))?;
         if let Some(b) = &bar {
-            if acc.demonstrations() - last_draw >= 4096 {
-                last_draw = acc.demonstrations();
+            let n = acc.point().demonstrations();
+            if n - last_draw >= 4096 {
+                last_draw = n;
                 b.set_position(lines.bytes_read());
-                b.set_message(format!("{} demonstrations", acc.demonstrations()));
+                b.set_message(format!("{n} demonstrations"));
             }
         }
     }
@@ -106,11 +157,27 @@ pub fn run(a: Args) -> Result<()> {
         b.finish_and_clear();
     }
     let st = acc
+        .point()
         .statistics()
         .with_context(|| format!("{name} holds no demonstrations"))?;
     let mut model =
         Model::from_statistics(&st, params, a.version).with_names(a.task_names, a.trait_names)?;
-    model.half_life = acc.half_life();
+    model.half_life = acc.point().half_life();
+    if let Learning::Bootstrap(b) = &acc {
+        let iv = b.intervals(Method::Preference, &params, a.level)?;
+        let p: Vec<String> = iv
+            .order_probability
+            .iter()
+            .map(|p| format!("{p:.2}"))
+            .collect();
+        tracing::info!(
+            replicates = iv.replicates,
+            level = iv.level,
+            order_probability = %p.join(", "),
+            "confidence: the share of bootstrap models ranking each task's traits as this one"
+        );
+        model = model.with_confidence(iv)?;
+    }
     let text = model.to_json_pretty();
     match a.output {
         Some(p) => {

@@ -4,6 +4,7 @@ mod allocate;
 mod bench;
 mod bench_bus;
 mod bench_concurrent;
+mod bench_confidence;
 mod bench_inverse;
 mod bench_ros2;
 mod bench_router;
@@ -15,6 +16,7 @@ mod health;
 mod learn;
 mod ros2;
 mod simulate;
+mod suggest;
 mod up;
 
 use clap::{Parser, Subcommand};
@@ -35,6 +37,9 @@ enum Command {
     Learn(learn::Args),
     /// Allocate teams to tasks with a learned model (or a given target and weights).
     Allocate(allocate::Args),
+    /// Rank candidate teams by how much the expert's demonstration of each would tell
+    /// the learner (the disagreement of the bootstrap's models).
+    Suggest(suggest::Args),
     /// The whole system on this host: learner and allocator processes, simulated
     /// demonstrations streaming in, weights converging, new teams allocated.
     Up(up::Args),
@@ -82,6 +87,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Learn(a) => learn::run(a),
         Command::Allocate(a) => allocate::run(a),
+        Command::Suggest(a) => suggest::run(a),
         Command::Experiment(e) => experiment::run(e),
         Command::Simulate(a) => simulate::run(a),
         Command::Up(a) => up::run(a),

@@ -354,7 +354,7 @@ fn stream_demos(
 fn wait_for_demos(client: &Client, sent: usize) -> Result<Model> {
     let t0 = Instant::now();
     loop {
-        let m = client.model(Duration::from_secs(2))?;
+        let m = client.model_with_confidence(Duration::from_secs(2))?;
         if m.demonstrations as usize >= sent || t0.elapsed() > Duration::from_secs(5) {
             return Ok(m);
         }
@@ -362,8 +362,19 @@ fn wait_for_demos(client: &Client, sent: usize) -> Result<Model> {
     }
 }
 
-/// Prints the model, then per task its learned weights next to the expert's `truth`
-/// and whether they order the traits alike.
+/// `[lo, hi]` per trait.
+fn fmt_intervals(lo: &[f64], hi: &[f64]) -> String {
+    let v: Vec<String> = lo
+        .iter()
+        .zip(hi)
+        .map(|(l, h)| format!("[{l:.3}, {h:.3}]"))
+        .collect();
+    v.join(" ")
+}
+
+/// Prints the model, then per task its learned weights next to the expert's `truth`,
+/// whether they order the traits alike and, with the model's confidence, its intervals
+/// and order probability.
 fn report_weights(model: &Model, truth: &[Vec<f64>]) {
     println!(
         "model version {} from {} demonstrations ({} formula)",
@@ -379,6 +390,14 @@ fn report_weights(model: &Model, truth: &[Vec<f64>]) {
             fmt_row(t),
             if ok { "matches" } else { "differs" }
         );
+        if let Some(c) = &model.confidence {
+            println!(
+                "          {:.0} % intervals {}  order settled with probability {:.2}",
+                100.0 * c.level,
+                fmt_intervals(&c.weights_lo[m], &c.weights_hi[m]),
+                c.order_probability[m]
+            );
+        }
     }
     println!(
         "  the learned weights order the traits as the expert does in {matched} of {} tasks",

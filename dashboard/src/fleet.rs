@@ -13,6 +13,8 @@
 //!   started over (restarted without its state), and the history starts over too (the
 //!   restart is kept in `restarts`). A model from a `model` *query* is taken only when
 //!   newer, since a reply can be overtaken by a publication.
+//! * A model's confidence (published on `confidence`, beside its update) is added to the
+//!   current model and its history point when their versions agree, whichever came first.
 //! * The history keeps one point per version seen, at most [`HISTORY_POINTS`]; past it,
 //!   every second point is dropped (the first and the last stay), so a long run keeps its
 //!   whole span at a coarser grain.
@@ -99,6 +101,16 @@ struct ModelView {
     published_ms: Option<f64>,
     /// When the dashboard received it (ms).
     received_ms: u64,
+    /// How sure the model is, when its learner publishes a confidence.
+    confidence: Option<ConfidenceView>,
+}
+
+/// A model's confidence, as the page shows it (docs/confidence.md).
+#[derive(Debug, Clone, Serialize)]
+struct ConfidenceView {
+    level: f64,
+    replicates: usize,
+    order_probability: Vec<f64>,
 }
 
 /// One point of the weights' history.
@@ -108,6 +120,11 @@ struct HistoryPoint {
     n: u64,
     t_ms: u64,
     weights: Vec<Vec<f64>>,
+    /// The weights' intervals, when the model had a confidence.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    lo: Option<Vec<Vec<f64>>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    hi: Option<Vec<Vec<f64>>>,
 }
 
 /// A learner restart seen.
@@ -117,6 +134,14 @@ struct Restart {
     from_version: u64,
     to_version: u64,
     learner: Option<String>,
+}
+
+fn confidence_view(c: &muster::infer::confidence::Intervals) -> ConfidenceView {
+    ConfidenceView {
+        level: c.level,
+        replicates: c.replicates,
+        order_probability: c.order_probability.clone(),
+    }
 }
 
 /// A service seen.
@@ -213,7 +238,7 @@ impl FleetView {
         let current = self.model.as_ref().map(|c| c.version);
         let restarted = match current {
             None => false,
-            Some(v) if m.version == v => return Vec::new(),
+            Some(v) if m.version == v => return self.on_confidence(m),
             Some(v) if m.version > v => false,
             // Older: a learner that started over, unless it is a query's late reply.
             Some(_) if !published => return Vec::new(),
@@ -244,12 +269,15 @@ impl FleetView {
             received_ms: now_ms,
             weights: m.weights,
             y_star: m.y_star,
+            confidence: m.confidence.as_ref().map(confidence_view),
         };
         let point = HistoryPoint {
             version: view.version,
             n: view.demonstrations,
             t_ms: now_ms,
             weights: view.weights.clone(),
+            lo: m.confidence.as_ref().map(|c| c.weights_lo.clone()),
+            hi: m.confidence.as_ref().map(|c| c.weights_hi.clone()),
         };
         self.history.push(point.clone());
         if self.history.len() > HISTORY_POINTS {
@@ -262,6 +290,28 @@ impl FleetView {
         vec![Update {
             event: "model",
             data: json!({ "model": self.model, "point": point }),
+        }]
+    }
+
+    /// The current version again, now with its confidence (the learner publishes the
+    /// model's document beside its update, in either order): the confidence is added to
+    /// the model and its history point, announced as a `model` event that replaces the
+    /// last point. Without a confidence, or when it has one already, nothing changes.
+    fn on_confidence(&mut self, m: Model) -> Vec<Update> {
+        let (Some(view), Some(c)) = (self.model.as_mut(), m.confidence) else {
+            return Vec::new();
+        };
+        if view.confidence.is_some() || view.tasks != m.tasks || view.traits != m.traits {
+            return Vec::new();
+        }
+        view.confidence = Some(confidence_view(&c));
+        let Some(point) = self.history.last_mut().filter(|p| p.version == m.version) else {
+            return Vec::new();
+        };
+        (point.lo, point.hi) = (Some(c.weights_lo), Some(c.weights_hi));
+        vec![Update {
+            event: "model",
+            data: json!({ "model": self.model, "point": point, "replace": true }),
         }]
     }
 
@@ -484,6 +534,63 @@ mod tests {
         assert_eq!(s["history"].as_array().unwrap().len(), 1);
         assert_eq!(s["restarts"][0]["from_version"], 2);
         assert_eq!(s["model"]["learner"], "l2");
+    }
+
+    /// `model` with a confidence whose intervals are the weights ± 0.1.
+    fn with_confidence(mut m: Box<Model>) -> Box<Model> {
+        let shift = |d: f64| -> Vec<Vec<f64>> {
+            m.weights
+                .iter()
+                .map(|r| r.iter().map(|w| w + d).collect())
+                .collect()
+        };
+        m.confidence = Some(muster::infer::confidence::Intervals {
+            method: muster::infer::confidence::IntervalMethod::PoissonBootstrap,
+            level: 0.9,
+            replicates: 200,
+            weights_lo: shift(-0.1),
+            weights_hi: shift(0.1),
+            y_star_lo: m.y_star.clone(),
+            y_star_hi: m.y_star.clone(),
+            order_probability: vec![0.75],
+        });
+        m
+    }
+
+    /// The confidence of the current version, whichever of the model's update and its
+    /// document comes first, ends on the model and its history point, and only once.
+    #[test]
+    fn a_confidence_joins_its_model_whichever_comes_first() {
+        let doc = |v| Observation::Model {
+            model: with_confidence(model(v, 10, "l1")),
+            published: true,
+            published_us: None,
+        };
+        let mut f = FleetView::new("f", 0);
+        f.observe(published(1, 10, "l1"), 1);
+        let u = f.observe(doc(1), 2);
+        assert_eq!((u.len(), u[0].event), (1, "model"));
+        assert_eq!(u[0].data["replace"], true);
+        assert_eq!(
+            u[0].data["model"]["confidence"]["order_probability"][0],
+            0.75
+        );
+        let s = f.snapshot();
+        assert_eq!(s["history"].as_array().unwrap().len(), 1);
+        let lo = s["history"][0]["lo"][0][0].as_f64().unwrap();
+        let w = s["history"][0]["weights"][0][0].as_f64().unwrap();
+        assert!((w - lo - 0.1).abs() < 1e-12);
+        assert!(f.observe(doc(1), 3).is_empty(), "only once");
+        // The document first: the update of the same version after it changes nothing.
+        let u = f.observe(doc(2), 4);
+        assert_eq!(u[0].data.get("replace"), None);
+        assert!(f.observe(published(2, 10, "l1"), 5).is_empty());
+        let s = f.snapshot();
+        assert_eq!(s["history"].as_array().unwrap().len(), 2);
+        assert!(s["history"][1]["hi"].is_array());
+        // A model without a confidence has no intervals in its point.
+        f.observe(published(3, 10, "l1"), 6);
+        assert!(f.snapshot()["history"][2].get("lo").is_none());
     }
 
     #[test]

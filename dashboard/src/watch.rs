@@ -1,7 +1,8 @@
 //! The dashboard on the bus: a zenoh session that only *reads*. It subscribes to the weight
-//! updates (`muster/<fleet>/weights`), the status reports (`muster/<fleet>/status/*/*`)
+//! updates (`muster/<fleet>/weights`) and the models' documents with their confidence
+//! (`muster/<fleet>/confidence`), the status reports (`muster/<fleet>/status/*/*`)
 //! and the liveliness tokens (`muster/<fleet>/alive/*/*`, with their history), asks
-//! `muster/<fleet>/model` when a learner appears and every [`RESYNC`], and checks every
+//! `muster/<fleet>/model?confidence` when a learner appears and every [`RESYNC`], and checks every
 //! [`LINK_CHECK`] whether the session reaches any router or peer. It declares no publisher,
 //! queryable or token: a dashboard cannot change the fleet.
 
@@ -69,9 +70,42 @@ fn observe_model(hub: &Hub, sample: &zenoh::sample::Sample, published: bool) {
     }
 }
 
+/// Observe a model document (JSON, `muster.model/4` with its confidence or an older one):
+/// a publication on `confidence` or a `model?confidence` query's reply. An unreadable or
+/// oversized one is counted and skipped.
+fn observe_document(hub: &Hub, sample: &zenoh::sample::Sample, published: bool) {
+    let bytes = sample.payload().to_bytes();
+    let parsed = if bytes.len() > MAX_PAYLOAD {
+        Err(Error::Limit(format!(
+            "a model document of {} bytes is over the dashboard's {MAX_PAYLOAD}",
+            bytes.len()
+        )))
+    } else {
+        std::str::from_utf8(&bytes)
+            .map_err(|e| Error::Parse(format!("a model document is not UTF-8: {e}")))
+            .and_then(Model::from_json)
+    };
+    match parsed {
+        Ok(m) => hub.observe(Observation::Model {
+            model: Box::new(m),
+            published,
+            published_us: if published {
+                published_us(sample)
+            } else {
+                None
+            },
+        }),
+        Err(e) => {
+            hub.unreadable();
+            tracing::warn!(error = %e, key = %sample.key_expr(), "unreadable model document");
+        }
+    }
+}
+
 /// The subscriptions of a running watch; dropping it stops them.
 pub struct Watch {
     _weights: zenoh::pubsub::Subscriber<()>,
+    _confidence: zenoh::pubsub::Subscriber<()>,
     _status: zenoh::pubsub::Subscriber<()>,
     _alive: zenoh::pubsub::Subscriber<()>,
 }
@@ -80,7 +114,7 @@ pub struct Watch {
 /// only when newer).
 fn ask_model(session: &zenoh::Session, keys: &Keys, hub: &Hub) {
     let replies = match session
-        .get(format!("{}?encoding=json", keys.model))
+        .get(format!("{}?confidence", keys.model))
         .timeout(Duration::from_secs(2))
         .wait()
     {
@@ -92,7 +126,7 @@ fn ask_model(session: &zenoh::Session, keys: &Keys, hub: &Hub) {
     };
     while let Ok(reply) = replies.recv() {
         if let Ok(sample) = reply.result() {
-            observe_model(hub, sample, false);
+            observe_document(hub, sample, false);
         }
     }
 }
@@ -111,6 +145,14 @@ pub fn start(
         session
             .declare_subscriber(keys.weights.clone())
             .callback(move |sample| observe_model(&hub, &sample, true))
+            .wait()
+            .map_err(|e| zerr("subscriber", e))?
+    };
+    let confidence = {
+        let hub = hub.clone();
+        session
+            .declare_subscriber(keys.confidence.clone())
+            .callback(move |sample| observe_document(&hub, &sample, true))
             .wait()
             .map_err(|e| zerr("subscriber", e))?
     };
@@ -176,6 +218,7 @@ pub fn start(
         .map_err(|e| Error::io("starting the dashboard's link thread", e))?;
     Ok(Watch {
         _weights: weights,
+        _confidence: confidence,
         _status: status,
         _alive: alive,
     })

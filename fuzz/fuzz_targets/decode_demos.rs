@@ -13,7 +13,7 @@ mod common;
 
 use libfuzzer_sys::fuzz_target;
 use muster::message::bus::{self, DemoBatch, Encoding, Kind};
-use muster_services::service::learner::{Learner, LearnerConfig};
+use muster_services::service::learner::{Learner, LearnerConfig, LearnerRequest};
 use muster::{Demonstration, Model};
 
 fuzz_target!(|data: &[u8]| {
@@ -65,7 +65,7 @@ fuzz_target!(|data: &[u8]| {
             .validate()
             .unwrap_or_else(|e| panic!("the learner published an invalid model: {e}"));
         for e in [Encoding::Json, Encoding::Bincode] {
-            let bytes = learner.model_bytes(e).unwrap();
+            let bytes = learner.model_bytes(LearnerRequest::Model, e).unwrap();
             let back: Model = bus::decode(Kind::Model, &bytes, e, usize::MAX)
                 .unwrap_or_else(|err| panic!("the learner's {e:?} model does not decode: {err}"));
             back.validate()

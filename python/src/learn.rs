@@ -215,7 +215,14 @@ impl ModelPy {
             .and_then(|v| v.as_str().map(str::to_string))
             .unwrap_or_default()
     }
-    /// The model document (JSON, `muster.model/3`), as `muster learn` writes it.
+    /// How sure the model is (`Confidence`), or None for a model without (a
+    /// `muster.model/3` document).
+    #[getter]
+    fn confidence(&self) -> Option<ConfidencePy> {
+        self.0.confidence.clone().map(ConfidencePy)
+    }
+    /// The model document (JSON: `muster.model/4` with a confidence, else
+    /// `muster.model/3`), as `muster learn` writes it.
     fn to_json(&self) -> String {
         self.0.to_json_pretty()
     }
@@ -238,6 +245,66 @@ impl ModelPy {
             self.0.traits,
             self.kind(),
             self.formula()
+        )
+    }
+}
+
+/// How sure a model is: per-cell intervals of W and Ŷ* at `level`, and per task the
+/// probability that its order of traits is the point model's (a Poisson bootstrap over
+/// the demonstrations, `replicates` models).
+#[pyclass(name = "Confidence", module = "muster._muster", frozen)]
+#[derive(Clone)]
+pub(crate) struct ConfidencePy(muster::infer::confidence::Intervals);
+
+#[pymethods]
+impl ConfidencePy {
+    /// How the intervals were made (`poisson_bootstrap`).
+    #[getter]
+    fn method(&self) -> String {
+        serde_json::to_value(self.0.method)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_string))
+            .unwrap_or_default()
+    }
+    /// The nominal level, in (0, 1).
+    #[getter]
+    fn level(&self) -> f64 {
+        self.0.level
+    }
+    /// Bootstrap models used.
+    #[getter]
+    fn replicates(&self) -> usize {
+        self.0.replicates
+    }
+    /// Lower ends of the weights' intervals, M×U.
+    #[getter]
+    fn weights_lo<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        rows_array(py, &self.0.weights_lo, |v| v)
+    }
+    /// Upper ends of the weights' intervals, M×U.
+    #[getter]
+    fn weights_hi<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        rows_array(py, &self.0.weights_hi, |v| v)
+    }
+    /// Lower ends of Ŷ*'s intervals, M×U.
+    #[getter]
+    fn y_star_lo<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        rows_array(py, &self.0.y_star_lo, |v| v)
+    }
+    /// Upper ends of Ŷ*'s intervals, M×U.
+    #[getter]
+    fn y_star_hi<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        rows_array(py, &self.0.y_star_hi, |v| v)
+    }
+    /// Per task, the share of bootstrap models ranking its traits as the model does, M.
+    #[getter]
+    fn order_probability<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_vec(py, self.0.order_probability.clone())
+    }
+    fn __repr__(&self) -> String {
+        format!(
+            "Confidence(level={}, replicates={}, order_probability={:?})",
+            self.0.level, self.0.replicates, self.0.order_probability
         )
     }
 }

@@ -20,6 +20,7 @@ fn _muster(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<learn::WeightParamsPy>()?;
     m.add_class::<learn::AccumulatorPy>()?;
     m.add_class::<learn::ModelPy>()?;
+    m.add_class::<learn::ConfidencePy>()?;
     m.add_class::<allocate::AllocationPy>()?;
     errors::register(m)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

@@ -102,6 +102,34 @@ def test_allocate_agrees_with_the_rust_cli(tmp_path):
             assert ours.x.shape == (2, 3) and ours.x.dtype == np.int64
 
 
+def test_a_model_with_its_confidence_from_the_rust_cli(tmp_path):
+    """`muster learn` writes muster.model/4 with the bootstrap's intervals; the package
+    reads them as arrays, and a model learned here (no confidence) has none."""
+    rng = np.random.default_rng(5)
+    lines = []
+    for _ in range(60):
+        q = rng.uniform(1, 10, size=(3, 3))
+        x = rng.integers(0, 4, size=(2, 3))
+        lines.append(json.dumps({"q": q.tolist(), "x": x.tolist()}) + "\n")
+    (tmp_path / "demos.jsonl").write_text("".join(lines))
+    out = subprocess.run(
+        [muster_binary(), "learn", str(tmp_path / "demos.jsonl"), "--confidence", "100"],
+        capture_output=True, text=True, check=True,
+    )
+    m = muster.Model.from_json(out.stdout)
+    c = m.confidence
+    assert c is not None and c.method == "poisson_bootstrap"
+    assert c.level == 0.9 and 2 <= c.replicates <= 100
+    assert c.weights_lo.shape == c.weights_hi.shape == m.weights.shape == (2, 3)
+    assert np.all(c.weights_lo <= c.weights_hi)
+    assert np.all(c.y_star_lo <= c.y_star_hi)
+    assert c.order_probability.shape == (2,)
+    assert np.all((0 <= c.order_probability) & (c.order_probability <= 1))
+    assert json.loads(m.to_json())["format"] == "muster.model/4"
+    assert muster.learn(DEMOS).confidence is None
+    assert json.loads(muster.learn(DEMOS).to_json())["format"] == "muster.model/3"
+
+
 def test_errors_carry_the_wire_kinds():
     m = muster.learn(DEMOS)
     with pytest.raises(muster.InvalidInputError) as e:

@@ -102,7 +102,10 @@ impl Client {
         } else if self.enc == Encoding::Bincode {
             get = self
                 .session
-                .get(format!("{key}?encoding=bincode"))
+                .get(format!(
+                    "{key}{}encoding=bincode",
+                    if key.contains('?') { ';' } else { '?' }
+                ))
                 .timeout(timeout)
                 .target(target)
                 .consolidation(consolidation);
@@ -197,6 +200,15 @@ impl Client {
     /// The learner's latest model.
     pub fn model(&self, timeout: Duration) -> Result<Model> {
         self.query(&self.keys.model, Kind::Model, None, timeout)
+    }
+
+    /// The learner's latest model with its confidence, where it keeps one
+    /// (`muster/<fleet>/model?confidence`, a `muster.model/4` document; a learner that
+    /// keeps none, or an older one, answers the model without).
+    pub fn model_with_confidence(&self, timeout: Duration) -> Result<Model> {
+        let key = format!("{}?confidence", self.keys.model);
+        let doc: serde_json::Value = self.query(&key, Kind::Model, None, timeout)?;
+        Model::from_json(&doc.to_string())
     }
 
     /// Wait until the fleet's learner answers (a model, or `no_model` before its first

@@ -6,7 +6,12 @@
 //!   demonstration k times, k ~ Poisson(1), drawn independently per replicate and
 //!   demonstration. A replicate is then a resample with replacement of the stream: the
 //!   multinomial counts of the classical bootstrap are, for large N, independent
-//!   Poisson(1). It is built in one pass, in O(B·M·U) memory, and the replicates of two
+//!   Poisson(1). The copies of the stream's i-th demonstration are drawn from a generator
+//!   seeded by the bootstrap's seed and i ([`Replicates::add`]), so a service restored
+//!   from its saved state draws what it would have drawn.
+//!   It is built in one pass, in O(B·M·U) memory: each demonstration's Y = XQ
+//!   and species-row moments are computed once, and each replicate folds in its k copies
+//!   with one Chan merge (O(M·U) per replicate, not O(M·S·U)). The replicates of two
 //!   streams merge replicate by replicate (their draws are independent).
 //! * The interval of a cell at level `1 − a` is the percentile interval of its replicate
 //!   values: the `a/2` and `1 − a/2` quantiles, each interpolated linearly between order
@@ -21,24 +26,36 @@
 //! bootstrap, which is first-order accurate. Its calibration is to be measured on the
 //! simulated experts (issue 33), not assumed here.
 
-use super::{Accumulator, Method, WeightParams};
+use super::{Accumulator, Method, Statistics, WeightParams};
 use crate::demo::Demonstration;
 use crate::error::{Error, Result};
-use rand::rngs::StdRng;
+use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
 
 /// The point model's stream and its B Poisson-bootstrap replicates.
 #[derive(Debug, Clone)]
 pub struct Bootstrap {
     point: Accumulator,
-    replicates: Vec<Accumulator>,
-    rng: StdRng,
+    replicates: Replicates,
+}
+
+/// How a model's [`Intervals`] were made.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum IntervalMethod {
+    /// Percentile intervals of a Poisson bootstrap over the demonstrations ([`Bootstrap`]).
+    PoissonBootstrap,
 }
 
 /// Per-cell intervals and per-task order probabilities of a formula model
-/// ([`Bootstrap::intervals`]).
-#[derive(Debug, Clone, PartialEq)]
+/// ([`Bootstrap::intervals`]); the `confidence` of a `muster.model/4` document.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Intervals {
+    /// How they were made.
+    pub method: IntervalMethod,
     /// The nominal level, in (0, 1).
     pub level: f64,
     /// The replicates used (those that drew at least one demonstration).
@@ -55,14 +72,131 @@ pub struct Intervals {
     pub order_probability: Vec<f64>,
 }
 
-/// One draw of Poisson(1), by Knuth's product of uniforms.
-fn poisson_one(rng: &mut StdRng) -> u32 {
-    let limit = (-1.0f64).exp();
-    let mut k = 0;
-    let mut p: f64 = rng.random();
-    while p > limit {
+impl Intervals {
+    /// Check a document's intervals against a model of `tasks` × `traits`: level in
+    /// (0, 1), at least 2 replicates, every matrix M×U of finite numbers with `lo ≤ hi`,
+    /// M order probabilities in [0, 1].
+    pub fn validate(&self, tasks: usize, traits: usize) -> Result<()> {
+        if !(self.level > 0.0 && self.level < 1.0) || self.replicates < 2 {
+            return Err(Error::Invalid(format!(
+                "confidence: level {} must be in (0, 1) and replicates {} at least 2",
+                self.level, self.replicates
+            )));
+        }
+        let pairs = [
+            ("weights", &self.weights_lo, &self.weights_hi),
+            ("y_star", &self.y_star_lo, &self.y_star_hi),
+        ];
+        for (name, lo, hi) in pairs {
+            let shaped = |r: &[Vec<f64>]| r.len() == tasks && r.iter().all(|x| x.len() == traits);
+            if !shaped(lo) || !shaped(hi) {
+                return Err(Error::Dimension(format!(
+                    "confidence: the {name} intervals are not {tasks}×{traits}"
+                )));
+            }
+            for (m, (l, h)) in lo.iter().zip(hi).enumerate() {
+                for (u, (&l, &h)) in l.iter().zip(h).enumerate() {
+                    if !(l.is_finite() && h.is_finite() && l <= h) {
+                        return Err(Error::Invalid(format!(
+                            "confidence: {name}[{m}][{u}] = [{l}, {h}] is not an interval of finite numbers"
+                        )));
+                    }
+                }
+            }
+        }
+        let p = &self.order_probability;
+        if p.len() != tasks || p.iter().any(|v| !(0.0..=1.0).contains(v)) {
+            return Err(Error::Invalid(format!(
+                "confidence: order_probability must be {tasks} numbers in [0, 1]"
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// One demonstration's contribution to an accumulator, computed once for every replicate:
+/// its aggregation Y (row-major M×U) and the per-trait mean and sum of squared deviations
+/// of its S species rows.
+struct Summary {
+    tasks: usize,
+    species: usize,
+    y: Vec<f64>,
+    q_mean: Vec<f64>,
+    q_m2: Vec<f64>,
+}
+
+impl Summary {
+    fn of(d: &Demonstration) -> Summary {
+        let (m_n, s_n, u_n) = (d.tasks(), d.species(), d.traits());
+        let y = d.aggregation();
+        let mut q_mean = vec![0.0; u_n];
+        let mut q_m2 = vec![0.0; u_n];
+        for u in 0..u_n {
+            let col = d.q().column(u);
+            let mean = col.iter().sum::<f64>() / s_n as f64;
+            q_mean[u] = mean;
+            q_m2[u] = col.iter().map(|v| (v - mean) * (v - mean)).sum();
+        }
+        Summary {
+            tasks: m_n,
+            species: s_n,
+            y: (0..m_n * u_n).map(|k| y[(k / u_n, k % u_n)]).collect(),
+            q_mean,
+            q_m2,
+        }
+    }
+}
+
+impl Accumulator {
+    /// Add `k` copies of a summarised demonstration in one step (Chan's merge of a block
+    /// of weight `k`: Y with no spread, the species rows `k·S` strong). Only for
+    /// accumulators without forgetting, whose shape the caller has checked.
+    fn add_copies(&mut self, s: &Summary, k: u32) {
+        if k == 0 {
+            return;
+        }
+        let u_n = s.q_mean.len();
+        if self.shape.is_none() {
+            self.init(s.tasks, u_n);
+        }
+        let kf = k as f64;
+        self.demonstrations += k as u64;
+        for (c, &y) in s.y.iter().enumerate() {
+            super::merge_moments(
+                self.y_weight,
+                &mut self.y_mean[c],
+                &mut self.y_m2[c],
+                kf,
+                y,
+                0.0,
+            );
+        }
+        self.y_weight += kf;
+        let wb = kf * s.species as f64;
+        for u in 0..u_n {
+            super::merge_moments(
+                self.q_weight,
+                &mut self.q_mean[u],
+                &mut self.q_m2[u],
+                wb,
+                s.q_mean[u],
+                kf * s.q_m2[u],
+            );
+        }
+        self.q_weight += wb;
+    }
+}
+
+/// One draw of Poisson(1), by inversion of its distribution function (one uniform).
+fn poisson_one<R: Rng>(rng: &mut R) -> u32 {
+    let u: f64 = rng.random();
+    let mut p = (-1.0f64).exp();
+    let (mut k, mut cdf) = (0, p);
+    // P(k > 18) < 1e-17: the cap only guards against a sum that rounds below u.
+    while u > cdf && k < 18 {
         k += 1;
-        p *= rng.random::<f64>();
+        p /= k as f64;
+        cdf += p;
     }
     k
 }
@@ -82,46 +216,85 @@ fn ranking(row: &[f64]) -> Vec<usize> {
     order
 }
 
-impl Bootstrap {
-    /// `replicates` (at least 2) replicate accumulators, their draws seeded by `seed`.
-    pub fn new(replicates: usize, seed: u64) -> Result<Bootstrap> {
+/// The B replicate accumulators of a Poisson bootstrap, without the point model: what a
+/// service that keeps its own point accumulator stores beside it (and saves with it).
+///
+/// The copies of demonstration `i` (its 0-based position in the stream) are drawn from a
+/// generator seeded with `seed` and `i` alone, so the draws are a function of the stream:
+/// a learner restored from its saved state draws what it would have drawn. Two streams
+/// whose bootstraps are merged must use different seeds (else their draws coincide).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Replicates {
+    replicates: Vec<Accumulator>,
+    seed: u64,
+}
+
+impl Replicates {
+    /// `replicates` (at least 2) empty replicate accumulators, their draws seeded by `seed`.
+    pub fn new(replicates: usize, seed: u64) -> Result<Replicates> {
         if replicates < 2 {
             return Err(Error::Invalid(format!(
                 "the bootstrap needs at least 2 replicates, got {replicates}"
             )));
         }
-        Ok(Bootstrap {
-            point: Accumulator::new(),
+        Ok(Replicates {
             replicates: vec![Accumulator::new(); replicates],
-            rng: StdRng::seed_from_u64(seed),
+            seed,
         })
     }
 
-    /// Demonstrations seen (by the point model).
-    pub fn demonstrations(&self) -> u64 {
-        self.point.demonstrations()
+    /// B, the number of replicates.
+    pub fn len(&self) -> usize {
+        self.replicates.len()
     }
 
-    /// The point model's accumulator.
-    pub fn point(&self) -> &Accumulator {
-        &self.point
+    /// Never: there are at least 2 replicates.
+    pub fn is_empty(&self) -> bool {
+        self.replicates.is_empty()
     }
 
-    /// Add one demonstration: once to the point model, Poisson(1) times to each
-    /// replicate. A demonstration the point model refuses changes nothing.
-    pub fn add(&mut self, d: &Demonstration) -> Result<()> {
-        self.point.check(d)?;
-        self.point.add(d)?;
+    /// Add demonstration number `index` of the stream, k ~ Poisson(1) times to each
+    /// replicate. The caller has checked its shape (the point model's accumulator does).
+    pub fn add(&mut self, d: &Demonstration, index: u64) {
+        let summary = Summary::of(d);
+        let mut rng =
+            SmallRng::seed_from_u64(self.seed ^ index.wrapping_mul(0x9e37_79b9_7f4a_7c15));
         for r in &mut self.replicates {
-            for _ in 0..poisson_one(&mut self.rng) {
-                r.add(d)?;
-            }
+            r.add_copies(&summary, poisson_one(&mut rng));
         }
-        Ok(())
     }
 
-    /// Merge another stream's bootstrap (the same number of replicates) into this one.
-    pub fn merge(&mut self, other: &Bootstrap) -> Result<()> {
+    /// The first `k` replicates' models that have demonstrations, as (Ŷ*, W) matrices
+    /// (M×U each, W under `method` and `params`): a committee of plausible models
+    /// ([`crate::infer::suggest`]). A `NoModel` error when fewer than 2 have any.
+    pub fn models(
+        &self,
+        method: Method,
+        params: &WeightParams,
+        k: usize,
+    ) -> Result<Vec<(nalgebra::DMatrix<f64>, nalgebra::DMatrix<f64>)>> {
+        let out: Vec<_> = self
+            .replicates
+            .iter()
+            .filter_map(Accumulator::statistics)
+            .take(k)
+            .map(|st| {
+                let w = crate::matrix::from_rows("weights", &st.weights(method, params))
+                    .expect("replicate weights are a matrix");
+                (st.y_star_matrix(), w)
+            })
+            .collect();
+        if out.len() < 2 {
+            return Err(Error::NoModel(format!(
+                "only {} bootstrap replicates have demonstrations: too few to compare",
+                out.len()
+            )));
+        }
+        Ok(out)
+    }
+
+    /// Merge another stream's replicates (the same number, another seed) into these.
+    pub fn merge(&mut self, other: &Replicates) -> Result<()> {
         if other.replicates.len() != self.replicates.len() {
             return Err(Error::Invalid(format!(
                 "cannot merge a bootstrap of {} replicates into one of {}",
@@ -129,21 +302,20 @@ impl Bootstrap {
                 self.replicates.len()
             )));
         }
-        let mut point = self.point.clone();
-        point.merge(&other.point)?;
         let mut replicates = self.replicates.clone();
         for (r, o) in replicates.iter_mut().zip(&other.replicates) {
             r.merge(o)?;
         }
-        (self.point, self.replicates) = (point, replicates);
+        self.replicates = replicates;
         Ok(())
     }
 
     /// The intervals at `level` (in (0, 1), e.g. 0.9) of the weights under `method` and
-    /// `params`, and of Ŷ*, with the order probabilities; a `NoModel` error before any
-    /// demonstration.
+    /// `params`, and of Ŷ*, with the order probabilities against the point model's
+    /// statistics `point`.
     pub fn intervals(
         &self,
+        point: &Statistics,
         method: Method,
         params: &WeightParams,
         level: f64,
@@ -153,28 +325,29 @@ impl Bootstrap {
                 "the interval level must be in (0, 1), got {level}"
             )));
         }
-        let st = self
-            .point
-            .statistics()
-            .ok_or_else(|| Error::NoModel("no demonstrations yet".into()))?;
-        let point_w = st.weights(method, params);
+        let point_w = point.weights(method, params);
         let (m_n, u_n) = (point_w.len(), point_w.first().map_or(0, Vec::len));
+        let point_order: Vec<Vec<usize>> = point_w.iter().map(|r| ranking(r)).collect();
         let mut w_cells = vec![Vec::new(); m_n * u_n];
         let mut y_cells = vec![Vec::new(); m_n * u_n];
         let mut same_order = vec![0usize; m_n];
         let mut used = 0;
         for r in &self.replicates {
             let Some(rs) = r.statistics() else { continue };
+            if rs.y_star.len() != m_n || rs.cv_div.len() != u_n {
+                return Err(Error::Dimension(format!(
+                    "the bootstrap's demonstrations are not {m_n}×{u_n} like the point model's"
+                )));
+            }
             used += 1;
             let w = rs.weights(method, params);
-            let y = rs.y_star_matrix();
             for m in 0..m_n {
-                if ranking(&w[m]) == ranking(&point_w[m]) {
+                if ranking(&w[m]) == point_order[m] {
                     same_order[m] += 1;
                 }
                 for u in 0..u_n {
                     w_cells[m * u_n + u].push(w[m][u]);
-                    y_cells[m * u_n + u].push(y[(m, u)]);
+                    y_cells[m * u_n + u].push(rs.y_star[m][u]);
                 }
             }
         }
@@ -197,6 +370,7 @@ impl Bootstrap {
         let (weights_lo, weights_hi) = ends(&mut w_cells);
         let (y_star_lo, y_star_hi) = ends(&mut y_cells);
         Ok(Intervals {
+            method: IntervalMethod::PoissonBootstrap,
             level,
             replicates: used,
             weights_lo,
@@ -208,10 +382,72 @@ impl Bootstrap {
     }
 }
 
+impl Bootstrap {
+    /// `replicates` (at least 2) replicate accumulators, their draws seeded by `seed`.
+    pub fn new(replicates: usize, seed: u64) -> Result<Bootstrap> {
+        Ok(Bootstrap {
+            point: Accumulator::new(),
+            replicates: Replicates::new(replicates, seed)?,
+        })
+    }
+
+    /// Demonstrations seen (by the point model).
+    pub fn demonstrations(&self) -> u64 {
+        self.point.demonstrations()
+    }
+
+    /// The point model's accumulator.
+    pub fn point(&self) -> &Accumulator {
+        &self.point
+    }
+
+    /// The replicates.
+    pub fn replicates(&self) -> &Replicates {
+        &self.replicates
+    }
+
+    /// Add one demonstration: once to the point model, Poisson(1) times to each
+    /// replicate. A demonstration the point model refuses changes nothing.
+    pub fn add(&mut self, d: &Demonstration) -> Result<()> {
+        let index = self.point.demonstrations();
+        self.point.add(d)?;
+        self.replicates.add(d, index);
+        Ok(())
+    }
+
+    /// Merge another stream's bootstrap (the same number of replicates, another seed)
+    /// into this one.
+    pub fn merge(&mut self, other: &Bootstrap) -> Result<()> {
+        let mut replicates = self.replicates.clone();
+        replicates.merge(&other.replicates)?;
+        let mut point = self.point.clone();
+        point.merge(&other.point)?;
+        (self.point, self.replicates) = (point, replicates);
+        Ok(())
+    }
+
+    /// The intervals at `level` (in (0, 1), e.g. 0.9) of the weights under `method` and
+    /// `params`, and of Ŷ*, with the order probabilities; a `NoModel` error before any
+    /// demonstration.
+    pub fn intervals(
+        &self,
+        method: Method,
+        params: &WeightParams,
+        level: f64,
+    ) -> Result<Intervals> {
+        let st = self
+            .point
+            .statistics()
+            .ok_or_else(|| Error::NoModel("no demonstrations yet".into()))?;
+        self.replicates.intervals(&st, method, params, level)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use nalgebra::DMatrix;
+    use rand::rngs::StdRng;
 
     fn demos(n: usize, seed: u64) -> Vec<Demonstration> {
         let mut rng = StdRng::seed_from_u64(seed);
@@ -246,6 +482,31 @@ mod tests {
         assert!((var - 1.0).abs() < 0.02, "{var}");
         let zeros = k.iter().filter(|&&v| v == 0.0).count() as f64 / k.len() as f64;
         assert!((zeros - (-1.0f64).exp()).abs() < 0.005, "{zeros}");
+    }
+
+    #[test]
+    fn copies_in_one_step_equal_repeated_adds() {
+        let ds = demos(6, 9);
+        let (mut one, mut many) = (Accumulator::new(), Accumulator::new());
+        for (i, d) in ds.iter().enumerate() {
+            let k = (i % 4) as u32; // 0, 1, 2, 3, 0, 1 copies
+            one.add_copies(&Summary::of(d), k);
+            for _ in 0..k {
+                many.add(d).unwrap();
+            }
+        }
+        assert_eq!(one.demonstrations(), many.demonstrations());
+        let (a, b) = (one.statistics().unwrap(), many.statistics().unwrap());
+        let close = |x: f64, y: f64| (x - y).abs() <= 1e-12 * (1.0 + y.abs());
+        for m in 0..2 {
+            for u in 0..3 {
+                assert!(close(a.y_star[m][u], b.y_star[m][u]));
+                assert!(close(a.cv_obs[m][u].unwrap(), b.cv_obs[m][u].unwrap()));
+            }
+        }
+        for u in 0..3 {
+            assert!(close(a.cv_div[u].unwrap(), b.cv_div[u].unwrap()));
+        }
     }
 
     #[test]

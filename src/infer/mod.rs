@@ -43,6 +43,7 @@ use serde::{Deserialize, Serialize};
 
 pub mod confidence;
 pub mod inverse;
+pub mod suggest;
 mod weights;
 
 pub use weights::{

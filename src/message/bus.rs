@@ -208,8 +208,12 @@ pub struct Keys {
     pub demos: String,
     /// `muster/<fleet>/weights`: weight updates (publish/subscribe).
     pub weights: String,
-    /// `muster/<fleet>/model`: the latest model (query).
+    /// `muster/<fleet>/model`: the latest model (query; `?confidence` answers its
+    /// `muster.model/4` document with the confidence).
     pub model: String,
+    /// `muster/<fleet>/confidence`: the learner's `muster.model/4` documents, each model
+    /// with its confidence (publish/subscribe, JSON), beside its update on `weights`.
+    pub confidence: String,
     /// `muster/<fleet>/allocate`: allocation requests (query / request-response).
     pub allocate: String,
     /// `muster/<fleet>/alive`: prefix of the services' zenoh liveliness tokens,
@@ -237,6 +241,7 @@ impl Keys {
             demos: k("demos"),
             weights: k("weights"),
             model: k("model"),
+            confidence: k("confidence"),
             allocate: k("allocate"),
             alive: k("alive"),
             status: k("status"),

@@ -101,6 +101,7 @@ fn model() -> Model {
         trait_names: Some(vec!["speed".into(), "payload".into()]),
         learner: Some("learner-1".into()),
         inverse: None,
+        confidence: None,
     }
 }
 
@@ -200,6 +201,73 @@ fn model_is_golden() {
 fn inverse_model_is_golden() {
     check("model_inverse", Kind::Model, model_inverse());
     model_inverse().validate().unwrap();
+}
+
+/// The model of [`model`] with its confidence.
+fn model_confidence() -> Model {
+    use muster::infer::confidence::{IntervalMethod, Intervals};
+    let m = model();
+    let c = Intervals {
+        method: IntervalMethod::PoissonBootstrap,
+        level: 0.9,
+        replicates: 200,
+        weights_lo: vec![vec![0.25, 0.125], vec![0.5, 0.0]],
+        weights_hi: vec![vec![0.75, 0.5], vec![1.0, 0.25]],
+        y_star_lo: vec![vec![120.0, 60.0], vec![100.0, 90.5]],
+        y_star_hi: vec![vec![130.5, 80.0], vec![140.0, 120.0]],
+        order_probability: vec![0.875, 0.5],
+    };
+    m.with_confidence(c).unwrap()
+}
+
+/// A `muster.model/4` document (a model with its confidence) is read and written byte for
+/// byte; the model's bus messages leave the confidence out, so they are the
+/// `muster.model/3` samples' bytes, and older readers are not affected.
+#[test]
+fn model_document_with_confidence_is_golden() {
+    let m = model_confidence();
+    let path = dir().join("model_confidence.json");
+    if std::env::var_os("MUSTER_BLESS").is_some() {
+        std::fs::write(&path, m.to_json_pretty()).unwrap();
+    }
+    let golden = std::fs::read_to_string(&path)
+        .unwrap_or_else(|e| panic!("{}: {e} (regenerate with MUSTER_BLESS=1)", path.display()));
+    assert!(golden.contains("\"format\": \"muster.model/4\""));
+    let back = Model::from_json(&golden).unwrap();
+    assert_eq!(back, m);
+    assert_eq!(back.to_json_pretty(), golden, "the layout changed");
+    for enc in [Encoding::Json, Encoding::Bincode] {
+        assert_eq!(
+            bus::encode(Kind::Model, &m, enc),
+            bus::encode(Kind::Model, &model(), enc)
+        );
+    }
+    // Without a confidence the document is the muster.model/3 one.
+    let mut plain = m.clone();
+    plain.confidence = None;
+    assert_eq!(plain.to_json_pretty(), model().to_json_pretty());
+    // Refused: a confidence in an older format, of another shape, or out of range.
+    let v3 = golden.replace("muster.model/4", "muster.model/3");
+    assert!(Model::from_json(&v3)
+        .unwrap_err()
+        .to_string()
+        .contains("muster.model/4"));
+    for (from, to) in [
+        ("0.875", "1.5"),
+        ("\"level\": 0.9", "\"level\": 1.0"),
+        ("\"replicates\": 200", "\"replicates\": 1"),
+        ("\"method\": \"poisson_bootstrap\"", "\"method\": \"guess\""),
+    ] {
+        let bad = golden.replacen(from, to, 1);
+        assert_ne!(bad, golden, "{from}");
+        assert!(Model::from_json(&bad).is_err(), "{to}");
+    }
+    let mut narrow = m.confidence.clone().unwrap();
+    narrow.weights_hi[1].pop();
+    assert!(model().with_confidence(narrow).is_err());
+    let mut crossed = m.confidence.clone().unwrap();
+    crossed.y_star_lo[0][0] = 200.0;
+    assert!(model().with_confidence(crossed).is_err());
 }
 
 #[test]

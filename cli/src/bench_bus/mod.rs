@@ -140,9 +140,18 @@ impl Bench {
         let (l_at, a_at, e_at) = (free_endpoint()?, free_endpoint()?, free_endpoint()?);
         let busy_flag: &[&str] = if busy { &["--busy-poll"] } else { &[] };
         let spawn_role = |head: &[&str], rest: &[&str]| spawn(&[head, busy_flag, rest].concat());
+        // The transport's figures: the learner keeps no bootstrap, whose replicates
+        // cost about 5 µs per paper-size demonstration (`bench confidence`).
         let learner = spawn_role(
             &["serve", "learner", "--no-multicast-scouting"],
-            &["--fleet", &fleet, "-l", &l_at],
+            &[
+                "--fleet",
+                &fleet,
+                "-l",
+                &l_at,
+                "--confidence-replicates",
+                "0",
+            ],
         )?;
         let allocator = spawn_role(
             &["serve", "allocator", "--no-multicast-scouting"],

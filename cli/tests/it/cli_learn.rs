@@ -36,7 +36,30 @@ fn learn_from_file_and_stdin() {
     assert!(st.success());
     let model: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&out_path).unwrap()).unwrap();
-    assert_eq!(model["format"], "muster.model/3");
+    // By default the model comes with its confidence: a muster.model/4 document.
+    assert_eq!(model["format"], "muster.model/4");
+    let c = &model["confidence"];
+    assert_eq!(c["method"], "poisson_bootstrap");
+    assert_eq!(
+        (
+            c["level"].as_f64(),
+            c["weights_lo"][0].as_array().map(Vec::len)
+        ),
+        (Some(0.9), Some(3))
+    );
+    assert_eq!(c["order_probability"].as_array().map(Vec::len), Some(1));
+    for u in 0..3 {
+        let (lo, hi) = (
+            c["y_star_lo"][0][u].as_f64().unwrap(),
+            c["y_star_hi"][0][u].as_f64().unwrap(),
+        );
+        // Ŷ* is the mean of Y = [[3, 2, 0], [6, 0, 0]]: every replicate's mean lies between.
+        let (min, max) = ([3.0, 0.0, 0.0][u], [6.0, 2.0, 0.0][u]);
+        assert!(
+            min <= lo && lo <= hi && hi <= max,
+            "trait {u}: [{lo}, {hi}]"
+        );
+    }
     assert_eq!(model["inverse"], serde_json::Value::Null);
     assert_eq!(model["demonstrations"], 2);
     assert_eq!(model["tasks"], 1);
@@ -62,6 +85,48 @@ fn learn_from_file_and_stdin() {
     assert!(out.status.success());
     let from_stdin: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(from_stdin["weights"], model["weights"]);
+    // The same seed draws the same replicates.
+    assert_eq!(from_stdin["confidence"], model["confidence"]);
+}
+
+#[test]
+fn learn_without_confidence_writes_the_older_document() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("d.jsonl");
+    std::fs::write(&path, DEMOS).unwrap();
+    let run = |args: &[&str]| {
+        muster()
+            .arg("learn")
+            .arg(&path)
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let out = run(&["--confidence", "0"]);
+    assert!(out.status.success());
+    let model: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(model["format"], "muster.model/3");
+    assert!(model.get("confidence").is_none());
+    // Forgetting and the bootstrap do not go together; nor does a level outside (0, 1).
+    for (args, says) in [
+        (
+            &["--half-life", "10", "--confidence", "50"][..],
+            "--half-life",
+        ),
+        (&["--level", "1.5"][..], "--level"),
+        (&["--confidence", "1"][..], "at least 2 replicates"),
+    ] {
+        let out = run(args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && err.contains(says),
+            "{args:?}: {err}"
+        );
+    }
+    // With a half-life alone, the model is written without a confidence.
+    let out = run(&["--half-life", "10"]);
+    let model: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(model["format"], "muster.model/3");
 }
 
 #[test]

@@ -39,6 +39,12 @@ fn up_runs_the_whole_system_and_stops() {
         .filter(|l| l.trim_start().starts_with("task ") && l.contains(" true "))
         .collect();
     assert_eq!(tasks.len(), 3, "{stdout}");
+    // With each task's confidence: its intervals and order probability.
+    let settled = stdout
+        .lines()
+        .filter(|l| l.contains("% intervals [") && l.contains("order settled with probability"))
+        .count();
+    assert_eq!(settled, 3, "{stdout}");
     assert!(
         stdout.contains("ground-truth error with preferences"),
         "{stdout}"

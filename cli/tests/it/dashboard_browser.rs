@@ -255,6 +255,30 @@ async fn new_versions_show_without_a_reload(
     }
     assert!(latest.version > first.version);
     heatmap_shows(page, &latest.weights).await;
+    // The learner publishes each model's confidence beside it: a band per task and trait
+    // on the history, and each task's order probability in its chart's title.
+    let cells = (latest.tasks * latest.traits) as u64;
+    wait_for(
+        page,
+        "the confidence bands",
+        "return document.querySelectorAll('#history polygon.band').length",
+        |x| x.as_u64() == Some(cells),
+    )
+    .await;
+    let title = page
+        .execute(
+            "return document.querySelector('#history .task-title').textContent",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert!(
+        title
+            .as_str()
+            .unwrap_or("")
+            .contains("order settled with probability"),
+        "{title:?}"
+    );
     let n = latest.demonstrations.to_string();
     let shown = page
         .execute(
@@ -295,7 +319,7 @@ async fn garbage_is_counted_and_skipped(
     latest: &Model,
 ) {
     let raw = bus.session();
-    for key in ["weights", "status/allocator/rogue"] {
+    for key in ["weights", "confidence", "status/allocator/rogue"] {
         raw.put(format!("muster/{fleet}/{key}"), "garbage")
             .wait()
             .unwrap();
@@ -309,7 +333,7 @@ async fn garbage_is_counted_and_skipped(
     .wait()
     .unwrap();
     let t0 = Instant::now();
-    while snapshot(host)["unreadable"].as_u64() < Some(3) {
+    while snapshot(host)["unreadable"].as_u64() < Some(4) {
         assert!(
             t0.elapsed() < Duration::from_secs(20),
             "garbage not counted"
@@ -322,7 +346,7 @@ async fn garbage_is_counted_and_skipped(
         "return document.getElementById('services').textContent",
         |x| {
             x.as_str()
-                .is_some_and(|t| t.contains("could not read (skipped): 3"))
+                .is_some_and(|t| t.contains("could not read (skipped): 4"))
         },
     )
     .await;

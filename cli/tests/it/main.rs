@@ -19,6 +19,7 @@ mod cli_bench_bus;
 mod cli_learn;
 mod cli_router;
 mod cli_simulate;
+mod cli_suggest;
 mod cli_up;
 mod code_size;
 mod common;

@@ -1,6 +1,8 @@
 //! Reproductions of the paper's experiments: the numerical study ([`paper`]) and the
-//! FIFA 20 study ([`fifa`]), each writing `report.md`, `results.json` and SVG plots.
+//! FIFA 20 study ([`fifa`]), each writing `report.md`, `results.json` and SVG plots, and the
+//! calibration study of the models' confidence ([`calibration`]).
 
+pub mod calibration;
 pub mod classifier;
 pub mod fifa;
 pub mod paper;

@@ -121,7 +121,8 @@ def _arguments(e: Exception) -> InvalidInputError:
 class Model:
     """A learned model: target ``y_star`` (M x U), weights ``weights`` (M x U), the CVs
     they come from (``cv_obs`` M x U, ``cv_div`` U, NaN where undefined), ``n``
-    demonstrations, ``version``, ``formula``, ``kind`` (``cv_formula`` or ``inverse``)."""
+    demonstrations, ``version``, ``formula``, ``kind`` (``cv_formula`` or ``inverse``) and,
+    where the document has one, its ``confidence``."""
 
     __slots__ = ("_m",)
 
@@ -160,8 +161,17 @@ class Model:
     def kind(self) -> str:
         return self._m.kind
 
+    @property
+    def confidence(self) -> "Optional[_muster.Confidence]":
+        """How sure the model is, or None: ``level``, ``replicates``, per-cell intervals
+        ``weights_lo``/``weights_hi`` and ``y_star_lo``/``y_star_hi`` (M x U) and per task
+        ``order_probability`` (M), the share of bootstrap models ranking its traits as
+        this one does (docs/confidence.md)."""
+        return self._m.confidence
+
     def to_json(self) -> str:
-        """The model document (``muster.model/3`` JSON), as ``muster learn`` writes it."""
+        """The model document (``muster.model/4`` JSON with a confidence, else
+        ``muster.model/3``), as ``muster learn`` writes it."""
         return self._m.to_json()
 
     @staticmethod

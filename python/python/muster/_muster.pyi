@@ -33,7 +33,18 @@ def weight_params(
     c: Optional[float] = None,
 ) -> WeightParams: ...
 
+class Confidence:
+    method: str
+    level: float
+    replicates: int
+    weights_lo: F64
+    weights_hi: F64
+    y_star_lo: F64
+    y_star_hi: F64
+    order_probability: F64
+
 class Model:
+    confidence: Optional[Confidence]
     y_star: F64
     weights: F64
     cv_obs: F64

@@ -564,6 +564,7 @@ mod tests {
             trait_names: None,
             learner: None,
             inverse: None,
+            confidence: None,
         }
     }
 

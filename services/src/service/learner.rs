@@ -1,6 +1,7 @@
 //! The learner: validates demonstration batches, feeds the streaming accumulator and
 //! produces versioned weight updates.
 
+use super::confidence::{Confidence, ConfidenceSettings};
 use super::inverse::{InverseLearner, InverseLearnerConfig};
 use super::LearnerLimits;
 use muster::error::{Error, Result};
@@ -47,6 +48,8 @@ pub struct LearnerConfig {
     pub model: ModelKind,
     /// Settings of the `inverse` model kind.
     pub inverse: InverseLearnerConfig,
+    /// The confidence the models carry (a bootstrap of the CV formulas).
+    pub confidence: ConfidenceSettings,
 }
 
 impl Default for LearnerConfig {
@@ -64,6 +67,7 @@ impl Default for LearnerConfig {
             limits: LearnerLimits::default(),
             model: ModelKind::CvFormula,
             inverse: InverseLearnerConfig::default(),
+            confidence: ConfidenceSettings::default(),
         }
     }
 }
@@ -96,6 +100,9 @@ pub enum LearnerRequest {
     Submit,
     /// The current model (`muster/<fleet>/model`).
     Model,
+    /// The current model's document with its confidence (`muster/<fleet>/model?confidence`),
+    /// JSON whatever the request's encoding.
+    ModelDocument,
 }
 
 /// The learner's answer to a [`LearnerRequest`], ready for any front end to send.
@@ -132,7 +139,12 @@ impl LearnerAnswer {
 
 /// What a batch that could not be made durable is undone to: the accumulator, the
 /// version and the applied sequence numbers.
-type Undo = (Accumulator, u64, std::collections::BTreeMap<String, u64>);
+type Undo = (
+    Accumulator,
+    u64,
+    std::collections::BTreeMap<String, u64>,
+    Option<muster::infer::confidence::Replicates>,
+);
 
 /// The learner's state.
 #[derive(Debug)]
@@ -147,6 +159,8 @@ pub struct Learner {
     store: Option<super::state::StateStore>,
     /// The inverse learner (model kind `inverse`).
     inverse: Option<InverseLearner>,
+    /// The bootstrap behind the models' confidence.
+    confidence: Option<Confidence>,
     /// Counters.
     pub counters: LearnerCounters,
 }
@@ -167,17 +181,24 @@ impl Learner {
             Some(s) => s.load()?,
             None => None,
         };
-        let (acc, version, applied, snapshot) = match restored {
+        let (acc, version, applied, snapshot, replicates) = match restored {
             Some(st) => {
                 tracing::info!(
                     version = st.version,
                     demonstrations = st.acc.demonstrations(),
                     "learner state restored"
                 );
-                (st.acc, st.version, st.applied, st.inverse)
+                (st.acc, st.version, st.applied, st.inverse, st.replicates)
             }
-            None => (acc, 0, Default::default(), None),
+            None => (acc, 0, Default::default(), None, None),
         };
+        let confidence = Confidence::new(
+            &cfg.confidence,
+            cfg.half_life.is_some(),
+            cfg.model == ModelKind::Inverse,
+            replicates,
+            acc.demonstrations(),
+        )?;
         let inverse = match cfg.model {
             ModelKind::Inverse => Some(InverseLearner::new(&cfg.inverse, snapshot)?),
             ModelKind::CvFormula => None,
@@ -196,6 +217,7 @@ impl Learner {
             id: super::instance_id("learner", cfg.id.as_deref()),
             limits: cfg.limits.clone(),
             inverse,
+            confidence,
             counters: LearnerCounters::default(),
         })
     }
@@ -240,7 +262,8 @@ impl Learner {
     /// ([`Learner::ingest_layout`]); anything else is a bincode frame, as [`Learner::handle`].
     /// Answers are bincode.
     pub fn handle_local(&mut self, req: LearnerRequest, bytes: &[u8]) -> LearnerAnswer {
-        if req != LearnerRequest::Model && muster::message::layout::is_demo_batch(bytes) {
+        let query = matches!(req, LearnerRequest::Model | LearnerRequest::ModelDocument);
+        if !query && muster::message::layout::is_demo_batch(bytes) {
             self.answer(req, bytes, Encoding::Bincode, |l, b, _| l.ingest_layout(b))
         } else {
             self.handle(req, bytes, Encoding::Bincode)
@@ -269,14 +292,16 @@ impl Learner {
                 }
                 Err(e) => LearnerAnswer::error(req, &e, enc),
             },
-            LearnerRequest::Model => match self.model_bytes(enc) {
-                Ok(body) => LearnerAnswer {
-                    body: Some(body),
-                    is_error: false,
-                    accepted: false,
-                },
-                Err(e) => LearnerAnswer::error(req, &e, enc),
-            },
+            LearnerRequest::Model | LearnerRequest::ModelDocument => {
+                match self.model_bytes(req, enc) {
+                    Ok(body) => LearnerAnswer {
+                        body: Some(body),
+                        is_error: false,
+                        accepted: false,
+                    },
+                    Err(e) => LearnerAnswer::error(req, &e, enc),
+                }
+            }
         }
     }
 
@@ -310,7 +335,9 @@ impl Learner {
             .shape()
             .or_else(|| batch.demos.first().map(|d| (d.tasks(), d.traits())));
         let mut flat = shape.map(|(m, u)| muster::demo::Batch::new(m, u));
+        let first = self.acc.demonstrations();
         let mut learned = Vec::new();
+        let mut kept = Vec::new();
         for (i, d) in batch.demos.iter().enumerate() {
             let r = self
                 .limits
@@ -323,6 +350,7 @@ impl Learner {
             match r {
                 Ok(()) => {
                     accepted += 1;
+                    kept.push(i);
                     if self.inverse.is_some() {
                         learned.push(batch.demos[i].clone());
                     }
@@ -332,6 +360,9 @@ impl Learner {
         }
         if let Some(b) = flat.filter(|b| !b.is_empty()) {
             self.acc.add_flat(&b)?;
+        }
+        if let Some(c) = self.confidence.as_mut() {
+            c.add(first, kept.iter().map(|&i| &batch.demos[i]));
         }
         let origin = batch.producer.zip(batch.seq);
         self.commit(before, accepted, origin, &learned, rejected)
@@ -357,17 +388,24 @@ impl Learner {
         let before = self.undo_point();
         // Forgetting weighs demonstrations one at a time, and the inverse learner keeps
         // them: those paths take owned demonstrations; the plain one reads in place.
-        let owned = if self.acc.half_life().is_some() || self.inverse.is_some() {
+        let owned = if self.acc.half_life().is_some()
+            || self.inverse.is_some()
+            || self.confidence.is_some()
+        {
             view.demonstrations()?
         } else {
             vec![]
         };
+        let first = self.acc.demonstrations();
         if self.acc.half_life().is_some() {
             for d in &owned {
                 self.acc.add(d)?; // shapes checked with the frame: cannot fail part-way
             }
         } else {
             self.acc.add_view(&view)?;
+        }
+        if let Some(c) = self.confidence.as_mut() {
+            c.add(first, &owned);
         }
         let learned = if self.inverse.is_some() {
             owned
@@ -420,9 +458,14 @@ impl Learner {
     /// batch is not acknowledged, and its retry must be applied, not taken for a
     /// duplicate.
     fn undo_point(&self) -> Option<Undo> {
-        self.store
-            .as_ref()
-            .map(|_| (self.acc.clone(), self.version, self.applied.clone()))
+        self.store.as_ref().map(|_| {
+            (
+                self.acc.clone(),
+                self.version,
+                self.applied.clone(),
+                self.confidence.as_ref().map(|c| c.replicates().clone()),
+            )
+        })
     }
 
     /// Finish a batch whose `accepted` demonstrations are in the accumulator: the new
@@ -450,10 +493,14 @@ impl Learner {
                 version: self.version,
                 applied: self.applied.clone(),
                 inverse: self.inverse.as_ref().and_then(InverseLearner::snapshot),
+                replicates: self.confidence.as_ref().map(|c| c.replicates().clone()),
             });
             if let Err(e) = saved {
-                if let Some((acc, version, applied)) = before {
+                if let Some((acc, version, applied, replicates)) = before {
                     (self.acc, self.version, self.applied) = (acc, version, applied);
+                    if let (Some(c), Some(r)) = (self.confidence.as_mut(), replicates) {
+                        c.restore(r);
+                    }
                 }
                 self.counters.state_errors.fetch_add(1, Ordering::Relaxed);
                 tracing::error!(error = %e, "learner state not saved; batch undone");
@@ -497,11 +544,33 @@ impl Learner {
         Some(m)
     }
 
-    /// The current model, encoded; a `no_model` error before the first demonstration.
-    pub fn model_bytes(&self, enc: Encoding) -> Result<Vec<u8>> {
-        let m = self
-            .model()
-            .ok_or_else(|| Error::NoModel("the learner has no demonstrations yet".into()))?;
+    /// Whether the models carry a confidence ([`LearnerConfig::confidence`]).
+    pub fn keeps_confidence(&self) -> bool {
+        self.confidence.is_some()
+    }
+
+    /// The current model with its confidence (where the learner keeps one and enough
+    /// replicates have demonstrations): what [`Model::to_document`] writes as a
+    /// `muster.model/4` document.
+    pub fn model_with_confidence(&self) -> Option<Model> {
+        let mut m = self.model()?;
+        if let (Some(c), Some(st)) = (&self.confidence, self.acc.statistics()) {
+            m.confidence = c.intervals(&st, &self.params);
+        }
+        Some(m)
+    }
+
+    /// The answer to a model query, encoded: the model message in `enc`
+    /// ([`LearnerRequest::Model`]) or the document with its confidence in JSON
+    /// ([`LearnerRequest::ModelDocument`]); a `no_model` error before the first
+    /// demonstration.
+    pub fn model_bytes(&self, req: LearnerRequest, enc: Encoding) -> Result<Vec<u8>> {
+        let none = || Error::NoModel("the learner has no demonstrations yet".into());
+        if req == LearnerRequest::ModelDocument {
+            let m = self.model_with_confidence().ok_or_else(none)?;
+            return Ok(serde_json::to_vec(&m.to_document()).expect("documents serialize"));
+        }
+        let m = self.model().ok_or_else(none)?;
         Ok(bus::encode(Kind::Model, &m, enc))
     }
 }

@@ -5,6 +5,7 @@
 //! settings files; [`state`] is the learner's durable state.
 
 pub mod allocator;
+pub mod confidence;
 pub mod inverse;
 pub mod learner;
 pub mod runtime;

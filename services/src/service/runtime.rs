@@ -224,6 +224,9 @@ struct WeightPublisher {
     learner: Arc<Mutex<Learner>>,
     /// The zenoh publisher of the updates.
     publisher: zenoh::pubsub::Publisher<'static>,
+    /// The publisher of the models' documents with their confidence
+    /// (`muster/<fleet>/confidence`), when the learner keeps one.
+    confidence: Option<zenoh::pubsub::Publisher<'static>>,
     /// What was published last, and when.
     publishing: Mutex<Publishing>,
 }
@@ -241,9 +244,20 @@ impl WeightPublisher {
             .encoding(zenoh_encoding(Encoding::Json))
             .wait()
             .map_err(|e| zerr("publisher", e))?;
+        let keeps = lock(&learner, "learner")?.keeps_confidence();
+        let confidence = keeps
+            .then(|| {
+                session
+                    .declare_publisher(keys.confidence.clone())
+                    .encoding(zenoh_encoding(Encoding::Json))
+                    .wait()
+                    .map_err(|e| zerr("publisher", e))
+            })
+            .transpose()?;
         Ok(WeightPublisher {
             learner,
             publisher,
+            confidence,
             publishing: Mutex::new(Publishing {
                 interval: Duration::from_millis(interval_ms),
                 last: None,
@@ -270,12 +284,22 @@ impl WeightPublisher {
         if l.version() <= p.published_version {
             return;
         }
-        if let Some(m) = l.model() {
+        let model = match self.confidence {
+            Some(_) => l.model_with_confidence(),
+            None => l.model(),
+        };
+        if let Some(m) = model {
             let body = bus::encode(Kind::Model, &m, Encoding::Json);
             drop(l);
             // The publication time rides as the attachment (see docs/bus.md), so that
             // watchers can tell how long an update took to reach them.
             let stamp = publication_stamp();
+            if let (Some(p), true) = (&self.confidence, m.confidence.is_some()) {
+                let doc = serde_json::to_vec(&m.to_document()).expect("documents serialize");
+                if let Err(e) = p.put(doc).attachment(stamp.clone()).wait() {
+                    tracing::warn!(error = %e, "could not publish the confidence");
+                }
+            }
             match self.publisher.put(body).attachment(stamp).wait() {
                 Ok(()) => {
                     p.published_version = m.version;
@@ -352,8 +376,15 @@ fn serve_model(
     session
         .declare_queryable(keys.model.clone())
         .callback(move |q| {
-            let enc = query_encoding(&q);
-            let a = handle(&learner, LearnerRequest::Model, &[], enc);
+            let mut enc = query_encoding(&q);
+            // `?confidence`: the muster.model/4 document, in JSON (docs/bus.md).
+            let req = if q.parameters().contains_key("confidence") {
+                enc = Encoding::Json;
+                LearnerRequest::ModelDocument
+            } else {
+                LearnerRequest::Model
+            };
+            let a = handle(&learner, req, &[], enc);
             reply(&q, a.body.unwrap_or_default(), a.is_error, enc, None);
         })
         .wait()

@@ -12,7 +12,9 @@ use std::path::{Path, PathBuf};
 
 /// File name of the state inside the state directory.
 pub const STATE_FILE: &str = "learner.state";
-const MAGIC: &[u8; 8] = b"MSTRLRN2";
+const MAGIC: &[u8; 8] = b"MSTRLRN3";
+/// The format before the bootstrap's replicates, still read.
+const MAGIC_V2: &[u8; 8] = b"MSTRLRN2";
 /// The format before the inverse learner's snapshot, still read.
 const MAGIC_V1: &[u8; 8] = b"MSTRLRN1";
 
@@ -27,6 +29,17 @@ pub struct LearnerState {
     pub applied: BTreeMap<String, u64>,
     /// The inverse learner's scaling and points (model kind `inverse`, once warmed up).
     pub inverse: Option<super::inverse::InverseSnapshot>,
+    /// The bootstrap's replicates behind the models' confidence, when kept.
+    pub replicates: Option<muster::infer::confidence::Replicates>,
+}
+
+/// The state as `MSTRLRN2` files hold it.
+#[derive(Deserialize)]
+struct LearnerStateV2 {
+    acc: Accumulator,
+    version: u64,
+    applied: BTreeMap<String, u64>,
+    inverse: Option<super::inverse::InverseSnapshot>,
 }
 
 /// The state as `MSTRLRN1` files hold it.
@@ -67,7 +80,7 @@ impl StateStore {
             Err(e) => return Err(Error::io(format!("reading {}", path.display()), e)),
         };
         let magic = bytes.get(..MAGIC.len());
-        if magic != Some(MAGIC) && magic != Some(MAGIC_V1) {
+        if magic != Some(MAGIC) && magic != Some(MAGIC_V2) && magic != Some(MAGIC_V1) {
             return Err(Error::Invalid(format!(
                 "{} is not a muster learner state file",
                 path.display()
@@ -85,6 +98,18 @@ impl StateStore {
                 version: v1.version,
                 applied: v1.applied,
                 inverse: None,
+                replicates: None,
+            }));
+        }
+        if magic == Some(MAGIC_V2) {
+            let (v2, _): (LearnerStateV2, usize) =
+                bincode::serde::decode_from_slice(body, config).map_err(bad)?;
+            return Ok(Some(LearnerState {
+                acc: v2.acc,
+                version: v2.version,
+                applied: v2.applied,
+                inverse: v2.inverse,
+                replicates: None,
             }));
         }
         let (state, _): (LearnerState, usize) =

@@ -329,6 +329,7 @@ impl<'a> WeightsView<'a> {
             trait_names: None,
             learner: None,
             inverse: None,
+            confidence: None,
         };
         self.fill_model(&mut m)?;
         Ok(m)
@@ -402,6 +403,7 @@ mod tests {
             trait_names: None,
             learner: Some("learner-1".into()),
             inverse: None,
+            confidence: None,
         }
     }
 
