@@ -116,6 +116,28 @@ def test_submit_model_allocate_watch_alive(fleet):
     assert any(a.startswith("learner/") for a in fleet.alive())
 
 
+def test_the_model_s_confidence_and_suggestions(fleet):
+    """The learner's bootstrap: the model's document with its confidence, and a pool of
+    teams ranked by the disagreement of its models."""
+    rng = np.random.default_rng(9)
+    pool = [(TEAM * rng.uniform(0.5, 1.5, size=(3, 3)), [15, 15, 15]) for _ in range(6)]
+    with pytest.raises(muster.NoModelError):
+        fleet.suggest(pool)
+    ack = fleet.submit(demos(25, 4))
+    plain = fleet.model()
+    assert plain.confidence is None
+    m = fleet.model(confidence=True)
+    assert m.version == ack["version"] and m.confidence is not None
+    assert m.confidence.weights_lo.shape == (3, 3) and m.confidence.order_probability.shape == (3,)
+    assert np.all(m.confidence.weights_lo <= m.confidence.weights_hi)
+    r = fleet.suggest(pool, models=10, top=4)
+    assert len(r["suggestions"]) == 4 and r["demonstrations"] == 25
+    d = [s["disagreement"] for s in r["suggestions"]]
+    assert d == sorted(d, reverse=True) and all(0 <= v < 1 for v in d)
+    with pytest.raises(muster.InvalidInputError):
+        fleet.suggest([([[-1.0, 1.0, 1.0]], [1])])
+
+
 def test_two_threads_share_a_client(fleet):
     fleet.submit(demos(20, 3))
     results = []

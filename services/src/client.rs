@@ -202,6 +202,17 @@ impl Client {
         self.query(&self.keys.model, Kind::Model, None, timeout)
     }
 
+    /// Ask the learner which teams of `req`'s pool to demonstrate next
+    /// (`muster/<fleet>/suggest`): the pool ranked by its bootstrap's disagreement.
+    pub fn suggest(
+        &self,
+        req: &muster::message::suggest::SuggestRequest,
+        timeout: Duration,
+    ) -> Result<muster::message::suggest::SuggestReply> {
+        let body = bus::encode(Kind::SuggestRequest, req, self.enc);
+        self.query(&self.keys.suggest, Kind::SuggestReply, Some(body), timeout)
+    }
+
     /// The learner's latest model with its confidence, where it keeps one
     /// (`muster/<fleet>/model?confidence`, a `muster.model/4` document; a learner that
     /// keeps none, or an older one, answers the model without).

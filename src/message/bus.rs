@@ -100,6 +100,11 @@ pub enum Kind {
     Error = 5,
     /// An acknowledgement of a demonstration batch ([`DemoAck`]).
     DemoAck = 6,
+    /// A request for the most informative teams of a pool
+    /// ([`crate::message::suggest::SuggestRequest`]).
+    SuggestRequest = 7,
+    /// Its reply ([`crate::message::suggest::SuggestReply`]).
+    SuggestReply = 8,
 }
 
 impl Kind {
@@ -111,6 +116,8 @@ impl Kind {
             4 => Kind::AllocateReply,
             5 => Kind::Error,
             6 => Kind::DemoAck,
+            7 => Kind::SuggestRequest,
+            8 => Kind::SuggestReply,
             _ => return None,
         })
     }
@@ -216,6 +223,9 @@ pub struct Keys {
     pub confidence: String,
     /// `muster/<fleet>/allocate`: allocation requests (query / request-response).
     pub allocate: String,
+    /// `muster/<fleet>/suggest`: which teams of a pool to demonstrate next (query, the
+    /// learner answers).
+    pub suggest: String,
     /// `muster/<fleet>/alive`: prefix of the services' zenoh liveliness tokens,
     /// `muster/<fleet>/alive/<role>/<id>` (see [`Keys::alive`]).
     pub alive: String,
@@ -243,6 +253,7 @@ impl Keys {
             model: k("model"),
             confidence: k("confidence"),
             allocate: k("allocate"),
+            suggest: k("suggest"),
             alive: k("alive"),
             status: k("status"),
         })

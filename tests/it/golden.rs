@@ -270,6 +270,51 @@ fn model_document_with_confidence_is_golden() {
     assert!(model().with_confidence(crossed).is_err());
 }
 
+fn suggest_request() -> muster::message::suggest::SuggestRequest {
+    use muster::message::suggest::{SuggestRequest, TeamDoc};
+    SuggestRequest {
+        protocol: Some(bus::PROTOCOL_VERSION),
+        teams: vec![
+            TeamDoc {
+                q: vec![vec![10.5, 5.25], vec![5.0, 20.125]],
+                available: vec![3, 4],
+            },
+            TeamDoc {
+                q: vec![vec![1.0, 2.0]],
+                available: vec![7],
+            },
+        ],
+        models: Some(20),
+        top: None,
+    }
+}
+
+fn suggest_reply() -> muster::message::suggest::SuggestReply {
+    use muster::message::suggest::{SuggestReply, SuggestionDoc};
+    SuggestReply {
+        suggestions: vec![
+            SuggestionDoc {
+                team: 1,
+                disagreement: 0.25,
+                distinct: 3,
+            },
+            SuggestionDoc {
+                team: 0,
+                disagreement: 0.0,
+                distinct: 1,
+            },
+        ],
+        version: 12,
+        demonstrations: 1000,
+    }
+}
+
+#[test]
+fn suggest_messages_are_golden() {
+    check("suggest_request", Kind::SuggestRequest, suggest_request());
+    check("suggest_reply", Kind::SuggestReply, suggest_reply());
+}
+
 #[test]
 fn error_reply_is_golden() {
     check("error_reply", Kind::Error, error_reply());

@@ -334,3 +334,94 @@ fn python_client_against_the_services() {
     assert_eq!(steps[2]["reply"]["model_version"], steps[1]["version"]);
     assert!(steps[3]["reply"]["error"]["kind"].is_string());
 }
+
+/// Each model's confidence through the learner process: on `muster/<fleet>/confidence`
+/// and to `model?confidence`, never in the model message; and its bootstrap ranks a pool
+/// of teams on `muster/<fleet>/suggest`, with clear errors before demonstrations and for
+/// a bad team.
+#[test]
+fn confidence_and_suggestions_over_the_bus() {
+    use muster::message::suggest::{SuggestRequest, TeamDoc};
+    let f = fleet("confidence");
+    let c = client(&f);
+    let expert = Expert::paper(&Scenario::Close).unwrap();
+    let mut rng = <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(8);
+    let pool: Vec<TeamDoc> = (0..10)
+        .map(|_| TeamDoc {
+            q: muster::matrix::to_rows(&expert.setup.draw_team(&mut rng)),
+            available: expert.setup.available.clone(),
+        })
+        .collect();
+    let ask = |teams: Vec<TeamDoc>| {
+        let req = SuggestRequest {
+            protocol: None,
+            teams,
+            models: Some(20),
+            top: Some(5),
+        };
+        c.suggest(&req, Duration::from_secs(20))
+    };
+    let e = ask(pool.clone()).unwrap_err();
+    assert_eq!(e.kind(), "no_model", "{e}");
+    let docs = Arc::new(Mutex::new(Vec::new()));
+    let _sub = {
+        let docs = docs.clone();
+        c.session()
+            .declare_subscriber(format!("muster/{}/confidence", f.fleet))
+            .callback(move |s| {
+                let text = String::from_utf8(s.payload().to_bytes().to_vec()).unwrap();
+                docs.lock()
+                    .unwrap()
+                    .push(muster::Model::from_json(&text).unwrap());
+            })
+            .wait()
+            .unwrap()
+    };
+    std::thread::sleep(Duration::from_millis(300));
+    let demos: Vec<_> = expert
+        .demonstrations(40, 2)
+        .collect::<Result<_, _>>()
+        .unwrap();
+    let ack = c
+        .submit_demos(&demos, Some("p"), Some(1), Duration::from_secs(10))
+        .unwrap();
+    let m = c.model_with_confidence(Duration::from_secs(5)).unwrap();
+    assert_eq!((m.demonstrations, m.version), (40, ack.version));
+    let conf = m.confidence.as_ref().expect("a confidence");
+    assert_eq!((conf.weights_lo.len(), conf.weights_lo[0].len()), (3, 3));
+    assert!(conf.replicates >= 190 && conf.level == 0.9, "{conf:?}");
+    assert_eq!(c.model(Duration::from_secs(5)).unwrap().confidence, None);
+    let t0 = Instant::now();
+    while !docs
+        .lock()
+        .unwrap()
+        .iter()
+        .any(|d| d.version == ack.version)
+    {
+        assert!(
+            t0.elapsed() < Duration::from_secs(10),
+            "no confidence published"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let published = docs.lock().unwrap().last().cloned().unwrap();
+    assert_eq!(published.confidence, m.confidence);
+    let r = ask(pool.clone()).unwrap();
+    assert_eq!(
+        (r.suggestions.len(), r.version, r.demonstrations),
+        (5, ack.version, 40)
+    );
+    assert!(r
+        .suggestions
+        .iter()
+        .all(|s| s.team < 10 && s.disagreement < 1.0));
+    assert!(r
+        .suggestions
+        .windows(2)
+        .all(|w| w[0].disagreement >= w[1].disagreement));
+    let mut bad = pool;
+    bad[3].q[0][1] = -1.0;
+    let e = ask(bad).unwrap_err();
+    assert_eq!(e.kind(), "invalid_input", "{e}");
+    assert!(e.to_string().contains("item 3"), "{e}");
+}

@@ -24,7 +24,7 @@ import json
 import os
 import threading
 import time
-from typing import Any, Callable, Iterable, List, Optional, Sequence
+from typing import Any, Callable, Iterable, List, Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -170,6 +170,19 @@ def _allocate_request(q: Any, available: Sequence[int], y_star: Any, weights: An
     return req
 
 
+def _suggest_request(teams: Iterable[Any], models: Optional[int], top: Optional[int]) -> dict:
+    docs = []
+    for t in teams:
+        q, available = (t["q"], t["available"]) if isinstance(t, Mapping) else t
+        docs.append({"q": np.asarray(q, dtype=float).tolist(), "available": [int(a) for a in available]})
+    req: dict = {"teams": docs}
+    if models is not None:
+        req["models"] = int(models)
+    if top is not None:
+        req["top"] = int(top)
+    return req
+
+
 def _update(sample: Any) -> Optional[Model]:
     """A weight update as a model, None if it cannot be read (skipped: a malformed update
     is not the watcher's problem)."""
@@ -236,10 +249,21 @@ class Client:
                 raise _timeout(f"no {role} of fleet {self.fleet} alive within {timeout}s")
             time.sleep(0.05)
 
-    def model(self, timeout: float = 5.0) -> Model:
-        """The learner's current model (a ``no_model`` error before its first one)."""
-        doc, _ = self._query(f"{self._base}/model", timeout=timeout)
+    def model(self, timeout: float = 5.0, confidence: bool = False) -> Model:
+        """The learner's current model (a ``no_model`` error before its first one); with
+        ``confidence``, its ``muster.model/4`` document, whose ``Model.confidence`` holds
+        the intervals and order probabilities (None where the learner keeps none)."""
+        key = f"{self._base}/model" + ("?confidence" if confidence else "")
+        doc, _ = self._query(key, timeout=timeout)
         return Model.from_json(json.dumps(doc))
+
+    def suggest(self, teams: Iterable[Any], *, models: Optional[int] = None, top: Optional[int] = None,
+                timeout: float = 20.0) -> dict:
+        """Which teams to demonstrate next: ``teams`` (dicts ``{"q", "available"}`` or
+        ``(q, available)`` pairs) ranked by the disagreement of the learner's bootstrap
+        models, ``{"suggestions": [{"team", "disagreement", "distinct"}, ...], "version",
+        "demonstrations"}``, most informative first (docs/confidence.md)."""
+        return self._query(f"{self._base}/suggest", _suggest_request(teams, models, top), timeout)[0]
 
     def submit(self, demos: Iterable[Any], producer: Optional[str] = None, seq: Optional[int] = None,
                timeout: float = 10.0) -> dict:
@@ -402,10 +426,17 @@ class AsyncClient:
                 raise _timeout(f"no {role} of fleet {self.fleet} alive within {timeout}s")
             await asyncio.sleep(0.05)
 
-    async def model(self, timeout: float = 5.0) -> Model:
+    async def model(self, timeout: float = 5.0, confidence: bool = False) -> Model:
         """:meth:`Client.model`."""
-        doc, _ = await self._query(f"{self._base}/model", timeout=timeout)
+        key = f"{self._base}/model" + ("?confidence" if confidence else "")
+        doc, _ = await self._query(key, timeout=timeout)
         return Model.from_json(json.dumps(doc))
+
+    async def suggest(self, teams: Iterable[Any], *, models: Optional[int] = None, top: Optional[int] = None,
+                      timeout: float = 20.0) -> dict:
+        """:meth:`Client.suggest`."""
+        req = _suggest_request(teams, models, top)
+        return (await self._query(f"{self._base}/suggest", req, timeout))[0]
 
     async def submit(self, demos: Iterable[Any], producer: Optional[str] = None, seq: Optional[int] = None,
                      timeout: float = 10.0) -> dict:

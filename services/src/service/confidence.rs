@@ -2,9 +2,13 @@
 //! accumulator ([`muster::infer::confidence::Replicates`]), saved with its state, and the
 //! intervals of each published model (docs/confidence.md).
 
+use muster::allocate::AllocationOptions;
 use muster::error::Result;
 use muster::infer::confidence::{Intervals, Replicates};
+use muster::infer::suggest::rank;
 use muster::infer::{Method, Statistics, WeightParams};
+use muster::message::bus::{self, Encoding, Kind};
+use muster::message::suggest::{SuggestReply, SuggestRequest, SuggestionDoc, DEFAULT_MODELS};
 use muster::Demonstration;
 use serde::{Deserialize, Serialize};
 
@@ -29,6 +33,37 @@ impl Default for ConfidenceSettings {
             level: 0.9,
             seed: 0,
         }
+    }
+}
+
+/// A learner's answer to suggest requests, taken from it with a copy of its replicates
+/// ([`super::learner::Learner::suggester`]).
+#[derive(Debug, Clone)]
+pub struct Suggester {
+    /// The replicates.
+    pub confidence: Confidence,
+    /// The learner's weight parameters.
+    pub params: WeightParams,
+    /// Its model version.
+    pub version: u64,
+    /// Its demonstrations.
+    pub demonstrations: u64,
+    /// Largest request read.
+    pub max_payload_bytes: usize,
+}
+
+impl Suggester {
+    /// The reply to a suggest request (`bytes` in `enc`), encoded in `enc`.
+    pub fn answer(&self, bytes: &[u8], enc: Encoding) -> Result<Vec<u8>> {
+        let req: SuggestRequest =
+            bus::decode(Kind::SuggestRequest, bytes, enc, self.max_payload_bytes)?;
+        bus::check_protocol(req.protocol)?;
+        let reply = SuggestReply {
+            suggestions: self.confidence.suggest(&req, &self.params)?,
+            version: self.version,
+            demonstrations: self.demonstrations,
+        };
+        Ok(bus::encode(Kind::SuggestReply, &reply, enc))
     }
 }
 
@@ -106,6 +141,27 @@ impl Confidence {
     /// Go back to saved replicates (a batch that could not be made durable).
     pub fn restore(&mut self, replicates: Replicates) {
         self.replicates = replicates;
+    }
+
+    /// The teams of `req` ranked by the disagreement of a committee of the replicates'
+    /// models under `params` ([`muster::infer::suggest::rank`]).
+    pub fn suggest(
+        &self,
+        req: &SuggestRequest,
+        params: &WeightParams,
+    ) -> Result<Vec<SuggestionDoc>> {
+        let teams = req.checked_teams()?;
+        let models = req.models.unwrap_or(DEFAULT_MODELS);
+        let ranked = rank(
+            &self.replicates,
+            Method::Preference,
+            params,
+            &teams,
+            models.min(self.replicates.len()),
+            &AllocationOptions::new(),
+        )?;
+        let top = req.top.unwrap_or(ranked.len());
+        Ok(ranked.iter().take(top).map(SuggestionDoc::from).collect())
     }
 
     /// The intervals of the model of `point` under `params`, `None` while too few

@@ -1,7 +1,7 @@
 //! The learner: validates demonstration batches, feeds the streaming accumulator and
 //! produces versioned weight updates.
 
-use super::confidence::{Confidence, ConfidenceSettings};
+use super::confidence::{Confidence, ConfidenceSettings, Suggester};
 use super::inverse::{InverseLearner, InverseLearnerConfig};
 use super::LearnerLimits;
 use muster::error::{Error, Result};
@@ -103,6 +103,9 @@ pub enum LearnerRequest {
     /// The current model's document with its confidence (`muster/<fleet>/model?confidence`),
     /// JSON whatever the request's encoding.
     ModelDocument,
+    /// Which teams of a pool to demonstrate next (`muster/<fleet>/suggest`), answered with
+    /// a [`muster::message::suggest::SuggestReply`] or an error reply.
+    Suggest,
 }
 
 /// The learner's answer to a [`LearnerRequest`], ready for any front end to send.
@@ -262,7 +265,10 @@ impl Learner {
     /// ([`Learner::ingest_layout`]); anything else is a bincode frame, as [`Learner::handle`].
     /// Answers are bincode.
     pub fn handle_local(&mut self, req: LearnerRequest, bytes: &[u8]) -> LearnerAnswer {
-        let query = matches!(req, LearnerRequest::Model | LearnerRequest::ModelDocument);
+        let query = matches!(
+            req,
+            LearnerRequest::Model | LearnerRequest::ModelDocument | LearnerRequest::Suggest
+        );
         if !query && muster::message::layout::is_demo_batch(bytes) {
             self.answer(req, bytes, Encoding::Bincode, |l, b, _| l.ingest_layout(b))
         } else {
@@ -290,6 +296,14 @@ impl Learner {
                         accepted: ack.accepted > 0,
                     }
                 }
+                Err(e) => LearnerAnswer::error(req, &e, enc),
+            },
+            LearnerRequest::Suggest => match self.suggest_bytes(bytes, enc) {
+                Ok(body) => LearnerAnswer {
+                    body: Some(body),
+                    is_error: false,
+                    accepted: false,
+                },
                 Err(e) => LearnerAnswer::error(req, &e, enc),
             },
             LearnerRequest::Model | LearnerRequest::ModelDocument => {
@@ -542,6 +556,30 @@ impl Learner {
         m.half_life = self.acc.half_life();
         m.learner = Some(self.id.clone());
         Some(m)
+    }
+
+    /// The answer to a suggest request (bytes in `enc`): its teams ranked by the
+    /// bootstrap's committee; `no_model` while the learner keeps no bootstrap.
+    pub fn suggest_bytes(&self, bytes: &[u8], enc: Encoding) -> Result<Vec<u8>> {
+        self.suggester()?.answer(bytes, enc)
+    }
+
+    /// What answers suggest requests, taken from the learner so that the ranking (a solve
+    /// per team and model) runs without its lock: a copy of the replicates.
+    pub fn suggester(&self) -> Result<Suggester> {
+        let c = self.confidence.as_ref().ok_or_else(|| {
+            Error::NoModel(
+                "this learner keeps no bootstrap ([confidence] replicates = 0, forgetting or inverse models)"
+                    .into(),
+            )
+        })?;
+        Ok(Suggester {
+            confidence: c.clone(),
+            params: self.params,
+            version: self.version,
+            demonstrations: self.acc.demonstrations(),
+            max_payload_bytes: self.limits.max_payload_bytes,
+        })
     }
 
     /// Whether the models carry a confidence ([`LearnerConfig::confidence`]).
