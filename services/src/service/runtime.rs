@@ -27,6 +27,8 @@ use zenoh::query::Query;
 use zenoh::Wait;
 
 /// How often an allocator asks the learner for its model, besides the pushed updates.
+mod queries;
+
 const MODEL_RESYNC: Duration = Duration::from_secs(5);
 
 /// Allocation requests an allocator holds waiting for a worker; past it a request is
@@ -158,8 +160,8 @@ pub fn run_learner(cfg: &LearnerConfig, z: &ZenohConfig, stop: &AtomicBool) -> R
     )?);
     let _demos = subscribe_demos(&session, &keys, &learner, &weights)?;
     let _submit = serve_submissions(&session, &keys, &learner, &weights)?;
-    let _model = serve_model(&session, &keys, &learner)?;
-    let _suggest = serve_suggest(&session, &keys, &learner)?;
+    let _model = queries::serve_model(&session, &keys, &learner)?;
+    let _suggest = queries::serve_suggest(&session, &keys, &learner)?;
     let id = lock(&learner, "learner")?.id().to_string();
     let _alive = session
         .liveliness()
@@ -362,59 +364,6 @@ fn serve_submissions(
                 weights.publish(false);
             }
             reply(&q, a.body.unwrap_or_default(), a.is_error, enc, None);
-        })
-        .wait()
-        .map_err(|e| zerr("queryable", e))
-}
-
-/// The learner's queryable of its current model (`muster/<fleet>/model`).
-fn serve_model(
-    session: &zenoh::Session,
-    keys: &Keys,
-    learner: &Arc<Mutex<Learner>>,
-) -> Result<zenoh::query::Queryable<()>> {
-    let learner = learner.clone();
-    session
-        .declare_queryable(keys.model.clone())
-        .callback(move |q| {
-            let mut enc = query_encoding(&q);
-            // `?confidence`: the muster.model/4 document, in JSON (docs/bus.md).
-            let req = if q.parameters().contains_key("confidence") {
-                enc = Encoding::Json;
-                LearnerRequest::ModelDocument
-            } else {
-                LearnerRequest::Model
-            };
-            let a = handle(&learner, req, &[], enc);
-            reply(&q, a.body.unwrap_or_default(), a.is_error, enc, None);
-        })
-        .wait()
-        .map_err(|e| zerr("queryable", e))
-}
-
-/// The learner's queryable of suggest requests (`muster/<fleet>/suggest`): the replicates
-/// are copied under the learner's lock and the ranking runs without it.
-fn serve_suggest(
-    session: &zenoh::Session,
-    keys: &Keys,
-    learner: &Arc<Mutex<Learner>>,
-) -> Result<zenoh::query::Queryable<()>> {
-    let learner = learner.clone();
-    session
-        .declare_queryable(keys.suggest.clone())
-        .callback(move |q| {
-            let enc = query_encoding(&q);
-            let Some(payload) = q.payload() else {
-                let e =
-                    Error::Invalid("suggest needs a request (a pool of teams) as payload".into());
-                return reply_error(&q, &e, enc);
-            };
-            let bytes = payload.to_bytes();
-            let suggester = lock(&learner, "learner").and_then(|l| l.suggester());
-            match suggester.and_then(|s| s.answer(&bytes, enc)) {
-                Ok(body) => reply(&q, body, false, enc, None),
-                Err(e) => reply_error(&q, &e, enc),
-            }
         })
         .wait()
         .map_err(|e| zerr("queryable", e))
