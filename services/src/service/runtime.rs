@@ -26,9 +26,9 @@ use std::time::{Duration, Instant};
 use zenoh::query::Query;
 use zenoh::Wait;
 
-/// How often an allocator asks the learner for its model, besides the pushed updates.
 mod queries;
 
+/// How often an allocator asks the learner for its model, besides the pushed updates.
 const MODEL_RESYNC: Duration = Duration::from_secs(5);
 
 /// Allocation requests an allocator holds waiting for a worker; past it a request is
