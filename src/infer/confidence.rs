@@ -201,12 +201,35 @@ fn poisson_one<R: Rng>(rng: &mut R) -> u32 {
     k
 }
 
-/// The `p`-quantile of sorted values, interpolated linearly ("type 7").
+/// The `p`-quantile of sorted values, interpolated linearly ("type 7"): the reference
+/// [`quantile_of`] is tested against.
+#[cfg(test)]
 fn quantile(sorted: &[f64], p: f64) -> f64 {
     let h = (sorted.len() - 1) as f64 * p;
     let lo = h.floor() as usize;
     let hi = (lo + 1).min(sorted.len() - 1);
     sorted[lo] + (h - lo as f64) * (sorted[hi] - sorted[lo])
+}
+
+/// The `p`-quantile of unsorted values ("type 7", as numpy's default of them sorted), by
+/// selection: the
+/// order statistic at `⌊(n − 1)·p⌋` and the least of those above it (O(n), reorders
+/// `values`).
+fn quantile_of(values: &mut [f64], p: f64) -> f64 {
+    let h = (values.len() - 1) as f64 * p;
+    let lo = h.floor() as usize;
+    let (_, &mut at, above) = values.select_nth_unstable_by(lo, f64::total_cmp);
+    let next = above.iter().copied().min_by(f64::total_cmp).unwrap_or(at);
+    at + (h - lo as f64) * (next - at)
+}
+
+/// Whether `row` ranks its traits as `order` does (by weight, highest first, ties by
+/// index), without sorting: each consecutive pair of `order` in that order.
+fn ranks_as(row: &[f64], order: &[usize]) -> bool {
+    order.windows(2).all(|w| {
+        let (a, b) = (w[0], w[1]);
+        row[a] > row[b] || (row[a] == row[b] && a < b)
+    })
 }
 
 /// The traits of `row` by weight, highest first, ties by index.
@@ -342,7 +365,7 @@ impl Replicates {
             used += 1;
             let w = rs.weights(method, params);
             for m in 0..m_n {
-                if ranking(&w[m]) == point_order[m] {
+                if ranks_as(&w[m], &point_order[m]) {
                     same_order[m] += 1;
                 }
                 for u in 0..u_n {
@@ -361,9 +384,8 @@ impl Replicates {
             let mut lo = vec![vec![0.0; u_n]; m_n];
             let mut hi = vec![vec![0.0; u_n]; m_n];
             for (i, c) in cells.iter_mut().enumerate() {
-                c.sort_by(f64::total_cmp);
-                lo[i / u_n][i % u_n] = quantile(c, a / 2.0);
-                hi[i / u_n][i % u_n] = quantile(c, 1.0 - a / 2.0);
+                lo[i / u_n][i % u_n] = quantile_of(c, a / 2.0);
+                hi[i / u_n][i % u_n] = quantile_of(c, 1.0 - a / 2.0);
             }
             (lo, hi)
         };
@@ -468,6 +490,21 @@ mod tests {
         assert!((quantile(&v, 0.95) - 4.8).abs() < 1e-12);
         assert_eq!((quantile(&v, 0.0), quantile(&v, 1.0)), (1.0, 5.0));
         assert_eq!(ranking(&[0.2, 0.5, 0.2]), [1, 0, 2]);
+        // By selection, on shuffled values, the same as sorted.
+        let mut rng = StdRng::seed_from_u64(2);
+        for n in [2usize, 3, 7, 200] {
+            let mut vals: Vec<f64> = (0..n).map(|_| rng.random_range(0.0..1.0)).collect();
+            let mut sorted = vals.clone();
+            sorted.sort_by(f64::total_cmp);
+            for p in [0.0, 0.05, 0.5, 0.95, 1.0] {
+                assert!((quantile_of(&mut vals, p) - quantile(&sorted, p)).abs() < 1e-15);
+            }
+        }
+        // Ranking as an order, ties by index.
+        let row = [0.2, 0.5, 0.2];
+        assert!(ranks_as(&row, &ranking(&row)));
+        assert!(!ranks_as(&row, &[1, 2, 0]));
+        assert!(!ranks_as(&[0.3, 0.1], &[1, 0]));
     }
 
     #[test]
