@@ -19,14 +19,20 @@ use std::path::PathBuf;
 /// `{"team": i, "disagreement": d, "distinct": k}`, where `d = 1 − (models agreeing with
 /// the most common allocation) / (models)` and `k` is the number of distinct allocations
 /// (docs/confidence.md#which-team-to-demonstrate-next). Pool lines are allocation
-/// requests (`{"q": S×U, "available": [S]}`; their other fields are not used).
+/// requests (`{"q": S×U, "available": [S]}`; their other fields are not used). Instead of
+/// a pool, `--fleet` draws the candidates from a fleet description:
+/// `{"mu": S×U, "sigma": S×U, "available": [S], "teams": N}`, each team's traits
+/// `max(0, μ + σ·z)` entrywise with z standard normal (the simulated expert's teams).
 #[derive(clap::Args)]
 pub struct Args {
     /// Demonstrations in JSON Lines (`-` reads standard input).
     pub demos: PathBuf,
     /// Candidate teams, one allocation request per line.
+    #[arg(long, required_unless_present = "fleet", conflicts_with = "fleet")]
+    pub pool: Option<PathBuf>,
+    /// Or a fleet description (JSON) to draw the candidate teams from.
     #[arg(long)]
-    pub pool: PathBuf,
+    pub fleet: Option<PathBuf>,
     /// Models in the committee (at most the replicates).
     #[arg(long, default_value_t = 30)]
     pub models: usize,
@@ -39,7 +45,7 @@ pub struct Args {
     /// Weight formula of the models (`scaled` or `paper`).
     #[arg(long, default_value_t = Formula::Scaled)]
     pub formula: Formula,
-    /// Seed of the bootstrap's draws.
+    /// Seed of the bootstrap's draws (and of the teams drawn from `--fleet`).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
 }
@@ -69,8 +75,47 @@ fn pool(path: &PathBuf) -> Result<Vec<Team>> {
     Ok(teams)
 }
 
+/// A fleet description: the species' trait means and spreads, their availability, and
+/// how many teams to draw.
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Fleet {
+    mu: Vec<Vec<f64>>,
+    sigma: Vec<Vec<f64>>,
+    available: Vec<u32>,
+    teams: usize,
+}
+
+/// The teams drawn from the fleet description at `path` (tasks: the demonstrations').
+fn drawn(path: &PathBuf, seed: u64) -> Result<Vec<Team>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let f: Fleet = serde_json::from_str(&text).with_context(|| format!("{}", path.display()))?;
+    anyhow::ensure!(
+        (1..=muster::message::suggest::MAX_SUGGEST_TEAMS).contains(&f.teams),
+        "{}: draw 1 to {} teams",
+        path.display(),
+        muster::message::suggest::MAX_SUGGEST_TEAMS
+    );
+    let setup = muster_paper::sim::Setup::new(
+        muster::matrix::from_rows("mu", &f.mu)?,
+        muster::matrix::from_rows("sigma", &f.sigma)?,
+        f.available.clone(),
+        1,
+    )
+    .with_context(|| format!("{}", path.display()))?;
+    let mut rng = <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(seed);
+    (0..f.teams)
+        .map(|_| Ok(Team::new(setup.draw_team(&mut rng), f.available.clone())?))
+        .collect()
+}
+
 pub fn run(a: Args) -> Result<()> {
-    let teams = pool(&a.pool)?;
+    let teams = match (&a.pool, &a.fleet) {
+        (Some(p), _) => pool(p)?,
+        (None, Some(f)) => drawn(f, a.seed)?,
+        (None, None) => anyhow::bail!("give --pool or --fleet"),
+    };
     let mut boot = Bootstrap::new(a.replicates, a.seed)?;
     let name = a.demos.display().to_string();
     for item in JsonLines::new(reader(&a.demos)?) {

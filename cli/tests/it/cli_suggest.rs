@@ -91,3 +91,51 @@ fn suggest_ranks_the_pool_and_names_a_bad_line() {
     let err = String::from_utf8_lossy(&bad.stderr);
     assert!(!bad.status.success() && err.contains("line 2"), "{err}");
 }
+
+/// Candidates drawn from a fleet description: as many as asked, the same for the same
+/// seed; a pool and a fleet together are refused.
+#[test]
+fn suggest_draws_the_candidates_from_a_fleet_description() {
+    let dir = tempfile::tempdir().unwrap();
+    let demos = dir.path().join("demos.jsonl");
+    let out = muster()
+        .args([
+            "simulate",
+            "--scenario",
+            "unique",
+            "--demos",
+            "12",
+            "--seed",
+            "5",
+            "-o",
+        ])
+        .arg(&demos)
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let fleet = dir.path().join("fleet.json");
+    let desc = serde_json::json!({
+        "mu": [[10, 5, 20], [5, 20, 10], [20, 10, 5]],
+        "sigma": [[2, 1, 3], [1, 3, 2], [3, 2, 1]],
+        "available": [15, 15, 15],
+        "teams": 12
+    });
+    std::fs::write(&fleet, desc.to_string()).unwrap();
+    let run = |extra: &[&str]| {
+        muster()
+            .arg("suggest")
+            .arg(&demos)
+            .arg("--fleet")
+            .arg(&fleet)
+            .args(["--models", "10", "--replicates", "40"])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let (a, b) = (run(&[]), run(&[]));
+    assert!(a.status.success(), "{}", String::from_utf8_lossy(&a.stderr));
+    assert_eq!(String::from_utf8_lossy(&a.stdout).lines().count(), 12);
+    assert_eq!(a.stdout, b.stdout, "the same seed draws the same teams");
+    let both = run(&["--pool", "x.jsonl"]);
+    assert!(!both.status.success());
+}
