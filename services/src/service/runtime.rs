@@ -287,9 +287,16 @@ impl WeightPublisher {
         if l.version() <= p.published_version {
             return;
         }
-        let model = match self.confidence {
-            Some(_) => l.model_with_confidence(),
-            None => l.model(),
+        // The intervals cost B models' statistics (0.2 ms at the paper's size, 5 ms at
+        // M=10, U=40): made only while someone subscribes to them.
+        let wanted = self
+            .confidence
+            .as_ref()
+            .is_some_and(|p| p.matching_status().wait().map_or(true, |m| m.matching()));
+        let model = if wanted {
+            l.model_with_confidence()
+        } else {
+            l.model()
         };
         if let Some(m) = model {
             let body = bus::encode(Kind::Model, &m, Encoding::Json);
