@@ -163,8 +163,18 @@ pub fn run(a: Args) -> Result<()> {
     let mut model =
         Model::from_statistics(&st, params, a.version).with_names(a.task_names, a.trait_names)?;
     model.half_life = acc.point().half_life();
-    if let Learning::Bootstrap(b) = &acc {
-        let iv = b.intervals(Method::Preference, &params, a.level)?;
+    let intervals = match &acc {
+        Learning::Bootstrap(b) => match b.intervals(Method::Preference, &params, a.level) {
+            Ok(iv) => Some(iv),
+            Err(e @ muster::Error::NoModel(_)) => {
+                tracing::warn!(error = %e, "the model is written without a confidence");
+                None
+            }
+            Err(e) => return Err(e.into()),
+        },
+        Learning::Point(_) => None,
+    };
+    if let Some(iv) = intervals {
         let p: Vec<String> = iv
             .order_probability
             .iter()

@@ -19,7 +19,8 @@
 //! * The order probability of a task is the share of replicates that rank its traits by
 //!   weight (descending, ties by index) exactly as the point model does.
 //! * A replicate that drew no demonstration at all (probability e^−N) has no model and is
-//!   left out; [`Intervals::replicates`] says how many were used.
+//!   left out; [`Intervals::replicates`] says how many were used. A point model of one
+//!   demonstration has no intervals (`NoModel`): there is nothing to resample.
 //!
 //! What it assumes: demonstrations independent and identically distributed (its
 //! accumulators do not forget: a stream with a half-life is not i.i.d.), and a percentile
@@ -347,6 +348,11 @@ impl Replicates {
             return Err(Error::Invalid(format!(
                 "the interval level must be in (0, 1), got {level}"
             )));
+        }
+        if point.demonstrations < 2 {
+            return Err(Error::NoModel(
+                "one demonstration: there is nothing to resample, so no confidence".into(),
+            ));
         }
         let point_w = point.weights(method, params);
         let (m_n, u_n) = (point_w.len(), point_w.first().map_or(0, Vec::len));

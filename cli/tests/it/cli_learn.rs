@@ -123,6 +123,17 @@ fn learn_without_confidence_writes_the_older_document() {
             "{args:?}: {err}"
         );
     }
+    // One demonstration leaves nothing to resample: no confidence, and no failure.
+    let one = dir.path().join("one.jsonl");
+    std::fs::write(&one, DEMOS.lines().next().unwrap()).unwrap();
+    let out = muster().arg("learn").arg(&one).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let model: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(model["format"], "muster.model/3");
     // With a half-life alone, the model is written without a confidence.
     let out = run(&["--half-life", "10"]);
     let model: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
