@@ -53,21 +53,8 @@ fn published_us(sample: &zenoh::sample::Sample) -> Option<u64> {
 fn observe_model(hub: &Hub, sample: &zenoh::sample::Sample, published: bool) {
     let bytes = sample.payload().to_bytes();
     let enc = encoding_of(Some(sample.encoding()), &bytes);
-    match bus::decode::<Model>(Kind::Model, &bytes, enc, MAX_PAYLOAD) {
-        Ok(m) => hub.observe(Observation::Model {
-            model: Box::new(m),
-            published,
-            published_us: if published {
-                published_us(sample)
-            } else {
-                None
-            },
-        }),
-        Err(e) => {
-            hub.unreadable();
-            tracing::warn!(error = %e, key = %sample.key_expr(), "unreadable model");
-        }
-    }
+    let parsed = bus::decode::<Model>(Kind::Model, &bytes, enc, MAX_PAYLOAD);
+    observe(hub, sample, published, parsed, "unreadable model");
 }
 
 /// Observe a model document (JSON, `muster.model/4` with its confidence or an older one):
@@ -85,6 +72,18 @@ fn observe_document(hub: &Hub, sample: &zenoh::sample::Sample, published: bool) 
             .map_err(|e| Error::Parse(format!("a model document is not UTF-8: {e}")))
             .and_then(Model::from_json)
     };
+    observe(hub, sample, published, parsed, "unreadable model document");
+}
+
+/// Hand a model read from `sample` to the hub (with its publication time when it was
+/// published), or count and log one that could not be read (`what`).
+fn observe(
+    hub: &Hub,
+    sample: &zenoh::sample::Sample,
+    published: bool,
+    parsed: Result<Model>,
+    what: &str,
+) {
     match parsed {
         Ok(m) => hub.observe(Observation::Model {
             model: Box::new(m),
@@ -97,7 +96,7 @@ fn observe_document(hub: &Hub, sample: &zenoh::sample::Sample, published: bool) 
         }),
         Err(e) => {
             hub.unreadable();
-            tracing::warn!(error = %e, key = %sample.key_expr(), "unreadable model document");
+            tracing::warn!(error = %e, key = %sample.key_expr(), "{what}");
         }
     }
 }

@@ -18,6 +18,26 @@ pub const METHODS: [Method; 3] = [
     Method::NoInherentDiversity,
 ];
 
+/// `study(name, index)` for each scenario, each on a thread of its own; the results in
+/// the scenarios' order, or the first error.
+pub fn per_scenario<T: Send>(
+    scenarios: &[String],
+    study: impl Fn(&str, usize) -> muster::error::Result<T> + Sync,
+) -> muster::error::Result<Vec<T>> {
+    let study = &study;
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = scenarios
+            .iter()
+            .enumerate()
+            .map(|(i, name)| scope.spawn(move || study(name, i)))
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("scenario thread panicked"))
+            .collect()
+    })
+}
+
 /// Display name of a method (its wire name).
 pub fn method_name(m: Method) -> &'static str {
     m.name()

@@ -406,21 +406,9 @@ pub fn validate(cfg: &Config) -> Result<()> {
 /// demonstration drawn.
 pub fn run(cfg: &Config, tick: &(dyn Fn() + Sync)) -> Result<Results> {
     validate(cfg)?;
-    let results: Vec<Result<ScenarioCalibration>> = std::thread::scope(|scope| {
-        let handles: Vec<_> = cfg
-            .scenarios
-            .iter()
-            .enumerate()
-            .map(|(i, name)| scope.spawn(move || run_scenario(cfg, name, i, tick)))
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().expect("scenario thread panicked"))
-            .collect()
-    });
     Ok(Results {
         config: cfg.clone(),
-        scenarios: results.into_iter().collect::<Result<_>>()?,
+        scenarios: super::per_scenario(&cfg.scenarios, |name, i| run_scenario(cfg, name, i, tick))?,
     })
 }
 

@@ -672,21 +672,11 @@ pub fn run(cfg: &Config, tick: &(dyn Fn() + Sync)) -> Result<Results> {
         let sc = s.parse::<Scenario>()?;
         sc.weight_matrix(3, 3)?;
     }
-    let results: Vec<Result<ScenarioResults>> = std::thread::scope(|scope| {
-        let handles: Vec<_> = cfg
-            .scenarios
-            .iter()
-            .enumerate()
-            .map(|(i, name)| scope.spawn(move || run_scenario(cfg, name, i, tick)))
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().expect("scenario thread panicked"))
-            .collect()
-    });
     Ok(Results {
         config: cfg.clone(),
         methods: ALL_METHODS.iter().map(|m| m.to_string()).collect(),
-        scenarios: results.into_iter().collect::<Result<_>>()?,
+        scenarios: crate::experiment::per_scenario(&cfg.scenarios, |name, i| {
+            run_scenario(cfg, name, i, tick)
+        })?,
     })
 }
