@@ -233,8 +233,9 @@ fn ranks_as(row: &[f64], order: &[usize]) -> bool {
     })
 }
 
-/// The traits of `row` by weight, highest first, ties by index.
-fn ranking(row: &[f64]) -> Vec<usize> {
+/// The traits of `row` by weight, highest first, ties by index: the ranking the order
+/// probability compares.
+pub fn ranking(row: &[f64]) -> Vec<usize> {
     let mut order: Vec<usize> = (0..row.len()).collect();
     order.sort_by(|&a, &b| row[b].total_cmp(&row[a]).then(a.cmp(&b)));
     order

@@ -18,6 +18,31 @@ pub const METHODS: [Method; 3] = [
     Method::NoInherentDiversity,
 ];
 
+/// Create `dir` and write `results` into `dir/results.json` (pretty JSON): the first file
+/// of every study's report.
+pub fn write_results<T: Serialize>(
+    results: &T,
+    dir: &std::path::Path,
+) -> muster::error::Result<()> {
+    use muster::error::Error;
+    std::fs::create_dir_all(dir)
+        .map_err(|e| Error::io(format!("creating {}", dir.display()), e))?;
+    let path = dir.join("results.json");
+    let json = serde_json::to_string_pretty(results).expect("results serialize");
+    std::fs::write(&path, json).map_err(|e| Error::io(format!("writing {}", path.display()), e))
+}
+
+/// Rows divided by their sums (a row summing to 0 stays as it is): weights on the simplex,
+/// for display, ordering and comparison with W*.
+pub fn rows_summing_to_one(rows: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    rows.iter()
+        .map(|r| {
+            let s: f64 = r.iter().sum();
+            r.iter().map(|v| if s > 0.0 { v / s } else { *v }).collect()
+        })
+        .collect()
+}
+
 /// `study(name, index)` for each scenario, each on a thread of its own; the results in
 /// the scenarios' order, or the first error.
 pub fn per_scenario<T: Send>(

@@ -39,7 +39,7 @@ use super::paper::Construction;
 use crate::sim::{order_recovered, AuthorsStudy, Expert, Scenario};
 use muster::demo::Demonstration;
 use muster::error::{Error, Result};
-use muster::infer::confidence::{Bootstrap, Intervals};
+use muster::infer::confidence::{ranking, Bootstrap, Intervals};
 use muster::infer::{Accumulator, Method, WeightParams};
 use serde::Serialize;
 use std::time::Instant;
@@ -176,25 +176,6 @@ pub struct Results {
     pub scenarios: Vec<ScenarioCalibration>,
 }
 
-/// The ranking of a row (descending, ties by index), as the bootstrap ranks.
-fn ranking(row: &[f64]) -> Vec<usize> {
-    let mut order: Vec<usize> = (0..row.len()).collect();
-    order.sort_by(|&a, &b| row[b].total_cmp(&row[a]).then(a.cmp(&b)));
-    order
-}
-
-/// Rows divided by their sums (a zero row stays zero).
-fn row_normalised(rows: &[Vec<f64>]) -> Vec<Vec<f64>> {
-    rows.iter()
-        .map(|r| {
-            let s: f64 = r.iter().sum();
-            r.iter()
-                .map(|v| if s > 0.0 { v / s } else { 0.0 })
-                .collect()
-        })
-        .collect()
-}
-
 /// The demonstrations of one construction: the paper's stream of `n` from `seed`, or
 /// the authors' construction for `n` from `seed`.
 fn demonstrations(
@@ -313,7 +294,7 @@ fn run_scenario(
     let limit_weights = st.weights(Method::Preference, &cfg.params);
     let limit_target = st.y_star.clone();
     let w_star = scenario.weights(limit_target.len());
-    let scaled = row_normalised(&w_star);
+    let scaled = super::rows_summing_to_one(&w_star);
     let truth = Truth {
         w_star: cfg.params.normalize.then_some(scaled.as_slice()),
         w_star_raw: &w_star,

@@ -23,14 +23,7 @@ fn pct(v: f64) -> String {
 
 /// Write `report.md` and `results.json` into `dir`.
 pub fn write(results: &Results, dir: &Path) -> Result<()> {
-    std::fs::create_dir_all(dir)
-        .map_err(|e| Error::io(format!("creating {}", dir.display()), e))?;
-    let path = dir.join("results.json");
-    std::fs::write(
-        &path,
-        serde_json::to_string_pretty(results).expect("serializes"),
-    )
-    .map_err(|e| Error::io(format!("writing {}", path.display()), e))?;
+    crate::experiment::write_results(results, dir)?;
     let path = dir.join("report.md");
     std::fs::write(&path, markdown(results))
         .map_err(|e| Error::io(format!("writing {}", path.display()), e))

@@ -16,7 +16,7 @@ fn bins_and_normalised_rows_by_hand() {
     // 1 falls in the last bin, [0.99, 1].
     assert_eq!(t[6].count, 1);
     assert_eq!(
-        row_normalised(&[vec![1.0, 3.0], vec![0.0, 0.0]]),
+        crate::experiment::rows_summing_to_one(&[vec![1.0, 3.0], vec![0.0, 0.0]]),
         [vec![0.25, 0.75], vec![0.0, 0.0]]
     );
     assert_eq!(ranking(&[0.2, 0.5, 0.2]), [1, 0, 2]);

@@ -91,11 +91,7 @@ fn push_tests(md: &mut String, tests: &[(String, String, f64, f64)]) {
 
 /// Write `report.md`, `results.json` and the plots into `dir` (created if needed).
 pub fn write(results: &Results, dir: &Path) -> Result<()> {
-    std::fs::create_dir_all(dir)
-        .map_err(|e| Error::io(format!("creating {}", dir.display()), e))?;
-    let json = serde_json::to_string_pretty(results).expect("results serialize");
-    let path = dir.join("results.json");
-    std::fs::write(&path, json).map_err(|e| Error::io(format!("writing {}", path.display()), e))?;
+    crate::experiment::write_results(results, dir)?;
     let plot_err = |e: crate::plot::PlotError| Error::Invalid(format!("plot: {e}"));
     let ks: Vec<(f64, &Variant)> = results
         .config

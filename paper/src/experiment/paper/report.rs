@@ -21,14 +21,7 @@ fn fmt_rows(rows: &[Vec<f64>]) -> String {
 /// Write `report.md`, `results.json` and the plots (`weight_function.svg`,
 /// `errors_<scenario>.svg`, `accuracy.svg`) into `dir`.
 pub fn write(results: &Results, dir: &Path) -> Result<()> {
-    std::fs::create_dir_all(dir)
-        .map_err(|e| Error::io(format!("creating {}", dir.display()), e))?;
-    let path = dir.join("results.json");
-    std::fs::write(
-        &path,
-        serde_json::to_string_pretty(results).expect("serializes"),
-    )
-    .map_err(|e| Error::io(format!("writing {}", path.display()), e))?;
+    crate::experiment::write_results(results, dir)?;
     plot_weight_function(results, dir)?;
     plot_accuracy(results, dir)?;
     let mut md = setup_section(results);

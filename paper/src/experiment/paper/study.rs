@@ -131,16 +131,6 @@ fn batch_config(cfg: &Config) -> BatchConfig {
     }
 }
 
-/// Rows normalised to sum to 1 (for display and ordering).
-fn normalized(rows: &[Vec<f64>]) -> Vec<Vec<f64>> {
-    rows.iter()
-        .map(|r| {
-            let s: f64 = r.iter().sum();
-            r.iter().map(|v| if s > 0.0 { v / s } else { *v }).collect()
-        })
-        .collect()
-}
-
 /// Ordering counts of the inverse weights learned from `demos`.
 fn inverse_ordering(
     cfg: &Config,
@@ -632,7 +622,7 @@ fn run_scenario(
         p_values,
         accuracy_inverse: curves.inverse,
         accuracy_inverse_argsort: curves.inverse_argsort,
-        inverse_weights: normalized(&inverse_model.weights),
+        inverse_weights: crate::experiment::rows_summing_to_one(&inverse_model.weights),
         inverse_target: inverse_model.y_star.clone(),
         inverse_fit: fit_summary(&fit),
         inverse_refined: refined.as_ref().map(refinement_summary),
