@@ -5,7 +5,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use muster::allocate::Objective;
 use muster::infer::{Formula, WeightParams};
 use muster_paper::experiment::paper::{self, Construction};
-use muster_paper::experiment::{calibration, fifa};
+use muster_paper::experiment::{active, calibration, fifa};
 use muster_paper::sim::Noise;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -31,9 +31,9 @@ pub enum Experiment {
         /// the construction's own.
         #[arg(long)]
         objective: Option<Objective>,
-        /// Output directory.
-        #[arg(long, default_value = "out/paper")]
-        out: PathBuf,
+        /// Output directory (default out/paper, or out/active with --active).
+        #[arg(long)]
+        out: Option<PathBuf>,
         /// Repetitions per scenario.
         #[arg(long, default_value_t = 20)]
         repetitions: usize,
@@ -90,6 +90,29 @@ pub enum Experiment {
         /// Cap on the passes of the task-norm refinement.
         #[arg(long, default_value_t = 60)]
         inverse_norm_passes: usize,
+        /// Instead of the study: active selection against random selection, the
+        /// demonstrations the inverse learner needs to close 90 % and 95 % of the
+        /// no-preference-to-oracle gap when a committee chooses each next team, against
+        /// random teams (docs/confidence.md). Uses --construction, --formula,
+        /// --repetitions, --test-teams, --scenarios, --seed, --noise and the --inverse-*
+        /// settings; --demos and --step are not used.
+        #[arg(long)]
+        active: bool,
+        /// With --active: the N at which the learners are measured, increasing.
+        #[arg(long, value_delimiter = ',', default_values_t = [5usize, 10, 20, 40, 80, 160])]
+        checkpoints: Vec<usize>,
+        /// With --active: candidate teams per choice.
+        #[arg(long, default_value_t = 20)]
+        pool: usize,
+        /// With --active: models of the committee (and replicates of its bootstrap).
+        #[arg(long, default_value_t = 30)]
+        committee: usize,
+        /// With --active: random demonstrations both arms start from.
+        #[arg(long, default_value_t = 2)]
+        seed_demos: usize,
+        /// With --active: random demonstrations of the no-preference reference of the gap.
+        #[arg(long, default_value_t = 1000)]
+        reference_demos: usize,
     },
     /// The FIFA 20 study: learn from line-ups, place held-out players (report, results, plots).
     Fifa {
@@ -165,6 +188,10 @@ pub enum Experiment {
         /// at it.
         #[arg(long, value_delimiter = ',', default_values_t = [0usize, 40])]
         inverse_pass_candidates: Vec<usize>,
+        /// Leave the widest start itself (the start classifier's own placements, as far as
+        /// the box allows) out of the inverse learner's cross-validation.
+        #[arg(long)]
+        no_inverse_widest: bool,
     },
     /// The calibration of the formula models' confidence: over many repetitions of a
     /// simulated expert, how often the bootstrap's intervals cover the formula's limit and
@@ -266,6 +293,12 @@ pub fn run(e: Experiment) -> Result<()> {
             inverse_oracle_tolerance,
             inverse_squared_only,
             inverse_norm_passes,
+            active,
+            checkpoints,
+            pool,
+            committee,
+            seed_demos,
+            reference_demos,
         } => {
             let cfg = paper::Config {
                 construction,
@@ -290,7 +323,26 @@ pub fn run(e: Experiment) -> Result<()> {
                 },
                 noise,
             };
-            run_paper(&cfg, &out)
+            if active {
+                let active = active::Config {
+                    construction,
+                    params: cfg.params,
+                    scenarios: cfg.scenarios,
+                    repetitions,
+                    checkpoints,
+                    seed_demos,
+                    pool,
+                    committee,
+                    test_teams,
+                    reference_demos,
+                    seed,
+                    inverse: cfg.inverse,
+                    noise,
+                };
+                let out = out.unwrap_or_else(|| PathBuf::from("out/active"));
+                return run_active(&active, &out);
+            }
+            run_paper(&cfg, &out.unwrap_or_else(|| PathBuf::from("out/paper")))
         }
         Experiment::Fifa {
             data,
@@ -313,6 +365,7 @@ pub fn run(e: Experiment) -> Result<()> {
             inverse_margin_passes,
             inverse_start,
             inverse_pass_candidates,
+            no_inverse_widest,
         } => {
             let ds = muster_paper::fifa::Dataset::load(&data)
                 .with_context(|| format!("loading {}", data.display()))?;
@@ -335,6 +388,7 @@ pub fn run(e: Experiment) -> Result<()> {
                     margin_passes: inverse_margin_passes,
                     start: inverse_start,
                     pass_candidates: inverse_pass_candidates,
+                    widest: !no_inverse_widest,
                     ..fifa::InverseSettings::default()
                 }),
                 ..fifa::Config::default()
@@ -419,6 +473,41 @@ fn paper_scenarios(scenarios: Option<Vec<String>>, construction: Construction) -
 
 /// The numerical study: run it with a progress bar, write its report into `out` and
 /// print a summary per scenario.
+fn run_active(cfg: &active::Config, out: &Path) -> Result<()> {
+    active::validate(cfg)?;
+    let bar = progress_bar(active::work(cfg) as u64, "demonstrations");
+    let results = active::run(cfg, &|| bar.inc(1))?;
+    bar.finish_and_clear();
+    active::write(&results, out)?;
+    let last = cfg.checkpoints.last().copied().unwrap_or(0);
+    let shown = |v: Option<f64>| v.map_or(format!(">{last}"), |n| format!("{n}"));
+    for s in &results.scenarios {
+        let per: Vec<String> = active::THRESHOLDS
+            .iter()
+            .enumerate()
+            .map(|(k, t)| {
+                format!(
+                    "{:.0}%: random {} active {}",
+                    100.0 * t,
+                    shown(s.random.needed[k].median),
+                    shown(s.active.needed[k].median)
+                )
+            })
+            .collect();
+        println!(
+            "{:<10} demonstrations needed, {}",
+            s.scenario,
+            per.join("; ")
+        );
+    }
+    println!(
+        "{:.0} s; report: {}",
+        results.seconds,
+        out.join("report.md").display()
+    );
+    Ok(())
+}
+
 fn run_paper(cfg: &paper::Config, out: &Path) -> Result<()> {
     let bar = progress_bar(paper::work(cfg) as u64, "demonstrations");
     let results = paper::run(cfg, &|| bar.inc(1))?;

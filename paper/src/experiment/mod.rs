@@ -2,6 +2,7 @@
 //! FIFA 20 study ([`fifa`]), each writing `report.md`, `results.json` and SVG plots, and the
 //! calibration study of the models' confidence ([`calibration`]).
 
+pub mod active;
 pub mod calibration;
 pub mod classifier;
 pub mod fifa;
@@ -40,6 +41,19 @@ pub fn rows_summing_to_one(rows: &[Vec<f64>]) -> Vec<Vec<f64>> {
             let s: f64 = r.iter().sum();
             r.iter().map(|v| if s > 0.0 { v / s } else { *v }).collect()
         })
+        .collect()
+}
+
+/// A plot's error as the studies report it.
+pub(crate) fn plot_error(e: crate::plot::PlotError) -> muster::error::Error {
+    muster::error::Error::Invalid(format!("plot: {e}"))
+}
+
+/// A scenario's name as a file name's part: every character but ASCII letters and digits
+/// becomes `_` (custom scenarios are JSON).
+pub(crate) fn sanitize(s: &str) -> String {
+    s.chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
         .collect()
 }
 

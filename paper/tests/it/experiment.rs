@@ -286,21 +286,24 @@ fn fifa_study_places_most_players() {
     assert!(r.cost["classifiers"].seconds > 0.0);
     assert!(report.contains("## Per-player classifiers"));
     // The batch learner's margin, target box and pass cap, chosen in each fold on the
-    // grid of the default candidates (γ outer) by splits of that fold's training players.
+    // grid of the default candidates (γ outer) by splits of that fold's training players,
+    // then the widest start itself per box.
     assert_eq!(r.margins.len(), 4);
-    let grid: Vec<(f64, f64, usize)> = [0.3, 1.0, 3.0]
+    let grid: Vec<(f64, f64, usize, bool)> = [0.3, 1.0, 3.0]
         .iter()
         .flat_map(|&g| [1.0, 100.0].map(|k| (g, k)))
-        .flat_map(|(g, k)| [0, 3].map(|p| (g, k, p)))
+        .flat_map(|(g, k)| [0, 3].map(|p| (g, k, p, false)))
+        .chain([1.0, 100.0].map(|k| (0.3, k, 0, true)))
         .collect();
     for m in &r.margins {
-        let tried: Vec<(f64, f64, usize)> = m
+        let tried: Vec<(f64, f64, usize, bool)> = m
             .agreement
             .iter()
-            .map(|c| (c.margin, c.target_box, c.passes))
+            .map(|c| (c.margin, c.target_box, c.passes, c.widest))
             .collect();
         assert_eq!(tried, grid, "{m:?}");
-        assert!(grid.contains(&(m.margin, m.target_box, m.passes)), "{m:?}");
+        let chosen = (m.margin, m.target_box, m.passes, m.widest);
+        assert!(grid.contains(&chosen), "{m:?}");
         assert!(
             m.agreement
                 .iter()

@@ -66,6 +66,12 @@ pub struct BatchConfig {
     /// demonstrations' agents is the usual source; the loss is convex, so the start
     /// changes only how far a capped number of passes gets.
     pub start_scores: Option<Vec<Vec<f64>>>,
+    /// Start at the widest point of [`BatchConfig::start_scores`] itself, the one whose
+    /// linear term is as large as the box allows (default false: the point of least loss
+    /// on the segment from the uniform point to it). At a wide box the widest point
+    /// places agents as the scores do; the least-loss point trades that for the hinge's
+    /// fit on the training demonstrations, which need not generalise better.
+    pub start_widest: bool,
 }
 
 impl Default for BatchConfig {
@@ -85,6 +91,7 @@ impl Default for BatchConfig {
             margin: 0.0,
             target_box: super::project::TARGET_BOX,
             start_scores: None,
+            start_widest: false,
         }
     }
 }
@@ -245,7 +252,8 @@ pub(crate) fn step(
 /// suboptimality loss `L(θ) = (1/N) Σ_i [f_θ(X_i) − min_X f_θ(X; Q_i)]`.
 ///
 /// * Start: uniform weights, no shift ([`Theta::uniform`]), or the point of
-///   [`BatchConfig::start_scores`]; the scaling from the
+///   [`BatchConfig::start_scores`] (scaled by a search, or the widest one,
+///   [`BatchConfig::start_widest`]); the scaling from the
 ///   demonstrations' statistics ([`Scaling::from_statistics`]).
 /// * Each pass asks the oracle once per demonstration (warm-started: the demonstration
 ///   itself and its previous minimiser are candidates besides the allocator's team), then
@@ -270,7 +278,11 @@ pub fn fit(demos: &[Demonstration], cfg: &BatchConfig) -> Result<Fit> {
         Some(beta) => {
             let every = cfg.constraints.assign_all;
             let widest = Theta::from_scores(&scaling, beta, cfg.target_box, every)?;
-            scaled_start(demos, &scaling, &uniform, &widest, cfg)?
+            if cfg.start_widest {
+                (widest, 0)
+            } else {
+                scaled_start(demos, &scaling, &uniform, &widest, cfg)?
+            }
         }
     };
     let mut fit = fit_from(demos, scaling, theta, cfg, start)?;

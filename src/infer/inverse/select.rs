@@ -11,7 +11,8 @@
 //! highest mean agreement wins (the first in the grid's order, γ outer, then κ, then the
 //! passes, on a tie). The pass cap can be searched too ([`MarginSearch::passes`]): from
 //! a good start ([`BatchConfig::start_scores`]) fewer passes are early stopping, and 0
-//! keeps the start itself.
+//! keeps the start itself. The widest start itself ([`MarginSearch::widest`]) can be a
+//! candidate too: the scores' own placements, against what the hinge makes of them.
 
 use super::oracle::{moved, Prepared};
 use super::{fit, BatchConfig, Fit};
@@ -46,6 +47,14 @@ pub struct MarginSearch {
     /// caller gives its final fit.
     #[serde(default)]
     pub passes: Vec<usize>,
+    /// Also score, per κ, the widest start itself with no passes
+    /// ([`BatchConfig::start_widest`], [`BatchConfig::max_passes`] 0): where the splits
+    /// have start scores, the agents placed as the scores place them, as far as the box
+    /// allows (default false). Its candidates follow the grid's, with γ of the first
+    /// candidate (no pass, so no γ, takes part in it); the choice is
+    /// [`MarginChoice::widest`].
+    #[serde(default)]
+    pub widest: bool,
 }
 
 impl Default for MarginSearch {
@@ -57,6 +66,7 @@ impl Default for MarginSearch {
             seed: 0,
             max_passes: 10,
             passes: Vec::new(),
+            widest: false,
         }
     }
 }
@@ -69,8 +79,13 @@ pub struct MarginChoice {
     pub margin: f64,
     /// The chosen κ.
     pub target_box: f64,
-    /// The chosen pass cap (the learner's own where [`MarginSearch::passes`] is empty).
+    /// The chosen pass cap (the learner's own where [`MarginSearch::passes`] is empty; 0
+    /// with [`MarginChoice::widest`]).
     pub passes: usize,
+    /// Whether the widest start itself won ([`MarginSearch::widest`]): the final fit then
+    /// takes [`BatchConfig::start_widest`] and no passes.
+    #[serde(default)]
+    pub widest: bool,
     /// Per candidate of the grid, in its order.
     pub agreement: Vec<Candidate>,
     /// Wall-clock time of the search, s.
@@ -87,6 +102,9 @@ pub struct Candidate {
     pub target_box: f64,
     /// The pass cap of its fits.
     pub passes: usize,
+    /// The widest start itself ([`MarginSearch::widest`]).
+    #[serde(default)]
+    pub widest: bool,
     /// The mean held-out agreement over the splits.
     pub agreement: f64,
 }
@@ -226,13 +244,18 @@ pub fn select_margin_on(
         let caps = &pass_caps;
         boxes
             .iter()
-            .flat_map(move |&k| caps.iter().map(move |&p| (g, k, p)))
+            .flat_map(move |&k| caps.iter().map(move |&p| (g, k, p, false)))
     });
-    for (gamma, kappa, passes) in grid {
+    let widest = boxes
+        .iter()
+        .filter(|_| search.widest)
+        .map(|&k| (search.candidates[0], k, 0, true));
+    for (gamma, kappa, passes, widest) in grid.chain(widest) {
         let inner = BatchConfig {
             margin: gamma,
             target_box: kappa,
             max_passes: passes,
+            start_widest: widest,
             ..cfg.clone()
         };
         let mut sum = 0.0;
@@ -248,6 +271,7 @@ pub fn select_margin_on(
             margin: gamma,
             target_box: kappa,
             passes,
+            widest,
             agreement: sum / splits.len() as f64,
         });
     }
@@ -262,11 +286,14 @@ pub fn select_margin_on(
     Ok(MarginChoice {
         margin: best.margin,
         target_box: best.target_box,
-        passes: if search.passes.is_empty() {
+        passes: if best.widest {
+            0
+        } else if search.passes.is_empty() {
             cfg.max_passes
         } else {
             best.passes
         },
+        widest: best.widest,
         agreement: scores,
         seconds: start.elapsed().as_secs_f64(),
     })

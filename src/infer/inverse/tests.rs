@@ -541,6 +541,7 @@ fn the_pass_cap_is_searched_as_the_innermost_dimension() {
         seed: 1,
         max_passes: 5,
         passes: vec![0, 3],
+        widest: false,
     };
     let with_passes = select_margin(&demos, &cfg, &search).unwrap();
     let tried: Vec<(f64, usize)> = with_passes
@@ -555,6 +556,98 @@ fn the_pass_cap_is_searched_as_the_innermost_dimension() {
     }
 }
 
+/// The widest start: the fit returns [`Theta::from_scores`]'s point itself, with no
+/// search of the segment and no pass, and the search scores it once per box, after the
+/// grid, with no pass; a split without scores scores the uniform point there.
+#[test]
+fn the_widest_start_is_the_scores_own_point_and_a_candidate_per_box() {
+    let (demos, cfg) = ranked_setup();
+    let scores = vec![vec![1.0, 0.0, 0.0], vec![0.0; 3]];
+    let widest = BatchConfig {
+        start_scores: Some(scores.clone()),
+        start_widest: true,
+        max_passes: 0,
+        target_box: 10.0,
+        ..cfg.clone()
+    };
+    let fitted = fit(&demos, &widest).unwrap();
+    let sc = Scaling::from_statistics(&statistics(&demos)).unwrap();
+    let by_hand = Theta::from_scores(&sc, &scores, 10.0, true).unwrap();
+    assert_eq!(fitted.theta, by_hand);
+    assert_eq!(fitted.passes, 0);
+    assert_eq!(
+        fitted.oracle_calls as usize,
+        demos.len(),
+        "one pass to measure its loss"
+    );
+    assert_eq!(
+        agreement(&fitted, &ranked_by_trait_0(40, 10), &cfg).unwrap(),
+        1.0
+    );
+    let split = |start_scores| Split {
+        train: demos[..16].to_vec(),
+        held: demos[16..].to_vec(),
+        start_scores,
+    };
+    let search = MarginSearch {
+        candidates: vec![0.3, 1.0],
+        target_boxes: vec![1.0, 10.0],
+        passes: vec![2],
+        widest: true,
+        ..MarginSearch::default()
+    };
+    let choice = select_margin_on(&[split(Some(scores.clone()))], &cfg, &search).unwrap();
+    let tried: Vec<(f64, f64, usize, bool)> = choice
+        .agreement
+        .iter()
+        .map(|c| (c.margin, c.target_box, c.passes, c.widest))
+        .collect();
+    assert_eq!(
+        tried,
+        [
+            (0.3, 1.0, 2, false),
+            (0.3, 10.0, 2, false),
+            (1.0, 1.0, 2, false),
+            (1.0, 10.0, 2, false),
+            (0.3, 1.0, 0, true),
+            (0.3, 10.0, 0, true),
+        ]
+    );
+    let last = choice.agreement[5];
+    let held = agreement(
+        &fit(
+            &demos[..16],
+            &BatchConfig {
+                margin: 0.3,
+                ..widest.clone()
+            },
+        )
+        .unwrap(),
+        &demos[16..],
+        &cfg,
+    )
+    .unwrap();
+    assert_eq!(last.agreement, held);
+    if choice.widest {
+        assert_eq!(choice.passes, 0);
+    }
+    let uniform = select_margin_on(&[split(None)], &cfg, &search).unwrap();
+    let plain = agreement(
+        &fit(
+            &demos[..16],
+            &BatchConfig {
+                max_passes: 0,
+                ..cfg.clone()
+            },
+        )
+        .unwrap(),
+        &demos[16..],
+        &cfg,
+    )
+    .unwrap();
+    assert_eq!(uniform.agreement[5].agreement, plain);
+}
+
 /// The margin search: fits only on the demonstrations it is given, returns one of its
 /// candidates with the agreement of each (a share in [0, 1]), and refuses bad settings.
 #[test]
@@ -567,6 +660,7 @@ fn the_margin_is_chosen_by_cross_validation_among_the_candidates() {
         seed: 1,
         max_passes: 5,
         passes: Vec::new(),
+        widest: false,
     };
     let choice = select_margin(&demos, &cfg, &search).unwrap();
     assert_eq!(

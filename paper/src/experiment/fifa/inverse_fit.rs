@@ -131,8 +131,8 @@ pub(super) fn learn_inverse(
     };
     // The margin and target box: the ones given, or chosen on this fold's training
     // line-ups alone.
-    let fixed = |g: f64, k: f64| (g, k, inv.max_passes, 0.0);
-    let (margin, target_box, max_passes, search_seconds) = match (
+    let fixed = |g: f64, k: f64| (g, k, inv.max_passes, false, 0.0);
+    let (margin, target_box, max_passes, start_widest, search_seconds) = match (
         inv.margins.as_slice(),
         inv.target_boxes.as_slice(),
         inv.pass_candidates.as_slice(),
@@ -146,6 +146,7 @@ pub(super) fn learn_inverse(
                 target_boxes: boxes.to_vec(),
                 max_passes: inv.margin_passes,
                 passes: passes.to_vec(),
+                widest: inv.widest && inv.start != Start::Uniform,
                 ..MarginSearch::default()
             };
             let splits = margin_splits(ds, fold, cfg, inv)?;
@@ -154,6 +155,7 @@ pub(super) fn learn_inverse(
                 choice.margin,
                 choice.target_box,
                 choice.passes,
+                choice.widest,
                 choice.seconds,
             );
             margins.push(choice);
@@ -165,6 +167,7 @@ pub(super) fn learn_inverse(
         target_box,
         max_passes,
         start_scores: start_scores(ds, fold.players, inv.start)?,
+        start_widest,
         ..batch
     };
     let demos = fold.demos;

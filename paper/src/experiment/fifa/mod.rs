@@ -126,6 +126,12 @@ pub struct InverseSettings {
     /// searched, every fit capped at `max_passes` (the search's fits at
     /// [`InverseSettings::margin_passes`]).
     pub pass_candidates: Vec<usize>,
+    /// Also offer the cross-validation, per box, the widest start itself with no passes
+    /// ([`muster::infer::inverse::MarginSearch::widest`]; default true): the players
+    /// placed as the start's classifier places them, as far as the box allows, so that
+    /// the refinements must beat the classifier's own rule on held-out nationalities to
+    /// be chosen.
+    pub widest: bool,
 }
 
 /// The starting point of the FIFA study's batch inverse learner
@@ -176,6 +182,7 @@ impl Default for InverseSettings {
             margin_passes: 0,
             start: Start::Logistic,
             pass_candidates: vec![0, 40],
+            widest: true,
         }
     }
 }

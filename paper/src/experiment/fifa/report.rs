@@ -32,23 +32,28 @@ fn learners_section(md: &mut String, results: &Results) {
             md.push_str(&variant_row(v));
         }
         if !results.margins.is_empty() {
-            md.push_str("\nThe batch learner's margin γ, target box κ and pass cap, chosen in each fold by cross-validation over that fold's training line-ups (mean held-out share of players placed as demonstrated per candidate γ/κ/passes; 0 passes keeps the start):\n\n| fold | γ | κ | passes | agreement per candidate | search s |\n|---|---|---|---|---|---|\n");
+            md.push_str("\nThe batch learner's margin γ, target box κ and pass cap, chosen in each fold by cross-validation over that fold's training line-ups (mean held-out share of players placed as demonstrated per candidate γ/κ/passes; 0 passes keeps the start; \"widest\" is the start classifier's own placements, as far as box κ allows):\n\n| fold | γ | κ | passes | agreement per candidate | search s |\n|---|---|---|---|---|---|\n");
             for (f, m) in results.margins.iter().enumerate() {
                 let per: Vec<String> = m
                     .agreement
                     .iter()
-                    .map(|c| {
-                        format!(
+                    .map(|c| match c.widest {
+                        true => format!("widest/{}: {:.4}", c.target_box, c.agreement),
+                        false => format!(
                             "{}/{}/{}: {:.4}",
                             c.margin, c.target_box, c.passes, c.agreement
-                        )
+                        ),
                     })
                     .collect();
+                let passes = match m.widest {
+                    true => "widest".to_string(),
+                    false => m.passes.to_string(),
+                };
                 md.push_str(&format!(
                     "| {f} | {} | {} | {} | {} | {:.1} |\n",
                     m.margin,
                     m.target_box,
-                    m.passes,
+                    passes,
                     per.join(", "),
                     m.seconds
                 ));

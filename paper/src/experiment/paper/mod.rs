@@ -48,11 +48,13 @@ mod report;
 mod study;
 
 pub use report::write;
-pub use study::{objective_of, run, task_tests, weighted_mismatch, work};
+pub(crate) use study::fit_inverse;
+pub use study::{construction_objective, objective_of, run, task_tests, weighted_mismatch, work};
 
 use crate::sim::Noise;
 use muster::allocate::Objective;
 use muster::error::{Error, Result};
+use muster::infer::inverse::BatchConfig;
 use muster::infer::{Method, WeightParams};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -183,6 +185,19 @@ impl Default for InverseSettings {
             oracle_tolerance: 0.0,
             refine_norms: true,
             norm_passes: 60,
+        }
+    }
+}
+
+impl InverseSettings {
+    /// The batch learner's settings under these (the rest [`BatchConfig::default`]).
+    pub fn batch_config(&self) -> BatchConfig {
+        BatchConfig {
+            max_passes: self.max_passes,
+            batch: self.batch,
+            pool_steps: self.pool_steps,
+            oracle_tolerance: self.oracle_tolerance,
+            ..BatchConfig::default()
         }
     }
 }

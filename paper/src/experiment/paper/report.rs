@@ -2,7 +2,7 @@
 //! `results.json`, and the SVG plots.
 
 use super::{objective_of, Results, ScenarioResults, PAIRS, PAPER_ACCURACY, PAPER_TABLE_I};
-use crate::experiment::{fmt_p, mean, median, method_name, METHODS};
+use crate::experiment::{fmt_p, mean, median, method_name, plot_error, sanitize, METHODS};
 use muster::error::{Error, Result};
 use muster::infer::{Formula, Method};
 use std::path::Path;
@@ -31,11 +31,6 @@ pub fn write(results: &Results, dir: &Path) -> Result<()> {
     let path = dir.join("report.md");
     std::fs::write(&path, md).map_err(|e| Error::io(format!("writing {}", path.display()), e))?;
     Ok(())
-}
-
-/// A plotting failure as the crate's error.
-fn plot_error(e: crate::plot::PlotError) -> Error {
-    Error::Invalid(format!("plot: {e}"))
 }
 
 /// `weight_function.svg`: the weight formula of the study's parameters.
@@ -357,10 +352,4 @@ fn gap_section(results: &Results) -> String {
         }
     }
     md
-}
-
-fn sanitize(s: &str) -> String {
-    s.chars()
-        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
-        .collect()
 }

@@ -40,7 +40,17 @@ pub fn weighted_mismatch(w: &[f64], y_star: &[f64], y: &[f64]) -> f64 {
 
 /// The objective `method` allocates with under `cfg`.
 pub fn objective_of(cfg: &Config, method: Method) -> Objective {
-    match (cfg.objective, cfg.construction, method) {
+    construction_objective(cfg.objective, cfg.construction, method)
+}
+
+/// The objective `method` allocates with: `objective` where given, else the
+/// construction's own for it.
+pub fn construction_objective(
+    objective: Option<Objective>,
+    construction: Construction,
+    method: Method,
+) -> Objective {
+    match (objective, construction, method) {
         (Some(o), _, _) => o,
         (None, Construction::Paper, _) => Objective::Squared,
         (None, Construction::Authors, Method::NoPreference) => Objective::Squared,
@@ -122,13 +132,28 @@ fn learn(demos: &[Demonstration]) -> Result<Accumulator> {
 
 /// The batch learner's settings in the study.
 fn batch_config(cfg: &Config) -> BatchConfig {
-    BatchConfig {
-        max_passes: cfg.inverse.max_passes,
-        batch: cfg.inverse.batch,
-        pool_steps: cfg.inverse.pool_steps,
-        oracle_tolerance: cfg.inverse.oracle_tolerance,
-        ..BatchConfig::default()
-    }
+    cfg.inverse.batch_config()
+}
+
+/// The batch fit of `demos` under `inv` and, where the expert minimises task norms and
+/// [`super::InverseSettings::refine_norms`] holds, its refinement in that family.
+pub(crate) fn fit_inverse(
+    inv: &super::InverseSettings,
+    expert: Objective,
+    demos: &[Demonstration],
+    batch: &BatchConfig,
+) -> Result<(Fit, Option<NormFit>)> {
+    let fit = inverse::fit(demos, batch)?;
+    let refined = if inv.refine_norms && expert == Objective::TaskNorms {
+        let nc = NormConfig {
+            max_passes: inv.norm_passes,
+            ..NormConfig::default()
+        };
+        Some(inverse::refine_task_norms(demos, &fit, &nc)?)
+    } else {
+        None
+    };
+    Ok((fit, refined))
 }
 
 /// Ordering counts of the inverse weights learned from `demos`.
@@ -380,16 +405,8 @@ impl Learners {
             seconds: t.elapsed().as_secs_f64(),
             oracle_calls: 0,
         };
-        let fit = inverse::fit(demos, &batch_config(cfg))?;
-        let refined = if cfg.inverse.refine_norms && expert.objective == Objective::TaskNorms {
-            let nc = NormConfig {
-                max_passes: cfg.inverse.norm_passes,
-                ..NormConfig::default()
-            };
-            Some(inverse::refine_task_norms(demos, &fit, &nc)?)
-        } else {
-            None
-        };
+        let (fit, refined) =
+            fit_inverse(&cfg.inverse, expert.objective, demos, &batch_config(cfg))?;
         let inverse_model = match &refined {
             Some(r) => r.model(&fit, &st, params, 1),
             None => fit.model(&st, params, 1),
