@@ -99,7 +99,7 @@ pub enum Experiment {
         #[arg(long)]
         active: bool,
         /// With --active: the N at which the learners are measured, increasing.
-        #[arg(long, value_delimiter = ',', default_values_t = [5usize, 10, 20, 40, 80, 160])]
+        #[arg(long, value_delimiter = ',', default_values_t = [5usize, 10, 20, 40, 80, 160, 320, 640])]
         checkpoints: Vec<usize>,
         /// With --active: candidate teams per choice.
         #[arg(long, default_value_t = 20)]

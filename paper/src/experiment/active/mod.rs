@@ -74,7 +74,7 @@ pub struct Config {
     /// Repetitions per scenario (default 10).
     pub repetitions: usize,
     /// The N at which the learners are measured, increasing (default 5, 10, 20, 40, 80,
-    /// 160).
+    /// 160, 320, 640).
     pub checkpoints: Vec<usize>,
     /// Random demonstrations both arms start from (default 2).
     pub seed_demos: usize,
@@ -103,7 +103,7 @@ impl Default for Config {
                 .map(String::from)
                 .to_vec(),
             repetitions: 10,
-            checkpoints: vec![5, 10, 20, 40, 80, 160],
+            checkpoints: vec![5, 10, 20, 40, 80, 160, 320, 640],
             seed_demos: 2,
             pool: 20,
             committee: 30,
