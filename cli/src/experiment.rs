@@ -325,22 +325,14 @@ pub fn run(e: Experiment) -> Result<()> {
             };
             if active {
                 let active = active::Config {
-                    construction,
-                    params: cfg.params,
-                    scenarios: cfg.scenarios,
-                    repetitions,
                     checkpoints,
                     seed_demos,
                     pool,
                     committee,
-                    test_teams,
                     reference_demos,
-                    seed,
-                    inverse: cfg.inverse,
-                    noise,
+                    ..active_settings(cfg)
                 };
-                let out = out.unwrap_or_else(|| PathBuf::from("out/active"));
-                return run_active(&active, &out);
+                return run_active(&active, &out.unwrap_or_else(|| "out/active".into()));
             }
             run_paper(&cfg, &out.unwrap_or_else(|| PathBuf::from("out/paper")))
         }
@@ -473,6 +465,22 @@ fn paper_scenarios(scenarios: Option<Vec<String>>, construction: Construction) -
 
 /// The numerical study: run it with a progress bar, write its report into `out` and
 /// print a summary per scenario.
+/// The active-selection study's settings that `experiment paper` shares with the study
+/// (the rest the study's defaults).
+fn active_settings(cfg: paper::Config) -> active::Config {
+    active::Config {
+        construction: cfg.construction,
+        params: cfg.params,
+        scenarios: cfg.scenarios,
+        repetitions: cfg.repetitions,
+        test_teams: cfg.test_teams,
+        seed: cfg.seed,
+        inverse: cfg.inverse,
+        noise: cfg.noise,
+        ..active::Config::default()
+    }
+}
+
 fn run_active(cfg: &active::Config, out: &Path) -> Result<()> {
     active::validate(cfg)?;
     let bar = progress_bar(active::work(cfg) as u64, "demonstrations");
