@@ -261,6 +261,7 @@ fn expert_for(cfg: &Config, scenario: &Scenario, index: usize) -> Result<Expert>
     Ok(expert)
 }
 
+/// One scenario: per repetition its gauge (test teams and reference), then both arms.
 fn run_scenario(
     cfg: &Config,
     name: &str,
