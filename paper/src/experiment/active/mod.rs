@@ -289,21 +289,23 @@ fn run_scenario(
 }
 
 /// The test teams of one repetition and the reference errors of its gap.
-struct Gauge<'a> {
-    expert: &'a Expert,
+struct Gauge {
+    /// The expert's W* and Y* as rows, for the mismatch.
+    weights: Vec<Vec<f64>>,
+    y_star: Vec<Vec<f64>>,
     teams: Vec<Team>,
     no_preference: f64,
     oracle: f64,
 }
 
-impl<'a> Gauge<'a> {
+impl Gauge {
     fn new(
         cfg: &Config,
-        expert: &'a Expert,
+        expert: &Expert,
         index: usize,
         rep: usize,
         tick: &(dyn Fn() + Sync),
-    ) -> Result<Gauge<'a>> {
+    ) -> Result<Gauge> {
         let mut rng = StdRng::seed_from_u64(seed_of(cfg, index, rep, 0x7e57));
         let teams = (0..cfg.test_teams)
             .map(|_| {
@@ -321,7 +323,8 @@ impl<'a> Gauge<'a> {
         let st = acc.statistics().expect("reference demonstrations seen");
         let model = Model::from_statistics(&st, cfg.params, 1);
         let mut gauge = Gauge {
-            expert,
+            weights: matrix::to_rows(&expert.weights),
+            y_star: matrix::to_rows(&expert.y_star),
             teams,
             no_preference: 0.0,
             oracle: 0.0,
@@ -335,8 +338,7 @@ impl<'a> Gauge<'a> {
 
     /// The mean weighted mismatch over tasks and test teams of `allocate`'s teams.
     fn error(&self, allocate: impl Fn(&Team) -> Result<DMatrix<u32>>) -> Result<f64> {
-        let w = matrix::to_rows(&self.expert.weights);
-        let y_star = matrix::to_rows(&self.expert.y_star);
+        let (w, y_star) = (&self.weights, &self.y_star);
         let mut sum = 0.0;
         for team in &self.teams {
             let y = allocate(team)?.map(f64::from) * team.q();
